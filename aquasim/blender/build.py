@@ -1,0 +1,314 @@
+"""SceneDescription -> Blender scene: water body, floor, objects, sky, sun and the stereo cameras.
+
+Instance ids go into `pass_index`, so the Object Index pass is the label image.
+The water is one closed mesh with two materials: the interface (top faces)
+refracts and reflects; the closing faces (sides and bottom) are fully
+transparent, so every pass looks straight through them, and they only bound
+the volume.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+from mathutils import Matrix, Vector
+
+from aquasim.camera import CV_TO_BLENDER_CAMERA
+from aquasim.scene import INTERFACE_ID, Light, Material, SceneDescription, SceneObject, Water
+from aquasim.settings import RenderSettings
+
+
+@dataclass
+class BuiltScene:
+    """Handles into the Blender scene that the renderer needs."""
+
+    scene: bpy.types.Scene
+    cameras: tuple[bpy.types.Object, bpy.types.Object]
+    settings: RenderSettings
+
+
+def blender_frame(index: int) -> int:
+    """Dataset frame i is Blender frame i + 1, so frame 0's previous frame is not negative."""
+    return index + 1
+
+
+def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.context.preferences.edit.keyframe_new_interpolation_type = "LINEAR"
+    scene = bpy.context.scene
+    scene.render.fps = int(round(desc.fps))
+    scene.frame_start, scene.frame_end = blender_frame(0), blender_frame(desc.n_frames - 1)
+    _add_world(scene, desc.light)
+    _add_sun(scene, desc.light)
+    if desc.water is not None:
+        _add_water(scene, desc.water, desc.fps, desc.n_frames)
+    if desc.floor is not None:
+        size = desc.water.size_m if desc.water is not None else 200.0
+        _add_floor(scene, desc.floor.depth_m, size, desc.floor.colour)
+    for obj in desc.objects:
+        _add_object(scene, obj)
+    cameras = tuple(_add_camera(scene, f"cam{c}", desc, c) for c in range(2))
+    return BuiltScene(scene=scene, cameras=cameras, settings=settings)
+
+
+def _node_tree(owner):
+    owner.use_nodes = True
+    tree = owner.node_tree
+    tree.nodes.clear()
+    return tree
+
+
+def _add_world(scene, light: Light) -> None:
+    world = bpy.data.worlds.new("sky")
+    scene.world = world
+    tree = _node_tree(world)
+    sky = tree.nodes.new("ShaderNodeTexSky")
+    sky.sky_type = "SINGLE_SCATTERING"
+    sky.sun_disc = False
+    sky.sun_elevation = light.sun_elevation_rad
+    sky.sun_rotation = light.sun_azimuth_rad
+    background = tree.nodes.new("ShaderNodeBackground")
+    background.inputs["Strength"].default_value = light.sky_strength
+    output = tree.nodes.new("ShaderNodeOutputWorld")
+    tree.links.new(sky.outputs["Color"], background.inputs["Color"])
+    tree.links.new(background.outputs["Background"], output.inputs["Surface"])
+
+
+def _add_sun(scene, light: Light) -> None:
+    data = bpy.data.lights.new("sun", "SUN")
+    data.energy = light.sun_strength
+    data.angle = math.radians(0.6)
+    sun = bpy.data.objects.new("sun", data)
+    to_sun = Vector((
+        math.cos(light.sun_elevation_rad) * math.cos(light.sun_azimuth_rad),
+        math.cos(light.sun_elevation_rad) * math.sin(light.sun_azimuth_rad),
+        math.sin(light.sun_elevation_rad),
+    ))
+    sun.rotation_mode = "QUATERNION"
+    sun.rotation_quaternion = (-to_sun).to_track_quat("-Z", "Y")
+    scene.collection.objects.link(sun)
+
+
+def _principled(tree, material: Material):
+    bsdf = tree.nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.inputs["Base Color"].default_value = (*material.base_color, 1.0)
+    bsdf.inputs["Roughness"].default_value = material.roughness
+    bsdf.inputs["Metallic"].default_value = material.metallic
+    return bsdf
+
+
+def _surface_material(material: Material) -> bpy.types.Material:
+    mat = bpy.data.materials.new(material.name)
+    tree = _node_tree(mat)
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(_principled(tree, material).outputs["BSDF"], output.inputs["Surface"])
+    return mat
+
+
+def _water_volume(tree, water: Water):
+    absorption = tree.nodes.new("ShaderNodeVolumeAbsorption")
+    absorption.inputs["Color"].default_value = (*water.colour, 1.0)
+    absorption.inputs["Density"].default_value = water.absorption_per_m
+    scatter = tree.nodes.new("ShaderNodeVolumeScatter")
+    scatter.inputs["Color"].default_value = (*water.colour, 1.0)
+    scatter.inputs["Density"].default_value = water.turbidity_per_m
+    scatter.inputs["Anisotropy"].default_value = 0.8
+    add = tree.nodes.new("ShaderNodeAddShader")
+    tree.links.new(absorption.outputs["Volume"], add.inputs[0])
+    tree.links.new(scatter.outputs["Volume"], add.inputs[1])
+    return add
+
+
+def _interface_material(water: Water) -> bpy.types.Material:
+    mat = bpy.data.materials.new("water_interface")
+    mat.pass_index = INTERFACE_ID
+    tree = _node_tree(mat)
+    bsdf = _principled(tree, Material("water", (1.0, 1.0, 1.0), water.roughness, water.texture.metallic))
+    bsdf.inputs["Transmission Weight"].default_value = 1.0
+    bsdf.inputs["IOR"].default_value = water.ior
+    texture = water.texture
+    if texture.strength > 0.0:
+        noise = tree.nodes.new("ShaderNodeTexNoise")
+        noise.noise_dimensions = "3D"
+        noise.noise_type = "FBM"
+        noise.inputs["Scale"].default_value = texture.scale
+        noise.inputs["Detail"].default_value = texture.detail
+        noise.inputs["Roughness"].default_value = texture.dimension
+        noise.inputs["Lacunarity"].default_value = texture.lacunarity
+        bump = tree.nodes.new("ShaderNodeBump")
+        bump.inputs["Strength"].default_value = texture.strength
+        tree.links.new(noise.outputs["Fac"], bump.inputs["Height"])
+        tree.links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
+    # Shadow rays pass the interface as if it were not there, so sunlight reaches what is under
+    # water without caustic paths (which a path tracer converges on very slowly).
+    light_path = tree.nodes.new("ShaderNodeLightPath")
+    through = tree.nodes.new("ShaderNodeBsdfTransparent")
+    surface = tree.nodes.new("ShaderNodeMixShader")
+    tree.links.new(light_path.outputs["Is Shadow Ray"], surface.inputs["Fac"])
+    tree.links.new(bsdf.outputs["BSDF"], surface.inputs[1])
+    tree.links.new(through.outputs["BSDF"], surface.inputs[2])
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(surface.outputs["Shader"], output.inputs["Surface"])
+    tree.links.new(_water_volume(tree, water).outputs["Shader"], output.inputs["Volume"])
+    return mat
+
+
+def _closing_material(water: Water) -> bpy.types.Material:
+    mat = bpy.data.materials.new("water_closing")
+    tree = _node_tree(mat)
+    transparent = tree.nodes.new("ShaderNodeBsdfTransparent")
+    transparent.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(transparent.outputs["BSDF"], output.inputs["Surface"])
+    tree.links.new(_water_volume(tree, water).outputs["Shader"], output.inputs["Volume"])
+    return mat
+
+
+def water_body_mesh(size_m: float, step_m: float, bottom_m: float):
+    """Vertices, faces and per-face material (0 interface, 1 closing) of a closed water body.
+
+    The top is a grid at z = 0; the sides hang from the grid's border ring to a
+    ring at bottom_m; the bottom is a fan, so it stays valid however the Ocean
+    modifier displaces the rings.
+    """
+    n = max(2, int(math.ceil(size_m / step_m)))
+    coords = np.linspace(-size_m / 2, size_m / 2, n + 1)
+    gx, gy = np.meshgrid(coords, coords, indexing="xy")
+    top = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)  # idx[row=y, col=x]
+    quads = np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], axis=-1).reshape(-1, 4)
+    faces = [tuple(q) for q in quads]
+    materials = [0] * len(faces)
+    # Border ring of the top grid, counter-clockwise seen from above.
+    ring = np.concatenate([idx[0, :-1], idx[:-1, -1], idx[-1, :0:-1], idx[:0:-1, 0]])
+    base = len(top)
+    bottom = top[ring].copy()
+    bottom[:, 2] = bottom_m
+    centre = base + len(ring)
+    for k in range(len(ring)):
+        a, b = ring[k], ring[(k + 1) % len(ring)]
+        faces.append((b, a, base + k, base + (k + 1) % len(ring)))  # outward-facing side quad
+        faces.append((centre, base + (k + 1) % len(ring), base + k))  # downward-facing bottom fan
+        materials += [1, 1]
+    vertices = np.concatenate([top, bottom, [[0.0, 0.0, bottom_m]]])
+    return vertices, faces, materials
+
+
+def _add_water(scene, water: Water, fps: float, n_frames: int) -> None:
+    vertices, faces, materials = water_body_mesh(water.size_m, water.grid_step_m, water.bottom_m)
+    mesh = bpy.data.meshes.new("water")
+    mesh.from_pydata(vertices.tolist(), [], faces)
+    mesh.materials.append(_interface_material(water))
+    mesh.materials.append(_closing_material(water))
+    mesh.polygons.foreach_set("material_index", materials)
+    mesh.validate()
+    obj = bpy.data.objects.new("water", mesh)
+    obj.pass_index = INTERFACE_ID
+    scene.collection.objects.link(obj)
+    waves = water.waves
+    if waves.height_m <= 0.0:
+        return
+    ocean = obj.modifiers.new("ocean", "OCEAN")
+    ocean.geometry_mode = "DISPLACE"
+    ocean.spectrum = waves.spectrum
+    ocean.spatial_size = waves.spatial_size_m
+    ocean.resolution = waves.resolution
+    ocean.choppiness = waves.choppiness
+    ocean.wave_alignment = waves.alignment
+    ocean.wave_direction = waves.direction_rad
+    ocean.random_seed = waves.seed
+    ocean.wave_scale = 1.0
+    # Frames 0 .. n_frames + 1 cover the previous and next frame of every rendered one (vector pass).
+    for frame in range(0, blender_frame(n_frames) + 1):
+        ocean.time = (frame - blender_frame(0)) / fps * waves.time_scale
+        ocean.keyframe_insert("time", frame=frame)
+    ocean.wave_scale = _wave_scale_for_height(scene, obj, waves.height_m, n_top=int(np.sum(vertices[:, 2] == 0.0)))
+
+
+def _wave_scale_for_height(scene, obj, height_m: float, n_top: int) -> float:
+    """The Ocean modifier's wave_scale that gives this significant height (4 sigma) at frame 0."""
+    scene.frame_set(blender_frame(0))
+    evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = evaluated.to_mesh()
+    z = np.empty(len(mesh.vertices) * 3)
+    mesh.vertices.foreach_get("co", z)
+    evaluated.to_mesh_clear()
+    top_z = z.reshape(-1, 3)[:n_top, 2]  # the first vertices are the top grid
+    sigma = float(np.std(top_z))
+    return height_m / (4.0 * sigma) if sigma > 0 else 0.0
+
+
+def _add_floor(scene, depth_m: float, size_m: float, colour) -> None:
+    half = size_m / 2 - 0.01
+    mesh = bpy.data.meshes.new("floor")
+    mesh.from_pydata([(-half, -half, -depth_m), (half, -half, -depth_m), (half, half, -depth_m),
+                      (-half, half, -depth_m)], [], [(0, 1, 2, 3)])
+    mat = bpy.data.materials.new("floor_sand")
+    tree = _node_tree(mat)
+    bsdf = _principled(tree, Material("sand", tuple(colour), roughness=0.9))
+    noise = tree.nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = 1.5
+    noise.inputs["Detail"].default_value = 6.0
+    ramp = tree.nodes.new("ShaderNodeValToRGB")  # sand with darker patches, so flow and SIFT find texture
+    ramp.color_ramp.elements[0].color = (*[c * 0.35 for c in colour], 1.0)
+    ramp.color_ramp.elements[1].color = (*colour, 1.0)
+    tree.links.new(noise.outputs["Fac"], ramp.inputs["Fac"])
+    tree.links.new(ramp.outputs["Color"], bsdf.inputs["Base Color"])
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
+    mesh.materials.append(mat)
+    obj = bpy.data.objects.new("floor", mesh)
+    obj.pass_index = 0  # the floor is scenery: real, but no object instance
+    scene.collection.objects.link(obj)
+
+
+def _matrix(array: np.ndarray) -> Matrix:
+    return Matrix([list(row) for row in np.asarray(array, float)])
+
+
+def _keyframe_poses(obj, poses: np.ndarray) -> None:
+    """Pose per dataset frame; a static pose is set once, a moving one keyed on every frame."""
+    obj.rotation_mode = "QUATERNION"
+    if len(poses) == 1:
+        obj.matrix_world = _matrix(poses[0])
+        return
+    previous = None
+    for index, pose in enumerate(poses):
+        obj.matrix_world = _matrix(pose)
+        if previous is not None and previous.dot(obj.rotation_quaternion) < 0:
+            obj.rotation_quaternion = -obj.rotation_quaternion  # keep the shortest interpolation path
+        previous = obj.rotation_quaternion.copy()
+        obj.keyframe_insert("location", frame=blender_frame(index))
+        obj.keyframe_insert("rotation_quaternion", frame=blender_frame(index))
+
+
+def _add_object(scene, spec: SceneObject) -> None:
+    mesh = bpy.data.meshes.new(f"{spec.category}_{spec.instance_id}")
+    mesh.from_pydata(spec.vertices.tolist(), [], spec.faces.tolist())
+    for material in spec.materials:
+        mesh.materials.append(_surface_material(material))
+    mesh.polygons.foreach_set("material_index", spec.face_materials.tolist())
+    if spec.smooth:
+        mesh.shade_smooth()
+    mesh.validate()
+    obj = bpy.data.objects.new(mesh.name, mesh)
+    obj.pass_index = spec.instance_id
+    scene.collection.objects.link(obj)
+    _keyframe_poses(obj, spec.poses)
+
+
+def _add_camera(scene, name: str, desc: SceneDescription, index: int):
+    data = bpy.data.cameras.new(name)
+    data.sensor_fit = "HORIZONTAL"
+    data.sensor_width = desc.intrinsics.sensor_width_mm
+    data.lens = desc.intrinsics.focal_mm
+    data.clip_start, data.clip_end = 0.01, 1000.0
+    cam = bpy.data.objects.new(name, data)
+    scene.collection.objects.link(cam)
+    # Keyed from the frame before the first to the one after the last, for the vector pass.
+    poses = desc.cam_poses[index] @ CV_TO_BLENDER_CAMERA
+    _keyframe_poses(cam, poses)
+    return cam

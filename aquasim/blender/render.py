@@ -1,0 +1,122 @@
+"""Render one camera at one frame and return its passes as arrays.
+
+Cycles gives the colour image and the ground-truth passes (depth, vector,
+object index) in one render. EEVEE has no object-index pass, so for EEVEE the
+colour comes from EEVEE and the passes from a one-sample Cycles render of the
+same scene state: the masks then mean exactly the same for both engines.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+import bpy
+import cv2
+import numpy as np
+
+from aquasim.blender.build import BuiltScene, blender_frame
+from aquasim.files import read_exr
+from aquasim.settings import RenderSettings
+
+PASS_CHANNELS = {
+    "depth": ["ViewLayer.Depth.Z"],
+    "vector": ["ViewLayer.Vector.X", "ViewLayer.Vector.Y", "ViewLayer.Vector.Z", "ViewLayer.Vector.W"],
+    "object_index": ["ViewLayer.Object Index.X"],
+}
+
+
+def blender_version() -> str:
+    return bpy.app.version_string
+
+
+@contextlib.contextmanager
+def _blender_output_to(log_path: Path):
+    """Send Blender's per-tile chatter on stdout to a log file, so our progress bar stays readable."""
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    saved = os.dup(1)
+    with open(log_path, "ab") as log:
+        os.dup2(log.fileno(), 1)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+def _configure_cycles(scene, settings: RenderSettings, samples: int, denoise: bool, max_bounces: int) -> None:
+    scene.render.engine = "CYCLES"
+    cycles = scene.cycles
+    cycles.device = "CPU"
+    cycles.samples = samples
+    cycles.use_adaptive_sampling = samples > 1
+    cycles.adaptive_threshold = settings.adaptive_threshold
+    cycles.use_denoising = denoise
+    cycles.max_bounces = max_bounces
+    cycles.transmission_bounces = min(settings.transmission_bounces, max_bounces)
+    cycles.volume_bounces = settings.volume_bounces
+    cycles.transparent_max_bounces = 16  # the closing faces are transparent: never let them end a path
+    cycles.caustics_reflective = False
+    cycles.caustics_refractive = False
+
+
+def _configure_common(built: BuiltScene, seed: int) -> None:
+    scene, settings = built.scene, built.settings
+    scene.render.resolution_x, scene.render.resolution_y = settings.width, settings.height
+    scene.render.resolution_percentage = 100
+    scene.render.use_motion_blur = False  # the vector pass needs it off
+    scene.render.use_persistent_data = True
+    scene.cycles.seed = seed % (2**31)
+    scene.cycles.use_animated_seed = True
+    layer = scene.view_layers[0]
+    layer.use_pass_z = True
+    layer.use_pass_vector = True
+    layer.use_pass_object_index = True
+
+
+def _render_to_files(scene, exr_path: Path | None, png_path: Path | None) -> None:
+    bpy.ops.render.render(write_still=False)
+    result = bpy.data.images["Render Result"]
+    settings = scene.render.image_settings
+    if exr_path is not None:
+        settings.media_type = "MULTI_LAYER_IMAGE"
+        settings.file_format = "OPEN_EXR_MULTILAYER"
+        settings.color_depth = "32"
+        settings.exr_codec = "ZIP"
+        result.save_render(str(exr_path), scene=scene)
+    if png_path is not None:
+        settings.media_type = "IMAGE"
+        settings.file_format = "PNG"
+        settings.color_mode = "RGB"
+        settings.color_depth = "8"
+        result.save_render(str(png_path), scene=scene)
+
+
+def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path: Path) -> dict[str, np.ndarray]:
+    """{'rgb': uint8 (H,W,3), 'depth': (H,W), 'vector': (H,W,4), 'object_index': (H,W)} of one view."""
+    scene, settings = built.scene, built.settings
+    _configure_common(built, seed)
+    scene.camera = built.cameras[camera]
+    scene.frame_set(blender_frame(frame))
+    with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, _blender_output_to(log_path):
+        exr, png = Path(scratch) / "passes.exr", Path(scratch) / "rgb.png"
+        if settings.engine == "cycles":
+            _configure_cycles(scene, settings, settings.samples, settings.denoise, settings.max_bounces)
+            _render_to_files(scene, exr, png)
+        else:
+            scene.render.engine = "BLENDER_EEVEE"
+            scene.eevee.taa_render_samples = settings.samples
+            _render_to_files(scene, None, png)
+            _configure_cycles(scene, settings, samples=1, denoise=False, max_bounces=1)
+            _render_to_files(scene, exr, None)
+        channels = read_exr(exr)
+        rgb = cv2.imread(str(png), cv2.IMREAD_COLOR)[..., ::-1].copy()
+    passes = {name: np.stack([channels[c] for c in names], axis=-1) for name, names in PASS_CHANNELS.items()}
+    return {
+        "rgb": rgb,
+        "depth": passes["depth"][..., 0],
+        "vector": passes["vector"],
+        "object_index": passes["object_index"][..., 0],
+    }

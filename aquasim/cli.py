@@ -1,0 +1,77 @@
+"""`aquasim` command line: render, scenes."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from aquasim.camera import parse_resolution
+from aquasim.errors import AquaSimError
+from aquasim.scene_spec import CAMERA_PLACEMENTS, available_scenes, load_scene
+from aquasim.settings import ENGINES, PRESETS, preset
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error in one line (and exit code 2), like every other input error."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="aquasim", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    render = commands.add_parser("render", help="render stereo sequences of a scene into a dataset")
+    render.add_argument("--scene", required=True, help="scene name (see `aquasim scenes`)")
+    render.add_argument("--n", type=int, default=120, help="frames per sequence (default 120)")
+    render.add_argument("--out", type=Path, required=True, help="dataset root directory")
+    render.add_argument("--seed", type=int, default=0, help="job seed; each sequence derives its own (default 0)")
+    render.add_argument("--sequences", type=int, default=1, help="number of sequences (default 1)")
+    render.add_argument("--preset", default="preview", choices=list(PRESETS), help="quality preset (default preview)")
+    render.add_argument("--engine", choices=ENGINES, help="render engine (default cycles)")
+    render.add_argument("--samples", type=int, help="samples per pixel (overrides the preset)")
+    render.add_argument("--resolution", help="WIDTHxHEIGHT (overrides the preset), e.g. 960x540")
+    render.add_argument("--camera", choices=CAMERA_PLACEMENTS, help="rig above or below the water (default: scene's)")
+    render.add_argument("--overwrite", action="store_true", help="replace an output made with other parameters")
+
+    commands.add_parser("scenes", help="list the available scenes")
+    return parser
+
+
+def _render(args) -> int:
+    from aquasim.render import RenderJob, render_job
+
+    width, height = parse_resolution(args.resolution) if args.resolution else (None, None)
+    settings = preset(args.preset, engine=args.engine, samples=args.samples, width=width, height=height)
+    job = RenderJob(scene=args.scene, n_frames=args.n, sequences=args.sequences, seed=args.seed,
+                    preset=args.preset, settings=settings, camera=args.camera)
+    command = "aquasim " + shlex.join(sys.argv[1:])
+    manifest = render_job(job, args.out, overwrite=args.overwrite, command=command)
+    print(f"wrote {manifest}")
+    print(f"look at it: {args.out}/{args.scene}/seq_0000/cam0/rgb/ (colour) and .../cam0/mask/ (virtual = white)")
+    return 0
+
+
+def _scenes(_args) -> int:
+    for name in available_scenes():
+        print(f"{name:12s} {load_scene(name).description}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _build_parser().parse_args(argv)
+    try:
+        return {"render": _render, "scenes": _scenes}[args.command](args)
+    except AquaSimError as exc:
+        print(f"aquasim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("aquasim: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

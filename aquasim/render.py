@@ -1,0 +1,179 @@
+"""Render jobs: scene file + seed -> sequences of stereo frames on disk -> manifest.json.
+
+Resumable by construction: each file is written under a temporary name and
+renamed, a frame counts as done when all its files exist, a rerun skips done
+frames, and the manifest is written last.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from aquasim import __version__, passes
+from aquasim.camera import StereoRig
+from aquasim.dataset import CAMERAS, assign_splits, frame_files, sequence_id, timestamp_ns, write_manifest
+from aquasim.errors import AquaSimError
+from aquasim.files import write_exr, write_json, write_png, write_text
+from aquasim.progress import Progress
+from aquasim.scene import SceneDescription
+from aquasim.scene_spec import load_scene, sample_scene
+from aquasim.settings import RenderSettings
+
+JOB_FILE = "job.json"
+
+
+@dataclass(frozen=True)
+class RenderJob:
+    """Everything that determines a job's output bytes (not where it goes)."""
+
+    scene: str
+    n_frames: int
+    sequences: int
+    seed: int
+    preset: str
+    settings: RenderSettings
+    camera: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.n_frames <= 0:
+            raise AquaSimError(f"--n {self.n_frames}: the number of frames must be at least 1")
+        if self.sequences <= 0:
+            raise AquaSimError(f"--sequences {self.sequences}: must be at least 1")
+
+    def record(self) -> dict:
+        return json.loads(json.dumps(asdict(self)))
+
+
+def sequence_seeds(seed: int, count: int) -> list[int]:
+    """Independent, reproducible seeds for the sequences of one job."""
+    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(count)]
+
+
+def prepare_output(root: Path, record: dict, overwrite: bool) -> None:
+    """Make root ready: new, a resumable run of the same job, or (with overwrite) emptied of an old job."""
+    job_path = root / JOB_FILE
+    if root.exists() and not root.is_dir():
+        raise AquaSimError(f"--out {root}: exists and is not a directory")
+    if root.is_dir() and any(root.iterdir()):
+        if not job_path.is_file():
+            raise AquaSimError(f"--out {root}: not empty and not an aquasim output; choose a new or empty directory")
+        previous = json.loads(job_path.read_text())
+        if previous != record:
+            if not overwrite:
+                changed = sorted(k for k in set(previous) | set(record) if previous.get(k) != record.get(k))
+                raise AquaSimError(f"--out {root}: holds a render made with other parameters (differs in: "
+                                   f"{', '.join(changed)}); pass --overwrite to replace it, or choose another --out")
+            for child in root.iterdir():
+                shutil.rmtree(child) if child.is_dir() else child.unlink()
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        write_json(job_path, record)
+    except OSError as exc:
+        raise AquaSimError(f"--out {root}: cannot write there ({exc.strerror})") from None
+
+
+def render_job(job: RenderJob, root: Path, overwrite: bool = False, command: str = "") -> Path:
+    """Render every sequence of the job into root and return the manifest's path."""
+    spec = load_scene(job.scene)
+    prepare_output(root, job.record(), overwrite)
+    progress = Progress(total=job.sequences * job.n_frames, label="frames")
+    splits = assign_splits(job.sequences, job.seed)
+    entries = []
+    for index, seed in enumerate(sequence_seeds(job.seed, job.sequences)):
+        desc = sample_scene(spec, seed, job.n_frames, job.settings.width, job.settings.height, job.camera)
+        entries.append(render_sequence(desc, job.settings, root, sequence_id(job.scene, index), splits[index],
+                                       progress))
+    return write_manifest(root, entries, command=command, blender=_blender_version(), aquasim=__version__)
+
+
+def _blender_version() -> str:
+    from aquasim.blender import blender_version
+
+    return blender_version()
+
+
+def calibration_yaml(rig: StereoRig, T_cam0_imu: np.ndarray) -> str:
+    """Kalibr camchain text for the rig (floats as floats, radtan with zero coefficients)."""
+    K = rig.intrinsics.K
+    T_cam1_imu = rig.T_cam1_cam0 @ T_cam0_imu
+
+    def camera(T_cam_imu, topic):
+        return {
+            "camera_model": "pinhole",
+            "intrinsics": [float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])],
+            "distortion_model": "radtan",
+            "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
+            "resolution": [rig.intrinsics.width, rig.intrinsics.height],
+            "T_cam_imu": [[float(v) for v in row] for row in T_cam_imu],
+            "rostopic": topic,
+        }
+
+    chain = {"cam0": camera(T_cam0_imu, "/cam0/image_raw"), "cam1": camera(T_cam1_imu, "/cam1/image_raw")}
+    chain["cam1"]["T_cn_cnm1"] = [[float(v) for v in row] for row in rig.T_cam1_cam0]
+    return yaml.safe_dump(chain, default_flow_style=None, sort_keys=False)
+
+
+def _frame_done(root: Path, files: dict) -> bool:
+    return all((root / rel).is_file() for cam in CAMERAS for rel in files[cam].values())
+
+
+def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path, seq_id: str, split: str,
+                    progress: Progress | None = None) -> dict:
+    """Render (or finish rendering) one sequence and return its manifest entry."""
+    seq_dir = root / seq_id
+    rig = StereoRig(desc.intrinsics, baseline_m=float(np.linalg.norm(desc.cam_poses[1, 0, :3, 3]
+                                                                      - desc.cam_poses[0, 0, :3, 3])))
+    T_cam0_imu = np.asarray(desc.parameters.get("T_cam0_imu", np.eye(4)))
+    todo = [i for i in range(desc.n_frames) if not _frame_done(root, frame_files(seq_id, i))]
+    summary = desc.summary() | {"aquasim": __version__, "render_settings": asdict(settings)}
+    if todo:
+        from aquasim.blender import blender_version, build_scene, render_view
+
+        summary["blender"] = blender_version()
+        write_json(seq_dir / "scene.json", summary)
+        write_text(seq_dir / "calib.yaml", calibration_yaml(rig, T_cam0_imu))
+        built = build_scene(desc, settings)
+        for i in range(desc.n_frames):
+            if i not in todo:
+                if progress:
+                    progress.advance(skipped=True, note=f"{seq_id} ")
+                continue
+            files = frame_files(seq_id, i)
+            for c, cam in enumerate(CAMERAS):
+                out = render_view(built, c, i, seed=desc.seed, log_path=seq_dir / "blender.log")
+                write_frame(root, files[cam], out)
+            if progress:
+                progress.advance(note=f"{seq_id} ")
+    elif progress:
+        progress.advance(desc.n_frames, skipped=True, note=f"{seq_id} ")
+    return {
+        "id": seq_id,
+        "scene": desc.name,
+        "split": split,
+        "seed": desc.seed,
+        "fps": desc.fps,
+        "resolution": [desc.intrinsics.width, desc.intrinsics.height],
+        "calibration": rig.calibration(),
+        "files": {"scene": f"{seq_id}/scene.json", "calib": f"{seq_id}/calib.yaml"},
+        "frames": [
+            {"index": i, "timestamp_ns": timestamp_ns(i, desc.fps), **frame_files(seq_id, i)}
+            for i in range(desc.n_frames)
+        ],
+    }
+
+
+def write_frame(root: Path, files: dict[str, str], rendered: dict[str, np.ndarray]) -> None:
+    """One camera's files of one frame; rgb last, so a frame with an rgb is a frame with everything."""
+    labels = passes.labels_from_object_index(rendered["object_index"])
+    write_png(root / files["labels"], labels)
+    write_png(root / files["mask"], passes.virtual_mask(labels))
+    write_exr(root / files["depth"], {"Z": passes.planar_depth(rendered["depth"])})
+    flow = passes.forward_flow(rendered["vector"])
+    write_exr(root / files["flow"], {"u": flow[..., 0], "v": flow[..., 1]})
+    write_png(root / files["rgb"], rendered["rgb"])
