@@ -28,6 +28,7 @@ class BuiltScene:
     scene: bpy.types.Scene
     cameras: tuple[bpy.types.Object, bpy.types.Object]
     settings: RenderSettings
+    ground_truth_material: bpy.types.Material
 
 
 def blender_frame(index: int) -> int:
@@ -51,7 +52,8 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     for obj in desc.objects:
         _add_object(scene, obj)
     cameras = tuple(_add_camera(scene, f"cam{c}", desc, c) for c in range(2))
-    return BuiltScene(scene=scene, cameras=cameras, settings=settings)
+    return BuiltScene(scene=scene, cameras=cameras, settings=settings,
+                      ground_truth_material=_ground_truth_material())
 
 
 def _node_tree(owner):
@@ -197,6 +199,30 @@ def water_body_mesh(size_m: float, step_m: float, bottom_m: float):
     return vertices, faces, materials
 
 
+#: Face attribute of the water mesh: 1 on the faces that only close the volume, 0 on the interface.
+CLOSING_ATTRIBUTE = "aquasim_closing"
+
+
+def _ground_truth_material() -> bpy.types.Material:
+    """The override for ground-truth renders: every surface opaque but the water's closing faces.
+
+    Ground truth is rendered without volumes because a camera ray that scatters or is
+    absorbed in the water before its first hit records no hit at all in Cycles' data passes.
+    """
+    mat = bpy.data.materials.new("ground_truth")
+    tree = _node_tree(mat)
+    closing = tree.nodes.new("ShaderNodeAttribute")
+    closing.attribute_type = "GEOMETRY"
+    closing.attribute_name = CLOSING_ATTRIBUTE
+    mix = tree.nodes.new("ShaderNodeMixShader")
+    tree.links.new(closing.outputs["Fac"], mix.inputs["Fac"])
+    tree.links.new(tree.nodes.new("ShaderNodeBsdfDiffuse").outputs["BSDF"], mix.inputs[1])
+    tree.links.new(tree.nodes.new("ShaderNodeBsdfTransparent").outputs["BSDF"], mix.inputs[2])
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(mix.outputs["Shader"], output.inputs["Surface"])
+    return mat
+
+
 def _add_water(scene, water: Water, fps: float, n_frames: int) -> None:
     vertices, faces, materials = water_body_mesh(water.size_m, water.grid_step_m, water.bottom_m)
     mesh = bpy.data.meshes.new("water")
@@ -204,6 +230,8 @@ def _add_water(scene, water: Water, fps: float, n_frames: int) -> None:
     mesh.materials.append(_interface_material(water))
     mesh.materials.append(_closing_material(water))
     mesh.polygons.foreach_set("material_index", materials)
+    closing = mesh.attributes.new(CLOSING_ATTRIBUTE, "FLOAT", "FACE")
+    closing.data.foreach_set("value", [float(m) for m in materials])
     mesh.validate()
     obj = bpy.data.objects.new("water", mesh)
     obj.pass_index = INTERFACE_ID

@@ -1,9 +1,12 @@
-"""Render one camera at one frame and return its passes as arrays.
+"""Render one camera at one frame and return its colour image and ground-truth passes as arrays.
 
-Cycles gives the colour image and the ground-truth passes (depth, vector,
-object index) in one render. EEVEE has no object-index pass, so for EEVEE the
-colour comes from EEVEE and the passes from a one-sample Cycles render of the
-same scene state: the masks then mean exactly the same for both engines.
+Two renders per view: the colour image (Cycles or EEVEE, with all the
+samples), then the ground truth (depth, vector, object index) from a
+one-sample Cycles render of the same scene state with every material replaced
+by an opaque one (closing faces stay transparent) and no volumes. Cycles takes
+data passes from the first camera sample only, and in the volume render a ray
+that scatters in the water records no hit; the override makes the masks exact
+and the same for both engines.
 """
 
 from __future__ import annotations
@@ -102,15 +105,19 @@ def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path:
     scene.frame_set(blender_frame(frame))
     with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, _blender_output_to(log_path):
         exr, png = Path(scratch) / "passes.exr", Path(scratch) / "rgb.png"
+        layer = scene.view_layers[0]
         if settings.engine == "cycles":
             _configure_cycles(scene, settings, settings.samples, settings.denoise, settings.max_bounces)
-            _render_to_files(scene, exr, png)
         else:
             scene.render.engine = "BLENDER_EEVEE"
             scene.eevee.taa_render_samples = settings.samples
-            _render_to_files(scene, None, png)
-            _configure_cycles(scene, settings, samples=1, denoise=False, max_bounces=1)
+        _render_to_files(scene, None, png)
+        _configure_cycles(scene, settings, samples=1, denoise=False, max_bounces=0)
+        layer.material_override = built.ground_truth_material
+        try:
             _render_to_files(scene, exr, None)
+        finally:
+            layer.material_override = None
         channels = read_exr(exr)
         rgb = cv2.imread(str(png), cv2.IMREAD_COLOR)[..., ::-1].copy()
     passes = {name: np.stack([channels[c] for c in names], axis=-1) for name, names in PASS_CHANNELS.items()}

@@ -1,0 +1,41 @@
+"""Helpers for tests that render hand-built scenes for real (tiny frames, few samples) and read the files back."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from aquasim.camera import Intrinsics, StereoRig, look_at
+from aquasim.files import read_exr, read_png
+from aquasim.settings import RenderSettings
+
+FAST = RenderSettings(width=96, height=54, samples=1, denoise=False, max_bounces=2, transmission_bounces=2)
+
+
+def stereo_poses(T_world_cam0_frames: list[np.ndarray], baseline: float = 0.12) -> np.ndarray:
+    """(2, n, 4, 4) poses of a rectified rig from cam0's poses: cam1 sits baseline along cam0's +x."""
+    T_cam0_cam1 = np.linalg.inv(StereoRig(Intrinsics(8, 8, 1.0), baseline).T_cam1_cam0)
+    cam0 = np.stack(T_world_cam0_frames)
+    return np.stack([cam0, cam0 @ T_cam0_cam1])
+
+
+def still(eye, target, frames: int = 1) -> np.ndarray:
+    """Poses of a rig that does not move (frames + 1 poses, for the forward flow of the last frame)."""
+    return stereo_poses([look_at(eye, target)] * (frames + 1))
+
+
+def read_frame(root: Path, seq: str, frame: int = 0, cam: str = "cam0") -> dict:
+    base = root / seq / cam
+    return {
+        "rgb": read_png(base / "rgb" / f"{frame:06d}.png"),
+        "mask": read_png(base / "mask" / f"{frame:06d}.png"),
+        "labels": read_png(base / "labels" / f"{frame:06d}.png"),
+        "depth": read_exr(base / "depth" / f"{frame:06d}.exr")["Z"],
+        "flow": np.stack([read_exr(base / "flow" / f"{frame:06d}.exr")[c] for c in "uv"], axis=-1),
+    }
+
+
+def intrinsics(width=FAST.width, height=FAST.height, fov_deg=75.0) -> Intrinsics:
+    return Intrinsics(width, height, math.radians(fov_deg))
