@@ -1,4 +1,4 @@
-"""`aquasim` command line: render, scenes."""
+"""`aquasim` command line: render, scenes, export."""
 
 from __future__ import annotations
 
@@ -38,6 +38,12 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("--overwrite", action="store_true", help="replace an output made with other parameters")
 
     commands.add_parser("scenes", help="list the available scenes")
+
+    export = commands.add_parser("export", help="export a sequence for other tools")
+    export.add_argument("format", choices=["euroc"], help="euroc: the EuRoC ASL layout (mav0/...)")
+    export.add_argument("sequence", type=Path, help="a sequence directory, e.g. DATASET/harbor/seq_0000")
+    export.add_argument("out", type=Path, help="output directory (mav0/ is written inside)")
+    export.add_argument("--colour", action="store_true", help="keep sRGB colour images (EuRoC's are grayscale)")
     return parser
 
 
@@ -61,10 +67,17 @@ def _scenes(_args) -> int:
     return 0
 
 
+def _export(args) -> int:
+    from aquasim.sensors.euroc import export_euroc
+
+    print(f"wrote {export_euroc(args.sequence, args.out, grayscale=not args.colour)}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     try:
-        return {"render": _render, "scenes": _scenes}[args.command](args)
+        return {"render": _render, "scenes": _scenes, "export": _export}[args.command](args)
     except AquaSimError as exc:
         print(f"aquasim: error: {exc}", file=sys.stderr)
         return 2

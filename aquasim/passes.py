@@ -36,7 +36,8 @@ def planar_depth(depth: np.ndarray) -> np.ndarray:
 def forward_flow(vector: np.ndarray) -> np.ndarray:
     """(H,W,2) flow to the next frame in OpenCV pixels (u right, v down) from Blender's Vector pass.
 
-    Blender's Vector pass holds (X, Y) towards the previous frame and (Z, W)
-    towards the next one, in pixels with y pointing up the image.
+    Measured, not assumed (tests/aquasim/test_geometry_render.py): (Z, W) is the
+    displacement from a point's position in the next frame back to where it is
+    now, in pixels with y pointing up the image; so u = -Z and v = +W.
     """
-    return np.stack([vector[..., 2], -vector[..., 3]], axis=-1).astype(np.float32)
+    return np.stack([-vector[..., 2], vector[..., 3]], axis=-1).astype(np.float32)

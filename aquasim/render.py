@@ -23,6 +23,7 @@ from aquasim.files import write_exr, write_json, write_png, write_text
 from aquasim.progress import Progress
 from aquasim.scene import SceneDescription
 from aquasim.scene_spec import load_scene, sample_scene
+from aquasim.sensors.streams import SENSOR_FILES, write_sensor_streams
 from aquasim.settings import RenderSettings
 
 JOB_FILE = "job.json"
@@ -135,9 +136,12 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
     if todo:
         from aquasim.blender import blender_version, build_scene, render_view
 
+        for stale in seq_dir.rglob(".*.tmp*"):  # a killed run's half-written files, never under final names
+            stale.unlink()
         summary["blender"] = blender_version()
         write_json(seq_dir / "scene.json", summary)
         write_text(seq_dir / "calib.yaml", calibration_yaml(rig, T_cam0_imu))
+        _write_sensor_streams(desc, seq_dir)
         built = build_scene(desc, settings)
         for i in range(desc.n_frames):
             if i not in todo:
@@ -152,6 +156,9 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
                 progress.advance(note=f"{seq_id} ")
     elif progress:
         progress.advance(desc.n_frames, skipped=True, note=f"{seq_id} ")
+    files = {"scene": f"{seq_id}/scene.json", "calib": f"{seq_id}/calib.yaml"}
+    if desc.trajectory is not None and desc.imu is not None:
+        files |= {key: f"{seq_id}/{name}" for key, name in SENSOR_FILES.items()}
     return {
         "id": seq_id,
         "scene": desc.name,
@@ -160,12 +167,20 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
         "fps": desc.fps,
         "resolution": [desc.intrinsics.width, desc.intrinsics.height],
         "calibration": rig.calibration(),
-        "files": {"scene": f"{seq_id}/scene.json", "calib": f"{seq_id}/calib.yaml"},
+        "files": files,
         "frames": [
             {"index": i, "timestamp_ns": timestamp_ns(i, desc.fps), **frame_files(seq_id, i)}
             for i in range(desc.n_frames)
         ],
     }
+
+
+def _write_sensor_streams(desc: SceneDescription, seq_dir: Path) -> None:
+    """IMU and ground-truth streams along the same trajectory the cameras follow, when the scene has one."""
+    if desc.trajectory is None or desc.imu is None:
+        return
+    rng = np.random.default_rng(np.random.SeedSequence([desc.seed, 1]))  # its own stream: images don't shift it
+    write_sensor_streams(seq_dir, desc.trajectory, desc.imu, desc.n_frames, desc.fps, rng)
 
 
 def write_frame(root: Path, files: dict[str, str], rendered: dict[str, np.ndarray]) -> None:

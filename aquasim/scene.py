@@ -12,6 +12,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from aquasim.camera import Intrinsics
+from aquasim.sensors.imu import ImuConfig
+from aquasim.sensors.trajectory import WaveTrajectory
 
 #: Instance id of the air-water interface in labels.png; objects start at FIRST_OBJECT_ID.
 INTERFACE_ID = 1
@@ -130,6 +132,8 @@ class SceneDescription:
     floor: Floor | None = field(default_factory=Floor)
     objects: tuple[SceneObject, ...] = ()
     parameters: dict = field(default_factory=dict)  # the sampled scene-file values, for scene.json
+    trajectory: WaveTrajectory | None = None  # the rig's motion; with imu, the sensor streams are written
+    imu: ImuConfig | None = None
 
     def __post_init__(self) -> None:
         if self.cam_poses.ndim != 4 or self.cam_poses.shape[0] != 2 or self.cam_poses.shape[2:] != (4, 4):
@@ -157,6 +161,8 @@ class SceneDescription:
             "camera_poses_T_world_cam": {
                 f"cam{c}": [np.round(p, 9).tolist() for p in self.cam_poses[c]] for c in range(2)
             },
+            "trajectory": None if self.trajectory is None else asdict(self.trajectory),
+            "imu": None if self.imu is None else asdict(self.imu),
             "objects": [o.summary() for o in self.objects],
             "labels": {"0": "background", str(INTERFACE_ID): "interface"}
             | {str(o.instance_id): o.category for o in self.objects},

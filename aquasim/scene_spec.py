@@ -20,6 +20,8 @@ from aquasim.errors import AquaSimError
 from aquasim.objects import CATEGORIES, make_object
 from aquasim.scene import (FIRST_OBJECT_ID, MEDIA, Floor, Light, SceneDescription, SurfaceTexture, Water,
                            Waves)
+from aquasim.sensors.imu import GRADES, imu_grade
+from aquasim.sensors.streams import frame_timestamps_ns
 from aquasim.sensors.trajectory import camera_poses, default_T_cam0_imu, make_trajectory
 
 SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
@@ -36,6 +38,7 @@ SCHEMA: dict[str, dict[str, object]] = {
                 "strength": "range", "metallic": "range"},
     "light": {"sun_elevation_deg": "range", "sun_azimuth_deg": "range", "sun_strength": "range",
               "sky_strength": "range"},
+    "imu": {"grade": tuple(GRADES), "rate_hz": "int"},
     "rig": {"camera": CAMERA_PLACEMENTS, "fov_deg": "range", "baseline_m": "range", "fps": "range",
             "above_height_m": "range", "above_pitch_deg": "range", "below_depth_m": "range",
             "below_pitch_deg": "range", "speed_m_s": "range"},
@@ -202,7 +205,7 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
         params = {"depth_m": draw("rig", "below_depth_m", 1.5), "speed_m_s": speed, "heading_rad": heading,
                   "pitch_rad": math.radians(draw("rig", "below_pitch_deg", -15.0))}
         trajectory = make_trajectory("rov", params, rng)
-    times = np.arange(n_frames + 1) / fps
+    times = frame_timestamps_ns(n_frames + 1, fps) / 1e9
     T_cam0_imu = default_T_cam0_imu(baseline)
     T_cam1_imu = StereoRig(intrinsics, baseline).T_cam1_cam0 @ T_cam0_imu
     cam_poses = np.stack([camera_poses(trajectory, T_cam0_imu, times), camera_poses(trajectory, T_cam1_imu, times)])
@@ -210,9 +213,15 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
     return SceneDescription(
         name=spec.name, seed=seed, fps=fps, intrinsics=intrinsics, cam_poses=cam_poses, light=light,
         water=water, floor=Floor(depth_m=floor_depth), objects=objects,
-        parameters={"drawn": draw.drawn, "trajectory": {"kind": trajectory.kind, **params},
-                    "T_cam0_imu": T_cam0_imu.tolist(), "T_cam1_imu": T_cam1_imu.tolist()},
+        parameters={"drawn": draw.drawn, "T_cam0_imu": T_cam0_imu.tolist(), "T_cam1_imu": T_cam1_imu.tolist()},
+        trajectory=trajectory,
+        imu=imu_grade(draw("imu", "grade", "mid"), int(draw("imu", "rate_hz", default_imu_rate(fps)))),
     )
+
+
+def default_imu_rate(fps: float) -> int:
+    """The smallest whole multiple of the frame rate from 200 Hz up, so every frame has an IMU sample."""
+    return int(math.ceil(200.0 / fps) * fps)
 
 
 def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsics: Intrinsics,

@@ -41,6 +41,8 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     bpy.context.preferences.edit.keyframe_new_interpolation_type = "LINEAR"
     scene = bpy.context.scene
     scene.render.fps = int(round(desc.fps))
+    scene.render.resolution_x, scene.render.resolution_y = settings.width, settings.height
+    scene.render.resolution_percentage = 100
     scene.frame_start, scene.frame_end = blender_frame(0), blender_frame(desc.n_frames - 1)
     _add_world(scene, desc.light)
     _add_sun(scene, desc.light)

@@ -3,16 +3,18 @@
 Two renders per view: the colour image (Cycles or EEVEE, with all the
 samples), then the ground truth (depth, vector, object index) from a
 one-sample Cycles render of the same scene state with every material replaced
-by an opaque one (closing faces stay transparent) and no volumes. Cycles takes
-data passes from the first camera sample only, and in the volume render a ray
-that scatters in the water records no hit; the override makes the masks exact
-and the same for both engines.
+by an opaque one (closing faces stay transparent) and no volumes, with its one
+sample at the pixel centre. Cycles takes data passes from the first camera
+sample only, and in the colour render a ray that scatters in the water records
+no hit; the override makes the masks exact, unfiltered, and the same for both
+engines.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -37,16 +39,20 @@ def blender_version() -> str:
 
 @contextlib.contextmanager
 def _blender_output_to(log_path: Path):
-    """Send Blender's per-tile chatter on stdout to a log file, so our progress bar stays readable."""
+    """Send Blender's chatter (render statistics, EGL warnings) to a log file, so our progress bar stays readable."""
     log_path.parent.mkdir(parents=True, exist_ok=True)
-    saved = os.dup(1)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
     with open(log_path, "ab") as log:
         os.dup2(log.fileno(), 1)
+        os.dup2(log.fileno(), 2)
         try:
             yield
         finally:
-            os.dup2(saved, 1)
-            os.close(saved)
+            for fd, original in zip((1, 2), saved):
+                os.dup2(original, fd)
+                os.close(original)
 
 
 def _configure_cycles(scene, settings: RenderSettings, samples: int, denoise: bool, max_bounces: int) -> None:
@@ -66,9 +72,7 @@ def _configure_cycles(scene, settings: RenderSettings, samples: int, denoise: bo
 
 
 def _configure_common(built: BuiltScene, seed: int) -> None:
-    scene, settings = built.scene, built.settings
-    scene.render.resolution_x, scene.render.resolution_y = settings.width, settings.height
-    scene.render.resolution_percentage = 100
+    scene = built.scene
     scene.render.use_motion_blur = False  # the vector pass needs it off
     scene.render.use_persistent_data = True
     scene.cycles.seed = seed % (2**31)
@@ -111,8 +115,10 @@ def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path:
         else:
             scene.render.engine = "BLENDER_EEVEE"
             scene.eevee.taa_render_samples = settings.samples
+        scene.cycles.filter_width = 1.5  # Blender's default pixel filter for the colour image
         _render_to_files(scene, None, png)
         _configure_cycles(scene, settings, samples=1, denoise=False, max_bounces=0)
+        scene.cycles.filter_width = 0.01  # the one ground-truth sample sits at the pixel centre
         layer.material_override = built.ground_truth_material
         try:
             _render_to_files(scene, exr, None)

@@ -16,6 +16,7 @@ import numpy as np
 import yaml
 
 from aquasim.errors import AquaSimError
+from aquasim.files import write_bytes
 from aquasim.sensors.rotations import invert_transform
 from aquasim.sensors.streams import (
     SENSOR_FILES,
@@ -23,7 +24,6 @@ from aquasim.sensors.streams import (
     read_groundtruth_csv,
     read_imu_csv,
     read_imu_yaml,
-    write_bytes_atomic,
     write_groundtruth_csv,
     write_imu_csv,
 )
@@ -109,9 +109,9 @@ def export_euroc(sequence_dir: Path, out_dir: Path, grayscale: bool = True) -> P
         cam = _camera(calib, name, calib_path)
         (mav0 / name / "data").mkdir(parents=True, exist_ok=True)
         for t, src in zip(timestamps, frames[name]):
-            write_bytes_atomic(mav0 / name / "data" / f"{t}.png", _image_bytes(src, grayscale))
+            write_bytes(mav0 / name / "data" / f"{t}.png", _image_bytes(src, grayscale))
         rows = "".join(f"{t},{t}.png\n" for t in timestamps)
-        write_bytes_atomic(mav0 / name / "data.csv", ("#timestamp [ns],filename\n" + rows).encode())
+        write_bytes(mav0 / name / "data.csv", ("#timestamp [ns],filename\n" + rows).encode())
         T_BS = invert_transform(np.asarray(cam["T_cam_imu"], dtype=float))
         fields = {
             "rate_hz": float(fps),
@@ -121,7 +121,7 @@ def export_euroc(sequence_dir: Path, out_dir: Path, grayscale: bool = True) -> P
             "distortion_model": DISTORTION_NAMES[cam["distortion_model"]],
             "distortion_coefficients": [float(v) for v in cam.get("distortion_coeffs", [])],
         }
-        write_bytes_atomic(mav0 / name / "sensor.yaml",
+        write_bytes(mav0 / name / "sensor.yaml",
                            _sensor_yaml("camera", f"AquaSim {name}, simulated pinhole camera", T_BS, fields))
 
     (mav0 / "imu0").mkdir(parents=True, exist_ok=True)
@@ -129,7 +129,8 @@ def export_euroc(sequence_dir: Path, out_dir: Path, grayscale: bool = True) -> P
     imu_fields = {"rate_hz": float(noise["update_rate"])} | {
         key: float(noise[key]) for key in ("gyroscope_noise_density", "gyroscope_random_walk",
                                            "accelerometer_noise_density", "accelerometer_random_walk")}
-    write_bytes_atomic(mav0 / "imu0" / "sensor.yaml", _sensor_yaml("imu", "AquaSim simulated IMU", np.eye(4), imu_fields))
+    imu_yaml = _sensor_yaml("imu", "AquaSim simulated IMU", np.eye(4), imu_fields)
+    write_bytes(mav0 / "imu0" / "sensor.yaml", imu_yaml)
 
     (mav0 / "state_groundtruth_estimate0").mkdir(parents=True, exist_ok=True)
     write_groundtruth_csv(mav0 / "state_groundtruth_estimate0" / "data.csv", truth)

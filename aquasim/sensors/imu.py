@@ -53,9 +53,10 @@ class SineVibration:
     frequency_hz: float
 
     def __post_init__(self) -> None:
-        check_field(_is_vector3(self.amplitude, 0.0), "vibration amplitude", self.amplitude, "three finite numbers >= 0")
+        check_field(_is_vector3(self.amplitude, 0.0), "vibration amplitude", self.amplitude,
+                    "three finite numbers >= 0")
         check_field(is_finite_number(self.frequency_hz) and self.frequency_hz > 0, "vibration frequency_hz",
-               self.frequency_hz, "a finite number > 0")
+                    self.frequency_hz, "a finite number > 0")
 
     def highest_frequency_hz(self) -> float:
         return self.frequency_hz
@@ -82,9 +83,10 @@ class PsdVibration:
                    and all(isinstance(r, tuple) and len(r) == 4 and all(is_finite_number(v) and v >= 0 for v in r)
                            for r in self.table))
         check_field(rows_ok, "vibration psd table", self.table,
-               "at least two rows (frequency_hz, x, y, z) of finite numbers >= 0")
+                    "at least two rows (frequency_hz, x, y, z) of finite numbers >= 0")
         freqs = [r[0] for r in self.table]
-        check_field(all(b > a for a, b in zip(freqs, freqs[1:])), "vibration psd frequencies", freqs, "strictly increasing")
+        check_field(all(b > a for a, b in zip(freqs, freqs[1:])), "vibration psd frequencies", freqs,
+                    "strictly increasing")
 
     def highest_frequency_hz(self) -> float:
         return self.table[-1][0]
@@ -94,7 +96,8 @@ class PsdVibration:
         freqs = np.fft.rfftfreq(n, 1.0 / rate_hz)
         psd = np.stack([np.interp(freqs, table[:, 0], table[:, 1 + i], left=0.0, right=0.0) for i in range(3)], axis=1)
         # E|X_k|^2 = psd * rate * n / 2 makes the one-sided periodogram 2|X_k|^2/(rate n) equal the PSD.
-        spectrum = np.sqrt(psd * rate_hz * n / 4.0) * (rng.standard_normal(psd.shape) + 1j * rng.standard_normal(psd.shape))
+        gaussian = rng.standard_normal(psd.shape) + 1j * rng.standard_normal(psd.shape)
+        spectrum = np.sqrt(psd * rate_hz * n / 4.0) * gaussian
         spectrum[0] = 0.0
         if n % 2 == 0:
             spectrum[-1] = np.sqrt(psd[-1] * rate_hz * n / 2.0) * rng.standard_normal(3)
@@ -115,18 +118,18 @@ class SensorErrors:
     vibration: Vibration | None = None
 
     def __post_init__(self) -> None:
-        check_field(is_finite_number(self.noise_density) and self.noise_density >= 0, "noise_density", self.noise_density,
-               "a finite number >= 0")
+        check_field(is_finite_number(self.noise_density) and self.noise_density >= 0, "noise_density",
+                    self.noise_density, "a finite number >= 0")
         check_field(is_finite_number(self.bias_instability) and self.bias_instability >= 0, "bias_instability",
-               self.bias_instability, "a finite number >= 0")
+                    self.bias_instability, "a finite number >= 0")
         check_field(is_finite_number(self.correlation_time_s) and self.correlation_time_s > 0, "correlation_time_s",
-               self.correlation_time_s, "a finite number > 0")
+                    self.correlation_time_s, "a finite number > 0")
         check_field(_is_vector3(self.constant_bias), "constant_bias", self.constant_bias, "three finite numbers")
         check_field(self.vibration is None or isinstance(self.vibration, (WhiteVibration, SineVibration, PsdVibration)),
-               "vibration", self.vibration, "None, WhiteVibration, SineVibration or PsdVibration")
+                    "vibration", self.vibration, "None, WhiteVibration, SineVibration or PsdVibration")
 
     def kalibr_random_walk(self) -> float:
-        """Bias random walk [unit/s/sqrt(Hz)] that matches the drift for times much shorter than its correlation time."""
+        """Bias random walk [unit/s/sqrt(Hz)] matching the drift for times much shorter than its correlation time."""
         return self.bias_instability * math.sqrt(2.0 / self.correlation_time_s)
 
 
@@ -141,16 +144,17 @@ class ImuConfig:
 
     def __post_init__(self) -> None:
         check_field(isinstance(self.rate_hz, int) and not isinstance(self.rate_hz, bool) and self.rate_hz > 0,
-               "imu rate_hz", self.rate_hz, "a whole number of Hz > 0")
+                    "imu rate_hz", self.rate_hz, "a whole number of Hz > 0")
         nyquist = self.rate_hz / 2.0
         for name, errors in (("gyro", self.gyro), ("accel", self.accel)):
             check_field(isinstance(errors, SensorErrors), name, errors, "SensorErrors")
             vib = errors.vibration
             if isinstance(vib, (SineVibration, PsdVibration)):
                 top = vib.highest_frequency_hz()
-                check_field(top < nyquist if isinstance(vib, SineVibration) else top <= nyquist,
-                       f"{name} vibration frequency_hz", top,
-                       f"at most the Nyquist frequency {nyquist:g} Hz of rate_hz={self.rate_hz}")
+                sine = isinstance(vib, SineVibration)
+                check_field(top < nyquist if sine else top <= nyquist, f"{name} vibration frequency_hz", top,
+                            f"{'below' if sine else 'at most'} the Nyquist frequency {nyquist:g} Hz"
+                            f" of rate_hz={self.rate_hz}")
 
 
 _DEG = math.pi / 180.0
@@ -183,7 +187,7 @@ def _as_tuple(value: object) -> object:
 
 def _vibration_from_mapping(spec: object, where: str) -> Vibration:
     check_field(isinstance(spec, Mapping) and spec.get("kind") in ("white", "sine", "psd"), f"{where}.kind",
-           spec.get("kind") if isinstance(spec, Mapping) else spec, "white, sine or psd")
+                spec.get("kind") if isinstance(spec, Mapping) else spec, "white, sine or psd")
     fields = {"white": {"std"}, "sine": {"amplitude", "frequency_hz"}, "psd": {"table"}}[spec["kind"]]
     given = set(spec) - {"kind"}
     check_field(given == fields, f"{where} keys", sorted(given), ", ".join(sorted(fields)))
@@ -209,7 +213,7 @@ def _sensor_from_mapping(base: SensorErrors | None, spec: object, where: str) ->
     if base is None:
         missing = sorted({"noise_density", "bias_instability"} - set(values))
         check_field(not missing, f"{where} custom parameter", missing[0] if missing else None,
-               "noise_density and bias_instability are required for grade custom")
+                    "noise_density and bias_instability are required for grade custom")
         return SensorErrors(**values)
     return dataclasses.replace(base, **values)
 
@@ -265,20 +269,23 @@ class ImuReadings:
     accel_bias: np.ndarray
 
 
-def _corrupt(errors: SensorErrors, truth: np.ndarray, rate_hz: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def _corrupt(errors: SensorErrors, truth: np.ndarray, rate_hz: int,
+             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     n = truth.shape[0]
-    bias = np.asarray(errors.constant_bias) + gauss_markov(n, errors.bias_instability, errors.correlation_time_s, rate_hz, rng)
+    drift = gauss_markov(n, errors.bias_instability, errors.correlation_time_s, rate_hz, rng)
+    bias = np.asarray(errors.constant_bias) + drift
     measured = truth + bias + rng.standard_normal((n, 3)) * (errors.noise_density * math.sqrt(rate_hz))
     if errors.vibration is not None:
         measured = measured + errors.vibration.sample(n, rate_hz, rng)
     return measured, bias
 
 
-def simulate_imu(config: ImuConfig, true_gyro: np.ndarray, true_accel: np.ndarray, rng: np.random.Generator) -> ImuReadings:
+def simulate_imu(config: ImuConfig, true_gyro: np.ndarray, true_accel: np.ndarray,
+                 rng: np.random.Generator) -> ImuReadings:
     """Corrupt true readings sampled at config.rate_hz with the configured errors."""
     true_gyro, true_accel = np.asarray(true_gyro, dtype=float), np.asarray(true_accel, dtype=float)
     check_field(true_gyro.ndim == 2 and true_gyro.shape[1] == 3 and true_gyro.shape == true_accel.shape,
-           "true readings shape", (true_gyro.shape, true_accel.shape), "two equal (N, 3) arrays")
+                "true readings shape", (true_gyro.shape, true_accel.shape), "two equal (N, 3) arrays")
     gyro, gyro_bias = _corrupt(config.gyro, true_gyro, config.rate_hz, rng)
     accel, accel_bias = _corrupt(config.accel, true_accel, config.rate_hz, rng)
     return ImuReadings(gyro=gyro, accel=accel, gyro_bias=gyro_bias, accel_bias=accel_bias)

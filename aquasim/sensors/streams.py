@@ -8,7 +8,6 @@ poses can be read off groundtruth.csv without interpolation.
 
 import io
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +15,7 @@ import numpy as np
 import yaml
 
 from aquasim.errors import AquaSimError
+from aquasim.files import write_bytes
 from aquasim.sensors.imu import ImuConfig, kalibr_imu_parameters, simulate_imu, true_imu
 from aquasim.sensors.trajectory import WaveTrajectory, check_field, is_finite_number
 
@@ -53,14 +53,6 @@ class GroundTruth:
     accel_bias: np.ndarray  # (N,3) b_a_RS_S
 
 
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write to a temporary name beside path, then rename, so readers never see a partial file."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def _whole_number(value: object, field: str) -> int:
     ok = is_finite_number(value) and value > 0 and float(value).is_integer()
     check_field(ok, field, value, "a whole number > 0")
@@ -85,8 +77,9 @@ def imu_timestamps_ns(frame_count: int, fps: float, rate_hz: int) -> np.ndarray:
     """IMU timestamps covering frame_count frame intervals: k = 0 .. frame_count * rate_hz / fps inclusive."""
     fps = _whole_number(fps, "fps")
     frame_count = _whole_number(frame_count, "frame_count")
+    example = fps * math.ceil(200 / fps)
     check_field(rate_hz % fps == 0, "imu rate_hz", rate_hz,
-                f"a whole multiple of fps={fps} so that every frame has an IMU sample (e.g. {fps * math.ceil(200 / fps)})")
+                f"a whole multiple of fps={fps} so that every frame has an IMU sample (e.g. {example})")
     count = frame_count * (rate_hz // fps) + 1
     return _round_div(np.arange(count, dtype=np.int64) * NS_PER_S, rate_hz)
 
@@ -111,7 +104,8 @@ def _read_csv(path: Path, columns: int) -> tuple[np.ndarray, np.ndarray]:
 
 def write_imu_csv(path: Path, samples: ImuSamples) -> None:
     """imu0.csv / imu0_gt.csv in EuRoC imu0/data.csv columns."""
-    write_bytes_atomic(path, _csv_text(IMU_HEADER, samples.timestamps_ns, np.hstack([samples.gyro, samples.accel])).encode())
+    columns = np.hstack([samples.gyro, samples.accel])
+    write_bytes(path, _csv_text(IMU_HEADER, samples.timestamps_ns, columns).encode())
 
 
 def read_imu_csv(path: Path) -> ImuSamples:
@@ -122,7 +116,7 @@ def read_imu_csv(path: Path) -> ImuSamples:
 def write_groundtruth_csv(path: Path, truth: GroundTruth) -> None:
     """groundtruth.csv in EuRoC state_groundtruth_estimate0/data.csv columns."""
     columns = np.hstack([truth.position, truth.quaternion, truth.velocity, truth.gyro_bias, truth.accel_bias])
-    write_bytes_atomic(path, _csv_text(GROUNDTRUTH_HEADER, truth.timestamps_ns, columns).encode())
+    write_bytes(path, _csv_text(GROUNDTRUTH_HEADER, truth.timestamps_ns, columns).encode())
 
 
 def read_groundtruth_csv(path: Path) -> GroundTruth:
@@ -150,7 +144,7 @@ def write_imu_yaml(path: Path, config: ImuConfig) -> None:
     """imu.yaml in Kalibr's IMU format, consistent with the simulated errors."""
     values = dict(kalibr_imu_parameters(config), rostopic="/imu0")
     text = IMU_YAML_COMMENT.format(grade=config.grade) + yaml.safe_dump(values, sort_keys=False)
-    write_bytes_atomic(path, text.encode())
+    write_bytes(path, text.encode())
 
 
 def read_imu_yaml(path: Path) -> dict[str, object]:

@@ -1,0 +1,81 @@
+"""Intrinsics and flow on real renders: pixels land where K and the poses say."""
+
+from __future__ import annotations
+
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+from aquasim.blender import build_scene
+from aquasim.camera import look_at, project
+from aquasim.objects import make_object
+from aquasim.scene import Floor, SceneDescription
+from aquasim.settings import RenderSettings
+from tests.analytic import boundary_band
+from tests.aquasim.helpers import intrinsics, read_frame, stereo_poses, still
+
+pytestmark = pytest.mark.render
+
+SHARP = RenderSettings(width=160, height=90, samples=1, denoise=False, max_bounces=1, transmission_bounces=1)
+
+
+def _ball(instance_id, centre, radius):
+    pose = np.eye(4)
+    pose[:3, 3] = centre
+    return make_object("sphere", instance_id, "flying", pose[None], np.random.default_rng(0), scale=(radius,) * 3)
+
+
+def test_small_spheres_render_where_K_projects_them(render_scene):
+    intr = intrinsics(SHARP.width, SHARP.height, fov_deg=60.0)
+    poses = still((0.3, -0.2, 0.5), (1.0, 6.0, 0.9))
+    T_world_cam = poses[0, 0]
+    points_cam = np.array([[0.0, 0.0, 4.0], [0.9, -0.4, 3.5], [-1.1, 0.5, 4.5], [0.6, 0.55, 3.0]])
+    points_world = points_cam @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+    balls = [_ball(2 + i, p, 0.08) for i, p in enumerate(points_world)]
+    desc = SceneDescription("dots", 3, 30.0, intr, poses, water=None, floor=None, objects=tuple(balls))
+    entry, root = render_scene(desc, SHARP)
+    labels = read_frame(root, "dots/seq_0000")["labels"]
+    expected, _ = project(intr.K, T_world_cam, points_world)
+    np.testing.assert_allclose(entry["calibration"]["K0"], intr.K)
+    for i, (u, v) in enumerate(expected):
+        rows, cols = np.nonzero(labels == 2 + i)
+        assert len(rows) > 10
+        assert math.hypot(cols.mean() - u, rows.mean() - v) < 0.5, (i, cols.mean(), rows.mean(), u, v)
+
+
+def test_manifest_K_matches_blenders_camera():
+    intr = intrinsics(200, 120, fov_deg=68.0)
+    desc = SceneDescription("k", 0, 30.0, intr, still((0, 0, 1), (0, 5, 1)), water=None, floor=None)
+    built = build_scene(desc, RenderSettings(width=200, height=120))
+    cam = built.cameras[0].data
+    render = bpy.context.scene.render
+    # BlenderProc's formula for sensor_fit HORIZONTAL, square pixels, OpenCV pixel centres.
+    f_px = cam.lens / cam.sensor_width * render.resolution_x
+    cx = (render.resolution_x - 1) / 2 - cam.shift_x * render.resolution_x
+    cy = (render.resolution_y - 1) / 2 + cam.shift_y * render.resolution_x
+    np.testing.assert_allclose(intr.K, [[f_px, 0, cx], [0, f_px, cy], [0, 0, 1]], rtol=1e-6)
+
+
+def test_forward_flow_of_a_static_scene_follows_depth_and_camera_motion(render_scene):
+    intr = intrinsics(SHARP.width, SHARP.height, fov_deg=70.0)
+    start = look_at((0.0, -3.0, 1.5), (0.0, 3.0, -2.0))
+    moved = look_at((0.12, -2.9, 1.53), (0.1, 3.0, -1.9))  # translation and a small rotation
+    poses = stereo_poses([start, moved])
+    balls = (_ball(2, (0.5, 1.0, -1.2), 0.8), _ball(3, (-1.2, 2.5, -1.0), 1.0))
+    desc = SceneDescription("flow", 5, 30.0, intr, poses, water=None, floor=Floor(depth_m=2.0), objects=balls)
+    _, root = render_scene(desc, SHARP)
+    frame = read_frame(root, "flow/seq_0000")
+    depth, flow, labels = frame["depth"], frame["flow"], frame["labels"]
+    v, u = np.mgrid[0:intr.height, 0:intr.width].astype(float)
+    valid = np.isfinite(depth) & ~boundary_band(labels, 2) & ~boundary_band(np.isfinite(depth).astype(int), 2)
+    assert valid.mean() > 0.5
+    pix = np.stack([u[valid], v[valid], np.ones(valid.sum())], axis=1)
+    cam_points = (pix @ np.linalg.inv(intr.K).T) * depth[valid][:, None]
+    world = cam_points @ start[:3, :3].T + start[:3, 3]
+    predicted, _ = project(intr.K, moved, world)
+    expected_flow = predicted - pix[:, :2]
+    assert np.abs(expected_flow).max() > 3.0  # the motion is large enough for a sign error to show
+    error = np.linalg.norm(flow[valid] - expected_flow, axis=1)
+    assert np.percentile(error, 99) < 0.5 and np.median(error) < 0.1, (np.median(error), error.max())
