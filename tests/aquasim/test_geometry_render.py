@@ -79,3 +79,24 @@ def test_forward_flow_of_a_static_scene_follows_depth_and_camera_motion(render_s
     assert np.abs(expected_flow).max() > 3.0  # the motion is large enough for a sign error to show
     error = np.linalg.norm(flow[valid] - expected_flow, axis=1)
     assert np.percentile(error, 99) < 0.5 and np.median(error) < 0.1, (np.median(error), error.max())
+
+
+def test_blender_cameras_follow_groundtruth_composed_with_T_cam_imu(tmp_path):
+    from aquasim.camera import CV_TO_BLENDER_CAMERA
+    from aquasim.render import _write_sensor_streams
+    from aquasim.scene_spec import load_scene, sample_scene
+    from aquasim.sensors.rotations import matrix_from_quat, pose_matrix
+    from aquasim.sensors.streams import frame_timestamps_ns, read_groundtruth_csv
+
+    desc = sample_scene(load_scene("harbor"), seed=11, n_frames=5, width=32, height=18)
+    _write_sensor_streams(desc, tmp_path)
+    truth = read_groundtruth_csv(tmp_path / "groundtruth.csv")
+    built = build_scene(desc, RenderSettings(width=32, height=18))
+    rows = np.searchsorted(truth.timestamps_ns, frame_timestamps_ns(desc.n_frames, desc.fps))
+    for c, name in enumerate(("T_cam0_imu", "T_cam1_imu")):
+        T_cam_imu = np.asarray(desc.parameters[name])
+        for frame, row in enumerate(rows):
+            T_world_imu = pose_matrix(matrix_from_quat(truth.quaternion[row]), truth.position[row])
+            bpy.context.scene.frame_set(frame + 1)
+            T_world_cam = np.array(built.cameras[c].matrix_world) @ CV_TO_BLENDER_CAMERA
+            np.testing.assert_allclose(T_world_cam, T_world_imu @ np.linalg.inv(T_cam_imu), atol=1e-6)

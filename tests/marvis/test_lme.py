@@ -1,0 +1,122 @@
+"""The LME layer against a numpy double loop, scikit-image's rank entropy, and closed-form cases."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from skimage.filters.rank import entropy as rank_entropy
+
+from marvis.lme import LocalMotionEntropy, flow_bins, window_entropy
+from tests.marvis.lme_reference import reference_labels, reference_lme
+
+
+def random_flow(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
+    # A smooth field plus noise, so windows hold anything from one bin to many.
+    yy, xx = np.mgrid[0:height, 0:width]
+    smooth = np.stack([np.sin(xx / 5.0) * 3, np.cos(yy / 4.0) * 2], axis=-1)
+    return (smooth + rng.normal(0, 1.5, (height, width, 2))).astype(np.float32)
+
+
+def as_tensor(flow: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(flow).permute(2, 0, 1)[None]
+
+
+@pytest.mark.parametrize(
+    "height, width, bins, max_magnitude",
+    [(23, 37, 16, None), (31, 20, 8, None), (17, 29, 12, 4.0), (5, 3, 16, None)],
+)
+def test_matches_numpy_double_loop_reference(height, width, bins, max_magnitude):
+    flow = random_flow(np.random.default_rng(height * width), height, width)
+    layer = LocalMotionEntropy(windows=(3, 7), bins=bins, max_magnitude=max_magnitude)
+    maps = layer(as_tensor(flow))[0].numpy()
+    assert maps.shape == (2, height, width)
+    for channel, window in enumerate((3, 7)):
+        expected = reference_lme(flow, window, bins, max_magnitude=max_magnitude)
+        np.testing.assert_allclose(maps[channel], expected, atol=1e-5, rtol=0)
+
+
+def test_binning_matches_reference_rule():
+    flow = random_flow(np.random.default_rng(1), 40, 50)
+    for max_magnitude in (None, 2.5):
+        magnitude, angle = flow_bins(as_tensor(flow), 16, max_magnitude)
+        expected_magnitude, expected_angle = reference_labels(flow, 16, max_magnitude)
+        np.testing.assert_array_equal(magnitude[0].numpy(), expected_magnitude)
+        np.testing.assert_array_equal(angle[0].numpy(), expected_angle)
+
+
+@pytest.mark.parametrize("window", [3, 7, 9])
+def test_each_term_matches_skimage_rank_entropy(window):
+    flow = random_flow(np.random.default_rng(window), 45, 60)
+    magnitude_labels, angle_labels = flow_bins(as_tensor(flow), 16)
+    for labels in (magnitude_labels, angle_labels):
+        ours = window_entropy(labels, 16, (window,))[0, 0].numpy()
+        theirs = rank_entropy(labels[0].numpy().astype(np.uint8), np.ones((window, window), dtype=np.uint8))
+        np.testing.assert_allclose(ours, theirs, atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("max_magnitude", [None, 10.0])
+@pytest.mark.parametrize("u, v", [(2.0, -1.0), (0.0, 0.0), (-0.3, 5.0)])
+def test_constant_flow_has_zero_entropy(u, v, max_magnitude):
+    flow = torch.tensor([u, v]).view(1, 2, 1, 1).expand(1, 2, 30, 41).contiguous()
+    maps = LocalMotionEntropy(windows=(3, 7, 11), max_magnitude=max_magnitude)(flow)
+    assert maps.shape == (1, 3, 30, 41)
+    assert maps.abs().max().item() < 1e-6
+
+
+@pytest.mark.parametrize("window, bins", [(7, 49), (5, 25), (3, 9)])
+def test_flow_uniform_over_all_bins_gives_log2_bins(window, bins):
+    # Labels tile the image with period `window` in both directions, so every full window
+    # holds each of window * window = bins labels exactly once, for magnitude and for angle.
+    height, width = 4 * window, 5 * window
+    yy, xx = np.mgrid[0:height, 0:width]
+    magnitude_label = (yy % window) * window + xx % window
+    angle_label = (xx % window) * window + yy % window
+    max_magnitude = 8.0
+    magnitude = (magnitude_label + 0.5) / bins * max_magnitude
+    angle = (angle_label + 0.5) / bins * 2 * math.pi - math.pi
+    flow = np.stack([magnitude * np.cos(angle), magnitude * np.sin(angle)], axis=-1).astype(np.float32)
+    magnitude_bins, angle_bins = flow_bins(as_tensor(flow), bins, max_magnitude)
+    assert sorted(np.unique(magnitude_bins)) == sorted(np.unique(angle_bins)) == list(range(bins))
+    maps = LocalMotionEntropy(windows=(window,), bins=bins, max_magnitude=max_magnitude)(as_tensor(flow))[0, 0]
+    half = window // 2
+    interior = maps[half : height - half, half : width - half]
+    np.testing.assert_allclose(interior.numpy(), math.log2(bins), atol=1e-5)
+
+
+def test_batch_items_are_normalised_independently():
+    rng = np.random.default_rng(7)
+    flows = [random_flow(rng, 20, 26), 10 * random_flow(rng, 20, 26)]
+    layer = LocalMotionEntropy(windows=(5,))
+    batched = layer(torch.cat([as_tensor(f) for f in flows]))
+    for index, flow in enumerate(flows):
+        torch.testing.assert_close(batched[index], layer(as_tensor(flow))[0], atol=1e-6, rtol=0)
+
+
+def test_output_carries_no_gradient_and_keeps_parameters_fixed():
+    layer = LocalMotionEntropy()
+    flow = torch.randn(1, 2, 16, 16, requires_grad=True)
+    assert not layer(flow).requires_grad
+    assert list(layer.parameters()) == []
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [({"windows": (6,)}, "odd"), ({"windows": ()}, "odd"), ({"windows": (1,)}, "odd"), ({"bins": 1}, "bins"),
+     ({"max_magnitude": 0.0}, "max_magnitude"), ({"alpha": -1}, "alpha")],
+)
+def test_bad_settings_are_refused_with_a_clear_message(options, message):
+    with pytest.raises(ValueError, match=message):
+        LocalMotionEntropy(**options)
+
+
+def test_bad_flow_shape_says_what_is_expected():
+    with pytest.raises(ValueError, match="B x 2 x H x W"):
+        LocalMotionEntropy()(torch.zeros(1, 20, 20, 2))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_gpu_matches_cpu():
+    flow = as_tensor(random_flow(np.random.default_rng(3), 64, 80))
+    layer = LocalMotionEntropy(windows=(3, 7))
+    torch.testing.assert_close(layer(flow.cuda()).cpu(), layer(flow), atol=1e-5, rtol=0)
