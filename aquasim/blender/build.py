@@ -29,7 +29,7 @@ class BuiltScene:
     scene: bpy.types.Scene
     cameras: tuple[bpy.types.Object, bpy.types.Object]
     settings: RenderSettings
-    ground_truth_material: bpy.types.Material
+    volume_scales: list  # the water materials' Value nodes that scale their volume densities
 
 
 def blender_frame(index: int) -> int:
@@ -55,12 +55,15 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     for obj in desc.objects:
         _add_object(scene, obj)
     cameras = tuple(_add_camera(scene, f"cam{c}", desc, c) for c in range(2))
-    return BuiltScene(scene=scene, cameras=cameras, settings=settings,
-                      ground_truth_material=_ground_truth_material())
+    volume_scales = [m.node_tree.nodes[VOLUME_SCALE] for m in bpy.data.materials
+                     if m.node_tree is not None and VOLUME_SCALE in m.node_tree.nodes]
+    return BuiltScene(scene=scene, cameras=cameras, settings=settings, volume_scales=volume_scales)
 
 
 def _node_tree(owner):
-    owner.use_nodes = True
+    """The owner's emptied node tree (Blender 5 creates materials and worlds with one already)."""
+    if owner.node_tree is None:
+        owner.use_nodes = True
     tree = owner.node_tree
     tree.nodes.clear()
     return tree
@@ -69,6 +72,10 @@ def _node_tree(owner):
 def _add_world(scene, light: Light) -> None:
     world = bpy.data.worlds.new("sky")
     scene.world = world
+    # Cycles rebuilds the sky's importance map at every sync; at its automatic size (1024) that
+    # costs seconds per render, at 256 a few milliseconds, and the sun is a lamp of its own anyway.
+    world.cycles.sampling_method = "MANUAL"
+    world.cycles.sample_map_resolution = 256
     tree = _node_tree(world)
     sky = tree.nodes.new("ShaderNodeTexSky")
     sky.sky_type = "SINGLE_SCATTERING"
@@ -113,14 +120,28 @@ def _surface_material(material: Material) -> bpy.types.Material:
     return mat
 
 
+#: Name of the Value node in each water material that multiplies its volume densities.
+#: Ground-truth renders set it to 0: a camera ray that scatters or is absorbed in the water
+#: before its first hit records no hit at all in Cycles' data passes.
+VOLUME_SCALE = "aquasim_volume_scale"
+
+
 def _water_volume(tree, water: Water):
+    """Absorption plus scattering, both densities multiplied by the material's VOLUME_SCALE value."""
+    volume_scale = tree.nodes.new("ShaderNodeValue")
+    volume_scale.name = VOLUME_SCALE
+    volume_scale.outputs["Value"].default_value = 1.0
     absorption = tree.nodes.new("ShaderNodeVolumeAbsorption")
     absorption.inputs["Color"].default_value = (*water.colour, 1.0)
-    absorption.inputs["Density"].default_value = water.absorption_per_m
     scatter = tree.nodes.new("ShaderNodeVolumeScatter")
     scatter.inputs["Color"].default_value = (*water.colour, 1.0)
-    scatter.inputs["Density"].default_value = water.turbidity_per_m
     scatter.inputs["Anisotropy"].default_value = 0.8
+    for shader, density in ((absorption, water.absorption_per_m), (scatter, water.turbidity_per_m)):
+        scaled = tree.nodes.new("ShaderNodeMath")
+        scaled.operation = "MULTIPLY"
+        scaled.inputs[0].default_value = density
+        tree.links.new(volume_scale.outputs["Value"], scaled.inputs[1])
+        tree.links.new(scaled.outputs["Value"], shader.inputs["Density"])
     add = tree.nodes.new("ShaderNodeAddShader")
     tree.links.new(absorption.outputs["Volume"], add.inputs[0])
     tree.links.new(scatter.outputs["Volume"], add.inputs[1])
@@ -172,30 +193,6 @@ def _closing_material(water: Water) -> bpy.types.Material:
     return mat
 
 
-#: Face attribute of the water mesh: 1 on the faces that only close the volume, 0 on the interface.
-CLOSING_ATTRIBUTE = "aquasim_closing"
-
-
-def _ground_truth_material() -> bpy.types.Material:
-    """The override for ground-truth renders: every surface opaque but the water's closing faces.
-
-    Ground truth is rendered without volumes because a camera ray that scatters or is
-    absorbed in the water before its first hit records no hit at all in Cycles' data passes.
-    """
-    mat = bpy.data.materials.new("ground_truth")
-    tree = _node_tree(mat)
-    closing = tree.nodes.new("ShaderNodeAttribute")
-    closing.attribute_type = "GEOMETRY"
-    closing.attribute_name = CLOSING_ATTRIBUTE
-    mix = tree.nodes.new("ShaderNodeMixShader")
-    tree.links.new(closing.outputs["Fac"], mix.inputs["Fac"])
-    tree.links.new(tree.nodes.new("ShaderNodeBsdfDiffuse").outputs["BSDF"], mix.inputs[1])
-    tree.links.new(tree.nodes.new("ShaderNodeBsdfTransparent").outputs["BSDF"], mix.inputs[2])
-    output = tree.nodes.new("ShaderNodeOutputMaterial")
-    tree.links.new(mix.outputs["Shader"], output.inputs["Surface"])
-    return mat
-
-
 def _add_water(scene, water: Water, fps: float, n_frames: int) -> None:
     vertices, faces, materials = water_body_mesh(water.size_m, water.grid_step_m, water.bottom_m)
     mesh = bpy.data.meshes.new("water")
@@ -203,8 +200,6 @@ def _add_water(scene, water: Water, fps: float, n_frames: int) -> None:
     mesh.materials.append(_interface_material(water))
     mesh.materials.append(_closing_material(water))
     mesh.polygons.foreach_set("material_index", materials)
-    closing = mesh.attributes.new(CLOSING_ATTRIBUTE, "FLOAT", "FACE")
-    closing.data.foreach_set("value", [float(m) for m in materials])
     mesh.validate()
     obj = bpy.data.objects.new("water", mesh)
     obj.pass_index = INTERFACE_ID

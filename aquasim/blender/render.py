@@ -2,12 +2,11 @@
 
 Two renders per view: the colour image (Cycles or EEVEE, with all the
 samples), then the ground truth (depth, vector, object index) from a
-one-sample Cycles render of the same scene state with every material replaced
-by an opaque one (closing faces stay transparent) and no volumes, with its one
-sample at the pixel centre. Cycles takes data passes from the first camera
-sample only, and in the colour render a ray that scatters in the water records
-no hit; the override makes the masks exact, unfiltered, and the same for both
-engines.
+one-sample Cycles render of the same scene state with the water's volume
+densities at zero and its one sample at the pixel centre. Cycles takes data
+passes from the first camera sample only, and in the colour render a ray that
+scatters in the water records no hit; the separate render makes the masks
+exact, unfiltered, and the same for both engines.
 """
 
 from __future__ import annotations
@@ -77,10 +76,17 @@ def _configure_common(built: BuiltScene, seed: int) -> None:
     scene.render.use_persistent_data = True
     scene.cycles.seed = seed % (2**31)
     scene.cycles.use_animated_seed = True
-    layer = scene.view_layers[0]
-    layer.use_pass_z = True
-    layer.use_pass_vector = True
-    layer.use_pass_object_index = True
+
+
+def _set_volume_scale(built: BuiltScene, scale: float) -> None:
+    for node in built.volume_scales:
+        node.outputs["Value"].default_value = scale
+
+
+def _enable_ground_truth_passes(layer, enabled: bool) -> None:
+    layer.use_pass_z = enabled
+    layer.use_pass_vector = enabled
+    layer.use_pass_object_index = enabled
 
 
 def _render_to_files(scene, exr_path: Path | None, png_path: Path | None) -> None:
@@ -101,8 +107,12 @@ def _render_to_files(scene, exr_path: Path | None, png_path: Path | None) -> Non
         result.save_render(str(png_path), scene=scene)
 
 
-def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path: Path) -> dict[str, np.ndarray]:
-    """{'rgb': uint8 (H,W,3), 'depth': (H,W), 'vector': (H,W,4), 'object_index': (H,W)} of one view."""
+def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path: Path,
+                ground_truth: bool = True) -> dict[str, np.ndarray]:
+    """{'rgb': uint8 (H,W,3), 'depth': (H,W), 'vector': (H,W,4), 'object_index': (H,W)} of one view.
+
+    ground_truth=False renders the colour image alone (bench/render.py measures what the passes cost).
+    """
     scene, settings = built.scene, built.settings
     _configure_common(built, seed)
     scene.camera = built.cameras[camera]
@@ -110,6 +120,7 @@ def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path:
     with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, _blender_output_to(log_path):
         exr, png = Path(scratch) / "passes.exr", Path(scratch) / "rgb.png"
         layer = scene.view_layers[0]
+        _enable_ground_truth_passes(layer, False)
         if settings.engine == "cycles":
             _configure_cycles(scene, settings, settings.samples, settings.denoise, settings.max_bounces)
         else:
@@ -117,15 +128,18 @@ def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path:
             scene.eevee.taa_render_samples = settings.samples
         scene.cycles.filter_width = 1.5  # Blender's default pixel filter for the colour image
         _render_to_files(scene, None, png)
+        rgb = cv2.imread(str(png), cv2.IMREAD_COLOR)[..., ::-1].copy()
+        if not ground_truth:
+            return {"rgb": rgb}
         _configure_cycles(scene, settings, samples=1, denoise=False, max_bounces=0)
         scene.cycles.filter_width = 0.01  # the one ground-truth sample sits at the pixel centre
-        layer.material_override = built.ground_truth_material
+        _enable_ground_truth_passes(layer, True)
+        _set_volume_scale(built, 0.0)
         try:
             _render_to_files(scene, exr, None)
         finally:
-            layer.material_override = None
+            _set_volume_scale(built, 1.0)
         channels = read_exr(exr)
-        rgb = cv2.imread(str(png), cv2.IMREAD_COLOR)[..., ::-1].copy()
     passes = {name: np.stack([channels[c] for c in names], axis=-1) for name, names in PASS_CHANNELS.items()}
     return {
         "rgb": rgb,
