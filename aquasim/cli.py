@@ -1,8 +1,9 @@
-"""`aquasim` command line: render, scenes, export."""
+"""`aquasim` command line: render, scenes, show, export."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 from pathlib import Path
@@ -39,6 +40,11 @@ def _build_parser() -> argparse.ArgumentParser:
 
     commands.add_parser("scenes", help="list the available scenes")
 
+    show = commands.add_parser("show", help="print the fully sampled parameters of one sequence of a scene")
+    show.add_argument("--scene", required=True, help="scene name (see `aquasim scenes`)")
+    show.add_argument("--seed", type=int, default=0, help="the sequence's seed")
+    show.add_argument("--camera", choices=CAMERA_PLACEMENTS, help="rig above or below the water (default: scene's)")
+
     export = commands.add_parser("export", help="export a sequence for other tools")
     export.add_argument("format", choices=["euroc"], help="euroc: the EuRoC ASL layout (mav0/...)")
     export.add_argument("sequence", type=Path, help="a sequence directory, e.g. DATASET/harbor/seq_0000")
@@ -62,8 +68,29 @@ def _render(args) -> int:
 
 
 def _scenes(_args) -> int:
+    """One line per scene; a broken scene file is listed with its error instead of hiding the others."""
+    broken = 0
     for name in available_scenes():
-        print(f"{name:12s} {load_scene(name).description}")
+        try:
+            print(f"{name:12s} {load_scene(name).description}")
+        except AquaSimError as exc:
+            broken += 1
+            print(f"{name:12s} (invalid: {exc})")
+    return 2 if broken else 0
+
+
+def _show(args) -> int:
+    from aquasim.scene_spec import sample_scene
+
+    desc = sample_scene(load_scene(args.scene), args.seed, n_frames=1, width=960, height=540, camera=args.camera)
+    summary = desc.summary()
+    shown = {
+        "scene": summary["scene"], "seed": summary["seed"], "parameters": summary["parameters"]["drawn"],
+        "trajectory": summary["trajectory"], "imu": summary["imu"],
+        "objects": [{"id": o.instance_id, "category": o.category, "medium": o.medium,
+                     "position_m": [round(float(v), 3) for v in o.pose(0)[:3, 3]]} for o in desc.objects],
+    }
+    print(json.dumps(shown, indent=2))
     return 0
 
 
@@ -77,7 +104,7 @@ def _export(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     try:
-        return {"render": _render, "scenes": _scenes, "export": _export}[args.command](args)
+        return {"render": _render, "scenes": _scenes, "show": _show, "export": _export}[args.command](args)
     except AquaSimError as exc:
         print(f"aquasim: error: {exc}", file=sys.stderr)
         return 2

@@ -81,17 +81,22 @@ def read_manifest(root: Path) -> dict:
         raise AquaSimError(f"{path}: missing; is {root} an aquasim dataset?") from None
     except json.JSONDecodeError as exc:
         raise AquaSimError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise AquaSimError(f"{path}: malformed, a JSON object was expected (see DATA_CONTRACT.md)")
     if manifest.get("format") != FORMAT:
         raise AquaSimError(f"{path}: format {manifest.get('format')!r} is not {FORMAT!r}")
     if manifest.get("version") != VERSION:
         raise AquaSimError(f"{path}: version {manifest.get('version')!r} is unknown; this reader knows {VERSION}")
-    for seq in manifest["sequences"]:
-        for key, rel in seq.get("files", {}).items():
-            if rel is not None:
-                _safe_relative(Path(root), rel, f"{seq['id']} {key}")
-        for frame in seq["frames"]:
-            for cam in CAMERAS:
-                for layer, rel in frame[cam].items():
-                    if rel is not None:
-                        _safe_relative(Path(root), rel, f"{seq['id']} frame {frame['index']} {cam} {layer}")
+    try:
+        for seq in manifest["sequences"]:
+            for key, rel in seq.get("files", {}).items():
+                if rel is not None:
+                    _safe_relative(Path(root), rel, f"{seq['id']} {key}")
+            for frame in seq["frames"]:
+                for cam in CAMERAS:
+                    for layer, rel in frame[cam].items():
+                        if rel is not None:
+                            _safe_relative(Path(root), rel, f"{seq['id']} frame {frame['index']} {cam} {layer}")
+    except (KeyError, TypeError, AttributeError) as exc:  # a hand-edited or foreign manifest: say so, no traceback
+        raise AquaSimError(f"{path}: malformed, {type(exc).__name__} {exc} (see DATA_CONTRACT.md)") from None
     return manifest

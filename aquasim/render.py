@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +20,7 @@ from aquasim.camera import StereoRig
 from aquasim.dataset import CAMERAS, assign_splits, frame_files, sequence_id, timestamp_ns, write_manifest
 from aquasim.errors import AquaSimError
 from aquasim.files import write_exr, write_json, write_png, write_text
+from aquasim.image_noise import add_image_noise
 from aquasim.progress import Progress
 from aquasim.scene import SceneDescription
 from aquasim.scene_spec import load_scene, sample_scene
@@ -120,30 +121,41 @@ def calibration_yaml(rig: StereoRig, T_cam0_imu: np.ndarray) -> str:
     return yaml.safe_dump(chain, default_flow_style=None, sort_keys=False)
 
 
-def _frame_done(root: Path, files: dict) -> bool:
+def frame_done(root: Path, files: dict) -> bool:
     return all((root / rel).is_file() for cam in CAMERAS for rel in files[cam].values())
 
 
-def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path, seq_id: str, split: str,
-                    progress: Progress | None = None) -> dict:
-    """Render (or finish rendering) one sequence and return its manifest entry."""
-    seq_dir = root / seq_id
-    rig = StereoRig(desc.intrinsics, baseline_m=float(np.linalg.norm(desc.cam_poses[1, 0, :3, 3]
+def _stereo_rig(desc: SceneDescription) -> StereoRig:
+    return StereoRig(desc.intrinsics, baseline_m=float(np.linalg.norm(desc.cam_poses[1, 0, :3, 3]
                                                                       - desc.cam_poses[0, 0, :3, 3])))
+
+
+def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path, seq_id: str, split: str,
+                    progress: Progress | None = None, frames: range | None = None) -> dict:
+    """Render (or finish rendering) one sequence and return its manifest entry.
+
+    frames limits the work to a slice of the sequence, so a worker process can
+    render a share and exit (aquasim.workers recycles processes that way).
+    """
+    seq_dir = root / seq_id
+    rig = _stereo_rig(desc)
     T_cam0_imu = np.asarray(desc.parameters.get("T_cam0_imu", np.eye(4)))
-    todo = [i for i in range(desc.n_frames) if not _frame_done(root, frame_files(seq_id, i))]
-    summary = desc.summary() | {"aquasim": __version__, "render_settings": asdict(settings)}
+    wanted = range(desc.n_frames) if frames is None else frames
+    todo = [i for i in wanted if not frame_done(root, frame_files(seq_id, i))]
     if todo:
         from aquasim.blender import blender_version, build_scene, render_view
 
         for stale in seq_dir.rglob(".*.tmp*"):  # a killed run's half-written files, never under final names
             stale.unlink()
-        summary["blender"] = blender_version()
+        built = build_scene(desc, settings)
+        as_built = replace(desc, objects=tuple(replace(o, poses=built.object_poses[o.instance_id])
+                                               for o in desc.objects))
+        summary = as_built.summary() | {"aquasim": __version__, "blender": blender_version(),
+                                        "render_settings": asdict(settings)}
         write_json(seq_dir / "scene.json", summary)
         write_text(seq_dir / "calib.yaml", calibration_yaml(rig, T_cam0_imu))
         _write_sensor_streams(desc, seq_dir)
-        built = build_scene(desc, settings)
-        for i in range(desc.n_frames):
+        for i in wanted:
             if i not in todo:
                 if progress:
                     progress.advance(skipped=True, note=f"{seq_id} ")
@@ -151,11 +163,19 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
             files = frame_files(seq_id, i)
             for c, cam in enumerate(CAMERAS):
                 out = render_view(built, c, i, seed=desc.seed, log_path=seq_dir / "blender.log")
+                noise_rng = np.random.default_rng(np.random.SeedSequence([desc.seed, 2, i, c]))
+                out["rgb"] = add_image_noise(out["rgb"], desc.noise, noise_rng)
                 write_frame(root, files[cam], out)
             if progress:
                 progress.advance(note=f"{seq_id} ")
     elif progress:
-        progress.advance(desc.n_frames, skipped=True, note=f"{seq_id} ")
+        progress.advance(len(wanted), skipped=True, note=f"{seq_id} ")
+    return sequence_entry(desc, seq_id, split)
+
+
+def sequence_entry(desc: SceneDescription, seq_id: str, split: str) -> dict:
+    """The manifest entry of a sequence: a pure function of its description, so a planner can write it."""
+    rig = _stereo_rig(desc)
     files = {"scene": f"{seq_id}/scene.json", "calib": f"{seq_id}/calib.yaml"}
     if desc.trajectory is not None and desc.imu is not None:
         files |= {key: f"{seq_id}/{name}" for key, name in SENSOR_FILES.items()}

@@ -45,7 +45,7 @@ class SurfaceTexture:
     detail: float = 4.0
     dimension: float = 0.5  # noise roughness
     lacunarity: float = 2.0
-    strength: float = 0.05
+    strength: float = 0.05  # ripple height in metres: the bump distance of the noise (which spans 0..1)
     metallic: float = 0.0
 
 
@@ -76,7 +76,16 @@ class Light:
     sun_elevation_rad: float = 0.8
     sun_azimuth_rad: float = 0.5
     sun_strength: float = 3.0
+    sun_colour: tuple[float, float, float] = (1.0, 1.0, 1.0)
     sky_strength: float = 0.8
+
+
+@dataclass(frozen=True)
+class ImageNoise:
+    """Sensor noise added to the 8-bit colour image: Gaussian (sigma) and uniform (+-amplitude), in levels."""
+
+    gaussian_sigma: float = 0.0
+    uniform_amplitude: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -132,6 +141,7 @@ class SceneDescription:
     floor: Floor | None = field(default_factory=Floor)
     objects: tuple[SceneObject, ...] = ()
     parameters: dict = field(default_factory=dict)  # the sampled scene-file values, for scene.json
+    noise: ImageNoise = field(default_factory=ImageNoise)
     trajectory: WaveTrajectory | None = None  # the rig's motion; with imu, the sensor streams are written
     imu: ImuConfig | None = None
 
@@ -157,6 +167,7 @@ class SceneDescription:
             "water": None if self.water is None else asdict(self.water),
             "floor": None if self.floor is None else asdict(self.floor),
             "light": asdict(self.light),
+            "noise": asdict(self.noise),
             "intrinsics": asdict(self.intrinsics),
             "camera_poses_T_world_cam": {
                 f"cam{c}": [np.round(p, 9).tolist() for p in self.cam_poses[c]] for c in range(2)

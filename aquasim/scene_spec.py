@@ -18,14 +18,15 @@ import numpy as np
 from aquasim.camera import Intrinsics, StereoRig
 from aquasim.errors import AquaSimError
 from aquasim.objects import CATEGORIES, make_object
-from aquasim.scene import (FIRST_OBJECT_ID, MEDIA, Floor, Light, SceneDescription, SurfaceTexture, Water,
-                           Waves)
+from aquasim.scene import (FIRST_OBJECT_ID, MEDIA, Floor, ImageNoise, Light, SceneDescription, SurfaceTexture,
+                           Water, Waves)
 from aquasim.sensors.imu import GRADES, imu_grade
 from aquasim.sensors.streams import frame_timestamps_ns
 from aquasim.sensors.trajectory import camera_poses, default_T_cam0_imu, make_trajectory
 
 SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
 CAMERA_PLACEMENTS = ("above", "below")
+SCENE_CAMERA_CHOICES = (*CAMERA_PLACEMENTS, "either")  # either: each sequence draws one from its seed
 SPECTRA = ("PHILLIPS", "PIERSON_MOSKOWITZ", "JONSWAP", "TEXEL_MARSEN_ARSLOE")
 
 # key -> kind: "range" (number or [low, high]), "int", "colour" (3 ranges), or a tuple of allowed strings.
@@ -37,14 +38,15 @@ SCHEMA: dict[str, dict[str, object]] = {
     "texture": {"scale": "range", "detail": "range", "dimension": "range", "lacunarity": "range",
                 "strength": "range", "metallic": "range"},
     "light": {"sun_elevation_deg": "range", "sun_azimuth_deg": "range", "sun_strength": "range",
-              "sky_strength": "range"},
+              "sun_colour": "colour", "sky_strength": "range"},
+    "noise": {"gaussian_sigma": "range", "uniform_amplitude": "range"},
     "imu": {"grade": tuple(GRADES), "rate_hz": "int"},
-    "rig": {"camera": CAMERA_PLACEMENTS, "fov_deg": "range", "baseline_m": "range", "fps": "range",
+    "rig": {"camera": SCENE_CAMERA_CHOICES, "fov_deg": "range", "baseline_m": "range", "fps": "range",
             "above_height_m": "range", "above_pitch_deg": "range", "below_depth_m": "range",
             "below_pitch_deg": "range", "speed_m_s": "range"},
 }
 OBJECT_SCHEMA = {"category": CATEGORIES, "count": "count", "medium": MEDIA, "distance_m": "range"}
-TOP_LEVEL = {"name", "description", "objects", *SCHEMA}
+TOP_LEVEL = {"name", "description", "extends", "objects", *SCHEMA}
 
 
 @dataclass(frozen=True)
@@ -63,21 +65,43 @@ def available_scenes(directory: Path = SCENES_DIR) -> list[str]:
 
 
 def load_scene(name: str, directory: Path = SCENES_DIR) -> SceneSpec:
+    """The validated scene, with what it `extends` merged in (its own tables override key by key)."""
+    raw, path = _load_raw(name, directory, chain=())
+    return SceneSpec(name=raw.get("name", name), description=raw.get("description", ""), path=path,
+                     sections={s: dict(raw.get(s, {})) for s in SCHEMA}, objects=tuple(raw.get("objects", [])))
+
+
+def _load_raw(name: str, directory: Path, chain: tuple[str, ...]) -> tuple[dict, Path]:
     path = directory / f"{name}.toml"
     if not path.is_file():
-        raise AquaSimError(f"--scene {name!r}: unknown scene; known scenes: {', '.join(available_scenes(directory))}")
+        where = f"{directory / (chain[-1] + '.toml')}: extends" if chain else "--scene"
+        raise AquaSimError(f"{where} {name!r}: unknown scene; known scenes: {', '.join(available_scenes(directory))}")
+    if name in chain:
+        raise AquaSimError(f"{path}: extends forms a cycle ({' -> '.join((*chain, name))})")
     try:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise AquaSimError(f"{path}: not valid TOML ({exc})") from None
+    _validate(path, raw)
+    if "extends" not in raw:
+        return raw, path
+    parent, _ = _load_raw(raw["extends"], directory, (*chain, name))
+    merged = {key: value for key, value in parent.items() if key not in ("extends", "name", "description")}
+    for key, value in raw.items():
+        merged[key] = {**parent.get(key, {}), **value} if key in SCHEMA else value
+    return merged, path
+
+
+def _validate(path: Path, raw: dict) -> None:
     _check_keys(path, "", raw, TOP_LEVEL)
+    if "extends" in raw and not isinstance(raw["extends"], str):
+        raise AquaSimError(f"{path}: extends = {raw['extends']!r} is not allowed; expected a scene name")
     for section, schema in SCHEMA.items():
         table = raw.get(section, {})
         _check_keys(path, section + ".", table, schema)
         for key, value in table.items():
             _check_value(path, f"{section}.{key}", value, schema[key])
-    groups = raw.get("objects", [])
-    for i, group in enumerate(groups):
+    for i, group in enumerate(raw.get("objects", [])):
         where = f"objects[{i}]."
         _check_keys(path, where, group, OBJECT_SCHEMA)
         for key in ("category", "medium"):
@@ -85,8 +109,6 @@ def load_scene(name: str, directory: Path = SCENES_DIR) -> SceneSpec:
                 raise AquaSimError(f"{path}: {where}{key} is missing; allowed: {', '.join(OBJECT_SCHEMA[key])}")
         for key, value in group.items():
             _check_value(path, where + key, value, OBJECT_SCHEMA[key])
-    return SceneSpec(name=raw.get("name", name), description=raw.get("description", ""), path=path,
-                     sections={s: dict(raw.get(s, {})) for s in SCHEMA}, objects=tuple(groups))
 
 
 def _check_keys(path: Path, prefix: str, table: dict, allowed) -> None:
@@ -159,9 +181,11 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
     """The SceneDescription of one sequence; the same (spec, seed, ...) always gives the same one."""
     rng = np.random.default_rng(seed)
     draw = _Sampler(spec, rng)
+    if camera is not None and camera not in CAMERA_PLACEMENTS:
+        raise AquaSimError(f"--camera {camera!r}: allowed are {', '.join(CAMERA_PLACEMENTS)}")
     placement = camera or draw("rig", "camera", "above")
-    if placement not in CAMERA_PLACEMENTS:
-        raise AquaSimError(f"--camera {placement!r}: allowed are {', '.join(CAMERA_PLACEMENTS)}")
+    if placement == "either":
+        placement = CAMERA_PLACEMENTS[int(rng.integers(0, 2))]
     draw.drawn["rig"]["camera"] = placement
     floor_depth = draw("water", "floor_depth_m", 6.0)
     water = Water(
@@ -190,8 +214,11 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
         sun_elevation_rad=math.radians(draw("light", "sun_elevation_deg", 45.0)),
         sun_azimuth_rad=math.radians(draw("light", "sun_azimuth_deg", 0.0)),
         sun_strength=draw("light", "sun_strength", 3.0),
+        sun_colour=tuple(draw("light", "sun_colour", [1.0, 1.0, 1.0])),
         sky_strength=draw("light", "sky_strength", 0.8),
     )
+    noise = ImageNoise(gaussian_sigma=draw("noise", "gaussian_sigma", 0.0),
+                       uniform_amplitude=draw("noise", "uniform_amplitude", 0.0))
     fps = draw("rig", "fps", 30.0)
     intrinsics = Intrinsics(width, height, math.radians(draw("rig", "fov_deg", 75.0)))
     baseline = draw("rig", "baseline_m", 0.12)
@@ -212,7 +239,7 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
     objects = _place_objects(spec, rng, cam_poses[0, 0], heading, intrinsics, floor_depth)
     return SceneDescription(
         name=spec.name, seed=seed, fps=fps, intrinsics=intrinsics, cam_poses=cam_poses, light=light,
-        water=water, floor=Floor(depth_m=floor_depth), objects=objects,
+        water=water, floor=Floor(depth_m=floor_depth), objects=objects, noise=noise,
         parameters={"drawn": draw.drawn, "T_cam0_imu": T_cam0_imu.tolist(), "T_cam1_imu": T_cam1_imu.tolist()},
         trajectory=trajectory,
         imu=imu_grade(draw("imu", "grade", "mid"), int(draw("imu", "rate_hz", default_imu_rate(fps)))),

@@ -17,6 +17,7 @@ import numpy as np
 from mathutils import Matrix, Vector
 
 from aquasim.camera import CV_TO_BLENDER_CAMERA
+from aquasim.floating import float_on_surface, footprint
 from aquasim.scene import INTERFACE_ID, Light, Material, SceneDescription, SceneObject, Water
 from aquasim.settings import RenderSettings
 from aquasim.water import water_body_mesh
@@ -30,6 +31,7 @@ class BuiltScene:
     cameras: tuple[bpy.types.Object, bpy.types.Object]
     settings: RenderSettings
     volume_scales: list  # the water materials' Value nodes that scale their volume densities
+    object_poses: dict  # instance id -> (n_frames + 1, 4, 4) poses as keyed, floating ones riding the waves
 
 
 def blender_frame(index: int) -> int:
@@ -47,17 +49,23 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     scene.frame_start, scene.frame_end = blender_frame(0), blender_frame(desc.n_frames - 1)
     _add_world(scene, desc.light)
     _add_sun(scene, desc.light)
+    water = None
     if desc.water is not None:
-        _add_water(scene, desc.water, desc.fps, desc.n_frames)
+        water = _add_water(scene, desc.water, desc.fps, desc.n_frames)
     if desc.floor is not None:
         size = desc.water.size_m if desc.water is not None else 200.0
         _add_floor(scene, desc.floor.depth_m, size, desc.floor.colour)
+    object_poses = {obj.instance_id: obj.poses for obj in desc.objects}
+    floating = [o for o in desc.objects if o.medium == "floating"]
+    if water is not None and water.modifiers and floating:
+        object_poses |= _ride_the_waves(scene, water, desc.water.size_m, floating, desc.n_frames)
     for obj in desc.objects:
-        _add_object(scene, obj)
+        _add_object(scene, obj, object_poses[obj.instance_id])
     cameras = tuple(_add_camera(scene, f"cam{c}", desc, c) for c in range(2))
     volume_scales = [m.node_tree.nodes[VOLUME_SCALE] for m in bpy.data.materials
                      if m.node_tree is not None and VOLUME_SCALE in m.node_tree.nodes]
-    return BuiltScene(scene=scene, cameras=cameras, settings=settings, volume_scales=volume_scales)
+    return BuiltScene(scene=scene, cameras=cameras, settings=settings, volume_scales=volume_scales,
+                      object_poses=object_poses)
 
 
 def _node_tree(owner):
@@ -92,6 +100,7 @@ def _add_world(scene, light: Light) -> None:
 def _add_sun(scene, light: Light) -> None:
     data = bpy.data.lights.new("sun", "SUN")
     data.energy = light.sun_strength
+    data.color = light.sun_colour
     data.angle = math.radians(0.6)
     sun = bpy.data.objects.new("sun", data)
     to_sun = Vector((
@@ -102,6 +111,14 @@ def _add_sun(scene, light: Light) -> None:
     sun.rotation_mode = "QUATERNION"
     sun.rotation_quaternion = (-to_sun).to_track_quat("-Z", "Y")
     scene.collection.objects.link(sun)
+
+
+def _metric_noise(tree):
+    """A noise texture over object coordinates, so its scale is in features per metre whatever the object's size."""
+    coordinates = tree.nodes.new("ShaderNodeTexCoord")
+    noise = tree.nodes.new("ShaderNodeTexNoise")
+    tree.links.new(coordinates.outputs["Object"], noise.inputs["Vector"])
+    return noise
 
 
 def _principled(tree, material: Material):
@@ -157,7 +174,7 @@ def _interface_material(water: Water) -> bpy.types.Material:
     bsdf.inputs["IOR"].default_value = water.ior
     texture = water.texture
     if texture.strength > 0.0:
-        noise = tree.nodes.new("ShaderNodeTexNoise")
+        noise = _metric_noise(tree)
         noise.noise_dimensions = "3D"
         noise.noise_type = "FBM"
         noise.inputs["Scale"].default_value = texture.scale
@@ -165,7 +182,8 @@ def _interface_material(water: Water) -> bpy.types.Material:
         noise.inputs["Roughness"].default_value = texture.dimension
         noise.inputs["Lacunarity"].default_value = texture.lacunarity
         bump = tree.nodes.new("ShaderNodeBump")
-        bump.inputs["Strength"].default_value = texture.strength
+        bump.inputs["Strength"].default_value = 1.0
+        bump.inputs["Distance"].default_value = texture.strength  # ripple height in metres (noise spans 0..1)
         tree.links.new(noise.outputs["Fac"], bump.inputs["Height"])
         tree.links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
     # Shadow rays pass the interface as if it were not there, so sunlight reaches what is under
@@ -193,7 +211,7 @@ def _closing_material(water: Water) -> bpy.types.Material:
     return mat
 
 
-def _add_water(scene, water: Water, fps: float, n_frames: int) -> None:
+def _add_water(scene, water: Water, fps: float, n_frames: int):
     vertices, faces, materials = water_body_mesh(water.size_m, water.grid_step_m, water.bottom_m)
     mesh = bpy.data.meshes.new("water")
     mesh.from_pydata(vertices.tolist(), [], faces)
@@ -201,12 +219,13 @@ def _add_water(scene, water: Water, fps: float, n_frames: int) -> None:
     mesh.materials.append(_closing_material(water))
     mesh.polygons.foreach_set("material_index", materials)
     mesh.validate()
+    mesh["aquasim_top_vertices"] = int(np.sum(vertices[:, 2] == 0.0))  # the top grid comes first
     obj = bpy.data.objects.new("water", mesh)
     obj.pass_index = INTERFACE_ID
     scene.collection.objects.link(obj)
     waves = water.waves
     if waves.height_m <= 0.0:
-        return
+        return obj
     ocean = obj.modifiers.new("ocean", "OCEAN")
     ocean.geometry_mode = "DISPLACE"
     ocean.spectrum = waves.spectrum
@@ -222,6 +241,30 @@ def _add_water(scene, water: Water, fps: float, n_frames: int) -> None:
         ocean.time = (frame - blender_frame(0)) / fps * waves.time_scale
         ocean.keyframe_insert("time", frame=frame)
     ocean.wave_scale = _wave_scale_for_height(scene, obj, waves.height_m, n_top=int(np.sum(vertices[:, 2] == 0.0)))
+    return obj
+
+
+def _surface_grid(water_obj) -> np.ndarray:
+    """The displaced z of the water's top grid at the current frame, as a square (row = y, col = x) array."""
+    evaluated = water_obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = evaluated.to_mesh()
+    co = np.empty(len(mesh.vertices) * 3)
+    mesh.vertices.foreach_get("co", co)
+    evaluated.to_mesh_clear()
+    n_top = int(round(math.sqrt(water_obj.data["aquasim_top_vertices"])))
+    return co.reshape(-1, 3)[: n_top * n_top, 2].reshape(n_top, n_top)
+
+
+def _ride_the_waves(scene, water_obj, size_m: float, floating, n_frames: int) -> dict:
+    """Per-frame poses of the floating objects on the animated surface (one more frame for the flow)."""
+    prints = {o.instance_id: footprint(o.vertices) for o in floating}
+    poses = {o.instance_id: np.empty((n_frames + 1, 4, 4)) for o in floating}
+    for frame in range(n_frames + 1):
+        scene.frame_set(blender_frame(frame))
+        z_grid = _surface_grid(water_obj)
+        for o in floating:
+            poses[o.instance_id][frame] = float_on_surface(o.pose(frame), prints[o.instance_id], z_grid, size_m)
+    return poses
 
 
 def _wave_scale_for_height(scene, obj, height_m: float, n_top: int) -> float:
@@ -245,7 +288,7 @@ def _add_floor(scene, depth_m: float, size_m: float, colour) -> None:
     mat = bpy.data.materials.new("floor_sand")
     tree = _node_tree(mat)
     bsdf = _principled(tree, Material("sand", tuple(colour), roughness=0.9))
-    noise = tree.nodes.new("ShaderNodeTexNoise")
+    noise = _metric_noise(tree)
     noise.inputs["Scale"].default_value = 1.5
     noise.inputs["Detail"].default_value = 6.0
     ramp = tree.nodes.new("ShaderNodeValToRGB")  # sand with darker patches, so flow and SIFT find texture
@@ -281,7 +324,7 @@ def _keyframe_poses(obj, poses: np.ndarray) -> None:
         obj.keyframe_insert("rotation_quaternion", frame=blender_frame(index))
 
 
-def _add_object(scene, spec: SceneObject) -> None:
+def _add_object(scene, spec: SceneObject, poses: np.ndarray) -> None:
     mesh = bpy.data.meshes.new(f"{spec.category}_{spec.instance_id}")
     mesh.from_pydata(spec.vertices.tolist(), [], spec.faces.tolist())
     for material in spec.materials:
@@ -293,7 +336,7 @@ def _add_object(scene, spec: SceneObject) -> None:
     obj = bpy.data.objects.new(mesh.name, mesh)
     obj.pass_index = spec.instance_id
     scene.collection.objects.link(obj)
-    _keyframe_poses(obj, spec.poses)
+    _keyframe_poses(obj, poses)
 
 
 def _add_camera(scene, name: str, desc: SceneDescription, index: int):
