@@ -30,6 +30,10 @@ def reference_window_entropy(labels: np.ndarray, bins: int, window: int) -> np.n
     return entropy
 
 
-def reference_lme(flow: np.ndarray, window: int, bins: int, alpha: float = 0.5, beta: float = 0.5, max_magnitude: float | None = None) -> np.ndarray:
+def reference_lme(
+    flow: np.ndarray, window: int, bins: int, alpha: float = 0.5, beta: float = 0.5, max_magnitude: float | None = None
+) -> np.ndarray:
     magnitude_labels, angle_labels = reference_labels(flow, bins, max_magnitude)
-    return alpha * reference_window_entropy(magnitude_labels, bins, window) + beta * reference_window_entropy(angle_labels, bins, window)
+    return alpha * reference_window_entropy(magnitude_labels, bins, window) + beta * reference_window_entropy(
+        angle_labels, bins, window
+    )

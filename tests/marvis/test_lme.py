@@ -102,17 +102,27 @@ def test_output_carries_no_gradient_and_keeps_parameters_fixed():
 
 @pytest.mark.parametrize(
     "options, message",
-    [({"windows": (6,)}, "odd"), ({"windows": ()}, "odd"), ({"windows": (1,)}, "odd"), ({"bins": 1}, "bins"),
-     ({"max_magnitude": 0.0}, "max_magnitude"), ({"alpha": -1}, "alpha")],
+    [
+        ({"windows": (6,)}, "odd"),
+        ({"windows": ()}, "odd"),
+        ({"windows": (1,)}, "odd"),
+        ({"bins": 1}, "bins"),
+        ({"max_magnitude": 0.0}, "max_magnitude"),
+        ({"alpha": -1}, "alpha"),
+    ],
 )
 def test_bad_settings_are_refused_with_a_clear_message(options, message):
     with pytest.raises(ValueError, match=message):
         LocalMotionEntropy(**options)
 
 
-def test_bad_flow_shape_says_what_is_expected():
+def test_bad_flow_says_what_is_expected():
     with pytest.raises(ValueError, match="B x 2 x H x W"):
         LocalMotionEntropy()(torch.zeros(1, 20, 20, 2))
+    flow = torch.zeros(1, 2, 20, 20)
+    flow[0, 1, 3, 4] = float("nan")
+    with pytest.raises(ValueError, match="NaN"):
+        LocalMotionEntropy()(flow)
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")

@@ -1,6 +1,7 @@
 """The MARVIS network: the shared model contract plus its own size and configuration checks."""
 
 import dataclasses
+import json
 
 import pytest
 import torch
@@ -33,13 +34,19 @@ def test_widths_come_from_the_config():
     small = Marvis(MarvisConfig(conv_widths=(8, 16, 32), token_widths=(48, 64)))
     assert count_parameters(small) < count_parameters(Marvis()) / 10
     assert small.stage3[0].out_channels == 32 and small.stage5.embed.out_channels == 64
-    assert dataclasses.asdict(small.config)["token_widths"] == (48, 64)
+    saved = json.loads(json.dumps(dataclasses.asdict(small.config)))  # as a checkpoint carries it
+    assert MarvisConfig(**saved) == small.config
 
 
 @pytest.mark.parametrize(
     "options, message",
-    [({"conv_widths": (16, 32)}, "conv_widths"), ({"token_widths": (0, 8)}, "token_widths"),
-     ({"shift_groups": 4}, "shift_groups"), ({"in_channels": 0}, "in_channels")],
+    [
+        ({"conv_widths": (16, 32)}, "conv_widths"),
+        ({"token_widths": (0, 8)}, "token_widths"),
+        ({"shift_groups": 4}, "shift_groups"),
+        ({"in_channels": 0}, "in_channels"),
+        ({"token_widths": (3, 8)}, "shift_groups"),
+    ],
 )
 def test_bad_config_is_refused_with_a_clear_message(options, message):
     with pytest.raises(ValueError, match=message):

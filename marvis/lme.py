@@ -1,0 +1,174 @@
+"""Local Motion Entropy (paper Eq. 1): a fixed torch layer that turns optical flow into entropy maps.
+
+Virtual image regions on a moving water surface move chaotically, real ones move smoothly;
+the entropy of the flow's magnitude and angle histograms in a small window separates them
+without looking at pixel values, which is why the feature transfers across domains.
+
+    H = -alpha * sum_m p(m) log2 p(m) - beta * sum_a p(a) log2 p(a)
+
+Normalisation (the paper only says both variables are mapped to [0, 1]):
+  m = |flow| / scale, clipped to [0, 1]; scale is the largest magnitude in the image (default)
+      or a fixed number of pixels (`max_magnitude`); an image with no motion has m = 0.
+  a = (atan2(v, u) + pi) / (2 pi), with u right and v down, so a = 0.5 points right.
+Each variable is cut into `bins` equal bins, bin = min(floor(x * bins), bins - 1), and the
+histograms count only the in-image pixels of a window, so border windows are smaller.
+The default of 8 bins (45 degree sectors, as in HOG) leaves about 6 of a 7x7 window's 49 samples
+per bin; 16 bins would leave 3 and a noisier, more biased entropy estimate (and cost twice as much).
+"""
+
+import math
+from collections.abc import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def flow_bins(flow: torch.Tensor, bins: int, max_magnitude: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Magnitude and angle bin labels (B x H x W, values 0 .. bins - 1) of a B x 2 x H x W flow in pixels."""
+    u, v = flow[:, 0], flow[:, 1]
+    magnitude = torch.sqrt(u * u + v * v)
+    if max_magnitude is None:
+        scale = magnitude.amax(dim=(1, 2), keepdim=True)
+    else:
+        scale = torch.full_like(magnitude[:, :1, :1], max_magnitude)
+    # The clamp only keeps bins / scale finite; a motionless image gets factor 0, so m = 0.
+    magnitude_per_bin = torch.where(scale > 0, bins / scale.clamp_min(1e-30), 0.0)
+    angle = torch.atan2(v, u).add_(math.pi)
+    return _to_bin(magnitude.mul_(magnitude_per_bin), bins), _to_bin(angle.mul_(bins / (2 * math.pi)), bins)
+
+
+def _to_bin(scaled: torch.Tensor, bins: int) -> torch.Tensor:
+    return scaled.floor_().clamp_(0, bins - 1).to(_label_dtype(bins))
+
+
+def _label_dtype(bins: int) -> torch.dtype:
+    # One byte per label whenever it fits, with room for the out-of-image label `bins`.
+    return torch.uint8 if bins < 256 else torch.int32
+
+
+def window_entropy(labels: torch.Tensor, bins: int, windows: Sequence[int]) -> torch.Tensor:
+    """Shannon entropy in bits of the labels (N x H x W, values in [0, bins)) in every k x k window.
+
+    Returns N x len(windows) x H x W. Per bin, an integer box sum counts the window's pixels in that
+    bin, and H = log2(n) - sum_b c_b log2(c_b) / n with n the window's in-image pixel count.
+    Looping over planes and bins (never pixels) keeps every intermediate a single H x W plane,
+    small enough to stay in a CPU core's cache, and the counting in 8-bit integers.
+    """
+    planes, height, width = labels.shape
+    entropy = torch.empty(planes, len(windows), height, width, device=labels.device)
+    for window_index, window in enumerate(windows):
+        half = window // 2
+        area = _in_image_area((height, width), window, labels.device)
+        log2_area, minus_inverse_area = area.log2(), area.reciprocal().neg_()
+        for plane_labels, plane_entropy in zip(labels, entropy[:, window_index], strict=True):
+            # Pixels outside the image get the label `bins`, which no bin counts.
+            padded = F.pad(plane_labels.to(_label_dtype(bins)), (half, half, half, half), value=bins)
+            sum_c_log_c = torch.zeros_like(area)
+            for bin_index in range(bins):
+                counts = _window_counts(padded, bin_index, window)
+                sum_c_log_c.addcmul_(counts.float(), counts.clamp_min(1).float().log2_())
+            torch.addcmul(log2_area, sum_c_log_c, minus_inverse_area, out=plane_entropy).clamp_min_(0)
+    return entropy
+
+
+def _window_counts(padded_labels: torch.Tensor, bin_index: int, window: int) -> torch.Tensor:
+    """Pixels labelled bin_index in each window of labels padded by window // 2 on every side."""
+    count_dtype = torch.uint8 if window * window < 256 else torch.int32
+    # xor is 0 exactly where the label equals bin_index; clamping maps every other value to 1.
+    not_in_bin = torch.bitwise_xor(padded_labels, bin_index).clamp_max_(1).to(count_dtype)
+    return window * window - _sliding_sum(_sliding_sum(not_in_bin, window, -1), window, -2)
+
+
+def _sliding_sum(x: torch.Tensor, window: int, dim: int) -> torch.Tensor:
+    """Sums of `window` consecutive entries along dim (length L becomes L - window + 1).
+
+    Built from sums of 1, 2, 4, ... entries (the binary digits of window), so a 7-wide sum takes
+    4 additions instead of 6.
+    """
+    length = x.shape[dim] - window + 1
+    parts, offset = [], 0
+    block, block_size, remaining = x, 1, window
+    while remaining:
+        if remaining & 1:
+            parts.append(block.narrow(dim, offset, length))
+            offset += block_size
+        remaining >>= 1
+        if remaining:
+            overlap = block.shape[dim] - block_size
+            block = block.narrow(dim, 0, overlap) + block.narrow(dim, block_size, overlap)
+            block_size *= 2
+    total = parts[0] + parts[1] if len(parts) > 1 else parts[0].clone()
+    for part in parts[2:]:
+        total += part
+    return total
+
+
+def _in_image_area(size: tuple[int, int], window: int, device: torch.device) -> torch.Tensor:
+    """Number of in-image pixels in the window centred on each pixel, H x W."""
+    half = window // 2
+    per_axis = []
+    for length in size:
+        position = torch.arange(length, device=device)
+        per_axis.append((position + half).clamp_max(length - 1) - (position - half).clamp_min(0) + 1)
+    return (per_axis[0][:, None] * per_axis[1][None, :]).float()
+
+
+class LocalMotionEntropy(nn.Module):
+    """Flow (B x 2 x H x W, pixels, u right, v down) -> LME maps (B x len(windows) x H x W, bits).
+
+    Fixed parameters, no learned weights; the binning is not differentiable, so the input is
+    detached. One output channel per window size, in the order given.
+    """
+
+    def __init__(
+        self,
+        windows: Sequence[int] = (7,),
+        bins: int = 8,
+        alpha: float = 0.5,
+        beta: float = 0.5,
+        max_magnitude: float | None = None,
+    ):
+        super().__init__()
+        windows = tuple(windows)
+        if not windows or any(not isinstance(k, int) or k < 3 or k % 2 == 0 for k in windows):
+            raise ValueError(f"windows must be a non-empty list of odd window sizes >= 3 (3, 5, 7, ...), got {windows}")
+        if not isinstance(bins, int) or bins < 2:
+            raise ValueError(f"bins must be an integer >= 2, got {bins!r}")
+        if alpha < 0 or beta < 0:
+            raise ValueError(f"alpha and beta must be >= 0, got alpha={alpha}, beta={beta}")
+        if max_magnitude is not None and not max_magnitude > 0:
+            raise ValueError(
+                f"max_magnitude must be a positive number of pixels or None (per-image maximum), got {max_magnitude!r}"
+            )
+        self.windows = windows
+        self.bins = bins
+        self.alpha = alpha
+        self.beta = beta
+        self.max_magnitude = max_magnitude
+
+    @property
+    def out_channels(self) -> int:
+        return len(self.windows)
+
+    def forward(self, flow: torch.Tensor) -> torch.Tensor:
+        if flow.ndim != 4 or flow.shape[1] != 2 or not flow.is_floating_point():
+            raise ValueError(
+                f"flow must be a floating-point tensor of shape B x 2 x H x W (u, v in pixels), "
+                f"got {tuple(flow.shape)} {flow.dtype}; convert an H x W x 2 array with "
+                f"torch.from_numpy(flow).permute(2, 0, 1)[None]"
+            )
+        if not torch.isfinite(flow.sum()):  # one cheap reduction instead of a per-element test
+            raise ValueError("flow holds NaN or infinite values; the LME of such a flow is undefined")
+        # Contiguous first: a flow permuted from H x W x 2 makes every read of u and v strided and slow.
+        flow = flow.detach().float().contiguous()
+        magnitude_labels, angle_labels = flow_bins(flow, self.bins, self.max_magnitude)
+        entropy = window_entropy(torch.cat([magnitude_labels, angle_labels]), self.bins, self.windows)
+        magnitude_entropy, angle_entropy = entropy.chunk(2)
+        return magnitude_entropy.mul_(self.alpha).add_(angle_entropy, alpha=self.beta)
+
+    def extra_repr(self) -> str:
+        return (
+            f"windows={self.windows}, bins={self.bins}, alpha={self.alpha}, beta={self.beta}, "
+            f"max_magnitude={self.max_magnitude}"
+        )

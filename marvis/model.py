@@ -1,0 +1,192 @@
+"""The MARVIS network (paper Sec. IV-C): a small UNeXt-style encoder-decoder over gray + LME.
+
+Input channels: the grayscale frame at t in [0, 1], then one LME map per window size (bits).
+Encoder: three convolutional stages (CBAM on the pooled outputs of stages 2 and 3) and two
+tokenized-MLP stages (CBAM after stage 4), each halving the resolution. Decoder: two tokenized-MLP blocks and three
+convolutional blocks, each doubling it, with the matching encoder stage added as a skip.
+Output: one logit map, positive = virtual.
+"""
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+DOWNSAMPLING = 32  # five stages, each halving the resolution
+
+
+@dataclass(frozen=True)
+class MarvisConfig:
+    in_channels: int = 2  # gray + one LME map
+    out_channels: int = 1
+    conv_widths: tuple[int, int, int] = (16, 32, 128)
+    token_widths: tuple[int, int] = (160, 256)
+    mlp_ratio: float = 1.0  # hidden width of a tokenized MLP, relative to its token width
+    shift_groups: int = 5  # channel groups shifted by -2..2 pixels in the shifted MLP
+    cbam_reduction: int = 4  # channel-attention bottleneck = width // reduction
+    cbam_kernel: int = 7  # spatial-attention convolution size
+
+    def __post_init__(self):
+        # Widths read back from a JSON checkpoint arrive as lists.
+        object.__setattr__(self, "conv_widths", tuple(self.conv_widths))
+        object.__setattr__(self, "token_widths", tuple(self.token_widths))
+        widths = (*self.conv_widths, *self.token_widths)
+        if len(self.conv_widths) != 3 or len(self.token_widths) != 2 or any(w < 1 for w in widths):
+            raise ValueError(
+                f"conv_widths needs 3 and token_widths 2 positive widths, "
+                f"got {self.conv_widths} and {self.token_widths}"
+            )
+        if self.in_channels < 1 or self.out_channels < 1:
+            raise ValueError(f"in_channels and out_channels must be >= 1, got {self.in_channels}, {self.out_channels}")
+        if self.shift_groups < 1 or self.shift_groups % 2 == 0:
+            raise ValueError(f"shift_groups must be odd and >= 1 (symmetric shifts), got {self.shift_groups}")
+        if min(self.conv_widths[2], *self.token_widths) < self.shift_groups:
+            raise ValueError(
+                f"the tokenized widths (conv_widths[2] and token_widths) must be >= shift_groups={self.shift_groups}, "
+                f"got {self.conv_widths[2]} and {self.token_widths}"
+            )
+        if self.cbam_kernel % 2 == 0:
+            raise ValueError(f"cbam_kernel must be odd, got {self.cbam_kernel}")
+
+
+def conv_bn_relu(in_channels: int, out_channels: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(in_channels, out_channels, 3, padding=1, bias=False),
+        nn.BatchNorm2d(out_channels),
+        nn.ReLU(inplace=True),
+    )
+
+
+class CBAM(nn.Module):
+    """Convolutional Block Attention Module (Woo et al. 2018): channel, then spatial attention."""
+
+    def __init__(self, channels: int, reduction: int, kernel_size: int):
+        super().__init__()
+        hidden = max(1, channels // reduction)
+        self.channel_mlp = nn.Sequential(
+            nn.Conv2d(channels, hidden, 1), nn.ReLU(inplace=True), nn.Conv2d(hidden, channels, 1)
+        )
+        self.spatial_conv = nn.Conv2d(2, 1, kernel_size, padding=kernel_size // 2)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        channel_logits = self.channel_mlp(x.mean(dim=(2, 3), keepdim=True)) + self.channel_mlp(
+            x.amax(dim=(2, 3), keepdim=True)
+        )
+        x = x * torch.sigmoid(channel_logits)
+        pooled = torch.cat([x.mean(dim=1, keepdim=True), x.amax(dim=1, keepdim=True)], dim=1)
+        return x * torch.sigmoid(self.spatial_conv(pooled))
+
+
+def shift_channel_groups(x: torch.Tensor, dim: int, groups: int) -> torch.Tensor:
+    """Shift channel group i of a B x C x H x W map by (i - groups // 2) pixels along dim, zero-filled.
+
+    The shift mixes neighbouring tokens before a per-token MLP, UNeXt's cheap stand-in for attention.
+    """
+    half = groups // 2
+    size = x.shape[dim]
+    pad = [0, 0, 0, 0]
+    pad[0 if dim == 3 else 2] = half
+    pad[1 if dim == 3 else 3] = half
+    padded = F.pad(x, pad)
+    chunks = padded.chunk(groups, dim=1)
+    return torch.cat([chunk.narrow(dim, half - (i - half), size) for i, chunk in enumerate(chunks)], dim=1)
+
+
+class TokenizedMLPBlock(nn.Module):
+    """Paper Eq. 3: width shift, MLP, depth-wise conv, GELU, height shift, MLP, residual, LayerNorm."""
+
+    def __init__(self, dim: int, mlp_ratio: float, shift_groups: int):
+        super().__init__()
+        hidden = max(1, round(dim * mlp_ratio))
+        self.shift_groups = shift_groups
+        self.fc1 = nn.Conv2d(dim, hidden, 1)  # a per-token Linear, kept as a 1x1 conv to avoid reshapes
+        self.dwconv = nn.Conv2d(hidden, hidden, 3, padding=1, groups=hidden)
+        self.fc2 = nn.Conv2d(hidden, dim, 1)
+        self.norm = LayerNorm2d(dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.dwconv(self.fc1(shift_channel_groups(x, 3, self.shift_groups)))
+        y = self.fc2(shift_channel_groups(F.gelu(y), 2, self.shift_groups))
+        return self.norm(x + y)
+
+
+class LayerNorm2d(nn.LayerNorm):
+    """LayerNorm over the channels of each pixel (token) of a B x C x H x W map."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return super().forward(x.permute(0, 2, 3, 1)).permute(0, 3, 1, 2)
+
+
+class TokenizedStage(nn.Module):
+    """Overlapping patch embedding (3x3 conv, stride 2) then one tokenized-MLP block."""
+
+    def __init__(self, in_channels: int, dim: int, config: MarvisConfig):
+        super().__init__()
+        self.embed = nn.Conv2d(in_channels, dim, 3, stride=2, padding=1)
+        self.embed_norm = LayerNorm2d(dim)
+        self.block = TokenizedMLPBlock(dim, config.mlp_ratio, config.shift_groups)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.block(self.embed_norm(self.embed(x)))
+
+
+class Marvis(nn.Module):
+    """Gray + LME maps (B x in_channels x H x W) -> virtual-region logits (B x out_channels x H x W).
+
+    Any H and W work: the input is padded (edge-replicated) to a multiple of 32 and the logits
+    are cropped back.
+    """
+
+    def __init__(self, config: MarvisConfig = MarvisConfig()):
+        super().__init__()
+        self.config = config
+        c1, c2, c3 = config.conv_widths
+        t4, t5 = config.token_widths
+        cbam = dict(reduction=config.cbam_reduction, kernel_size=config.cbam_kernel)
+        self.stage1 = conv_bn_relu(config.in_channels, c1)
+        self.stage2 = conv_bn_relu(c1, c2)
+        self.stage2_attention = CBAM(c2, **cbam)
+        self.stage3 = conv_bn_relu(c2, c3)
+        self.stage3_attention = CBAM(c3, **cbam)
+        self.stage4 = TokenizedStage(c3, t4, config)
+        self.stage4_attention = CBAM(t4, **cbam)
+        self.stage5 = TokenizedStage(t4, t5, config)
+        self.up5 = conv_bn_relu(t5, t4)
+        self.up5_block = TokenizedMLPBlock(t4, config.mlp_ratio, config.shift_groups)
+        self.up4 = conv_bn_relu(t4, c3)
+        self.up4_block = TokenizedMLPBlock(c3, config.mlp_ratio, config.shift_groups)
+        self.up3 = conv_bn_relu(c3, c2)
+        self.up2 = conv_bn_relu(c2, c1)
+        self.up1 = conv_bn_relu(c1, c1)
+        self.head = nn.Conv2d(c1, config.out_channels, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.ndim != 4 or x.shape[1] != self.config.in_channels:
+            raise ValueError(
+                f"expected input B x {self.config.in_channels} x H x W (gray + LME maps), got {tuple(x.shape)}; "
+                f"build the model with MarvisConfig(in_channels=...) to match the number of LME windows + 1"
+            )
+        height, width = x.shape[-2:]
+        x = F.pad(x, (0, -width % DOWNSAMPLING, 0, -height % DOWNSAMPLING), mode="replicate")
+        # Attention weighs each stage's pooled output: the same role at a quarter of the cost.
+        skip1 = F.max_pool2d(self.stage1(x), 2)
+        skip2 = self.stage2_attention(F.max_pool2d(self.stage2(skip1), 2))
+        skip3 = self.stage3_attention(F.max_pool2d(self.stage3(skip2), 2))
+        skip4 = self.stage4_attention(self.stage4(skip3))
+        y = self.stage5(skip4)
+        y = self.up5_block(upsample(self.up5(y)) + skip4)
+        y = self.up4_block(upsample(self.up4(y)) + skip3)
+        y = upsample(self.up3(y)) + skip2
+        y = upsample(self.up2(y)) + skip1
+        # The 1x1 head and bilinear upsampling are both linear, so heading first gives the same
+        # logits as upsampling the features first, at 1/c1 of the upsampling work.
+        return upsample(self.head(self.up1(y)))[..., :height, :width]
+
+
+def upsample(x: torch.Tensor) -> torch.Tensor:
+    return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)
+
+
+def count_parameters(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
