@@ -1,4 +1,4 @@
-"""`aquasim` command line: render, scenes, show, export."""
+"""`aquasim` command line: render, scenes, show, preview, export."""
 
 from __future__ import annotations
 
@@ -36,6 +36,8 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("--samples", type=int, help="samples per pixel (overrides the preset)")
     render.add_argument("--resolution", help="WIDTHxHEIGHT (overrides the preset), e.g. 960x540")
     render.add_argument("--camera", choices=CAMERA_PLACEMENTS, help="rig above or below the water (default: scene's)")
+    render.add_argument("--virtual-labels", action="store_true",
+                        help="also write virtual_labels: the object each virtual pixel's reflection/refraction shows")
     render.add_argument("--overwrite", action="store_true", help="replace an output made with other parameters")
 
     commands.add_parser("scenes", help="list the available scenes")
@@ -44,6 +46,10 @@ def _build_parser() -> argparse.ArgumentParser:
     show.add_argument("--scene", required=True, help="scene name (see `aquasim scenes`)")
     show.add_argument("--seed", type=int, default=0, help="the sequence's seed")
     show.add_argument("--camera", choices=CAMERA_PLACEMENTS, help="rig above or below the water (default: scene's)")
+
+    preview = commands.add_parser("preview", help="write a contact sheet PNG per sequence of a dataset")
+    preview.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
+    preview.add_argument("--out", type=Path, help="output directory (default: DATASET/preview)")
 
     export = commands.add_parser("export", help="export a sequence for other tools")
     export.add_argument("format", choices=["euroc"], help="euroc: the EuRoC ASL layout (mav0/...)")
@@ -59,7 +65,7 @@ def _render(args) -> int:
     width, height = parse_resolution(args.resolution) if args.resolution else (None, None)
     settings = preset(args.preset, engine=args.engine, samples=args.samples, width=width, height=height)
     job = RenderJob(scene=args.scene, n_frames=args.n, sequences=args.sequences, seed=args.seed,
-                    preset=args.preset, settings=settings, camera=args.camera)
+                    preset=args.preset, settings=settings, camera=args.camera, virtual_labels=args.virtual_labels)
     command = "aquasim " + shlex.join(sys.argv[1:])
     manifest = render_job(job, args.out, overwrite=args.overwrite, command=command)
     print(f"wrote {manifest}")
@@ -94,6 +100,14 @@ def _show(args) -> int:
     return 0
 
 
+def _preview(args) -> int:
+    from aquasim.preview import write_previews
+
+    for path in write_previews(args.dataset, args.out):
+        print(f"wrote {path}")
+    return 0
+
+
 def _export(args) -> int:
     from aquasim.sensors.euroc import export_euroc
 
@@ -104,7 +118,8 @@ def _export(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     try:
-        return {"render": _render, "scenes": _scenes, "show": _show, "export": _export}[args.command](args)
+        handlers = {"render": _render, "scenes": _scenes, "show": _show, "preview": _preview, "export": _export}
+        return handlers[args.command](args)
     except AquaSimError as exc:
         print(f"aquasim: error: {exc}", file=sys.stderr)
         return 2

@@ -14,6 +14,7 @@ FORMAT = "aquasim.dataset"
 VERSION = 1
 CAMERAS = ("cam0", "cam1")
 LAYERS = {"rgb": "png", "mask": "png", "labels": "png", "depth": "exr", "flow": "exr"}
+OPTIONAL_LAYERS = {"virtual_labels": "png"}  # listed per frame, null when not written
 SPLITS = ("train", "val", "test")
 
 
@@ -21,10 +22,12 @@ def sequence_id(scene: str, index: int) -> str:
     return f"{scene}/seq_{index:04d}"
 
 
-def frame_files(sequence: str, frame: int) -> dict[str, dict[str, str]]:
-    """Relative POSIX paths of every file of one frame, per camera and layer."""
+def frame_files(sequence: str, frame: int, optional: tuple[str, ...] = ()) -> dict[str, dict[str, str | None]]:
+    """Relative POSIX paths of every file of one frame, per camera and layer (None: optional layer not written)."""
+    layers = LAYERS | {name: ext if name in optional else None for name, ext in OPTIONAL_LAYERS.items()}
     return {
-        cam: {layer: f"{sequence}/{cam}/{layer}/{frame:06d}.{ext}" for layer, ext in LAYERS.items()}
+        cam: {layer: None if ext is None else f"{sequence}/{cam}/{layer}/{frame:06d}.{ext}"
+              for layer, ext in layers.items()}
         for cam in CAMERAS
     }
 
@@ -51,7 +54,7 @@ def write_manifest(root: Path, sequences: list[dict], command: str, blender: str
         for frame in entry["frames"]:
             for cam in CAMERAS:
                 for layer, rel in frame[cam].items():
-                    if not (root / rel).is_file():
+                    if rel is not None and not (root / rel).is_file():
                         raise AquaSimError(f"{root / rel}: missing, so the manifest cannot name it")
     manifest = {
         "format": FORMAT,

@@ -41,3 +41,14 @@ def forward_flow(vector: np.ndarray) -> np.ndarray:
     now, in pixels with y pointing up the image; so u = -Z and v = +W.
     """
     return np.stack([-vector[..., 2], vector[..., 3]], axis=-1).astype(np.float32)
+
+
+def virtual_labels(source: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """uint16: at virtual pixels the id of the object their reflection or refraction shows, 0 elsewhere.
+
+    source is the virtual-source render's red channel, in which objects emit their id exactly.
+    """
+    ids = np.rint(source)
+    if not np.allclose(ids, source, atol=1e-3) or ids.min() < 0:
+        raise ValueError("virtual-source render holds non-integer ids: light leaked into it")
+    return np.where(labels == INTERFACE_ID, ids, 0).astype(np.uint16)

@@ -41,6 +41,7 @@ class RenderJob:
     preset: str
     settings: RenderSettings
     camera: str | None = None
+    virtual_labels: bool = False
 
     def __post_init__(self) -> None:
         if self.n_frames <= 0:
@@ -90,7 +91,7 @@ def render_job(job: RenderJob, root: Path, overwrite: bool = False, command: str
     for index, seed in enumerate(sequence_seeds(job.seed, job.sequences)):
         desc = sample_scene(spec, seed, job.n_frames, job.settings.width, job.settings.height, job.camera)
         entries.append(render_sequence(desc, job.settings, root, sequence_id(job.scene, index), splits[index],
-                                       progress))
+                                       progress, virtual_labels=job.virtual_labels))
     return write_manifest(root, entries, command=command, blender=_blender_version(), aquasim=__version__)
 
 
@@ -122,7 +123,7 @@ def calibration_yaml(rig: StereoRig, T_cam0_imu: np.ndarray) -> str:
 
 
 def frame_done(root: Path, files: dict) -> bool:
-    return all((root / rel).is_file() for cam in CAMERAS for rel in files[cam].values())
+    return all((root / rel).is_file() for cam in CAMERAS for rel in files[cam].values() if rel is not None)
 
 
 def _stereo_rig(desc: SceneDescription) -> StereoRig:
@@ -131,17 +132,21 @@ def _stereo_rig(desc: SceneDescription) -> StereoRig:
 
 
 def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path, seq_id: str, split: str,
-                    progress: Progress | None = None, frames: range | None = None) -> dict:
+                    progress: Progress | None = None, frames: range | None = None,
+                    virtual_labels: bool = False) -> dict:
     """Render (or finish rendering) one sequence and return its manifest entry.
 
     frames limits the work to a slice of the sequence, so a worker process can
     render a share and exit (aquasim.workers recycles processes that way).
+    virtual_labels adds the optional layer naming the object each virtual pixel
+    shows (one more one-sample render per view).
     """
+    optional = optional_layers(virtual_labels)
     seq_dir = root / seq_id
     rig = _stereo_rig(desc)
     T_cam0_imu = np.asarray(desc.parameters.get("T_cam0_imu", np.eye(4)))
     wanted = range(desc.n_frames) if frames is None else frames
-    todo = [i for i in wanted if not frame_done(root, frame_files(seq_id, i))]
+    todo = [i for i in wanted if not frame_done(root, frame_files(seq_id, i, optional))]
     if todo:
         from aquasim.blender import blender_version, build_scene, render_view
 
@@ -160,9 +165,10 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
                 if progress:
                     progress.advance(skipped=True, note=f"{seq_id} ")
                 continue
-            files = frame_files(seq_id, i)
+            files = frame_files(seq_id, i, optional)
             for c, cam in enumerate(CAMERAS):
-                out = render_view(built, c, i, seed=desc.seed, log_path=seq_dir / "blender.log")
+                out = render_view(built, c, i, seed=desc.seed, log_path=seq_dir / "blender.log",
+                                  virtual_source=virtual_labels)
                 noise_rng = np.random.default_rng(np.random.SeedSequence([desc.seed, 2, i, c]))
                 out["rgb"] = add_image_noise(out["rgb"], desc.noise, noise_rng)
                 write_frame(root, files[cam], out)
@@ -170,10 +176,14 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
                 progress.advance(note=f"{seq_id} ")
     elif progress:
         progress.advance(len(wanted), skipped=True, note=f"{seq_id} ")
-    return sequence_entry(desc, seq_id, split)
+    return sequence_entry(desc, seq_id, split, optional)
 
 
-def sequence_entry(desc: SceneDescription, seq_id: str, split: str) -> dict:
+def optional_layers(virtual_labels: bool) -> tuple[str, ...]:
+    return ("virtual_labels",) if virtual_labels else ()
+
+
+def sequence_entry(desc: SceneDescription, seq_id: str, split: str, optional: tuple[str, ...] = ()) -> dict:
     """The manifest entry of a sequence: a pure function of its description, so a planner can write it."""
     rig = _stereo_rig(desc)
     files = {"scene": f"{seq_id}/scene.json", "calib": f"{seq_id}/calib.yaml"}
@@ -189,7 +199,7 @@ def sequence_entry(desc: SceneDescription, seq_id: str, split: str) -> dict:
         "calibration": rig.calibration(),
         "files": files,
         "frames": [
-            {"index": i, "timestamp_ns": timestamp_ns(i, desc.fps), **frame_files(seq_id, i)}
+            {"index": i, "timestamp_ns": timestamp_ns(i, desc.fps), **frame_files(seq_id, i, optional)}
             for i in range(desc.n_frames)
         ],
     }
@@ -211,4 +221,6 @@ def write_frame(root: Path, files: dict[str, str], rendered: dict[str, np.ndarra
     write_exr(root / files["depth"], {"Z": passes.planar_depth(rendered["depth"])})
     flow = passes.forward_flow(rendered["vector"])
     write_exr(root / files["flow"], {"u": flow[..., 0], "v": flow[..., 1]})
+    if files.get("virtual_labels") is not None:
+        write_png(root / files["virtual_labels"], passes.virtual_labels(rendered["virtual_source"], labels))
     write_png(root / files["rgb"], rendered["rgb"])

@@ -1,8 +1,9 @@
-"""Seconds per stereo frame of the harbor scene for each preset, and what the ground-truth passes add.
+"""Seconds per stereo frame of the harbor scene for each preset, and what the ground-truth passes
+and the optional virtual_labels layer add.
 
 Run: .venv/bin/python bench/render.py [--presets tiny preview final] [--frames 2]
-Each preset renders `frames` stereo frames after one warm-up frame, once with the
-ground truth (colour + one-sample pass render) and once colour only.
+Each preset renders `frames` stereo frames after one warm-up frame: colour only,
+with the ground truth (colour + one-sample pass render), and with virtual labels too.
 """
 
 from __future__ import annotations
@@ -17,12 +18,12 @@ from aquasim.scene_spec import load_scene, sample_scene
 from aquasim.settings import PRESETS
 
 
-def seconds_per_stereo_frame(built, frames: int, ground_truth: bool, log: Path) -> float:
-    render_view(built, 0, 0, seed=0, log_path=log, ground_truth=ground_truth)  # warm-up: kernels, BVH, caches
+def seconds_per_stereo_frame(built, frames: int, log: Path, **layers) -> float:
+    render_view(built, 0, 0, seed=0, log_path=log, **layers)  # warm-up: kernels, BVH, caches
     start = time.perf_counter()
     for frame in range(1, frames + 1):
         for camera in (0, 1):
-            render_view(built, camera, frame, seed=0, log_path=log, ground_truth=ground_truth)
+            render_view(built, camera, frame, seed=0, log_path=log, **layers)
     return (time.perf_counter() - start) / frames
 
 
@@ -32,18 +33,20 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=2)
     args = parser.parse_args()
     spec = load_scene("harbor")
-    print(f"{'preset':8s} {'resolution':>10s} {'samples':>7s} {'s/stereo frame':>15s} {'colour only':>12s} "
-          f"{'passes add':>10s}")
+    print(f"{'preset':8s} {'resolution':>10s} {'samples':>7s} {'colour only':>12s} {'+ ground truth':>15s} "
+          f"{'(adds)':>8s} {'+ virtual labels':>17s} {'(adds)':>8s}")
     with tempfile.TemporaryDirectory() as scratch:
         log = Path(scratch) / "blender.log"
         for name in args.presets:
             settings = PRESETS[name]
             desc = sample_scene(spec, seed=0, n_frames=args.frames + 1, width=settings.width, height=settings.height)
             built = build_scene(desc, settings)
-            with_gt = seconds_per_stereo_frame(built, args.frames, True, log)
-            colour = seconds_per_stereo_frame(built, args.frames, False, log)
-            print(f"{name:8s} {settings.width:>5d}x{settings.height:<4d} {settings.samples:>7d} {with_gt:>15.2f} "
-                  f"{colour:>12.2f} {100 * (with_gt / colour - 1):>9.1f}%", flush=True)
+            colour = seconds_per_stereo_frame(built, args.frames, log, ground_truth=False)
+            with_gt = seconds_per_stereo_frame(built, args.frames, log)
+            with_vl = seconds_per_stereo_frame(built, args.frames, log, virtual_source=True)
+            print(f"{name:8s} {settings.width:>5d}x{settings.height:<4d} {settings.samples:>7d} {colour:>12.2f} "
+                  f"{with_gt:>15.2f} {100 * (with_gt / colour - 1):>7.0f}% {with_vl:>17.2f} "
+                  f"{100 * (with_vl / with_gt - 1):>7.0f}%", flush=True)
 
 
 if __name__ == "__main__":

@@ -32,6 +32,8 @@ class BuiltScene:
     settings: RenderSettings
     volume_scales: list  # the water materials' Value nodes that scale their volume densities
     object_poses: dict  # instance id -> (n_frames + 1, 4, 4) poses as keyed, floating ones riding the waves
+    virtual_source_material: bpy.types.Material
+    sun: bpy.types.Object
 
 
 def blender_frame(index: int) -> int:
@@ -48,7 +50,7 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     scene.render.resolution_percentage = 100
     scene.frame_start, scene.frame_end = blender_frame(0), blender_frame(desc.n_frames - 1)
     _add_world(scene, desc.light)
-    _add_sun(scene, desc.light)
+    sun = _add_sun(scene, desc.light)
     water = None
     if desc.water is not None:
         water = _add_water(scene, desc.water, desc.fps, desc.n_frames)
@@ -64,8 +66,9 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     cameras = tuple(_add_camera(scene, f"cam{c}", desc, c) for c in range(2))
     volume_scales = [m.node_tree.nodes[VOLUME_SCALE] for m in bpy.data.materials
                      if m.node_tree is not None and VOLUME_SCALE in m.node_tree.nodes]
+    ior = desc.water.ior if desc.water is not None else 1.333
     return BuiltScene(scene=scene, cameras=cameras, settings=settings, volume_scales=volume_scales,
-                      object_poses=object_poses)
+                      object_poses=object_poses, virtual_source_material=_virtual_source_material(ior), sun=sun)
 
 
 def _node_tree(owner):
@@ -97,7 +100,7 @@ def _add_world(scene, light: Light) -> None:
     tree.links.new(background.outputs["Background"], output.inputs["Surface"])
 
 
-def _add_sun(scene, light: Light) -> None:
+def _add_sun(scene, light: Light):
     data = bpy.data.lights.new("sun", "SUN")
     data.energy = light.sun_strength
     data.color = light.sun_colour
@@ -111,6 +114,7 @@ def _add_sun(scene, light: Light) -> None:
     sun.rotation_mode = "QUATERNION"
     sun.rotation_quaternion = (-to_sun).to_track_quat("-Z", "Y")
     scene.collection.objects.link(sun)
+    return sun
 
 
 def _metric_noise(tree):
@@ -211,6 +215,60 @@ def _closing_material(water: Water) -> bpy.types.Material:
     return mat
 
 
+#: Face attribute of the water mesh: 1 on the faces that only close the volume, 0 on the interface.
+CLOSING_ATTRIBUTE = "aquasim_closing"
+
+
+def _virtual_source_material(ior: float) -> bpy.types.Material:
+    """The override of the virtual-source render: objects emit their instance id (red channel), the
+    interface is a perfect mirror or refractor, whichever of the two Fresnel weighs more, and the
+    closing faces stay transparent. A virtual pixel then reads the id of what its image shows."""
+    mat = bpy.data.materials.new("virtual_source")
+    tree = _node_tree(mat)
+    info = tree.nodes.new("ShaderNodeObjectInfo")
+    emission = tree.nodes.new("ShaderNodeEmission")
+    emission.inputs["Strength"].default_value = 1.0
+    combine = tree.nodes.new("ShaderNodeCombineColor")
+    tree.links.new(info.outputs["Object Index"], combine.inputs["Red"])
+    tree.links.new(combine.outputs["Color"], emission.inputs["Color"])
+    fresnel = tree.nodes.new("ShaderNodeFresnel")
+    fresnel.inputs["IOR"].default_value = ior
+    mostly_reflected = tree.nodes.new("ShaderNodeMath")
+    mostly_reflected.operation = "GREATER_THAN"
+    mostly_reflected.inputs[1].default_value = 0.5
+    tree.links.new(fresnel.outputs["Fac"], mostly_reflected.inputs[0])
+    refraction = tree.nodes.new("ShaderNodeBsdfRefraction")
+    refraction.inputs["IOR"].default_value = ior
+    refraction.inputs["Roughness"].default_value = 0.0
+    mirror = tree.nodes.new("ShaderNodeBsdfGlossy")
+    mirror.inputs["Roughness"].default_value = 0.0
+    for lobe in (refraction, mirror):  # white: a bounce must not scale the id the ray carries
+        lobe.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    interface = tree.nodes.new("ShaderNodeMixShader")
+    tree.links.new(mostly_reflected.outputs["Value"], interface.inputs["Fac"])
+    tree.links.new(refraction.outputs["BSDF"], interface.inputs[1])
+    tree.links.new(mirror.outputs["BSDF"], interface.inputs[2])
+    closing = tree.nodes.new("ShaderNodeAttribute")
+    closing.attribute_type = "GEOMETRY"
+    closing.attribute_name = CLOSING_ATTRIBUTE
+    water = tree.nodes.new("ShaderNodeMixShader")
+    tree.links.new(closing.outputs["Fac"], water.inputs["Fac"])
+    tree.links.new(interface.outputs["Shader"], water.inputs[1])
+    tree.links.new(tree.nodes.new("ShaderNodeBsdfTransparent").outputs["BSDF"], water.inputs[2])
+    is_water = tree.nodes.new("ShaderNodeMath")
+    is_water.operation = "COMPARE"
+    is_water.inputs[1].default_value = float(INTERFACE_ID)
+    is_water.inputs[2].default_value = 0.5
+    tree.links.new(info.outputs["Object Index"], is_water.inputs[0])
+    surface = tree.nodes.new("ShaderNodeMixShader")
+    tree.links.new(is_water.outputs["Value"], surface.inputs["Fac"])
+    tree.links.new(emission.outputs["Emission"], surface.inputs[1])
+    tree.links.new(water.outputs["Shader"], surface.inputs[2])
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(surface.outputs["Shader"], output.inputs["Surface"])
+    return mat
+
+
 def _add_water(scene, water: Water, fps: float, n_frames: int):
     vertices, faces, materials = water_body_mesh(water.size_m, water.grid_step_m, water.bottom_m)
     mesh = bpy.data.meshes.new("water")
@@ -219,6 +277,8 @@ def _add_water(scene, water: Water, fps: float, n_frames: int):
     mesh.materials.append(_closing_material(water))
     mesh.polygons.foreach_set("material_index", materials)
     mesh.validate()
+    closing = mesh.attributes.new(CLOSING_ATTRIBUTE, "FLOAT", "FACE")
+    closing.data.foreach_set("value", [float(m) for m in materials])
     mesh["aquasim_top_vertices"] = int(np.sum(vertices[:, 2] == 0.0))  # the top grid comes first
     obj = bpy.data.objects.new("water", mesh)
     obj.pass_index = INTERFACE_ID

@@ -64,6 +64,7 @@ def _configure_cycles(scene, settings: RenderSettings, samples: int, denoise: bo
     cycles.use_denoising = denoise
     cycles.max_bounces = max_bounces
     cycles.transmission_bounces = min(settings.transmission_bounces, max_bounces)
+    cycles.glossy_bounces = max_bounces  # every bounce limit is set before every render: no state carries over
     cycles.volume_bounces = settings.volume_bounces
     cycles.transparent_max_bounces = 16  # the closing faces are transparent: never let them end a path
     cycles.caustics_reflective = False
@@ -108,8 +109,9 @@ def _render_to_files(scene, exr_path: Path | None, png_path: Path | None) -> Non
 
 
 def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path: Path,
-                ground_truth: bool = True) -> dict[str, np.ndarray]:
-    """{'rgb': uint8 (H,W,3), 'depth': (H,W), 'vector': (H,W,4), 'object_index': (H,W)} of one view.
+                ground_truth: bool = True, virtual_source: bool = False) -> dict[str, np.ndarray]:
+    """{'rgb': uint8 (H,W,3), 'depth': (H,W), 'vector': (H,W,4), 'object_index': (H,W)} of one view,
+    plus 'virtual_source' (H,W): the id each pixel's reflected or refracted ray reaches, when asked for.
 
     ground_truth=False renders the colour image alone (bench/render.py measures what the passes cost).
     """
@@ -140,10 +142,39 @@ def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path:
         finally:
             _set_volume_scale(built, 1.0)
         channels = read_exr(exr)
+        if virtual_source:
+            source = _render_virtual_source(built, Path(scratch) / "source.exr")
     passes = {name: np.stack([channels[c] for c in names], axis=-1) for name, names in PASS_CHANNELS.items()}
-    return {
+    out = {
         "rgb": rgb,
         "depth": passes["depth"][..., 0],
         "vector": passes["vector"],
         "object_index": passes["object_index"][..., 0],
     }
+    if virtual_source:
+        out["virtual_source"] = source
+    return out
+
+
+def _render_virtual_source(built: BuiltScene, exr: Path) -> np.ndarray:
+    """One sample at the pixel centre with the virtual-source override, no sky, no sun, no volumes:
+    the red channel is the instance id the camera ray reaches after the interface (0 for nothing)."""
+    scene = built.scene
+    layer = scene.view_layers[0]
+    world = scene.world
+    _enable_ground_truth_passes(layer, False)
+    _configure_cycles(scene, built.settings, samples=1, denoise=False, max_bounces=8)
+    scene.cycles.transmission_bounces = 8
+    scene.cycles.filter_width = 0.01
+    layer.material_override = built.virtual_source_material
+    scene.world = None
+    built.sun.hide_render = True
+    _set_volume_scale(built, 0.0)
+    try:
+        _render_to_files(scene, exr, None)
+    finally:
+        layer.material_override = None
+        scene.world = world
+        built.sun.hide_render = False
+        _set_volume_scale(built, 1.0)
+    return read_exr(exr)["ViewLayer.Combined.R"]

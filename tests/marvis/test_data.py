@@ -1,0 +1,155 @@
+"""The manifest reader, the per-sample features and their cache, and the augmentation."""
+
+import hashlib
+import json
+
+import cv2
+import numpy as np
+import OpenEXR
+import pytest
+import torch
+
+from marvis.data import Augmentation, FeatureSettings, MarvisSamples, read_manifest
+from marvis.errors import MarvisError
+from marvis.lme import LocalMotionEntropy
+from tests.marvis.synthetic_dataset import write_dataset
+
+
+def rewrite_manifest(root, change):
+    manifest = json.loads((root / "manifest.json").read_text())
+    change(manifest)
+    (root / "manifest.json").write_text(json.dumps(manifest))
+
+
+def read_exr_flow(path) -> np.ndarray:
+    channels = OpenEXR.File(str(path), separate_channels=True).parts[0].channels
+    return np.stack([channels["u"].pixels, channels["v"].pixels], axis=-1).astype(np.float32)
+
+
+def test_manifest_is_read_with_splits_cameras_and_its_hash(synthetic_dataset):
+    dataset = read_manifest(synthetic_dataset)
+    assert [s.split for s in dataset.sequences] == ["train", "train", "val", "test"]
+    assert [s.camera for s in dataset.sequences] == ["above", "below", "above", "below"]
+    assert dataset.manifest_sha256 == hashlib.sha256((synthetic_dataset / "manifest.json").read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda m: m.update(version=2), "dataset version 2; this marvis reads version 1"),
+        (lambda m: m.update(format="something.else"), "format 'something.else'"),
+        (lambda m: m["sequences"][0]["frames"][1]["cam0"].update(rgb="../../etc/passwd"), "leaves the dataset root"),
+        (lambda m: m["sequences"][0]["frames"][0]["cam1"].update(mask="/tmp/mask.png"), "leaves the dataset root"),
+        (lambda m: m["sequences"][1].update(split="holdout"), "split 'holdout'"),
+    ],
+)
+def test_bad_manifests_are_refused_with_a_reason(tmp_path, change, message):
+    root = write_dataset(tmp_path / "d", splits=("train", "val"), n_frames=2)
+    rewrite_manifest(root, change)
+    with pytest.raises(MarvisError, match=message):
+        read_manifest(root)
+
+
+def test_a_directory_without_manifest_says_so(tmp_path):
+    with pytest.raises(MarvisError, match="manifest.json does not exist"):
+        read_manifest(tmp_path)
+
+
+def test_a_split_without_sequences_is_a_clear_error(tmp_path):
+    root = write_dataset(tmp_path / "d", splits=("train", "test"), n_frames=2)
+    with pytest.raises(MarvisError, match="no val samples"):
+        MarvisSamples([read_manifest(root)], "val", FeatureSettings(), tmp_path / "cache")
+
+
+def test_sample_is_gray_t_lme_of_the_forward_flow_from_t_minus_1_and_mask_t(synthetic_dataset, tmp_path):
+    dataset = read_manifest(synthetic_dataset)
+    settings = FeatureSettings(flow="ground_truth", egc=False)
+    samples = MarvisSamples([dataset], "val", settings, tmp_path / "cache")
+    assert len(samples) == 3  # pairs (0, 1), (1, 2), (2, 3) of the one val sequence of 4 frames
+    sample = samples[1]  # the pair (1, 2)
+    frames = dataset.sequences[2].frames
+    gray = cv2.cvtColor(cv2.imread(str(synthetic_dataset / frames[2]["cam0"]["rgb"])), cv2.COLOR_BGR2GRAY)
+    mask = cv2.imread(str(synthetic_dataset / frames[2]["cam0"]["mask"]), cv2.IMREAD_UNCHANGED)
+    assert sample["input"].shape == (2, 36, 64) and sample["mask"].shape == sample["egc"].shape == (1, 36, 64)
+    np.testing.assert_allclose(sample["input"][0].numpy(), gray / 255, atol=1e-6)
+    np.testing.assert_array_equal(sample["mask"][0].numpy(), (mask == 255).astype(np.float32))
+    lme = LocalMotionEntropy(windows=(7,))
+    # The dataset's flow of frame t-1 is the flow t-1 -> t; frame t's own file belongs to the next pair.
+    expected = lme(torch.from_numpy(read_exr_flow(synthetic_dataset / frames[1]["cam0"]["flow"])).permute(2, 0, 1)[None])[0]
+    wrong = lme(torch.from_numpy(read_exr_flow(synthetic_dataset / frames[2]["cam0"]["flow"])).permute(2, 0, 1)[None])[0]
+    torch.testing.assert_close(sample["input"][1:], expected, atol=2e-3, rtol=1e-3)  # cached as float16
+    assert (sample["input"][1:] - wrong).abs().max() > 0.1
+
+
+def test_features_are_cached_read_back_and_rebuilt_for_other_settings(synthetic_dataset, tmp_path):
+    dataset = read_manifest(synthetic_dataset)
+    samples = MarvisSamples([dataset], "val", FeatureSettings(), tmp_path / "cache")
+    first = samples[0]
+    path = samples.cache_path(0)
+    assert path.is_file()
+    # What the cache holds is what a sample is made of: change the file, and the sample changes.
+    with np.load(path) as arrays:
+        cached = {name: arrays[name] for name in arrays.files}
+    cached["gray"] = np.zeros_like(cached["gray"])
+    np.savez(path, **cached)
+    assert samples[0]["input"][0].abs().max() == 0 and first["input"][0].abs().max() > 0
+    # Other settings have another key: a new file, built from the frames, with their shape.
+    other = MarvisSamples([dataset], "val", FeatureSettings(lme_windows=(5, 9), resolution=(32, 18)), tmp_path / "cache")
+    assert other.cache_path(0) != path
+    sample = other[0]
+    assert other.cache_path(0).is_file() and sample["input"].shape == (3, 18, 32)
+    assert sample["input"][0].abs().max() > 0
+
+
+def test_epipolar_map_is_larger_in_the_water_where_cam1_is_shifted_off_the_epipolar_line(tmp_path):
+    root = write_dataset(tmp_path / "d", splits=("train",), n_frames=2, width=192, height=108)
+    samples = MarvisSamples([read_manifest(root)], "train", FeatureSettings(), tmp_path / "cache")
+    sample = samples[0]
+    egc, mask = sample["egc"][0], sample["mask"][0] > 0
+    assert (egc[mask] > 0).sum() >= 3 and (egc[~mask] > 0).sum() >= 3
+    assert egc[mask][egc[mask] > 0].median() > 0.5 > egc[~mask][egc[~mask] > 0].median()
+
+
+def sample_arrays(seed=0, height=12, width=16):
+    rng = np.random.default_rng(seed)
+    return {
+        "gray": (rng.random((height, width)) * 255).astype(np.uint8),
+        "lme": rng.random((1, height, width)).astype(np.float16),
+        "mask": (rng.random((height, width)) < 0.5).astype(np.uint8),
+        "egc": rng.random((height, width)).astype(np.float16),
+    }
+
+
+def test_augmentation_flips_every_map_together_and_jitters_only_gray():
+    arrays = sample_arrays()
+    flip_only = Augmentation(gain=(1, 1), bias=(0, 0), gamma=(1, 1), noise_std=(0, 0), blur_probability=0, flip_probability=1)
+    flipped = flip_only(arrays, np.random.default_rng(0))
+    for name in ("lme", "mask", "egc"):
+        np.testing.assert_array_equal(flipped[name], arrays[name][..., ::-1])
+    np.testing.assert_allclose(flipped["gray"], arrays["gray"][:, ::-1] / 255, atol=1e-6)
+    jitter_only = Augmentation(flip_probability=0, blur_probability=1)
+    jittered = jitter_only(arrays, np.random.default_rng(1))
+    for name in ("lme", "mask", "egc"):
+        np.testing.assert_array_equal(jittered[name], arrays[name])
+    assert jittered["gray"].min() >= 0 and jittered["gray"].max() <= 1
+    assert np.abs(jittered["gray"] - arrays["gray"] / 255).mean() > 0.01
+
+
+def test_the_lme_of_a_mirrored_or_reversed_flow_is_the_mirrored_or_same_lme():
+    # Why a flip may be applied to cached LME maps, and why predict may use the flow 1 -> 0 for frame 0.
+    flow = torch.randn(1, 2, 30, 40) * 3
+    lme = LocalMotionEntropy(windows=(7,))
+    mirrored = torch.stack([-flow[:, 0].flip(-1), flow[:, 1].flip(-1)], dim=1)
+    torch.testing.assert_close(lme(mirrored), lme(flow).flip(-1), atol=1e-5, rtol=0)
+    torch.testing.assert_close(lme(-flow), lme(flow), atol=1e-5, rtol=0)
+
+
+def test_augmentation_depends_on_seed_epoch_and_index_only(synthetic_dataset, tmp_path):
+    dataset = read_manifest(synthetic_dataset)
+    samples = MarvisSamples([dataset], "train", FeatureSettings(), tmp_path / "cache", Augmentation(), seed=3)
+    samples.epoch = 1
+    first = samples[2]["input"]
+    samples[0], samples[5]  # other samples in between do not change sample 2
+    torch.testing.assert_close(samples[2]["input"], first, atol=0, rtol=0)
+    samples.epoch = 2
+    assert not torch.equal(samples[2]["input"], first)
