@@ -16,12 +16,12 @@ MARGIN = 200
 
 
 def _label_colours(labels: np.ndarray) -> np.ndarray:
-    """A fixed colour per id (golden-ratio hues), black background, white interface."""
+    """A fixed colour per id (golden-ratio hues), black background, pale blue interface."""
     hue = (labels.astype(np.float64) * 0.618034 % 1.0 * 179).astype(np.uint8)
     hsv = np.stack([hue, np.full_like(hue, 200), np.full_like(hue, 230)], axis=-1)
     rgb = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
     rgb[labels == 0] = 0
-    rgb[labels == 1] = 255
+    rgb[labels == 1] = (170, 210, 255)
     return rgb
 
 

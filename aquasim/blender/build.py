@@ -392,6 +392,7 @@ def _add_object(scene, spec: SceneObject, poses: np.ndarray) -> None:
     mesh.polygons.foreach_set("material_index", spec.face_materials.tolist())
     if spec.smooth:
         mesh.shade_smooth()
+        mesh.set_sharp_from_angle(angle=math.radians(40.0))  # keep box edges, caps and chines crisp
     mesh.validate()
     obj = bpy.data.objects.new(mesh.name, mesh)
     obj.pass_index = spec.instance_id
