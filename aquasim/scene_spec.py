@@ -10,14 +10,14 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from aquasim.camera import Intrinsics, StereoRig
 from aquasim.errors import AquaSimError
-from aquasim.objects import CATEGORIES, make_object
+from aquasim.objects import CATEGORIES, load_mesh_object, make_object
 from aquasim.scene import (FIRST_OBJECT_ID, MEDIA, Floor, ImageNoise, Light, SceneDescription, SurfaceTexture,
                            Water, Waves)
 from aquasim.sensors.imu import GRADES, imu_grade
@@ -45,7 +45,7 @@ SCHEMA: dict[str, dict[str, object]] = {
             "above_height_m": "range", "above_pitch_deg": "range", "below_depth_m": "range",
             "below_pitch_deg": "range", "speed_m_s": "range"},
 }
-OBJECT_SCHEMA = {"category": CATEGORIES, "count": "count", "medium": MEDIA, "distance_m": "range"}
+OBJECT_SCHEMA = {"category": CATEGORIES, "count": "count", "medium": MEDIA, "distance_m": "range", "mesh": "mesh"}
 TOP_LEVEL = {"name", "description", "extends", "objects", *SCHEMA}
 
 
@@ -108,6 +108,10 @@ def _validate(path: Path, raw: dict) -> None:
             if key not in group:
                 raise AquaSimError(f"{path}: {where}{key} is missing; allowed: {', '.join(OBJECT_SCHEMA[key])}")
         for key, value in group.items():
+            if key == "category" and "mesh" in group:
+                if not (isinstance(value, str) and value):
+                    raise AquaSimError(f"{path}: {where}category = {value!r} is not allowed; expected a name")
+                continue  # a user's mesh names its own category
             _check_value(path, where + key, value, OBJECT_SCHEMA[key])
 
 
@@ -135,6 +139,9 @@ def _check_value(path: Path, key: str, value, kind) -> None:
     elif kind == "int":
         if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
             bad("a positive integer")
+    elif kind == "mesh":
+        if not isinstance(value, str) or not (path.parent / value).is_file():
+            bad(f"a mesh file (GLB/GLTF/OBJ/PLY/STL) relative to {path.parent}")
     elif kind == "count":
         ok = (isinstance(value, int) and not isinstance(value, bool) and value >= 0) or (
             isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) for v in value)
@@ -263,11 +270,14 @@ def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsic
         distance_range = group.get("distance_m", [3.0, 12.0])
         lo, hi = distance_range if isinstance(distance_range, list) else (distance_range, distance_range)
         for _ in range(count):
-            object_seed = int(rng.integers(0, 2**63 - 1))
+            object_rng = np.random.default_rng(int(rng.integers(0, 2**63 - 1)))
             yaw = float(rng.uniform(0, 2 * math.pi))
-            probe = make_object(group["category"], FIRST_OBJECT_ID, group["medium"], np.eye(4)[None],
-                                np.random.default_rng(object_seed))
-            radius = 0.5 * float(np.hypot(*np.ptp(probe.vertices[:, :2], axis=0)))
+            if "mesh" in group:
+                shape = load_mesh_object(spec.path.parent / group["mesh"], FIRST_OBJECT_ID, group["category"],
+                                         group["medium"], np.eye(4)[None], object_rng)
+            else:
+                shape = make_object(group["category"], FIRST_OBJECT_ID, group["medium"], np.eye(4)[None], object_rng)
+            radius = 0.5 * float(np.hypot(*np.ptp(shape.vertices[:, :2], axis=0)))
             for _attempt in range(100):
                 distance = float(rng.uniform(lo, hi))
                 bearing = heading + float(rng.uniform(-half_fov, half_fov))
@@ -282,6 +292,5 @@ def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsic
             pose[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
             pose[:3, 3] = [xy[0], xy[1], z]
             footprints.append((xy, radius))
-            placed.append(make_object(group["category"], FIRST_OBJECT_ID + len(placed), group["medium"],
-                                      pose[None], np.random.default_rng(object_seed)))
+            placed.append(replace(shape, instance_id=FIRST_OBJECT_ID + len(placed), poses=pose[None]))
     return tuple(placed)

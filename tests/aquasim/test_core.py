@@ -164,3 +164,24 @@ def test_reader_refuses_unknown_versions_and_formats(tmp_path):
         read_manifest(tmp_path)
     _manifest(tmp_path)
     assert read_manifest(tmp_path)["version"] == 1
+
+
+def test_a_scene_can_extend_another_and_name_a_users_mesh(tmp_path):
+    import trimesh.creation
+
+    trimesh.creation.box(extents=(2.0, 1.0, 0.5)).export(tmp_path / "crate.stl")
+    (tmp_path / "base.toml").write_text('description = "base"\n[waves]\nheight_m = 0.3\nchoppiness = 0.5\n')
+    (tmp_path / "child.toml").write_text(
+        'extends = "base"\ndescription = "child"\n[waves]\nheight_m = 0.1\n'
+        '[[objects]]\ncategory = "crate"\nmesh = "crate.stl"\nmedium = "floating"\ncount = 2\n')
+    spec = load_scene("child", tmp_path)
+    assert spec.sections["waves"] == {"height_m": 0.1, "choppiness": 0.5} and spec.description == "child"
+    desc = sample_scene(spec, 1, 2, 32, 18)
+    assert [o.category for o in desc.objects] == ["crate", "crate"]
+    np.testing.assert_allclose(np.ptp(desc.objects[0].vertices, axis=0), (2.0, 1.0, 0.5))
+    (tmp_path / "loop.toml").write_text('extends = "loop"\n')
+    with pytest.raises(AquaSimError, match="cycle"):
+        load_scene("loop", tmp_path)
+    (tmp_path / "missing.toml").write_text('[[objects]]\ncategory = "x"\nmesh = "nope.glb"\nmedium = "floating"\n')
+    with pytest.raises(AquaSimError, match="objects\\[0\\].mesh"):
+        load_scene("missing", tmp_path)
