@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench clean
+.PHONY: install demo test test-all bench dataset dataset-paper train clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,20 @@ test-all: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/render.py
+
+# Multi-scene datasets from configs/dataset/*.toml (docs/datasets.md); rerun to resume after an interruption.
+dataset: $(STAMP)
+	$(BIN)/aquasim dataset build --config configs/dataset/default.toml --out data/dataset
+	$(BIN)/aquasim validate data/dataset
+
+dataset-paper: $(STAMP)
+	$(BIN)/aquasim dataset build --config configs/dataset/paper.toml --out data/dataset_paper
+	$(BIN)/aquasim validate data/dataset_paper
+
+# A first real model on `make dataset`'s output (docs/marvis.md); checkpoints and caches go under runs/.
+train: $(STAMP)
+	$(BIN)/marvis train --data data/dataset --resolution 480x270 --epochs 20 --threads 2 --out runs/marvis_dataset
+	$(BIN)/marvis eval --checkpoint runs/marvis_dataset/best.pt --data data/dataset --split test --json runs/marvis_dataset/test.json
 
 clean:
 	rm -rf $(VENV) data runs

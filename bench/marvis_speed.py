@@ -25,7 +25,7 @@ PAPER_FPS_CPU = 8.06
 
 def time_flow_only(name: str, front_end, frames) -> None:
     samples = []
-    for gray_prev, gray_curr in zip(frames, frames[1:]):
+    for gray_prev, gray_curr in zip(frames, frames[1:], strict=False):
         start = time.perf_counter()
         front_end(gray_prev, gray_curr)
         samples.append(time.perf_counter() - start)
@@ -60,7 +60,9 @@ def main() -> None:
             reference = torch.sigmoid(network(x))
             with torch.autocast("cpu", dtype=torch.bfloat16):
                 low_precision = torch.sigmoid(compiled(x).float())
-        print(f"  bfloat16 vs float32 probabilities: max difference {(low_precision - reference).abs().max().item():.4f}")
+        print(
+            f"  bfloat16 vs float32 probabilities: max difference {(low_precision - reference).abs().max().item():.4f}"
+        )
     if args.flow_front_ends:
         frames = synthetic_sequence(3, WIDTH, HEIGHT)
         time_flow_only("Farneback", FarnebackFlow(), frames)

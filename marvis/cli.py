@@ -1,22 +1,159 @@
-"""`marvis` command line. Training, evaluation and prediction land with their issues; today it reports what exists."""
+"""`marvis` command line: train, eval, predict, bench."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+from marvis.errors import MarvisError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error in one line (and exit code 2), like every other input error."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="marvis", description="MARVIS: real/virtual segmentation on water.")
+    parser.add_argument("--version", action="version", version=_version())
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    train = commands.add_parser("train", help="train on AquaSim datasets (split train, validated on val)")
+    train.add_argument("--data", action="append", help="dataset root holding manifest.json (repeat for several)")
+    train.add_argument("--config", type=Path, help="TOML file of training settings (TrainConfig field names)")
+    train.add_argument("--epochs", type=int, help="epochs (default 30)")
+    train.add_argument("--batch-size", type=int, help="samples per step and process (default 8)")
+    train.add_argument("--lr", type=float, help="initial AdamW learning rate (default 1e-3)")
+    train.add_argument("--resolution", help="WIDTHxHEIGHT to train at, e.g. 480x270 (default: as rendered)")
+    train.add_argument("--flow", choices=["dis", "farneback", "ground_truth"], help="flow front end (default dis)")
+    train.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
+    train.add_argument("--workers", type=int, help="DataLoader workers per process (default 2)")
+    train.add_argument("--threads", type=int, help="torch threads per process (default: one per core)")
+    train.add_argument("--seed", type=int, help="default 0")
+    train.add_argument("--cache-dir", help="where per-sample features are cached (default runs/feature_cache)")
+    train.add_argument("--no-augment", action="store_true", help="train without photometric jitter and flips")
+    train.add_argument("--out", help="run directory: checkpoints, metrics.csv, curves.png (default runs/marvis)")
+    train.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+
+    evaluate = commands.add_parser("eval", help="IoU, F1, precision, recall of a checkpoint on a split")
+    evaluate.add_argument("--checkpoint", type=Path, required=True)
+    evaluate.add_argument("--data", action="append", required=True, help="dataset root (repeat for several)")
+    evaluate.add_argument("--split", default="test", choices=["train", "val", "test"], help="default test")
+    evaluate.add_argument("--json", type=Path, help="also write the report as JSON to this file")
+    evaluate.add_argument(
+        "--cache-dir", default="runs/feature_cache", help="feature cache (default runs/feature_cache)"
+    )
+    evaluate.add_argument("--workers", type=int, default=2, help="DataLoader workers (default 2)")
+
+    predict = commands.add_parser("predict", help="masks and an overlay for a video or a frame directory")
+    predict.add_argument("--checkpoint", type=Path, required=True)
+    predict.add_argument("--input", type=Path, required=True, help="video file or directory of frames (cam0)")
+    predict.add_argument(
+        "--out", type=Path, required=True, help="writes OUT/masks/ and OUT/overlay.mp4 or OUT/overlay/"
+    )
+
+    bench = commands.add_parser("bench", help="parameters and frames per second per stage")
+    bench.add_argument("--checkpoint", type=Path, required=True)
+    bench.add_argument("--resolution", default="960x540", help="WIDTHxHEIGHT (default 960x540)")
+    bench.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads (default 1)")
+    bench.add_argument("--frames", type=int, default=21, help="frames timed (pairs = frames - 1; default 21)")
+    bench.add_argument("--no-compile", action="store_true", help="time only the eager network")
+    return parser
+
+
+def _version() -> str:
+    from marvis import __version__
+
+    return __version__
+
+
+def _train(args) -> int:
+    from marvis.data import parse_resolution
+    from marvis.train import config_with_overrides, read_config_file, train
+
+    base = read_config_file(args.config) if args.config else {}
+    config = config_with_overrides(
+        base,
+        data=tuple(args.data) if args.data else None,
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        resolution=parse_resolution(args.resolution) if args.resolution else None,
+        flow=args.flow,
+        device=args.device,
+        workers=args.workers,
+        threads=args.threads,
+        seed=args.seed,
+        cache_dir=args.cache_dir,
+        augment=False if args.no_augment else None,
+        out=args.out,
+        resume=True if args.resume else None,
+    )
+    result = train(config)
+    if result.rank == 0:
+        print(f"wrote {result.last_checkpoint} and {result.best_checkpoint}")
+    return 0
+
+
+def _eval(args) -> int:
+    from marvis.evaluate import evaluate, format_table, report_json
+
+    report = evaluate(args.checkpoint, args.data, args.split, cache_dir=args.cache_dir, workers=args.workers)
+    print(format_table(report))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(report_json(report) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _predict(args) -> int:
+    from marvis.predict import predict
+
+    frames = predict(args.checkpoint, args.input, args.out)
+    print(f"wrote {frames} masks to {args.out / 'masks'}")
+    return 0
+
+
+def _bench(args) -> int:
+    from marvis.bench import bench
+    from marvis.checkpoint import load_model
+    from marvis.data import parse_resolution
+    from marvis.model import count_parameters
+
+    if args.threads < 1 or args.frames < 2:
+        raise MarvisError(f"--threads must be >= 1 and --frames >= 2, got {args.threads} and {args.frames}")
+    width, height = parse_resolution(args.resolution)
+    model, settings, _ = load_model(args.checkpoint)
+    print(f"{args.checkpoint}: {count_parameters(model):,} parameters (paper 1.56M without its RAFT-S flow)")
+    for line in bench(
+        model,
+        settings.lme_windows,
+        width,
+        height,
+        args.frames,
+        args.threads,
+        compile_network=not args.no_compile,
+        dis_preset=settings.dis_preset,
+    ):
+        print(line)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="marvis", description="MARVIS: real/virtual segmentation on water.")
-    parser.add_argument("--version", action="store_true", help="print the version")
-    args = parser.parse_args(argv)
-    if args.version:
-        from marvis import __version__
-
-        print(__version__)
-        return 0
-    parser.print_help()
-    return 0
+    args = _build_parser().parse_args(argv)
+    handlers = {"train": _train, "eval": _eval, "predict": _predict, "bench": _bench}
+    try:
+        return handlers[args.command](args)
+    except MarvisError as exc:
+        print(f"marvis: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("marvis: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

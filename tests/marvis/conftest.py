@@ -23,8 +23,16 @@ def synthetic_dataset(tmp_path_factory):
 
 
 def tiny_train_config(dataset, out, **changes) -> TrainConfig:
-    settings = dict(data=(str(dataset),), out=str(out), epochs=2, batch_size=2, workers=0, threads=1,
-                    cache_dir=str(out.parent / "feature_cache"), progress=False)
+    settings = dict(
+        data=(str(dataset),),
+        out=str(out),
+        epochs=2,
+        batch_size=2,
+        workers=0,
+        threads=1,
+        cache_dir=str(out.parent / "feature_cache"),
+        progress=False,
+    )
     return TrainConfig(**{**settings, **changes})
 
 

@@ -22,10 +22,13 @@ def write_exr(path: Path, channels: dict[str, np.ndarray]) -> None:
         exr.write(str(path))
 
 
-def write_sequence(root: Path, sequence_id: str, split: str, n_frames: int, width: int, height: int,
-                   seed: int, camera: str = "above") -> dict:
+def write_sequence(
+    root: Path, sequence_id: str, split: str, n_frames: int, width: int, height: int, seed: int, camera: str = "above"
+) -> dict:
     rng = np.random.default_rng(seed)
-    shore = cv2.GaussianBlur((rng.random((height, width + n_frames + 2 * DISPARITY_PX)) * 255).astype(np.uint8), (0, 0), 1.5)
+    shore = cv2.GaussianBlur(
+        (rng.random((height, width + n_frames + 2 * DISPARITY_PX)) * 255).astype(np.uint8), (0, 0), 1.5
+    )
     water_row = int(height * WATER_ROW_FRACTION)
     fx = float(width)
     K = [[fx, 0.0, (width - 1) / 2], [0.0, fx, (height - 1) / 2], [0.0, 0.0, 1.0]]
@@ -45,8 +48,16 @@ def write_sequence(root: Path, sequence_id: str, split: str, n_frames: int, widt
             flow_u = np.full((height, width), -1.0, np.float32)
             flow_v = np.zeros((height, width), np.float32)
             flow_v[water_row:] = rng.normal(0, 2, (height - water_row, width))
-            names = {layer: f"{sequence_id}/{camera_name}/{layer}/{index:06d}.{ext}"
-                     for layer, ext in (("rgb", "png"), ("mask", "png"), ("labels", "png"), ("depth", "exr"), ("flow", "exr"))}
+            names = {
+                layer: f"{sequence_id}/{camera_name}/{layer}/{index:06d}.{ext}"
+                for layer, ext in (
+                    ("rgb", "png"),
+                    ("mask", "png"),
+                    ("labels", "png"),
+                    ("depth", "exr"),
+                    ("flow", "exr"),
+                )
+            }
             for name in names.values():
                 (root / name).parent.mkdir(parents=True, exist_ok=True)
             cv2.imwrite(str(root / names["rgb"]), cv2.cvtColor(image, cv2.COLOR_GRAY2BGR))
@@ -59,7 +70,11 @@ def write_sequence(root: Path, sequence_id: str, split: str, n_frames: int, widt
     sequence_dir.mkdir(parents=True, exist_ok=True)
     (sequence_dir / "scene.json").write_text(json.dumps({"parameters": {"drawn": {"rig": {"camera": camera}}}}))
     return {
-        "id": sequence_id, "scene": sequence_id.split("/")[0], "split": split, "seed": seed, "fps": 30,
+        "id": sequence_id,
+        "scene": sequence_id.split("/")[0],
+        "split": split,
+        "seed": seed,
+        "fps": 30,
         "resolution": [width, height],
         "calibration": {"K0": K, "K1": K, "T_cam1_cam0": T, "baseline_m": baseline},
         "files": {"scene": f"{sequence_id}/scene.json"},
@@ -67,16 +82,35 @@ def write_sequence(root: Path, sequence_id: str, split: str, n_frames: int, widt
     }
 
 
-def write_dataset(root: Path, splits=("train", "train", "val", "test"), n_frames: int = 4, width: int = 64,
-                  height: int = 36, version: int = 1) -> Path:
+def write_dataset(
+    root: Path,
+    splits=("train", "train", "val", "test"),
+    n_frames: int = 4,
+    width: int = 64,
+    height: int = 36,
+    version: int = 1,
+) -> Path:
     """One sequence per entry of `splits`; sequence k is seed k, cameras alternate above and below."""
     root.mkdir(parents=True, exist_ok=True)
     sequences = [
-        write_sequence(root, f"synthetic/seq_{k:04d}", split, n_frames, width, height, seed=k,
-                       camera="above" if k % 2 == 0 else "below")
+        write_sequence(
+            root,
+            f"synthetic/seq_{k:04d}",
+            split,
+            n_frames,
+            width,
+            height,
+            seed=k,
+            camera="above" if k % 2 == 0 else "below",
+        )
         for k, split in enumerate(splits)
     ]
-    manifest = {"format": "aquasim.dataset", "version": version, "generator": {"aquasim": "test"},
-                "classes": {"0": "real", "1": "virtual"}, "sequences": sequences}
+    manifest = {
+        "format": "aquasim.dataset",
+        "version": version,
+        "generator": {"aquasim": "test"},
+        "classes": {"0": "real", "1": "virtual"},
+        "sequences": sequences,
+    }
     (root / "manifest.json").write_text(json.dumps(manifest))
     return root

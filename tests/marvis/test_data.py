@@ -75,8 +75,12 @@ def test_sample_is_gray_t_lme_of_the_forward_flow_from_t_minus_1_and_mask_t(synt
     np.testing.assert_array_equal(sample["mask"][0].numpy(), (mask == 255).astype(np.float32))
     lme = LocalMotionEntropy(windows=(7,))
     # The dataset's flow of frame t-1 is the flow t-1 -> t; frame t's own file belongs to the next pair.
-    expected = lme(torch.from_numpy(read_exr_flow(synthetic_dataset / frames[1]["cam0"]["flow"])).permute(2, 0, 1)[None])[0]
-    wrong = lme(torch.from_numpy(read_exr_flow(synthetic_dataset / frames[2]["cam0"]["flow"])).permute(2, 0, 1)[None])[0]
+    expected = lme(
+        torch.from_numpy(read_exr_flow(synthetic_dataset / frames[1]["cam0"]["flow"])).permute(2, 0, 1)[None]
+    )[0]
+    wrong = lme(torch.from_numpy(read_exr_flow(synthetic_dataset / frames[2]["cam0"]["flow"])).permute(2, 0, 1)[None])[
+        0
+    ]
     torch.testing.assert_close(sample["input"][1:], expected, atol=2e-3, rtol=1e-3)  # cached as float16
     assert (sample["input"][1:] - wrong).abs().max() > 0.1
 
@@ -94,7 +98,9 @@ def test_features_are_cached_read_back_and_rebuilt_for_other_settings(synthetic_
     np.savez(path, **cached)
     assert samples[0]["input"][0].abs().max() == 0 and first["input"][0].abs().max() > 0
     # Other settings have another key: a new file, built from the frames, with their shape.
-    other = MarvisSamples([dataset], "val", FeatureSettings(lme_windows=(5, 9), resolution=(32, 18)), tmp_path / "cache")
+    other = MarvisSamples(
+        [dataset], "val", FeatureSettings(lme_windows=(5, 9), resolution=(32, 18)), tmp_path / "cache"
+    )
     assert other.cache_path(0) != path
     sample = other[0]
     assert other.cache_path(0).is_file() and sample["input"].shape == (3, 18, 32)
@@ -122,7 +128,9 @@ def sample_arrays(seed=0, height=12, width=16):
 
 def test_augmentation_flips_every_map_together_and_jitters_only_gray():
     arrays = sample_arrays()
-    flip_only = Augmentation(gain=(1, 1), bias=(0, 0), gamma=(1, 1), noise_std=(0, 0), blur_probability=0, flip_probability=1)
+    flip_only = Augmentation(
+        gain=(1, 1), bias=(0, 0), gamma=(1, 1), noise_std=(0, 0), blur_probability=0, flip_probability=1
+    )
     flipped = flip_only(arrays, np.random.default_rng(0))
     for name in ("lme", "mask", "egc"):
         np.testing.assert_array_equal(flipped[name], arrays[name][..., ::-1])

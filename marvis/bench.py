@@ -1,0 +1,114 @@
+"""`marvis bench`: frames per second of the inference pipeline (flow, LME, network) on the CPU.
+
+The fast path is torch.compile with inductor freezing (BatchNorm folded into the convolutions,
+weights made constants) and bfloat16 autocast, which runs on AMX units where the CPU has them.
+Freezing must be on while torch.compile compiles, i.e. around the first call;
+torch.compile(options={"freezing": True}) did not apply it (docs/marvis.md, Speed).
+"""
+
+import statistics
+import time
+
+import cv2
+import numpy as np
+import torch
+import torch._inductor.config as inductor_config
+
+from marvis.flow import DISFlow
+from marvis.lme import LocalMotionEntropy
+
+
+def synthetic_sequence(frames: int, width: int, height: int, seed: int = 0) -> list[np.ndarray]:
+    """A textured scene panning right by 2 px a frame whose lower half (the 'water') changes at random."""
+    rng = np.random.default_rng(seed)
+    texture = cv2.GaussianBlur((rng.random((height, width + 2 * frames)) * 255).astype(np.uint8), (0, 0), 2)
+    sequence = []
+    for index in range(frames):
+        frame = texture[:, 2 * index : 2 * index + width].copy()
+        water_rows = height - height // 2
+        frame[height // 2 :] = cv2.GaussianBlur((rng.random((water_rows, width)) * 255).astype(np.uint8), (0, 0), 3)
+        sequence.append(frame)
+    return sequence
+
+
+def time_pipeline(
+    flow_front_end, lme: LocalMotionEntropy, network, frames: list[np.ndarray], use_bf16: bool
+) -> dict[str, float]:
+    """Median milliseconds per frame of each stage over consecutive pairs.
+
+    Stages are timed in CPU time of the calling thread, so other jobs on a shared machine do not
+    inflate them (exact with one torch thread; with more, work on other threads is not counted);
+    "wall" is the wall-clock time of the whole frame.
+    """
+    stages = {"flow": [], "lme": [], "network": [], "total": [], "wall": []}
+    for gray_prev, gray_curr in zip(frames, frames[1:], strict=False):
+        wall_start, start = time.perf_counter(), time.thread_time()
+        flow = flow_front_end(gray_prev, gray_curr)
+        after_flow = time.thread_time()
+        with torch.inference_mode():
+            lme_maps = lme(torch.from_numpy(flow).permute(2, 0, 1)[None])
+            after_lme = time.thread_time()
+            gray = torch.from_numpy(gray_curr)[None, None].float().div_(255)
+            x = torch.cat([gray, lme_maps], dim=1).contiguous(memory_format=torch.channels_last)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
+                probability = torch.sigmoid(network(x).float())
+        end, wall_end = time.thread_time(), time.perf_counter()
+        if probability.shape[-2:] != gray_curr.shape:
+            raise RuntimeError(f"network returned {tuple(probability.shape)} for a {gray_curr.shape} frame")
+        stages["flow"].append(after_flow - start)
+        stages["lme"].append(after_lme - after_flow)
+        stages["network"].append(end - after_lme)
+        stages["total"].append(end - start)
+        stages["wall"].append(wall_end - wall_start)
+    times = {name: 1000 * statistics.median(samples) for name, samples in stages.items()}
+    times["best"] = 1000 * min(stages["total"])
+    return times
+
+
+def compile_frozen(network, flow_front_end, lme: LocalMotionEntropy, frames: list[np.ndarray], use_bf16: bool):
+    """torch.compile(network), compiled with freezing on by running it once on the first pair.
+
+    Returns the compiled network and the seconds the compilation took.
+    """
+    compiled = torch.compile(network)
+    start = time.perf_counter()
+    with inductor_config.patch(freezing=True):
+        time_pipeline(flow_front_end, lme, compiled, frames[:2], use_bf16)
+    return compiled, time.perf_counter() - start
+
+
+def format_times(name: str, times: dict[str, float]) -> str:
+    return (
+        f"{name:<34} flow {times['flow']:5.1f}  LME {times['lme']:5.1f}  network {times['network']:6.1f}"
+        f"  total {times['total']:6.1f} ms CPU = {1000 / times['total']:5.2f} FPS"
+        f"  (best frame {times['best']:6.1f} ms; wall {times['wall']:6.1f} ms = {1000 / times['wall']:5.2f} FPS)"
+    )
+
+
+def bench(
+    network,
+    lme_windows: tuple[int, ...],
+    width: int,
+    height: int,
+    frames: int = 21,
+    threads: int = 1,
+    compile_network: bool = True,
+    dis_preset: str = "fast",
+) -> list[str]:
+    """Report lines: the eager float32 pipeline, then (compile_network) compiled float32 and bfloat16."""
+    torch.set_num_threads(threads)
+    cv2.setNumThreads(threads)
+    sequence = synthetic_sequence(frames, width, height)
+    network = network.eval().to(memory_format=torch.channels_last)
+    lme, flow = LocalMotionEntropy(windows=lme_windows), DISFlow(dis_preset)
+    lines = [
+        f"torch {torch.__version__}, OpenCV {cv2.__version__}, {threads} thread(s); DIS preset {dis_preset}; "
+        f"LME windows {lme_windows}, {lme.bins} bins; median ms per {width}x{height} frame over {frames - 1} pairs",
+        format_times("eager, float32, channels-last", time_pipeline(flow, lme, network, sequence, use_bf16=False)),
+    ]
+    if compile_network:
+        for use_bf16, name in ((False, "torch.compile, float32"), (True, "torch.compile, bfloat16 autocast")):
+            compiled, seconds = compile_frozen(network, flow, lme, sequence, use_bf16)
+            lines.append(f"  ({name}: compiled in {seconds:.0f} s)")
+            lines.append(format_times(name, time_pipeline(flow, lme, compiled, sequence, use_bf16)))
+    return lines

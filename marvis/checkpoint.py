@@ -1,0 +1,87 @@
+"""MARVIS checkpoints: written atomically, carrying everything needed to rebuild and judge the model.
+
+A checkpoint is a plain dict of tensors, numbers, strings, lists and dicts, so that
+torch.load(..., weights_only=True) can read it without running any pickled code.
+"""
+
+import os
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+
+from marvis import __version__
+from marvis.data import FeatureSettings
+from marvis.errors import MarvisError
+from marvis.model import Marvis, MarvisConfig
+
+CHECKPOINT_FORMAT = "marvis.checkpoint"
+CHECKPOINT_VERSION = 1
+ARCHITECTURE = "marvis-unext-lme"
+
+
+def checkpoint_payload(
+    model: Marvis, features: FeatureSettings, train_config: dict, manifest_sha256: list[str], **state
+) -> dict:
+    """The dict saved to disk: identity, configs, dataset hashes, weights and any training state."""
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "architecture": ARCHITECTURE,
+        "code_version": __version__,
+        "model_config": asdict(model.config),
+        "feature_settings": asdict(features),
+        "train_config": train_config,
+        "dataset_manifest_sha256": list(manifest_sha256),
+        "model": model.state_dict(),
+        **state,
+    }
+
+
+def save_checkpoint(payload: dict, path: Path) -> None:
+    """Write to a temporary file beside `path`, then rename: a crash never leaves a half-written checkpoint."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as file:
+            torch.save(payload, file)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """The checkpoint dict, refused with a message saying what the file is when it is not ours."""
+    path = Path(path)
+    if not path.is_file():
+        raise MarvisError(f"checkpoint {path} does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises UnpicklingError, RuntimeError or EOFError by cause
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise MarvisError(f"{path} is not a readable weights-only checkpoint ({reason})") from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        what = f"format {payload.get('format')!r}" if isinstance(payload, dict) else f"a {type(payload).__name__}"
+        raise MarvisError(f"{path} is not a marvis checkpoint (it holds {what}); train one with `marvis train`")
+    if payload.get("architecture") != ARCHITECTURE or payload.get("version") != CHECKPOINT_VERSION:
+        raise MarvisError(
+            f"{path} is a {payload.get('architecture')!r} checkpoint, version {payload.get('version')!r} "
+            f"(marvis {payload.get('code_version')}); "
+            f"this marvis {__version__} reads {ARCHITECTURE!r} version {CHECKPOINT_VERSION}"
+        )
+    return payload
+
+
+def load_model(path: str | Path) -> tuple[Marvis, FeatureSettings, dict]:
+    """The trained network in eval mode, the feature settings it was trained on, and the checkpoint dict."""
+    payload = read_checkpoint(path)
+    model = Marvis(MarvisConfig(**payload["model_config"]))
+    try:
+        model.load_state_dict(payload["model"])
+    except RuntimeError as exc:
+        raise MarvisError(
+            f"{path}: weights do not fit the model config it carries ({str(exc).splitlines()[0]})"
+        ) from None
+    return model.eval(), FeatureSettings(**payload["feature_settings"]), payload

@@ -1,0 +1,363 @@
+"""AquaSim datasets as MARVIS training samples: the manifest reader, cached per-sample features, augmentation.
+
+marvis reads the dataset contract (DATA_CONTRACT.md) itself and never imports aquasim. A sample is
+the pair (t-1, t) of cam0 in one sequence: the network sees gray t and the LME of the forward
+flow t-1 -> t; the target is mask t; training adds the EGC map of the stereo pair (cam0 t, cam1 t).
+Flow, LME and EGC cost far more than a training step, so each sample's features are computed
+once, written to a cache directory keyed by the settings that produced them and the manifest's
+hash, and read back by DataLoader workers.
+"""
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path, PurePosixPath
+
+import cv2
+import numpy as np
+import torch
+
+from marvis.egc import LOWE_RATIO, SATURATION_PX, epipolar_error_map
+from marvis.errors import MarvisError
+from marvis.flow import DISFlow, FarnebackFlow, read_flow_exr
+from marvis.lme import LocalMotionEntropy
+
+MANIFEST_FORMAT = "aquasim.dataset"
+KNOWN_MANIFEST_VERSIONS = (1,)
+SPLITS = ("train", "val", "test")
+FEATURE_CODE_VERSION = 1  # bump when compute_features changes what it writes, so old caches are not reused
+FLOW_FRONT_ENDS = ("dis", "farneback", "ground_truth")
+
+
+@dataclass(frozen=True)
+class SequenceEntry:
+    id: str
+    scene: str
+    split: str
+    camera: str  # "above", "below" or "unknown": where the rig is relative to the water
+    resolution: tuple[int, int]  # width, height as rendered
+    calibration: dict
+    frames: tuple[dict, ...]
+
+
+@dataclass(frozen=True)
+class DatasetIndex:
+    root: Path
+    manifest_sha256: str
+    sequences: tuple[SequenceEntry, ...]
+
+    def path(self, relative: str) -> Path:
+        return self.root / relative
+
+
+def _check_relative(path: object, manifest: Path) -> None:
+    if not isinstance(path, str) or not path:
+        raise MarvisError(f"{manifest}: a file path must be a non-empty string, got {path!r}")
+    pure = PurePosixPath(path)
+    if pure.is_absolute() or ".." in pure.parts or "\\" in path:
+        raise MarvisError(
+            f"{manifest}: path {path!r} leaves the dataset root (absolute or '..'); refusing the manifest"
+        )
+
+
+def _camera_placement(root: Path, scene_file: str | None) -> str:
+    """Above or below the water, from scene.json's drawn rig parameters (the writer's record of it)."""
+    if scene_file is None or not (root / scene_file).is_file():
+        return "unknown"
+    scene = json.loads((root / scene_file).read_text())
+    camera = scene.get("parameters", {}).get("drawn", {}).get("rig", {}).get("camera")
+    return camera if camera in ("above", "below") else "unknown"
+
+
+def read_manifest(root: str | Path) -> DatasetIndex:
+    """The dataset's manifest, checked: known format and version, splits, paths inside the root."""
+    root = Path(root)
+    manifest_path = root / "manifest.json"
+    if not manifest_path.is_file():
+        raise MarvisError(f"{root} is not a dataset: {manifest_path} does not exist (render one with `aquasim render`)")
+    raw = manifest_path.read_bytes()
+    try:
+        manifest = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise MarvisError(f"{manifest_path} is not valid JSON: {exc}") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
+        found = manifest.get("format") if isinstance(manifest, dict) else type(manifest).__name__
+        raise MarvisError(f"{manifest_path} has format {found!r}; marvis reads {MANIFEST_FORMAT!r} manifests")
+    if manifest.get("version") not in KNOWN_MANIFEST_VERSIONS:
+        raise MarvisError(
+            f"{manifest_path} has dataset version {manifest.get('version')!r}; "
+            f"this marvis reads version {', '.join(map(str, KNOWN_MANIFEST_VERSIONS))}"
+        )
+    sequences = []
+    for entry in manifest.get("sequences", []):
+        if entry.get("split") not in SPLITS:
+            raise MarvisError(
+                f"{manifest_path}: sequence {entry.get('id')!r} has split {entry.get('split')!r}, not one of {SPLITS}"
+            )
+        for path in (entry.get("files") or {}).values():
+            _check_relative(path, manifest_path)
+        for frame in entry["frames"]:
+            for camera in ("cam0", "cam1"):
+                for path in (frame.get(camera) or {}).values():
+                    if path is not None:
+                        _check_relative(path, manifest_path)
+        sequences.append(
+            SequenceEntry(
+                id=entry["id"],
+                scene=entry["scene"],
+                split=entry["split"],
+                camera=_camera_placement(root, (entry.get("files") or {}).get("scene")),
+                resolution=tuple(entry["resolution"]),
+                calibration=entry["calibration"],
+                frames=tuple(entry["frames"]),
+            )
+        )
+    return DatasetIndex(root=root, manifest_sha256=hashlib.sha256(raw).hexdigest(), sequences=tuple(sequences))
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    """'WIDTHxHEIGHT' -> (width, height)."""
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise MarvisError(f"resolution must be WIDTHxHEIGHT, e.g. 480x270, got {text!r}") from None
+    if width < 1 or height < 1:
+        raise MarvisError(f"resolution must be positive, got {text!r}")
+    return width, height
+
+
+@dataclass(frozen=True)
+class FeatureSettings:
+    """Everything that decides a sample's cached features; its hash names the cache directory."""
+
+    flow: str = "dis"  # dis, farneback or ground_truth (the renderer's flow, an oracle)
+    dis_preset: str = "fast"
+    lme_windows: tuple[int, ...] = (7,)
+    lme_bins: int = 8
+    egc: bool = True  # compute the stereo epipolar error map (training's EGC term)
+    egc_ratio: float = LOWE_RATIO
+    egc_saturation_px: float = SATURATION_PX
+    resolution: tuple[int, int] | None = None  # (width, height) the frames are resized to; None: as rendered
+
+    def __post_init__(self):
+        object.__setattr__(self, "lme_windows", tuple(self.lme_windows))
+        if self.resolution is not None:
+            object.__setattr__(self, "resolution", tuple(self.resolution))
+        if self.flow not in FLOW_FRONT_ENDS:
+            raise MarvisError(f"flow must be one of {FLOW_FRONT_ENDS}, got {self.flow!r}")
+
+    @property
+    def in_channels(self) -> int:
+        return 1 + len(self.lme_windows)
+
+    def key(self) -> str:
+        text = json.dumps({"features": asdict(self), "code": FEATURE_CODE_VERSION}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+class FeatureExtractor:
+    """Frames -> network input: flow t-1 -> t, its LME maps, and gray t; one per process (OpenCV state)."""
+
+    def __init__(self, settings: FeatureSettings):
+        self.settings = settings
+        self.lme = LocalMotionEntropy(windows=settings.lme_windows, bins=settings.lme_bins)
+        self.flow_front_end = FarnebackFlow() if settings.flow == "farneback" else DISFlow(settings.dis_preset)
+
+    def resize(self, image: np.ndarray, interpolation: int = cv2.INTER_AREA) -> np.ndarray:
+        if self.settings.resolution is None or image.shape[1::-1] == self.settings.resolution:
+            return image
+        return cv2.resize(image, self.settings.resolution, interpolation=interpolation)
+
+    def motion_entropy(self, flow: np.ndarray) -> np.ndarray:
+        """LME maps (windows x H x W float32) of an H x W x 2 flow."""
+        with torch.inference_mode():
+            return self.lme(torch.from_numpy(flow).permute(2, 0, 1)[None])[0].numpy()
+
+    def estimate_flow(self, gray_prev: np.ndarray, gray_curr: np.ndarray) -> np.ndarray:
+        return self.flow_front_end(gray_prev, gray_curr)
+
+
+def network_input(gray: np.ndarray | torch.Tensor, lme_maps: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """(1 + windows) x H x W: gray in [0, 1] (uint8 input is divided by 255) then the LME maps."""
+    gray = torch.as_tensor(gray)
+    gray = gray.float().div(255) if gray.dtype == torch.uint8 else gray.float()
+    return torch.cat([gray[None], torch.as_tensor(lme_maps).float()])
+
+
+def read_gray(path: Path) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise MarvisError(f"cannot read image {path}")
+    return image
+
+
+def _scaled_intrinsics(K: list, scale_x: float, scale_y: float) -> np.ndarray:
+    """K for an image resized by (scale_x, scale_y), with OpenCV's pixel-centre convention."""
+    K = np.array(K, dtype=np.float64)
+    K[0, 0] *= scale_x
+    K[1, 1] *= scale_y
+    K[0, 2] = (K[0, 2] + 0.5) * scale_x - 0.5
+    K[1, 2] = (K[1, 2] + 0.5) * scale_y - 0.5
+    return K
+
+
+def compute_features(dataset: DatasetIndex, sequence: SequenceEntry, t: int, extractor: FeatureExtractor) -> dict:
+    """The cached arrays of sample (t-1, t): gray t (uint8), LME (float16), mask t (0/1 uint8), EGC (float16)."""
+    settings = extractor.settings
+    previous, current = sequence.frames[t - 1]["cam0"], sequence.frames[t]["cam0"]
+    gray_prev = extractor.resize(read_gray(dataset.path(previous["rgb"])))
+    gray_curr = extractor.resize(read_gray(dataset.path(current["rgb"])))
+    height, width = gray_curr.shape
+    if settings.flow == "ground_truth":
+        # The dataset's flow of frame t-1 is the forward flow t-1 -> t on t-1's grid.
+        flow = read_flow_exr(dataset.path(previous["flow"]))
+        scale_x, scale_y = width / flow.shape[1], height / flow.shape[0]
+        flow = extractor.resize(flow, cv2.INTER_LINEAR) * np.float32([scale_x, scale_y])
+    else:
+        flow = extractor.estimate_flow(gray_prev, gray_curr)
+    mask = cv2.imread(str(dataset.path(current["mask"])), cv2.IMREAD_GRAYSCALE)
+    if mask is None:
+        raise MarvisError(f"cannot read mask {dataset.path(current['mask'])}")
+    mask = (extractor.resize(mask, cv2.INTER_NEAREST) > 127).astype(np.uint8)
+    egc = np.zeros((height, width), dtype=np.float16)
+    right = sequence.frames[t].get("cam1") or {}
+    if settings.egc and right.get("rgb"):
+        gray_right = extractor.resize(read_gray(dataset.path(right["rgb"])))
+        rendered_width, rendered_height = sequence.resolution
+        scale_x, scale_y = width / rendered_width, height / rendered_height
+        calibration = sequence.calibration
+        egc = epipolar_error_map(
+            gray_curr,
+            gray_right,
+            _scaled_intrinsics(calibration["K0"], scale_x, scale_y),
+            _scaled_intrinsics(calibration["K1"], scale_x, scale_y),
+            np.array(calibration["T_cam1_cam0"]),
+            ratio=settings.egc_ratio,
+            saturation_px=settings.egc_saturation_px,
+        ).astype(np.float16)
+    lme = extractor.motion_entropy(np.ascontiguousarray(flow, dtype=np.float32)).astype(np.float16)
+    return {"gray": gray_curr, "lme": lme, "mask": mask, "egc": egc}
+
+
+@dataclass(frozen=True)
+class Augmentation:
+    """Photometric jitter, noise and blur of the gray channel, and a horizontal flip of every map together.
+
+    Flow, LME and EGC are computed once from the clean frames (they are cached), so the jitter
+    touches only the network's gray input. A flip is applied to gray, LME, mask and EGC alike: the
+    LME of a mirrored flow is the mirrored LME (magnitudes are kept and the 8 angle sectors map onto
+    each other), and an EGC value stays with its keypoint. Nothing is flipped vertically or swapped
+    between cameras, which would break the water-sky layout and the stereo geometry.
+    """
+
+    gain: tuple[float, float] = (0.8, 1.2)
+    bias: tuple[float, float] = (-0.1, 0.1)
+    gamma: tuple[float, float] = (0.8, 1.25)
+    noise_std: tuple[float, float] = (0.0, 0.03)
+    blur_probability: float = 0.3
+    blur_sigma: tuple[float, float] = (0.3, 1.2)
+    flip_probability: float = 0.5
+
+    def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
+        gray = sample["gray"].astype(np.float32) / 255
+        if rng.random() < self.blur_probability:
+            gray = cv2.GaussianBlur(gray, (0, 0), rng.uniform(*self.blur_sigma))
+        gray = np.clip(gray * rng.uniform(*self.gain) + rng.uniform(*self.bias), 0, 1) ** rng.uniform(*self.gamma)
+        gray = np.clip(gray + rng.normal(0, rng.uniform(*self.noise_std), gray.shape), 0, 1).astype(np.float32)
+        out = dict(sample, gray=gray)
+        if rng.random() < self.flip_probability:
+            out = {name: np.ascontiguousarray(np.flip(value, axis=-1)) for name, value in out.items()}
+        return out
+
+
+def _write_npz_atomically(path: Path, arrays: dict) -> None:
+    # Unique temporary names: DataLoader workers and DDP ranks may build the same sample at once.
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp")
+    with os.fdopen(handle, "wb") as file:
+        np.savez(file, **arrays)
+    os.replace(temporary, path)
+
+
+@dataclass
+class MarvisSamples(torch.utils.data.Dataset):
+    """The (t-1, t) cam0 samples of one split over several datasets, with features cached on disk.
+
+    Items are dicts: input ((1 + windows) x H x W), mask (1 x H x W, 1 = virtual), egc (1 x H x W)
+    and index. With an augmentation, sample i of epoch e is augmented by a generator seeded with
+    (seed, e, i), so a run is reproducible whatever the number of workers, and a resumed run
+    matches an uninterrupted one. Set `epoch` before iterating each epoch.
+    """
+
+    datasets: list[DatasetIndex]
+    split: str
+    settings: FeatureSettings
+    cache_root: Path
+    augmentation: Augmentation | None = None
+    seed: int = 0
+    epoch: int = 0
+    items: list[tuple[int, int, int]] = field(init=False)
+
+    def __post_init__(self):
+        self.cache_root = Path(self.cache_root)
+        self.items = [
+            (dataset_index, sequence_index, t)
+            for dataset_index, dataset in enumerate(self.datasets)
+            for sequence_index, sequence in enumerate(dataset.sequences)
+            if sequence.split == self.split
+            for t in range(1, len(sequence.frames))
+        ]
+        if not self.items:
+            roots = ", ".join(str(d.root) for d in self.datasets)
+            raise MarvisError(
+                f"no {self.split} samples in {roots}: no {self.split} sequence with at least 2 frames "
+                f"(splits are per sequence; render 3 or more sequences to get train, val and test)"
+            )
+        self._extractor = None
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getstate__(self) -> dict:
+        # The extractor holds OpenCV state that cannot be pickled; each worker builds its own.
+        return dict(self.__dict__, _extractor=None)
+
+    def sequence_of(self, index: int) -> SequenceEntry:
+        dataset_index, sequence_index, _ = self.items[index]
+        return self.datasets[dataset_index].sequences[sequence_index]
+
+    def cache_path(self, index: int) -> Path:
+        dataset_index, sequence_index, t = self.items[index]
+        dataset = self.datasets[dataset_index]
+        name = dataset.sequences[sequence_index].id.replace("/", "__")
+        return self.cache_root / self.settings.key() / dataset.manifest_sha256[:16] / f"{name}_{t:06d}.npz"
+
+    def features(self, index: int) -> dict:
+        """The sample's cached arrays, computed and written on first use."""
+        path = self.cache_path(index)
+        if path.is_file():
+            with np.load(path) as arrays:
+                return {name: arrays[name] for name in arrays.files}
+        if self._extractor is None:
+            self._extractor = FeatureExtractor(self.settings)
+        dataset_index, sequence_index, t = self.items[index]
+        dataset = self.datasets[dataset_index]
+        arrays = compute_features(dataset, dataset.sequences[sequence_index], t, self._extractor)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        settings_file = path.parent.parent / "settings.json"
+        if not settings_file.is_file():
+            settings_file.write_text(json.dumps(asdict(self.settings), indent=2))
+        _write_npz_atomically(path, arrays)
+        return arrays
+
+    def __getitem__(self, index: int) -> dict:
+        arrays = self.features(index)
+        if self.augmentation is not None:
+            arrays = self.augmentation(arrays, np.random.default_rng([self.seed, self.epoch, index]))
+        return {
+            "input": network_input(torch.from_numpy(arrays["gray"]), torch.from_numpy(arrays["lme"])),
+            "mask": torch.from_numpy(arrays["mask"]).float()[None],
+            "egc": torch.from_numpy(arrays["egc"]).float()[None],
+            "index": index,
+        }

@@ -1,0 +1,85 @@
+"""`marvis eval`: IoU, F1, precision and recall of the virtual class on a split, overall and by group.
+
+Groups: each scene, and the rig above or below the water (from each sequence's scene.json).
+Frames are scored at the resolution the checkpoint was trained at (its feature settings), where
+the network, flow and LME see what they saw in training; the masks are resized to it (nearest).
+"""
+
+import json
+import math
+from pathlib import Path
+
+import torch
+from torch.utils.data import DataLoader
+
+from marvis.checkpoint import load_model
+from marvis.data import MarvisSamples, read_manifest
+from marvis.metrics import PixelCounts
+
+
+@torch.no_grad()
+def evaluate(
+    checkpoint: str | Path,
+    data: list[str],
+    split: str = "test",
+    cache_dir: str = "runs/feature_cache",
+    batch_size: int = 8,
+    workers: int = 2,
+) -> dict:
+    model, features, payload = load_model(checkpoint)
+    samples = MarvisSamples([read_manifest(root) for root in data], split, features, Path(cache_dir))
+    overall, per_scene, per_camera = PixelCounts(), {}, {}
+    for batch in DataLoader(samples, batch_size, num_workers=workers):
+        predicted = model(batch["input"]) > 0
+        for prediction, mask, index in zip(predicted, batch["mask"] > 0.5, batch["index"].tolist(), strict=True):
+            sequence = samples.sequence_of(index)
+            overall.update(prediction, mask)
+            per_scene.setdefault(sequence.scene, PixelCounts()).update(prediction, mask)
+            per_camera.setdefault(sequence.camera, PixelCounts()).update(prediction, mask)
+    height, width = samples[0]["mask"].shape[-2:]
+    return {
+        "checkpoint": str(checkpoint),
+        "epoch": payload.get("epoch"),
+        "split": split,
+        "samples": len(samples),
+        "resolution": [width, height],
+        "overall": overall.summary(),
+        "per_scene": {name: counts.summary() for name, counts in sorted(per_scene.items())},
+        "per_camera": {name: counts.summary() for name, counts in sorted(per_camera.items())},
+    }
+
+
+def format_table(report: dict) -> str:
+    """The report as an aligned text table (metrics in percent)."""
+    lines = [
+        f"{report['checkpoint']} (epoch {report['epoch']}) on split {report['split']}: "
+        f"{report['samples']} frames at {report['resolution'][0]}x{report['resolution'][1]}",
+        f"{'group':<22}{'IoU':>8}{'F1':>8}{'precision':>11}{'recall':>8}{'virtual px':>12}{'pixels':>10}",
+    ]
+    rows = [("overall", report["overall"])]
+    rows += [(f"scene {name}", metrics) for name, metrics in report["per_scene"].items()]
+    rows += [(f"camera {name}", metrics) for name, metrics in report["per_camera"].items()]
+    for name, metrics in rows:
+        percent = [_percent(metrics[key]) for key in ("iou", "f1", "precision", "recall")]
+        lines.append(
+            f"{name:<22}{percent[0]:>8}{percent[1]:>8}{percent[2]:>11}{percent[3]:>8}"
+            f"{metrics['virtual_pixels']:>12}{metrics['pixels']:>10}"
+        )
+    return "\n".join(lines)
+
+
+def _percent(value: float) -> str:
+    return "n/a" if math.isnan(value) else f"{100 * value:.2f}"
+
+
+def report_json(report: dict) -> str:
+    """JSON with undefined metrics (NaN) as null, so that any JSON reader parses it."""
+
+    def clean(value):
+        if isinstance(value, dict):
+            return {key: clean(item) for key, item in value.items()}
+        if isinstance(value, float) and math.isnan(value):
+            return None
+        return value
+
+    return json.dumps(clean(report), indent=2)

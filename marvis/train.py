@@ -1,0 +1,345 @@
+"""Training MARVIS on AquaSim datasets: one function of a TrainConfig.
+
+Defaults are the paper's (Sec. V): AdamW at lr 1e-3, the learning rate times 0.9 after every
+epoch, loss 0.8 BCE + 0.1 Dice + 0.1 EGC, grayscale input, one 7x7 LME window. Runs on one
+process, or on several under torchrun (DistributedDataParallel; gloo on CPU, NCCL on CUDA).
+Every epoch validates on the val split, appends a row to metrics.csv, redraws curves.png and
+writes last.pt (and best.pt when val IoU improves), each atomically.
+"""
+
+import csv
+import math
+import os
+import sys
+import time
+import tomllib
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader, DistributedSampler, Subset
+
+from marvis.checkpoint import checkpoint_payload, read_checkpoint, save_checkpoint
+from marvis.data import Augmentation, FeatureSettings, MarvisSamples, read_manifest
+from marvis.errors import MarvisError
+from marvis.losses import MarvisLoss
+from marvis.metrics import PixelCounts
+from marvis.model import Marvis, MarvisConfig
+
+# Fields a resumed run may change; anything else must match the checkpoint's run.
+RESUMABLE_CHANGES = ("epochs", "out", "cache_dir", "device", "workers", "threads", "resume", "progress")
+METRIC_COLUMNS = [
+    "epoch", "lr", "train_loss", "train_bce", "train_dice", "train_egc", "train_iou",
+    "val_loss", "val_iou", "val_f1", "val_precision", "val_recall",
+    "step_s", "data_wait_share", "epoch_s",
+]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    data: tuple[str, ...] = ()  # dataset roots (each holds manifest.json)
+    out: str = "runs/marvis"
+    epochs: int = 30
+    batch_size: int = 8
+    lr: float = 1e-3
+    lr_gamma: float = 0.9  # ExponentialLR factor per epoch
+    weight_decay: float = 0.01  # AdamW's default
+    bce_weight: float = 0.8
+    dice_weight: float = 0.1
+    egc_weight: float = 0.1
+    resolution: tuple[int, int] | None = None  # (width, height) to train at; None: as rendered
+    flow: str = "dis"
+    lme_windows: tuple[int, ...] = (7,)
+    augment: bool = True
+    device: str = "cpu"
+    workers: int = 2  # DataLoader worker processes per rank
+    threads: int | None = None  # torch threads per rank; None: torch's default (one per core)
+    seed: int = 0
+    cache_dir: str = "runs/feature_cache"
+    resume: bool = False
+    progress: bool = True  # a progress bar per epoch on stderr, when stderr is a terminal
+
+    def __post_init__(self):
+        object.__setattr__(self, "data", tuple(str(d) for d in self.data))
+        object.__setattr__(self, "lme_windows", tuple(self.lme_windows))
+        if self.resolution is not None:
+            object.__setattr__(self, "resolution", tuple(self.resolution))
+        if not self.data:
+            raise MarvisError("no dataset given: pass --data DATASET (a directory holding manifest.json)")
+        if (
+            self.epochs < 1
+            or self.batch_size < 1
+            or self.workers < 0
+            or (self.threads is not None and self.threads < 1)
+        ):
+            raise MarvisError(
+                f"epochs, batch size and threads must be >= 1 and workers >= 0, "
+                f"got {self.epochs}, {self.batch_size}, {self.threads}, {self.workers}"
+            )
+        if self.device not in ("cpu", "cuda"):
+            raise MarvisError(f"device must be cpu or cuda, got {self.device!r}")
+        if self.device == "cuda" and not torch.cuda.is_available():
+            raise MarvisError("--device cuda: no CUDA device is available to torch here")
+
+    def features(self) -> FeatureSettings:
+        # EGC maps are only worth computing when the EGC term has weight.
+        return FeatureSettings(
+            flow=self.flow, lme_windows=self.lme_windows, egc=self.egc_weight > 0, resolution=self.resolution
+        )
+
+
+def read_config_file(path: str | Path) -> dict:
+    """TrainConfig fields from a TOML file (keys are the field names)."""
+    path = Path(path)
+    try:
+        values = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise MarvisError(f"cannot read config {path}: {exc}") from None
+    known = {f.name for f in fields(TrainConfig)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise MarvisError(f"{path}: unknown training settings {unknown}; known: {sorted(known)}")
+    return values
+
+
+@dataclass
+class TrainResult:
+    model: Marvis
+    history: list[dict]
+    last_checkpoint: Path
+    best_checkpoint: Path
+    rank: int  # 0 is the process that wrote the files
+
+
+def train(config: TrainConfig) -> TrainResult:
+    rank, world_size, device = _start_distributed(config.device)
+    try:
+        return _train(config, rank, world_size, device)
+    finally:
+        if world_size > 1:
+            dist.destroy_process_group()
+
+
+def _start_distributed(device_kind: str) -> tuple[int, int, torch.device]:
+    """Rank, world size and device from torchrun's environment (one process without it)."""
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    rank, local_rank = int(os.environ.get("RANK", "0")), int(os.environ.get("LOCAL_RANK", "0"))
+    if device_kind == "cuda":
+        torch.cuda.set_device(local_rank)
+    if world_size > 1:
+        dist.init_process_group("nccl" if device_kind == "cuda" else "gloo")
+    return rank, world_size, torch.device(device_kind, local_rank) if device_kind == "cuda" else torch.device("cpu")
+
+
+def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device) -> TrainResult:
+    if config.threads is not None:
+        torch.set_num_threads(config.threads)
+    out = Path(config.out)
+    last_path, best_path = out / "last.pt", out / "best.pt"
+    datasets = [read_manifest(root) for root in config.data]
+    features = config.features()
+    train_samples = MarvisSamples(
+        datasets, "train", features, Path(config.cache_dir), Augmentation() if config.augment else None, config.seed
+    )
+    val_samples = MarvisSamples(datasets, "val", features, Path(config.cache_dir))
+
+    torch.manual_seed(config.seed)
+    model = Marvis(MarvisConfig(in_channels=features.in_channels)).to(device)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_gamma)
+    loss_function = MarvisLoss(config.bce_weight, config.dice_weight, config.egc_weight)
+    history, best_iou, start_epoch = [], -math.inf, 1
+    if config.resume:
+        if not last_path.is_file():
+            raise MarvisError(f"--resume: {last_path} does not exist; start without --resume")
+        state = read_checkpoint(last_path)
+        _check_resumable(config, state["train_config"], last_path)
+        if state["dataset_manifest_sha256"] != [d.manifest_sha256 for d in datasets]:
+            raise MarvisError(
+                f"--resume: the datasets changed since {last_path} was written (their manifests differ); "
+                f"start a new run with another --out"
+            )
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        torch.set_rng_state(state["rng_torch"])
+        history, best_iou, start_epoch = state["history"], state["best_val_iou"], state["epoch"] + 1
+    network = DistributedDataParallel(model) if world_size > 1 else model
+
+    sampler = DistributedSampler(train_samples, num_replicas=world_size, rank=rank, shuffle=True, seed=config.seed)
+    val_shard = Subset(val_samples, range(rank, len(val_samples), world_size))
+    manifest_hashes = [d.manifest_sha256 for d in datasets]
+    writer = _tensorboard_writer(out) if rank == 0 else None
+    for epoch in range(start_epoch, config.epochs + 1):
+        sampler.set_epoch(epoch)
+        train_samples.epoch = epoch
+        loader = DataLoader(
+            train_samples, config.batch_size, sampler=sampler, num_workers=config.workers, drop_last=False
+        )
+        lr = optimizer.param_groups[0]["lr"]
+        train_row = _train_epoch(network, loader, optimizer, loss_function, device, epoch, config, rank, last_path)
+        scheduler.step()
+        if world_size > 1:
+            # DDP syncs buffers at the start of a forward, so each rank's last step left its own
+            # BatchNorm statistics; every rank validates (and rank 0 saves) rank 0's.
+            for buffer in model.buffers():
+                dist.broadcast(buffer, src=0)
+        # The plain module: identical on every rank now, and free of DDP's per-forward synchronisation.
+        val_row = _validate(model, val_shard, loss_function, device, config, world_size)
+        row = {"epoch": epoch, "lr": lr, **train_row, **val_row}
+        history.append(row)
+        if rank == 0:
+            improved = not math.isnan(row["val_iou"]) and row["val_iou"] > best_iou
+            best_iou = row["val_iou"] if improved else best_iou
+            payload = checkpoint_payload(
+                model, features, asdict(config), manifest_hashes,
+                epoch=epoch, optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(),
+                rng_torch=torch.get_rng_state(), history=history, best_val_iou=best_iou,
+            )  # fmt: skip
+            save_checkpoint(payload, last_path)
+            if improved or not best_path.is_file():
+                save_checkpoint(payload, best_path)
+            _write_metrics(out, history)
+            _plot_curves(out / "curves.png", history)
+            if writer is not None:
+                for name, value in row.items():
+                    writer.add_scalar(name, value, epoch)
+                writer.flush()
+            print(
+                f"epoch {epoch}/{config.epochs}: train loss {row['train_loss']:.4f} IoU {row['train_iou']:.3f} | "
+                f"val loss {row['val_loss']:.4f} IoU {row['val_iou']:.3f} F1 {row['val_f1']:.3f} | "
+                f"{row['step_s'] * 1000:.0f} ms/step, {row['data_wait_share']:.0%} waiting for data",
+                file=sys.stderr,
+            )
+    if writer is not None:
+        writer.close()
+    return TrainResult(model, history, last_path, best_path, rank)
+
+
+def _check_resumable(config: TrainConfig, saved: dict, path: Path) -> None:
+    current = asdict(config)
+    saved_config = asdict(TrainConfig(**saved))
+    changed = [name for name in current if name not in RESUMABLE_CHANGES and current[name] != saved_config[name]]
+    if changed:
+        raise MarvisError(
+            f"--resume: {path} was trained with other settings "
+            f"({', '.join(f'{n}={saved_config[n]!r}' for n in changed)}); use the same ones or a new --out"
+        )
+
+
+def _train_epoch(network, loader, optimizer, loss_function, device, epoch, config, rank, last_path) -> dict:
+    """One pass over the training shard; times the wait for each batch apart from the step itself."""
+    network.train()
+    # A bar redrawn in place only makes sense on a terminal; logs get the epoch line alone.
+    show_progress = config.progress and rank == 0 and sys.stderr.isatty()
+    counts, sums, steps = PixelCounts(), {"loss": 0.0, "bce": 0.0, "dice": 0.0, "egc": 0.0}, 0
+    wait_s = step_s = 0.0
+    epoch_start = waited_from = time.perf_counter()
+    for step, batch in enumerate(loader, start=1):
+        step_start = time.perf_counter()
+        wait_s += step_start - waited_from
+        x, mask, egc = (batch[name].to(device) for name in ("input", "mask", "egc"))
+        logits = network(x)
+        terms = loss_function(logits, mask, egc if config.egc_weight > 0 else None)
+        if not torch.isfinite(terms.total):
+            raise MarvisError(
+                f"training stopped: the loss is {terms.total.item()} at epoch {epoch}, step {step}; "
+                f"the last good checkpoint ({last_path if last_path.is_file() else 'none yet'}) is left as it was"
+            )
+        optimizer.zero_grad(set_to_none=True)
+        terms.total.backward()
+        optimizer.step()
+        counts.update(logits.detach() > 0, mask > 0.5)
+        for name, value in zip(("loss", "bce", "dice", "egc"), terms, strict=True):
+            sums[name] += value.item()
+        steps += 1
+        waited_from = time.perf_counter()
+        step_s += waited_from - step_start
+        if show_progress:
+            _progress(epoch, config.epochs, step, len(loader), sums["loss"] / steps, counts.iou())
+    if show_progress:
+        print(file=sys.stderr)
+    return {
+        **{f"train_{name}": total / steps for name, total in sums.items()},
+        "train_iou": counts.iou(),
+        "step_s": step_s / steps,
+        "data_wait_share": wait_s / (wait_s + step_s),
+        "epoch_s": time.perf_counter() - epoch_start,
+    }
+
+
+def _progress(epoch: int, epochs: int, step: int, steps: int, loss: float, iou: float) -> None:
+    filled = round(20 * step / steps)
+    bar = "#" * filled + "." * (20 - filled)
+    print(f"\repoch {epoch}/{epochs} [{bar}] {step}/{steps} loss {loss:.4f} IoU {iou:.3f}", end="", file=sys.stderr)
+
+
+@torch.no_grad()
+def _validate(model, val_shard, loss_function, device, config: TrainConfig, world_size: int) -> dict:
+    """Val loss and micro metrics over the whole split: each rank scores its shard, then the counts are summed."""
+    model.eval()
+    counts, loss_sum, samples = PixelCounts(), 0.0, 0
+    for batch in DataLoader(val_shard, config.batch_size, num_workers=config.workers):
+        x, mask, egc = (batch[name].to(device) for name in ("input", "mask", "egc"))
+        logits = model(x)
+        loss_sum += loss_function(logits, mask, egc if config.egc_weight > 0 else None).total.item() * len(x)
+        samples += len(x)
+        counts.update(logits > 0, mask > 0.5)
+    totals = torch.tensor([*counts.as_list(), loss_sum, samples], dtype=torch.float64)
+    if world_size > 1:
+        dist.all_reduce(totals)
+    counts = PixelCounts(*(int(v) for v in totals[:4].tolist()))
+    metrics = counts.summary()
+    return {
+        "val_loss": totals[4].item() / totals[5].item(),
+        **{f"val_{name}": metrics[name] for name in ("iou", "f1", "precision", "recall")},
+    }
+
+
+def _write_metrics(out: Path, history: list[dict]) -> None:
+    path = out / "metrics.csv"
+    temporary = path.with_suffix(".csv.tmp")
+    with temporary.open("w", newline="") as file:
+        writer = csv.DictWriter(file, METRIC_COLUMNS)
+        writer.writeheader()
+        writer.writerows(history)
+    os.replace(temporary, path)
+
+
+def _plot_curves(path: Path, history: list[dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    epochs = [row["epoch"] for row in history]
+    figure, (loss_axes, iou_axes) = plt.subplots(1, 2, figsize=(9, 3.5))
+    for split in ("train", "val"):
+        loss_axes.plot(epochs, [row[f"{split}_loss"] for row in history], marker="o", label=split)
+        iou_axes.plot(epochs, [row[f"{split}_iou"] for row in history], marker="o", label=split)
+    loss_axes.set(xlabel="epoch", ylabel="loss (0.8 BCE + 0.1 Dice + 0.1 EGC)")
+    iou_axes.set(xlabel="epoch", ylabel="IoU of the virtual class", ylim=(0, 1))
+    for axes in (loss_axes, iou_axes):
+        axes.grid(alpha=0.3)
+        axes.legend()
+    figure.tight_layout()
+    temporary = path.with_name(path.stem + ".tmp.png")
+    figure.savefig(temporary, dpi=100)
+    plt.close(figure)
+    os.replace(temporary, path)
+
+
+def _tensorboard_writer(out: Path):
+    """A TensorBoard writer when the tensorboard package is installed, else None."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(out / "tensorboard"))
+
+
+def config_with_overrides(base: dict, **overrides) -> TrainConfig:
+    """A TrainConfig from a config file's values and the command line's (those that are not None win)."""
+    return TrainConfig(**{**base, **{name: value for name, value in overrides.items() if value is not None}})

@@ -1,0 +1,221 @@
+"""The `marvis` command line on the synthetic dataset: eval against sklearn, predict, bench, one-line errors."""
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from sklearn.metrics import f1_score, jaccard_score, precision_score, recall_score
+
+from marvis.checkpoint import load_model
+from marvis.cli import main
+from marvis.data import MarvisSamples, read_manifest
+from tests.marvis.synthetic_dataset import write_dataset
+
+
+def run_marvis(*args, timeout=120):
+    return subprocess.run(
+        [sys.executable, "-m", "marvis.cli", *map(str, args)], capture_output=True, text=True, timeout=timeout
+    )
+
+
+def test_eval_reports_sklearn_metrics_overall_and_per_camera(trained_run, synthetic_dataset, tmp_path, capsys):
+    config, result = trained_run
+    report_path = tmp_path / "eval.json"
+    # The val split of the synthetic dataset is one 'above' sequence, test one 'below': eval both together.
+    assert (
+        main(
+            [
+                "eval",
+                "--checkpoint",
+                str(result.last_checkpoint),
+                "--data",
+                str(synthetic_dataset),
+                "--split",
+                "train",
+                "--json",
+                str(report_path),
+                "--cache-dir",
+                config.cache_dir,
+                "--workers",
+                "0",
+            ]
+        )
+        == 0
+    )
+    table = capsys.readouterr().out
+    report = json.loads(report_path.read_text())
+    # Independent truth: the network run on each sample here, scored by scikit-learn per group.
+    model, settings, _ = load_model(result.last_checkpoint)
+    samples = MarvisSamples([read_manifest(synthetic_dataset)], "train", settings, config.cache_dir)
+    groups = {}
+    with torch.no_grad():
+        for index in range(len(samples)):
+            sample = samples[index]
+            predicted = (model(sample["input"][None]) > 0).numpy().ravel()
+            target = sample["mask"].numpy().ravel() > 0.5
+            for group in ("overall", samples.sequence_of(index).camera):
+                groups.setdefault(group, []).append((predicted, target))
+    for group, pairs in groups.items():
+        predicted = np.concatenate([p for p, _ in pairs])
+        target = np.concatenate([t for _, t in pairs])
+        metrics = report["overall"] if group == "overall" else report["per_camera"][group]
+        assert metrics["iou"] == pytest.approx(jaccard_score(target, predicted))
+        assert metrics["f1"] == pytest.approx(f1_score(target, predicted))
+        assert metrics["precision"] == pytest.approx(precision_score(target, predicted))
+        assert metrics["recall"] == pytest.approx(recall_score(target, predicted))
+    assert set(report["per_camera"]) == {"above", "below"} and set(report["per_scene"]) == {"synthetic"}
+    assert f"{100 * report['overall']['iou']:.2f}" in table.splitlines()[2]
+
+
+def test_predict_streams_a_video_of_any_size_to_masks_and_an_overlay_video(trained_run, tmp_path):
+    _, result = trained_run
+    video = tmp_path / "clip.mp4"
+    width, height, frames = 70, 42, 5  # not the training size (mp4v needs even sizes)
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (width, height))
+    rng = np.random.default_rng(0)
+    for _ in range(frames):
+        writer.write((rng.random((height, width, 3)) * 255).astype(np.uint8))
+    writer.release()
+    completed = run_marvis(
+        "predict", "--checkpoint", result.last_checkpoint, "--input", video, "--out", tmp_path / "out"
+    )
+    assert completed.returncode == 0, completed.stderr
+    masks = sorted((tmp_path / "out" / "masks").glob("*.png"))
+    assert [m.name for m in masks] == [f"{i:06d}.png" for i in range(frames)]
+    for path in masks:
+        mask = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        assert mask.shape == (height, width) and set(np.unique(mask)) <= {0, 255}
+    overlay = cv2.VideoCapture(str(tmp_path / "out" / "overlay.mp4"))
+    assert int(overlay.get(cv2.CAP_PROP_FRAME_COUNT)) == frames
+    assert (int(overlay.get(cv2.CAP_PROP_FRAME_WIDTH)), int(overlay.get(cv2.CAP_PROP_FRAME_HEIGHT))) == (width, height)
+
+
+def test_predict_on_a_frame_directory_writes_png_masks_and_overlays_at_the_frames_size(trained_run, tmp_path):
+    _, result = trained_run
+    frames_dir = tmp_path / "frames"
+    frames_dir.mkdir()
+    rng = np.random.default_rng(1)
+    for index in range(3):
+        cv2.imwrite(str(frames_dir / f"f{index:03d}.png"), (rng.random((41, 71, 3)) * 255).astype(np.uint8))
+    assert (
+        main(
+            [
+                "predict",
+                "--checkpoint",
+                str(result.last_checkpoint),
+                "--input",
+                str(frames_dir),
+                "--out",
+                str(tmp_path / "out"),
+            ]
+        )
+        == 0
+    )
+    for kind in ("masks", "overlay"):
+        written = sorted((tmp_path / "out" / kind).glob("*.png"))
+        assert len(written) == 3
+        assert all(cv2.imread(str(p)).shape[:2] == (41, 71) for p in written)
+
+
+def test_bench_prints_parameters_and_fps_per_stage(trained_run):
+    _, result = trained_run
+    completed = run_marvis(
+        "bench", "--checkpoint", result.last_checkpoint, "--resolution", "96x54", "--frames", "3", "--no-compile"
+    )
+    assert completed.returncode == 0, completed.stderr
+    assert "1,492,074 parameters" in completed.stdout
+    line = next(line for line in completed.stdout.splitlines() if line.startswith("eager"))
+    for stage in ("flow", "LME", "network", "total"):
+        assert stage in line
+    assert float(line.split("FPS")[0].split("=")[-1]) > 0
+
+
+def one_line_error(capsys, argv) -> str:
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    return lines[0]
+
+
+def test_bad_input_gets_one_line_and_exit_code_2(tmp_path, capsys, trained_run):
+    _, result = trained_run
+    unknown_version = write_dataset(tmp_path / "v9", splits=("train", "val"), n_frames=2, version=9)
+    assert "version 9" in one_line_error(
+        capsys, ["train", "--data", str(unknown_version), "--out", str(tmp_path / "r")]
+    )
+    no_val = write_dataset(tmp_path / "noval", splits=("train", "test"), n_frames=2)
+    message = one_line_error(
+        capsys,
+        [
+            "train",
+            "--data",
+            str(no_val),
+            "--out",
+            str(tmp_path / "r"),
+            "--cache-dir",
+            str(tmp_path / "c"),
+            "--workers",
+            "0",
+        ],
+    )
+    assert "no val samples" in message
+    broken_video = tmp_path / "broken.mp4"
+    broken_video.write_bytes(b"\x00" * 1000)
+    message = one_line_error(
+        capsys,
+        [
+            "predict",
+            "--checkpoint",
+            str(result.last_checkpoint),
+            "--input",
+            str(broken_video),
+            "--out",
+            str(tmp_path / "p"),
+        ],
+    )
+    assert "cannot read video" in message
+    assert "resolution" in one_line_error(
+        capsys, ["bench", "--checkpoint", str(result.last_checkpoint), "--resolution", "wide"]
+    )
+    assert "unknown training settings" in one_line_error(
+        capsys, ["train", "--config", str(_toml(tmp_path, "lr_max = 1"))]
+    )
+    assert "not a marvis checkpoint" in one_line_error(
+        capsys, ["eval", "--checkpoint", str(_state_dict(tmp_path)), "--data", str(no_val)]
+    )
+
+
+def test_usage_errors_are_one_line_with_exit_code_2():
+    completed = run_marvis("train", "--epochs", "many")
+    assert completed.returncode == 2
+    assert len(completed.stderr.strip().splitlines()) == 1 and "--epochs" in completed.stderr
+
+
+def test_a_config_file_sets_training_and_the_command_line_wins(tmp_path, synthetic_dataset):
+    from marvis.train import config_with_overrides, read_config_file
+
+    config_file = _toml(tmp_path, f'data = ["{synthetic_dataset}"]\nepochs = 5\nbatch_size = 3\nresolution = [32, 18]')
+    config = config_with_overrides(read_config_file(config_file), epochs=2)
+    assert (config.epochs, config.batch_size, config.resolution, config.data) == (
+        2,
+        3,
+        (32, 18),
+        (str(synthetic_dataset),),
+    )
+
+
+def _toml(tmp_path, text):
+    path = tmp_path / "train.toml"
+    path.write_text(text)
+    return path
+
+
+def _state_dict(tmp_path):
+    path = tmp_path / "weights.pt"
+    torch.save({"w": torch.zeros(2)}, path)
+    return path
