@@ -1039,7 +1039,7 @@ DESIGNS = MappingProxyType({
     "anchor": Design(_anchor, "floor", "stocked anchor with folded stock and chain, lying on the bottom"),
     "lighthouse": Design(_lighthouse, "above", "banded lighthouse with gallery and lantern on a rock"),
     "crab_trap": Design(_crab_trap, "floor", "wire crab pot with bait box and bridle", ("wire_mesh",), smooth=False),
-    "oyster_bed": Design(_oyster_bed, "floor", "cluster of oysters on a low mud mound"),
+    "oyster_bed": Design(_oyster_bed, "floor", "clumps of oysters on a low bed of shell hash"),
     "coral_reef": Design(_coral_reef, "floor", "reef patch: brain, staghorn, table and fan corals, sponges",
                          ("staghorn", "sea_fan", "tube_sponge")),
     "seagull": Design(_seagull, "flying", "gliding gull, grey wings with black tips"),
@@ -1061,10 +1061,14 @@ def build_parts(category: str) -> list[tuple[trimesh.Trimesh, Material]]:
             for mesh, material in merged]
 
 
+Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # glTF is y up: (x, y, z) -> (x, z, -y)
+
+
 def glb_bytes(parts: list[tuple[trimesh.Trimesh, Material]]) -> bytes:
-    """A GLB with one node and mesh per material, each with its glTF PBR material."""
+    """A GLB (y up, as glTF says) with one node and mesh per material, each with its glTF PBR material."""
     scene = trimesh.Scene()
-    for index, (mesh, material) in enumerate(parts):
+    for index, (part, material) in enumerate(parts):
+        mesh = trimesh.Trimesh(part.vertices @ Z_UP_TO_Y_UP.T, part.faces, process=False)
         mesh.visual = trimesh.visual.TextureVisuals(material=PBRMaterial(
             name=material.name, baseColorFactor=(*material.base_color, 1.0), roughnessFactor=material.roughness,
             metallicFactor=material.metallic))
@@ -1089,9 +1093,9 @@ def index_text(sizes: dict[str, tuple[float, float, float]]) -> str:
              "# size_m: extent along x (length, bow forward), y (beam) and z (height) in metres.",
              "# medium: where it typically is; paint: materials recoloured per instance; smooth: shade smooth.", ""]
     for category, design in DESIGNS.items():
-        lines += [f"[{category}]", f"file = {_toml_value(category + '.glb')}",
-                  f"size_m = {_toml_value(sizes[category])}", f"medium = {_toml_value(design.medium)}", f"description = {_toml_value(design.description)}",
-                  f"paint = {_toml_value(design.paint)}", f"smooth = {_toml_value(design.smooth)}", ""]
+        fields = {"file": category + ".glb", "size_m": sizes[category], "medium": design.medium,
+                  "description": design.description, "paint": design.paint, "smooth": design.smooth}
+        lines += [f"[{category}]"] + [f"{key} = {_toml_value(value)}" for key, value in fields.items()] + [""]
     return "\n".join(lines)
 
 

@@ -25,7 +25,13 @@ from aquasim.scene import MEDIA, Material, SceneObject
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 INDEX_NAME = "index.toml"
 MESH_SUFFIXES = (".glb", ".gltf", ".obj", ".ply", ".stl")
+#: The up axis each format is read with unless told otherwise, as Blender's importers assume:
+#: glTF's specification and OBJ's habit say y, PLY and STL files are taken as stored (z up).
+UP_AXIS = {".glb": "y", ".gltf": "y", ".obj": "y", ".ply": "z", ".stl": "z"}
+Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # exact: (x, y, z) -> (x, -z, y)
 GREY = (0.6, 0.6, 0.6)
+#: A part with more distinct face colours than this (a coloured scan) gets one material of their mean colour.
+MAX_COLOUR_MATERIALS = 16
 
 
 @dataclass(frozen=True)
@@ -123,7 +129,12 @@ def _face_materials_of(geometry: trimesh.Trimesh, fallback_name: str) -> tuple[n
     if isinstance(visual, trimesh.visual.TextureVisuals) and visual.material is not None:
         return np.zeros(len(geometry.faces), np.int64), [_material_of(visual.material, fallback_name)]
     if visual.kind in ("face", "vertex"):
-        colours, inverse = np.unique(np.asarray(visual.face_colors)[:, :3], axis=0, return_inverse=True)
+        face_colours = np.asarray(visual.face_colors)[:, :3]
+        colours, inverse = np.unique(face_colours, axis=0, return_inverse=True)
+        if len(colours) > MAX_COLOUR_MATERIALS:
+            mean = _srgb_to_linear(face_colours / 255.0).mean(axis=0)
+            return np.zeros(len(geometry.faces), np.int64), [Material(fallback_name, tuple(round(float(c), 4)
+                                                                                         for c in mean))]
         linear = _srgb_to_linear(colours / 255.0)
         materials = [Material(f"{fallback_name}_{''.join(f'{c:02x}' for c in rgb)}",
                               tuple(round(float(c), 4) for c in lin)) for rgb, lin in zip(colours, linear)]
@@ -131,12 +142,18 @@ def _face_materials_of(geometry: trimesh.Trimesh, fallback_name: str) -> tuple[n
     return np.zeros(len(geometry.faces), np.int64), [Material(fallback_name, GREY)]
 
 
-def load_mesh(path: Path | str, limits: MeshLimits = MeshLimits()) -> Mesh:
-    """Every triangle of a mesh file, in metres, with the file's scene graph transforms applied."""
+def load_mesh(path: Path | str, limits: MeshLimits = MeshLimits(), up: str | None = None) -> Mesh:
+    """Every triangle of a mesh file in metres, z up: the scene graph's transforms applied, then y-up turned z-up.
+
+    up is the file's up axis, "y" or "z"; by default the format's (UP_AXIS).
+    """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise AquaSimError(f"{path}: unsupported mesh format {path.suffix!r}; allowed: {', '.join(MESH_SUFFIXES)}")
+    up = UP_AXIS[suffix] if up is None else up
+    if up not in ("y", "z"):
+        raise AquaSimError(f"{path}: up axis {up!r}; allowed: y, z")
     if not path.is_file():
         raise AquaSimError(f"{path}: no such mesh file")
     if path.stat().st_size > limits.max_file_bytes:
@@ -166,6 +183,8 @@ def load_mesh(path: Path | str, limits: MeshLimits = MeshLimits()) -> Mesh:
         face_materials.append(index[part_faces])
         offset += len(geometry.vertices)
     vertices = np.concatenate(vertices)  # trimesh has already dropped vertices that are not finite
+    if up == "y":
+        vertices = vertices @ Y_UP_TO_Z_UP.T
     extent = float(np.ptp(vertices, axis=0).max())
     if extent > limits.max_extent_m:
         raise AquaSimError(f"{path}: {extent:.0f} m across is more than the {limits.max_extent_m:.0f} m a scene"
@@ -185,9 +204,9 @@ def repaint(material: Material, rng: np.random.Generator) -> Material:
 
 def load_mesh_object(path: Path | str, instance_id: int, category: str, medium: str, poses: np.ndarray,
                      rng: np.random.Generator, scale=(1.0, 1.0, 1.0), paint: tuple[str, ...] = (),
-                     smooth: bool = False) -> SceneObject:
+                     smooth: bool = False, up: str | None = None) -> SceneObject:
     """A SceneObject from a mesh file; the materials named in paint get a new colour drawn from rng."""
-    mesh = load_mesh(path)
+    mesh = load_mesh(path, up=up)
     materials = tuple(repaint(m, rng) if m.name in paint else m for m in mesh.materials)
     return SceneObject(
         instance_id=instance_id,

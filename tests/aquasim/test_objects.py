@@ -118,10 +118,21 @@ def test_obj_polygons_are_triangulated(tmp_path):
     assert len(_user_object(path).faces) == 3
 
 
+@pytest.mark.parametrize("suffix, up, tall_axis", [
+    (".glb", None, 2), (".gltf", None, 2), (".obj", None, 2), (".stl", None, 1), (".ply", None, 1),
+    (".glb", "z", 1), (".stl", "y", 2),
+])
+def test_files_are_read_with_their_formats_up_axis_unless_told(tmp_path, suffix, up, tall_axis):
+    path = tmp_path / f"mast{suffix}"
+    tc.box(extents=(0.2, 3.0, 0.2)).export(path)  # tall along y, as a y-up format stores an upright mast
+    extent = np.ptp(_user_object(path, up=up).vertices, axis=0)
+    assert np.argmax(extent) == tall_axis and extent.max() == pytest.approx(3.0)
+
+
 def test_glb_parts_keep_their_materials_and_the_scene_graph_transforms(tmp_path):
-    scene = trimesh.Scene()
+    scene = trimesh.Scene()  # in glTF's frame: y up
     parts = (("hull", tc.box(extents=(4, 1, 1)), (0.8, 0.1, 0.1), (10, 0, 0)),
-             ("mast", tc.cylinder(radius=0.1, height=5, sections=8), (0.5, 0.5, 0.5), (10, 0, 3)))
+             ("mast", tc.box(extents=(0.2, 5, 0.2)), (0.5, 0.5, 0.5), (10, 3, 0)))
     for name, mesh, colour, shift in parts:
         mesh.visual = trimesh.visual.TextureVisuals(material=PBRMaterial(
             name=name, baseColorFactor=(*colour, 1.0), roughnessFactor=0.25, metallicFactor=0.75))
@@ -131,14 +142,23 @@ def test_glb_parts_keep_their_materials_and_the_scene_graph_transforms(tmp_path)
     path.write_bytes(scene.export(file_type="glb"))
     obj = _user_object(path, paint=("hull",))
     names = [obj.materials[i].name for i in obj.face_materials]
-    assert names.count("hull") == 12 and names.count("mast") == 32
+    assert names.count("hull") == 12 and names.count("mast") == 12
     mast = obj.materials[[m.name for m in obj.materials].index("mast")]
     assert mast.base_color == pytest.approx((0.5, 0.5, 0.5), abs=1 / 255) and mast.roughness == 0.25
     assert mast.metallic == 0.75
     hull = obj.materials[[m.name for m in obj.materials].index("hull")]
     assert hull.base_color != pytest.approx((0.8, 0.1, 0.1), abs=1 / 255)  # painted over
-    np.testing.assert_allclose(obj.vertices.min(axis=0), (8.0, -0.5, -0.5))  # both transforms applied
+    np.testing.assert_allclose(obj.vertices.min(axis=0), (8.0, -0.5, -0.5))  # both transforms applied, z up
     np.testing.assert_allclose(obj.vertices.max(axis=0), (12.0, 0.5, 5.5))
+
+
+def test_obj_materials_come_from_the_mtl_file(tmp_path):
+    (tmp_path / "boat.mtl").write_text("newmtl hull\nKd 0.8 0.2 0.1\nNs 98\n")
+    path = tmp_path / "boat.obj"
+    path.write_text("mtllib boat.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nusemtl hull\nf 1 2 3\nf 1 3 4\n")
+    (material,) = _user_object(path).materials
+    assert material.name == "hull" and material.base_color == pytest.approx((0.8, 0.2, 0.1), abs=1 / 255)
+    assert material.roughness == pytest.approx((2 / 100) ** 0.25, abs=1e-3) and material.metallic == 0.0
 
 
 def test_a_textured_part_takes_its_textures_mean_colour(tmp_path):
@@ -164,6 +184,16 @@ def test_ply_face_colours_become_materials_in_linear_rgb(tmp_path):
     colour_of_face = [obj.materials[i].base_color for i in obj.face_materials]
     assert sum(c == pytest.approx((0.5, 0.0, 0.0), abs=0.01) for c in colour_of_face) == 4
     assert sum(c == pytest.approx((1.0, 1.0, 1.0)) for c in colour_of_face) == 8
+
+
+def test_a_scan_with_many_colours_gets_one_material_of_their_mean(tmp_path):
+    mesh = tc.icosphere(subdivisions=1)
+    red = np.arange(80) * 3  # 80 distinct colours, all with sRGB green 188 = linear 0.5
+    mesh.visual.face_colors = np.column_stack([red, np.full(80, 188), np.zeros(80), np.full(80, 255)]).astype(np.uint8)
+    path = tmp_path / "scan.ply"
+    mesh.export(path)
+    (material,) = _user_object(path).materials
+    assert material.base_color[1:] == pytest.approx((0.5, 0.0), abs=0.01)
 
 
 def _write(tmp_path, name: str, content) -> object:
@@ -219,3 +249,9 @@ def test_the_contact_sheet_draws_every_category_in_its_own_cell(tmp_path):
         middle = sheet[row * cell + 20:(row + 1) * cell - 16, column * cell:(column + 1) * cell]  # below the labels
         drawn = np.any(np.abs(middle.astype(int) - BACKGROUND) > 30, axis=2).mean()
         assert drawn > 0.03, list(CATALOGUE)[k]
+
+
+def test_an_unknown_up_axis_is_refused(tmp_path):
+    path = _write(tmp_path, "box.stl", tc.box())
+    with pytest.raises(AquaSimError, match="box.stl: up axis 'x'; allowed: y, z"):
+        load_mesh(path, up="x")
