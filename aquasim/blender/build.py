@@ -117,6 +117,15 @@ def _add_sun(scene, light: Light):
     return sun
 
 
+def _mix_shader(tree, factor, first, second):
+    """A Mix Shader node: `first` where factor is 0, `second` where it is 1 (sockets in, node out)."""
+    mix = tree.nodes.new("ShaderNodeMixShader")
+    tree.links.new(factor, mix.inputs["Fac"])
+    tree.links.new(first, mix.inputs[1])
+    tree.links.new(second, mix.inputs[2])
+    return mix
+
+
 def _metric_noise(tree):
     """A noise texture over object coordinates, so its scale is in features per metre whatever the object's size."""
     coordinates = tree.nodes.new("ShaderNodeTexCoord")
@@ -194,10 +203,7 @@ def _interface_material(water: Water) -> bpy.types.Material:
     # water without caustic paths (which a path tracer converges on very slowly).
     light_path = tree.nodes.new("ShaderNodeLightPath")
     through = tree.nodes.new("ShaderNodeBsdfTransparent")
-    surface = tree.nodes.new("ShaderNodeMixShader")
-    tree.links.new(light_path.outputs["Is Shadow Ray"], surface.inputs["Fac"])
-    tree.links.new(bsdf.outputs["BSDF"], surface.inputs[1])
-    tree.links.new(through.outputs["BSDF"], surface.inputs[2])
+    surface = _mix_shader(tree, light_path.outputs["Is Shadow Ray"], bsdf.outputs["BSDF"], through.outputs["BSDF"])
     output = tree.nodes.new("ShaderNodeOutputMaterial")
     tree.links.new(surface.outputs["Shader"], output.inputs["Surface"])
     tree.links.new(_water_volume(tree, water).outputs["Shader"], output.inputs["Volume"])
@@ -244,26 +250,19 @@ def _virtual_source_material(ior: float) -> bpy.types.Material:
     mirror.inputs["Roughness"].default_value = 0.0
     for lobe in (refraction, mirror):  # white: a bounce must not scale the id the ray carries
         lobe.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
-    interface = tree.nodes.new("ShaderNodeMixShader")
-    tree.links.new(mostly_reflected.outputs["Value"], interface.inputs["Fac"])
-    tree.links.new(refraction.outputs["BSDF"], interface.inputs[1])
-    tree.links.new(mirror.outputs["BSDF"], interface.inputs[2])
+    interface = _mix_shader(tree, mostly_reflected.outputs["Value"], refraction.outputs["BSDF"],
+                            mirror.outputs["BSDF"])
     closing = tree.nodes.new("ShaderNodeAttribute")
     closing.attribute_type = "GEOMETRY"
     closing.attribute_name = CLOSING_ATTRIBUTE
-    water = tree.nodes.new("ShaderNodeMixShader")
-    tree.links.new(closing.outputs["Fac"], water.inputs["Fac"])
-    tree.links.new(interface.outputs["Shader"], water.inputs[1])
-    tree.links.new(tree.nodes.new("ShaderNodeBsdfTransparent").outputs["BSDF"], water.inputs[2])
+    water = _mix_shader(tree, closing.outputs["Fac"], interface.outputs["Shader"],
+                        tree.nodes.new("ShaderNodeBsdfTransparent").outputs["BSDF"])
     is_water = tree.nodes.new("ShaderNodeMath")
     is_water.operation = "COMPARE"
     is_water.inputs[1].default_value = float(INTERFACE_ID)
     is_water.inputs[2].default_value = 0.5
     tree.links.new(info.outputs["Object Index"], is_water.inputs[0])
-    surface = tree.nodes.new("ShaderNodeMixShader")
-    tree.links.new(is_water.outputs["Value"], surface.inputs["Fac"])
-    tree.links.new(emission.outputs["Emission"], surface.inputs[1])
-    tree.links.new(water.outputs["Shader"], surface.inputs[2])
+    surface = _mix_shader(tree, is_water.outputs["Value"], emission.outputs["Emission"], water.outputs["Shader"])
     output = tree.nodes.new("ShaderNodeOutputMaterial")
     tree.links.new(surface.outputs["Shader"], output.inputs["Surface"])
     return mat
@@ -300,12 +299,13 @@ def _add_water(scene, water: Water, fps: float, n_frames: int):
     for frame in range(0, blender_frame(n_frames) + 1):
         ocean.time = (frame - blender_frame(0)) / fps * waves.time_scale
         ocean.keyframe_insert("time", frame=frame)
-    ocean.wave_scale = _wave_scale_for_height(scene, obj, waves.height_m, n_top=int(np.sum(vertices[:, 2] == 0.0)))
+    ocean.wave_scale = _wave_scale_for_height(scene, obj, waves.height_m)
     return obj
 
 
-def _surface_grid(water_obj) -> np.ndarray:
-    """The displaced z of the water's top grid at the current frame, as a square (row = y, col = x) array."""
+def _top_grid_z(water_obj) -> np.ndarray:
+    """The displaced z of the water's top grid (its first vertices) at the current frame, as a square
+    (row = y, col = x) array."""
     evaluated = water_obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
     mesh = evaluated.to_mesh()
     co = np.empty(len(mesh.vertices) * 3)
@@ -321,22 +321,16 @@ def _ride_the_waves(scene, water_obj, size_m: float, floating, n_frames: int) ->
     poses = {o.instance_id: np.empty((n_frames + 1, 4, 4)) for o in floating}
     for frame in range(n_frames + 1):
         scene.frame_set(blender_frame(frame))
-        z_grid = _surface_grid(water_obj)
+        z_grid = _top_grid_z(water_obj)
         for o in floating:
             poses[o.instance_id][frame] = float_on_surface(o.pose(frame), prints[o.instance_id], z_grid, size_m)
     return poses
 
 
-def _wave_scale_for_height(scene, obj, height_m: float, n_top: int) -> float:
+def _wave_scale_for_height(scene, obj, height_m: float) -> float:
     """The Ocean modifier's wave_scale that gives this significant height (4 sigma) at frame 0."""
     scene.frame_set(blender_frame(0))
-    evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    mesh = evaluated.to_mesh()
-    z = np.empty(len(mesh.vertices) * 3)
-    mesh.vertices.foreach_get("co", z)
-    evaluated.to_mesh_clear()
-    top_z = z.reshape(-1, 3)[:n_top, 2]  # the first vertices are the top grid
-    sigma = float(np.std(top_z))
+    sigma = float(np.std(_top_grid_z(obj)))
     return height_m / (4.0 * sigma) if sigma > 0 else 0.0
 
 
