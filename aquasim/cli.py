@@ -1,4 +1,4 @@
-"""`aquasim` command line: render, scenes, show, preview, export."""
+"""`aquasim` command line: render, scenes, show, preview, export, dataset build/plan, validate, merge."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ from pathlib import Path
 from aquasim.camera import parse_resolution
 from aquasim.errors import AquaSimError
 from aquasim.scene_spec import CAMERA_PLACEMENTS, available_scenes, load_scene
-from aquasim.settings import ENGINES, PRESETS, preset
+from aquasim.settings import DEVICES, ENGINES, PRESETS, preset
+from aquasim.workers import DEFAULT_FRAMES_PER_WORKER
 
 
 class _Parser(argparse.ArgumentParser):
@@ -33,6 +34,7 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("--sequences", type=int, default=1, help="number of sequences (default 1)")
     render.add_argument("--preset", default="preview", choices=list(PRESETS), help="quality preset (default preview)")
     render.add_argument("--engine", choices=ENGINES, help="render engine (default cycles)")
+    render.add_argument("--device", choices=DEVICES, help="cpu, gpu (CUDA/OptiX/HIP/oneAPI/Metal) or auto (default)")
     render.add_argument("--samples", type=int, help="samples per pixel (overrides the preset)")
     render.add_argument("--resolution", help="WIDTHxHEIGHT (overrides the preset), e.g. 960x540")
     render.add_argument("--camera", choices=CAMERA_PLACEMENTS, help="rig above or below the water (default: scene's)")
@@ -56,6 +58,31 @@ def _build_parser() -> argparse.ArgumentParser:
     export.add_argument("sequence", type=Path, help="a sequence directory, e.g. DATASET/harbor/seq_0000")
     export.add_argument("out", type=Path, help="output directory (mav0/ is written inside)")
     export.add_argument("--colour", action="store_true", help="keep sRGB colour images (EuRoC's are grayscale)")
+
+    dataset = commands.add_parser("dataset", help="multi-scene datasets from a config (configs/dataset/*.toml)")
+    dataset_commands = dataset.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)
+    build = dataset_commands.add_parser("build", help="render every sequence of a config, then write the manifest")
+    plan = dataset_commands.add_parser("plan", help="print the sequences a config (or a shard) renders; no render")
+    for sub in (build, plan):
+        sub.add_argument("--config", type=Path, required=True, help="e.g. configs/dataset/default.toml")
+        sub.add_argument("--shard", help="I/N: only shard I of N (I from 0), for array jobs; see `aquasim merge`")
+    build.add_argument("--out", type=Path, required=True, help="dataset root directory (one per shard)")
+    build.add_argument("--backend", choices=("local", "ray"), default="local",
+                       help="local: one worker process at a time; ray: sequences in parallel on a Ray cluster")
+    build.add_argument("--ray-address", help="HOST:PORT of a running Ray cluster (default: start a local one)")
+    build.add_argument("--ray-node-ip", help="this machine's address in the Ray cluster (ray start --node-ip-address)")
+    build.add_argument("--workers", type=int, help="CPUs of the local Ray cluster: sequences side by side (default 2)")
+    build.add_argument("--cpus-per-task", type=float, default=1.0, help="CPUs Ray reserves per sequence (default 1)")
+    build.add_argument("--frames-per-worker", type=int, default=DEFAULT_FRAMES_PER_WORKER,
+                       help=f"start a fresh Blender process after this many frames (default {DEFAULT_FRAMES_PER_WORKER})")
+    build.add_argument("--overwrite", action="store_true", help="replace an output made with another config")
+
+    validate = commands.add_parser("validate", help="check a dataset against the data contract, list every problem")
+    validate.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
+
+    merge = commands.add_parser("merge", help="combine the outputs of `dataset build --shard I/N` into one dataset")
+    merge.add_argument("shards", type=Path, nargs="+", help="the output directory of every shard")
+    merge.add_argument("--out", type=Path, required=True, help="merged dataset root (hard links where possible)")
     return parser
 
 
@@ -63,7 +90,8 @@ def _render(args) -> int:
     from aquasim.render import RenderJob, render_job
 
     width, height = parse_resolution(args.resolution) if args.resolution else (None, None)
-    settings = preset(args.preset, engine=args.engine, samples=args.samples, width=width, height=height)
+    settings = preset(args.preset, engine=args.engine, samples=args.samples, width=width, height=height,
+                      device=args.device)
     job = RenderJob(scene=args.scene, n_frames=args.n, sequences=args.sequences, seed=args.seed,
                     preset=args.preset, settings=settings, camera=args.camera, virtual_labels=args.virtual_labels)
     command = "aquasim " + shlex.join(sys.argv[1:])
@@ -115,10 +143,63 @@ def _export(args) -> int:
     return 0
 
 
+def _dataset(args) -> int:
+    from aquasim.dataset_build import Shard, build_dataset, plan_text, render_serially
+    from aquasim.dataset_config import load_dataset_config
+
+    config = load_dataset_config(args.config)
+    shard = Shard.parse(args.shard) if args.shard else None
+    if args.dataset_command == "plan":
+        print(plan_text(config, shard))
+        return 0
+    if args.backend == "ray":
+        from aquasim.distributed import ray_backend
+
+        backend = ray_backend(args.ray_address, args.workers or 2, args.cpus_per_task, args.ray_node_ip)
+    else:
+        for flag, value in (("--ray-address", args.ray_address), ("--ray-node-ip", args.ray_node_ip),
+                            ("--workers", args.workers)):
+            if value is not None:
+                raise AquaSimError(f"{flag}: only with --backend ray (the local backend renders one sequence at "
+                                   f"a time; Cycles already uses every core)")
+        backend = render_serially
+    command = "aquasim " + shlex.join(sys.argv[1:])
+    summary = build_dataset(config, args.out, shard, backend, args.frames_per_worker, args.overwrite, command)
+    print(summary.text())
+    if shard:
+        print(f"when every shard is done: aquasim merge --out DATASET SHARD_OUTPUTS... (this one: {args.out})")
+    else:
+        print(f"check it: aquasim validate {args.out}")
+    return 0
+
+
+def _validate(args) -> int:
+    from aquasim.validate import validate_dataset
+
+    report = validate_dataset(args.dataset, stream=sys.stderr)
+    for problem in report.problems:
+        print(problem)
+    checked = f"{report.sequences} sequences, {report.frames} stereo frames, {report.files} files checked"
+    if report.ok:
+        print(f"{args.dataset}: valid ({checked})")
+        return 0
+    print(f"{args.dataset}: {len(report.problems)} problems ({checked})")
+    return 1
+
+
+def _merge(args) -> int:
+    from aquasim.merge import merge_shards
+
+    print(f"wrote {merge_shards(args.shards, args.out, command='aquasim ' + shlex.join(sys.argv[1:]))}")
+    print(f"check it: aquasim validate {args.out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     try:
-        handlers = {"render": _render, "scenes": _scenes, "show": _show, "preview": _preview, "export": _export}
+        handlers = {"render": _render, "scenes": _scenes, "show": _show, "preview": _preview, "export": _export,
+                    "dataset": _dataset, "validate": _validate, "merge": _merge}
         return handlers[args.command](args)
     except AquaSimError as exc:
         print(f"aquasim: error: {exc}", file=sys.stderr)

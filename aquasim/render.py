@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -84,6 +85,7 @@ def prepare_output(root: Path, record: dict, overwrite: bool) -> None:
 def render_job(job: RenderJob, root: Path, overwrite: bool = False, command: str = "") -> Path:
     """Render every sequence of the job into root and return the manifest's path."""
     spec = load_scene(job.scene)
+    _report_device(job.settings.device)
     prepare_output(root, job.record(), overwrite)
     progress = Progress(total=job.sequences * job.n_frames, label="frames")
     splits = assign_splits(job.sequences, job.seed)
@@ -93,6 +95,16 @@ def render_job(job: RenderJob, root: Path, overwrite: bool = False, command: str
         entries.append(render_sequence(desc, job.settings, root, sequence_id(job.scene, index), splits[index],
                                        progress, virtual_labels=job.virtual_labels))
     return write_manifest(root, entries, command=command, blender=_blender_version(), aquasim=__version__)
+
+
+def _report_device(kind: str) -> None:
+    """Say where Cycles renders (and that auto fell back to the CPU when it did); --device gpu fails here."""
+    from aquasim.blender import select_device
+
+    device = select_device(kind)
+    if kind != "cpu":
+        fallback = " (no GPU visible to Blender)" if device == "CPU" else ""
+        print(f"aquasim: Cycles renders on {device}{fallback}", file=sys.stderr)
 
 
 def _blender_version() -> str:

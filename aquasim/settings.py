@@ -7,6 +7,7 @@ from dataclasses import dataclass, replace
 from aquasim.errors import AquaSimError
 
 ENGINES = ("cycles", "eevee")
+DEVICES = ("auto", "cpu", "gpu")
 
 
 @dataclass(frozen=True)
@@ -20,10 +21,13 @@ class RenderSettings:
     max_bounces: int = 8
     transmission_bounces: int = 8
     volume_bounces: int = 0
+    device: str = "auto"
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
             raise AquaSimError(f"--engine {self.engine!r}: allowed are {', '.join(ENGINES)}")
+        if self.device not in DEVICES:
+            raise AquaSimError(f"--device {self.device!r}: allowed are {', '.join(DEVICES)}")
         if self.samples < 1:
             raise AquaSimError(f"--samples {self.samples}: must be at least 1")
 

@@ -15,6 +15,7 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
     ) from exc
 
 from aquasim.blender.build import BuiltScene, build_scene  # noqa: E402
+from aquasim.blender.device import select_device  # noqa: E402
 from aquasim.blender.render import blender_version, render_view  # noqa: E402
 
-__all__ = ["BuiltScene", "build_scene", "render_view", "blender_version"]
+__all__ = ["BuiltScene", "build_scene", "render_view", "blender_version", "select_device"]

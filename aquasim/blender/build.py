@@ -16,6 +16,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix, Vector
 
+from aquasim.blender.device import select_device
 from aquasim.camera import CV_TO_BLENDER_CAMERA
 from aquasim.floating import float_on_surface, footprint
 from aquasim.scene import INTERFACE_ID, Light, Material, SceneDescription, SceneObject, Water
@@ -34,6 +35,7 @@ class BuiltScene:
     object_poses: dict  # instance id -> (n_frames + 1, 4, 4) poses as keyed, floating ones riding the waves
     virtual_source_material: bpy.types.Material
     sun: bpy.types.Object
+    compute_device: str  # 'CPU' or the Cycles GPU backend in use
 
 
 def blender_frame(index: int) -> int:
@@ -68,7 +70,8 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
                      if m.node_tree is not None and VOLUME_SCALE in m.node_tree.nodes]
     ior = desc.water.ior if desc.water is not None else 1.333
     return BuiltScene(scene=scene, cameras=cameras, settings=settings, volume_scales=volume_scales,
-                      object_poses=object_poses, virtual_source_material=_virtual_source_material(ior), sun=sun)
+                      object_poses=object_poses, virtual_source_material=_virtual_source_material(ior), sun=sun,
+                      compute_device=select_device(settings.device))
 
 
 def _node_tree(owner):

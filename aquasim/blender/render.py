@@ -11,9 +11,6 @@ exact, unfiltered, and the same for both engines.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
 import tempfile
 from pathlib import Path
 
@@ -22,6 +19,7 @@ import cv2
 import numpy as np
 
 from aquasim.blender.build import BuiltScene, blender_frame
+from aquasim.blender.device import blender_output_to
 from aquasim.files import read_exr
 from aquasim.settings import RenderSettings
 
@@ -36,28 +34,11 @@ def blender_version() -> str:
     return bpy.app.version_string
 
 
-@contextlib.contextmanager
-def _blender_output_to(log_path: Path):
-    """Send Blender's chatter (render statistics, EGL warnings) to a log file, so our progress bar stays readable."""
-    log_path.parent.mkdir(parents=True, exist_ok=True)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = os.dup(1), os.dup(2)
-    with open(log_path, "ab") as log:
-        os.dup2(log.fileno(), 1)
-        os.dup2(log.fileno(), 2)
-        try:
-            yield
-        finally:
-            for fd, original in zip((1, 2), saved):
-                os.dup2(original, fd)
-                os.close(original)
-
-
-def _configure_cycles(scene, settings: RenderSettings, samples: int, denoise: bool, max_bounces: int) -> None:
+def _configure_cycles(scene, settings: RenderSettings, samples: int, denoise: bool, max_bounces: int,
+                      device: str = "CPU") -> None:
     scene.render.engine = "CYCLES"
     cycles = scene.cycles
-    cycles.device = "CPU"
+    cycles.device = "CPU" if device == "CPU" else "GPU"
     cycles.samples = samples
     cycles.use_adaptive_sampling = samples > 1
     cycles.adaptive_threshold = settings.adaptive_threshold
@@ -119,12 +100,13 @@ def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path:
     _configure_common(built, seed)
     scene.camera = built.cameras[camera]
     scene.frame_set(blender_frame(frame))
-    with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, _blender_output_to(log_path):
+    with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, blender_output_to(log_path):
         exr, png = Path(scratch) / "passes.exr", Path(scratch) / "rgb.png"
         layer = scene.view_layers[0]
         _enable_ground_truth_passes(layer, False)
         if settings.engine == "cycles":
-            _configure_cycles(scene, settings, settings.samples, settings.denoise, settings.max_bounces)
+            _configure_cycles(scene, settings, settings.samples, settings.denoise, settings.max_bounces,
+                              built.compute_device)
         else:
             scene.render.engine = "BLENDER_EEVEE"
             scene.eevee.taa_render_samples = settings.samples
@@ -133,7 +115,7 @@ def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path:
         rgb = cv2.imread(str(png), cv2.IMREAD_COLOR)[..., ::-1].copy()
         if not ground_truth:
             return {"rgb": rgb}
-        _configure_cycles(scene, settings, samples=1, denoise=False, max_bounces=0)
+        _configure_cycles(scene, settings, samples=1, denoise=False, max_bounces=0, device=built.compute_device)
         scene.cycles.filter_width = 0.01  # the one ground-truth sample sits at the pixel centre
         _enable_ground_truth_passes(layer, True)
         _set_volume_scale(built, 0.0)
@@ -163,7 +145,7 @@ def _render_virtual_source(built: BuiltScene, exr: Path) -> np.ndarray:
     layer = scene.view_layers[0]
     world = scene.world
     _enable_ground_truth_passes(layer, False)
-    _configure_cycles(scene, built.settings, samples=1, denoise=False, max_bounces=8)
+    _configure_cycles(scene, built.settings, samples=1, denoise=False, max_bounces=8, device=built.compute_device)
     scene.cycles.transmission_bounces = 8
     scene.cycles.filter_width = 0.01
     layer.material_override = built.virtual_source_material

@@ -141,3 +141,16 @@ def test_eevee_renders_a_valid_dataset_with_the_same_masks_as_cycles(tmp_path):
         for layer in ("mask", "labels"):  # ground truth does not depend on the colour engine
             np.testing.assert_array_equal(read_png(tmp_path / "eevee" / frame_e[cam][layer]),
                                           read_png(tmp_path / "cycles" / frame_c[cam][layer]))
+
+
+def test_device_gpu_without_a_gpu_fails_in_one_line_and_auto_falls_back(tmp_path):
+    from aquasim.blender import select_device
+
+    if select_device("auto") != "CPU":
+        pytest.skip("this machine has a GPU that Blender sees")
+    small = ["--scene", "harbor", "--n", "1", "--resolution", "16x16", "--samples", "1", "--preset", "tiny"]
+    _one_line_error(aquasim("render", *small, "--device", "gpu", "--out", str(tmp_path / "gpu"), check=False),
+                    "--device gpu", "--device cpu")
+    assert not (tmp_path / "gpu").exists()
+    auto = aquasim("render", *small, "--device", "auto", "--out", str(tmp_path / "auto"))
+    assert "renders on CPU (no GPU visible to Blender)" in auto.stderr
