@@ -53,7 +53,7 @@ def write_manifest(root: Path, sequences: list[dict], command: str, blender: str
     for entry in sequences:
         for frame in entry["frames"]:
             for cam in CAMERAS:
-                for layer, rel in frame[cam].items():
+                for rel in frame[cam].values():
                     if rel is not None and not (root / rel).is_file():
                         raise AquaSimError(f"{root / rel}: missing, so the manifest cannot name it")
     manifest = {
