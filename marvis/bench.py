@@ -1,4 +1,4 @@
-"""`marvis bench`: frames per second of the inference pipeline (flow, LME, network) on the CPU.
+"""`marvis bench`: frames per second of the inference pipeline (flow, LME, network), on the CPU or CUDA.
 
 The fast path is torch.compile with inductor freezing (BatchNorm folded into the convolutions,
 weights made constants) and bfloat16 autocast, which runs on AMX units where the CPU has them.
@@ -17,6 +17,8 @@ import torch._inductor.config as inductor_config
 from marvis.flow import DISFlow
 from marvis.lme import LocalMotionEntropy
 
+CPU = torch.device("cpu")
+
 
 def synthetic_sequence(frames: int, width: int, height: int, seed: int = 0) -> list[np.ndarray]:
     """A textured scene panning right by 2 px a frame whose lower half (the 'water') changes at random."""
@@ -32,40 +34,70 @@ def synthetic_sequence(frames: int, width: int, height: int, seed: int = 0) -> l
 
 
 def time_pipeline(
-    flow_front_end, lme: LocalMotionEntropy, network, frames: list[np.ndarray], use_bf16: bool
+    flow_front_end,
+    lme: LocalMotionEntropy,
+    network,
+    frames: list[np.ndarray],
+    use_bf16: bool,
+    device: torch.device = CPU,
+    batch: int = 1,
 ) -> dict[str, float]:
-    """Median milliseconds per frame of each stage over consecutive pairs.
+    """Median milliseconds per frame of each stage over batches of `batch` consecutive pairs.
 
-    Stages are timed in CPU time of the calling thread, so other jobs on a shared machine do not
-    inflate them (exact with one torch thread; with more, work on other threads is not counted);
-    "wall" is the wall-clock time of the whole frame.
+    On the CPU stages are timed in CPU time of the calling thread, so other jobs on a shared
+    machine do not inflate them (exact with one torch thread; with more, work on other threads is
+    not counted). On CUDA they are wall time with the device synchronised after each stage, since
+    its work is asynchronous; flow runs on the CPU (OpenCV), the LME and network on the device, and
+    the probabilities come back to the host. "wall" is the wall-clock time of the whole batch.
+    Every time is divided by the batch size.
     """
+    on_cuda = device.type == "cuda"
+    clock = time.perf_counter if on_cuda else time.thread_time
+
+    def now() -> float:
+        if on_cuda:
+            torch.cuda.synchronize(device)
+        return clock()
+
+    pairs = list(zip(frames, frames[1:], strict=False))
+    if len(pairs) < batch:
+        raise ValueError(f"{len(frames)} frames give {len(pairs)} pairs, fewer than a batch of {batch}")
     stages = {"flow": [], "lme": [], "network": [], "total": [], "wall": []}
-    for gray_prev, gray_curr in zip(frames, frames[1:], strict=False):
-        wall_start, start = time.perf_counter(), time.thread_time()
-        flow = flow_front_end(gray_prev, gray_curr)
-        after_flow = time.thread_time()
+    for first in range(0, len(pairs) - batch + 1, batch):
+        group = pairs[first : first + batch]
+        wall_start, start = time.perf_counter(), now()
+        flows = np.stack([flow_front_end(gray_prev, gray_curr) for gray_prev, gray_curr in group])
+        after_flow = now()
         with torch.inference_mode():
-            lme_maps = lme(torch.from_numpy(flow).permute(2, 0, 1)[None])
-            after_lme = time.thread_time()
-            gray = torch.from_numpy(gray_curr)[None, None].float().div_(255)
-            x = torch.cat([gray, lme_maps], dim=1).contiguous(memory_format=torch.channels_last)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
-                probability = torch.sigmoid(network(x).float())
-        end, wall_end = time.thread_time(), time.perf_counter()
-        if probability.shape[-2:] != gray_curr.shape:
-            raise RuntimeError(f"network returned {tuple(probability.shape)} for a {gray_curr.shape} frame")
-        stages["flow"].append(after_flow - start)
-        stages["lme"].append(after_lme - after_flow)
-        stages["network"].append(end - after_lme)
-        stages["total"].append(end - start)
-        stages["wall"].append(wall_end - wall_start)
+            lme_maps = lme(torch.from_numpy(flows).permute(0, 3, 1, 2).to(device))
+            after_lme = now()
+            gray = torch.from_numpy(np.stack([gray_curr for _, gray_curr in group]))[:, None].to(device)
+            x = torch.cat([gray.float().div_(255), lme_maps], dim=1).contiguous(memory_format=torch.channels_last)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=use_bf16):
+                probability = torch.sigmoid(network(x).float()).cpu()
+        end, wall_end = now(), time.perf_counter()
+        if probability.shape[0] != len(group) or probability.shape[-2:] != group[0][1].shape:
+            shape = tuple(probability.shape)
+            raise RuntimeError(f"network returned {shape} for {len(group)} frames of {group[0][1].shape}")
+        stages["flow"].append((after_flow - start) / batch)
+        stages["lme"].append((after_lme - after_flow) / batch)
+        stages["network"].append((end - after_lme) / batch)
+        stages["total"].append((end - start) / batch)
+        stages["wall"].append((wall_end - wall_start) / batch)
     times = {name: 1000 * statistics.median(samples) for name, samples in stages.items()}
     times["best"] = 1000 * min(stages["total"])
     return times
 
 
-def compile_frozen(network, flow_front_end, lme: LocalMotionEntropy, frames: list[np.ndarray], use_bf16: bool):
+def compile_frozen(
+    network,
+    flow_front_end,
+    lme: LocalMotionEntropy,
+    frames: list[np.ndarray],
+    use_bf16: bool,
+    device: torch.device = CPU,
+    batch: int = 1,
+):
     """torch.compile(network), compiled with freezing on by running it once on the first pair.
 
     Returns the compiled network and the seconds the compilation took.
@@ -73,14 +105,14 @@ def compile_frozen(network, flow_front_end, lme: LocalMotionEntropy, frames: lis
     compiled = torch.compile(network)
     start = time.perf_counter()
     with inductor_config.patch(freezing=True):
-        time_pipeline(flow_front_end, lme, compiled, frames[:2], use_bf16)
+        time_pipeline(flow_front_end, lme, compiled, frames[: batch + 1], use_bf16, device, batch)
     return compiled, time.perf_counter() - start
 
 
-def format_times(name: str, times: dict[str, float]) -> str:
+def format_times(name: str, times: dict[str, float], clock: str = "CPU") -> str:
     return (
         f"{name:<34} flow {times['flow']:5.1f}  LME {times['lme']:5.1f}  network {times['network']:6.1f}"
-        f"  total {times['total']:6.1f} ms CPU = {1000 / times['total']:5.2f} FPS"
+        f"  total {times['total']:6.1f} ms {clock} = {1000 / times['total']:5.2f} FPS"
         f"  (best frame {times['best']:6.1f} ms; wall {times['wall']:6.1f} ms = {1000 / times['wall']:5.2f} FPS)"
     )
 
@@ -94,21 +126,31 @@ def bench(
     threads: int = 1,
     compile_network: bool = True,
     dis_preset: str = "fast",
+    device: torch.device = CPU,
+    batch: int = 1,
 ) -> list[str]:
     """Report lines: the eager float32 pipeline, then (compile_network) compiled float32 and bfloat16."""
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
     sequence = synthetic_sequence(frames, width, height)
-    network = network.eval().to(memory_format=torch.channels_last)
+    network = network.eval().to(device=device, memory_format=torch.channels_last)
     lme, flow = LocalMotionEntropy(windows=lme_windows), DISFlow(dis_preset)
+    where = torch.cuda.get_device_name(device) if device.type == "cuda" else "the CPU"
+    clock = "wall" if device.type == "cuda" else "CPU"
     lines = [
         f"torch {torch.__version__}, OpenCV {cv2.__version__}, {threads} thread(s); DIS preset {dis_preset}; "
-        f"LME windows {lme_windows}, {lme.bins} bins; median ms per {width}x{height} frame over {frames - 1} pairs",
-        format_times("eager, float32, channels-last", time_pipeline(flow, lme, network, sequence, use_bf16=False)),
+        f"LME windows {lme_windows}, {lme.bins} bins; network on {where}, batch {batch}; "
+        f"median ms per {width}x{height} frame over {frames - 1} pairs",
+        format_times(
+            "eager, float32, channels-last",
+            time_pipeline(flow, lme, network, sequence, False, device, batch),
+            clock,
+        ),
     ]
     if compile_network:
         for use_bf16, name in ((False, "torch.compile, float32"), (True, "torch.compile, bfloat16 autocast")):
-            compiled, seconds = compile_frozen(network, flow, lme, sequence, use_bf16)
+            compiled, seconds = compile_frozen(network, flow, lme, sequence, use_bf16, device, batch)
             lines.append(f"  ({name}: compiled in {seconds:.0f} s)")
-            lines.append(format_times(name, time_pipeline(flow, lme, compiled, sequence, use_bf16)))
+            times = time_pipeline(flow, lme, compiled, sequence, use_bf16, device, batch)
+            lines.append(format_times(name, times, clock))
     return lines

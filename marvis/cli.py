@@ -8,6 +8,8 @@ from pathlib import Path
 
 from marvis.errors import MarvisError
 
+DEVICE_HELP = "cpu, cuda, or auto: CUDA when torch sees a device, else the CPU (default cpu)"
+
 
 class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage error in one line (and exit code 2), like every other input error."""
@@ -29,7 +31,7 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--lr", type=float, help="initial AdamW learning rate (default 1e-3)")
     train.add_argument("--resolution", help="WIDTHxHEIGHT to train at, e.g. 480x270 (default: as rendered)")
     train.add_argument("--flow", choices=["dis", "farneback", "ground_truth"], help="flow front end (default dis)")
-    train.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
+    train.add_argument("--device", choices=["cpu", "cuda", "auto"], help=DEVICE_HELP)
     train.add_argument("--workers", type=int, help="DataLoader workers per process (default 2)")
     train.add_argument("--threads", type=int, help="torch threads per process (default: one per core)")
     train.add_argument("--seed", type=int, help="default 0")
@@ -47,6 +49,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "--cache-dir", default="runs/feature_cache", help="feature cache (default runs/feature_cache)"
     )
     evaluate.add_argument("--workers", type=int, default=2, help="DataLoader workers (default 2)")
+    evaluate.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
 
     predict = commands.add_parser("predict", help="masks and an overlay for a video or a frame directory")
     predict.add_argument("--checkpoint", type=Path, required=True)
@@ -54,6 +57,7 @@ def _build_parser() -> argparse.ArgumentParser:
     predict.add_argument(
         "--out", type=Path, required=True, help="writes OUT/masks/ and OUT/overlay.mp4 or OUT/overlay/"
     )
+    predict.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
 
     bench = commands.add_parser("bench", help="parameters and frames per second per stage")
     bench.add_argument("--checkpoint", type=Path, required=True)
@@ -61,6 +65,8 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads (default 1)")
     bench.add_argument("--frames", type=int, default=21, help="frames timed (pairs = frames - 1; default 21)")
     bench.add_argument("--no-compile", action="store_true", help="time only the eager network")
+    bench.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
+    bench.add_argument("--batch", type=int, default=1, help="consecutive frame pairs per network call (default 1)")
     return parser
 
 
@@ -68,6 +74,17 @@ def _version() -> str:
     from marvis import __version__
 
     return __version__
+
+
+def _chosen_device(kind: str):
+    """The torch.device for --device, after saying on stderr which one auto picked (or which GPU)."""
+    from marvis.device import describe_choice, resolve_device
+
+    device = resolve_device(kind)
+    line = describe_choice(kind, device)
+    if line is not None:
+        print(line, file=sys.stderr)
+    return device
 
 
 def _train(args) -> int:
@@ -83,7 +100,7 @@ def _train(args) -> int:
         lr=args.lr,
         resolution=parse_resolution(args.resolution) if args.resolution else None,
         flow=args.flow,
-        device=args.device,
+        device=_chosen_device(args.device).type if args.device else None,
         workers=args.workers,
         threads=args.threads,
         seed=args.seed,
@@ -101,7 +118,10 @@ def _train(args) -> int:
 def _eval(args) -> int:
     from marvis.evaluate import evaluate, format_table, report_json
 
-    report = evaluate(args.checkpoint, args.data, args.split, cache_dir=args.cache_dir, workers=args.workers)
+    device = _chosen_device(args.device).type
+    report = evaluate(
+        args.checkpoint, args.data, args.split, cache_dir=args.cache_dir, workers=args.workers, device=device
+    )
     print(format_table(report))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -113,7 +133,7 @@ def _eval(args) -> int:
 def _predict(args) -> int:
     from marvis.predict import predict
 
-    frames = predict(args.checkpoint, args.input, args.out)
+    frames = predict(args.checkpoint, args.input, args.out, _chosen_device(args.device).type)
     print(f"wrote {frames} masks to {args.out / 'masks'}")
     return 0
 
@@ -124,8 +144,12 @@ def _bench(args) -> int:
     from marvis.data import parse_resolution
     from marvis.model import count_parameters
 
-    if args.threads < 1 or args.frames < 2:
-        raise MarvisError(f"--threads must be >= 1 and --frames >= 2, got {args.threads} and {args.frames}")
+    if args.threads < 1 or args.batch < 1 or args.frames < args.batch + 1:
+        raise MarvisError(
+            f"--threads and --batch must be >= 1 and --frames >= batch + 1, "
+            f"got {args.threads}, {args.batch} and {args.frames}"
+        )
+    device = _chosen_device(args.device)
     width, height = parse_resolution(args.resolution)
     model, settings, _ = load_model(args.checkpoint)
     print(f"{args.checkpoint}: {count_parameters(model):,} parameters (paper 1.56M without its RAFT-S flow)")
@@ -138,6 +162,8 @@ def _bench(args) -> int:
         args.threads,
         compile_network=not args.no_compile,
         dis_preset=settings.dis_preset,
+        device=device,
+        batch=args.batch,
     ):
         print(line)
     return 0

@@ -3,6 +3,7 @@
 Groups: each scene, and the rig above or below the water (from each sequence's scene.json).
 Frames are scored at the resolution the checkpoint was trained at (its feature settings), where
 the network, flow and LME see what they saw in training; the masks are resized to it (nearest).
+On CUDA the network runs under mixed precision (marvis/device.py); the CPU scores in float32.
 """
 
 import json
@@ -14,6 +15,7 @@ from torch.utils.data import DataLoader
 
 from marvis.checkpoint import load_model
 from marvis.data import MarvisSamples, read_manifest
+from marvis.device import autocast, prepare_network, resolve_device, to_device, uses_pinned_memory
 from marvis.metrics import PixelCounts
 
 
@@ -25,12 +27,16 @@ def evaluate(
     cache_dir: str = "runs/feature_cache",
     batch_size: int = 8,
     workers: int = 2,
+    device: str = "cpu",
 ) -> dict:
+    run_on = resolve_device(device)
     model, features, payload = load_model(checkpoint)
+    model = prepare_network(model, run_on)
     samples = MarvisSamples([read_manifest(root) for root in data], split, features, Path(cache_dir))
     overall, per_scene, per_camera = PixelCounts(), {}, {}
-    for batch in DataLoader(samples, batch_size, num_workers=workers):
-        predicted = model(batch["input"]) > 0
+    for batch in DataLoader(samples, batch_size, num_workers=workers, pin_memory=uses_pinned_memory(run_on)):
+        with autocast(run_on):
+            predicted = (model(to_device(batch["input"], run_on)).float() > 0).cpu()
         for prediction, mask, index in zip(predicted, batch["mask"] > 0.5, batch["index"].tolist(), strict=True):
             sequence = samples.sequence_of(index)
             overall.update(prediction, mask)

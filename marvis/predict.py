@@ -5,7 +5,8 @@ memory. Frame t's mask comes from gray t and the LME of the flow t-1 -> t, as in
 0 has no predecessor and uses the flow 1 -> 0 instead (the LME does not depend on the flow's sign:
 magnitudes are kept and reversing every vector maps the angle sectors onto each other).
 Frames are resized to the checkpoint's training resolution for the network and the probabilities
-resized back, so any frame size works.
+resized back, so any frame size works. On CUDA the network runs there under mixed
+precision (marvis/device.py); flow (OpenCV) and LME stay on the CPU, as in the feature cache.
 """
 
 import warnings
@@ -19,6 +20,7 @@ import torch.nn.functional as F
 
 from marvis.checkpoint import load_model
 from marvis.data import FeatureExtractor, network_input
+from marvis.device import autocast, prepare_network, resolve_device, to_device
 from marvis.errors import MarvisError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -64,8 +66,10 @@ def video_fps(source: Path) -> float:
 class MaskPredictor:
     """Checkpoint -> virtual probability of frame t from gray t-1 and gray t (any size)."""
 
-    def __init__(self, checkpoint: str | Path):
-        self.model, self.settings, _ = load_model(checkpoint)
+    def __init__(self, checkpoint: str | Path, device: str = "cpu"):
+        self.device = resolve_device(device)
+        model, self.settings, _ = load_model(checkpoint)
+        self.model = prepare_network(model, self.device)
         if self.settings.flow == "ground_truth":
             warnings.warn(
                 f"{checkpoint} was trained on the renderer's ground-truth flow, which a video does not have; "
@@ -80,10 +84,11 @@ class MaskPredictor:
         height, width = gray_curr.shape
         prev, curr = self.extractor.resize(gray_prev), self.extractor.resize(gray_curr)
         lme = self.extractor.motion_entropy(self.extractor.estimate_flow(prev, curr))
-        logits = self.model(network_input(curr, lme)[None])
+        with autocast(self.device):
+            logits = self.model(to_device(network_input(curr, lme)[None], self.device)).float()
         if logits.shape[-2:] != (height, width):
             logits = F.interpolate(logits, size=(height, width), mode="bilinear", align_corners=False)
-        return torch.sigmoid(logits)[0, 0].numpy()
+        return torch.sigmoid(logits)[0, 0].cpu().numpy()
 
 
 def overlay(frame: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -119,13 +124,13 @@ class PredictionWriter:
             self.video.release()
 
 
-def predict(checkpoint: str | Path, source: str | Path, out: str | Path) -> int:
+def predict(checkpoint: str | Path, source: str | Path, out: str | Path, device: str = "cpu") -> int:
     """Write out/masks/NNNNNN.png (255 = virtual) and the overlay (overlay.mp4 for a video, else overlay/).
 
     Returns the number of frames.
     """
     source, out = Path(source), Path(out)
-    predictor = MaskPredictor(checkpoint)
+    predictor = MaskPredictor(checkpoint, device)
     frames = read_frames(source)
     first_frame = next(frames)
     first_gray = previous_gray = cv2.cvtColor(first_frame, cv2.COLOR_BGR2GRAY)

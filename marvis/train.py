@@ -23,6 +23,14 @@ from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from marvis.checkpoint import checkpoint_payload, read_checkpoint, save_checkpoint
 from marvis.data import Augmentation, FeatureSettings, MarvisSamples, read_manifest
+from marvis.device import (
+    autocast,
+    grad_scaler,
+    prepare_network,
+    resolve_device,
+    to_device,
+    uses_pinned_memory,
+)
 from marvis.errors import MarvisError
 from marvis.losses import MarvisLoss
 from marvis.metrics import PixelCounts
@@ -53,7 +61,7 @@ class TrainConfig:
     flow: str = "dis"
     lme_windows: tuple[int, ...] = (7,)
     augment: bool = True
-    device: str = "cpu"
+    device: str = "cpu"  # cpu, cuda, or auto (CUDA when torch sees a device)
     workers: int = 2  # DataLoader worker processes per rank
     threads: int | None = None  # torch threads per rank; None: torch's default (one per core)
     seed: int = 0
@@ -78,10 +86,7 @@ class TrainConfig:
                 f"epochs, batch size and threads must be >= 1 and workers >= 0, "
                 f"got {self.epochs}, {self.batch_size}, {self.threads}, {self.workers}"
             )
-        if self.device not in ("cpu", "cuda"):
-            raise MarvisError(f"device must be cpu or cuda, got {self.device!r}")
-        if self.device == "cuda" and not torch.cuda.is_available():
-            raise MarvisError("--device cuda: no CUDA device is available to torch here")
+        resolve_device(self.device)  # refuses an unknown kind, and cuda where torch sees none
 
     def features(self) -> FeatureSettings:
         # EGC maps are only worth computing when the EGC term has weight.
@@ -114,7 +119,7 @@ class TrainResult:
 
 
 def train(config: TrainConfig) -> TrainResult:
-    rank, world_size, device = _start_distributed(config.device)
+    rank, world_size, device = _start_distributed(resolve_device(config.device).type)
     try:
         return _train(config, rank, world_size, device)
     finally:
@@ -146,10 +151,11 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     val_samples = MarvisSamples(datasets, "val", features, Path(config.cache_dir))
 
     torch.manual_seed(config.seed)
-    model = Marvis(MarvisConfig(in_channels=features.in_channels)).to(device)
+    model = prepare_network(Marvis(MarvisConfig(in_channels=features.in_channels)), device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_gamma)
     loss_function = MarvisLoss(config.bce_weight, config.dice_weight, config.egc_weight)
+    scaler = grad_scaler(device)
     history, best_iou, start_epoch = [], -math.inf, 1
     if config.resume:
         if not last_path.is_file():
@@ -176,10 +182,17 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
         sampler.set_epoch(epoch)
         train_samples.epoch = epoch
         loader = DataLoader(
-            train_samples, config.batch_size, sampler=sampler, num_workers=config.workers, drop_last=False
+            train_samples,
+            config.batch_size,
+            sampler=sampler,
+            num_workers=config.workers,
+            drop_last=False,
+            pin_memory=uses_pinned_memory(device),
         )
         lr = optimizer.param_groups[0]["lr"]
-        train_row = _train_epoch(network, loader, optimizer, loss_function, device, epoch, config, rank, last_path)
+        train_row = _train_epoch(
+            network, loader, optimizer, scaler, loss_function, device, epoch, config, rank, last_path
+        )
         scheduler.step()
         if world_size > 1:
             # DDP syncs buffers at the start of a forward, so each rank's last step left its own
@@ -229,7 +242,7 @@ def _check_resumable(config: TrainConfig, saved: dict, path: Path) -> None:
         )
 
 
-def _train_epoch(network, loader, optimizer, loss_function, device, epoch, config, rank, last_path) -> dict:
+def _train_epoch(network, loader, optimizer, scaler, loss_function, device, epoch, config, rank, last_path) -> dict:
     """One pass over the training shard; times the wait for each batch apart from the step itself."""
     network.train()
     # A bar redrawn in place only makes sense on a terminal; logs get the epoch line alone.
@@ -240,17 +253,14 @@ def _train_epoch(network, loader, optimizer, loss_function, device, epoch, confi
     for step, batch in enumerate(loader, start=1):
         step_start = time.perf_counter()
         wait_s += step_start - waited_from
-        x, mask, egc = (batch[name].to(device) for name in ("input", "mask", "egc"))
-        logits = network(x)
-        terms = loss_function(logits, mask, egc if config.egc_weight > 0 else None)
+        x, mask, egc = (to_device(batch[name], device) for name in ("input", "mask", "egc"))
+        egc = egc if config.egc_weight > 0 else None
+        logits, terms = train_step(network, optimizer, scaler, loss_function, x, mask, egc)
         if not torch.isfinite(terms.total):
             raise MarvisError(
                 f"training stopped: the loss is {terms.total.item()} at epoch {epoch}, step {step}; "
                 f"the last good checkpoint ({last_path if last_path.is_file() else 'none yet'}) is left as it was"
             )
-        optimizer.zero_grad(set_to_none=True)
-        terms.total.backward()
-        optimizer.step()
         counts.update(logits.detach() > 0, mask > 0.5)
         for name, value in zip(("loss", "bce", "dice", "egc"), terms, strict=True):
             sums[name] += value.item()
@@ -270,6 +280,22 @@ def _train_epoch(network, loader, optimizer, loss_function, device, epoch, confi
     }
 
 
+def train_step(network, optimizer, scaler, loss_function, x, mask, egc):
+    """One optimizer step under the device's mixed precision, skipped on a non-finite loss.
+
+    Returns the float32 logits and the loss terms. bench/gpu.py times this same step.
+    """
+    with autocast(x.device):
+        logits = network(x).float()  # losses and metrics in float32
+    terms = loss_function(logits, mask, egc)
+    if torch.isfinite(terms.total):
+        optimizer.zero_grad(set_to_none=True)
+        scaler.scale(terms.total).backward()
+        scaler.step(optimizer)
+        scaler.update()
+    return logits, terms
+
+
 def _progress(epoch: int, epochs: int, step: int, steps: int, loss: float, iou: float) -> None:
     filled = round(20 * step / steps)
     bar = "#" * filled + "." * (20 - filled)
@@ -281,13 +307,18 @@ def _validate(model, val_shard, loss_function, device, config: TrainConfig, worl
     """Val loss and micro metrics over the whole split: each rank scores its shard, then the counts are summed."""
     model.eval()
     counts, loss_sum, samples = PixelCounts(), 0.0, 0
-    for batch in DataLoader(val_shard, config.batch_size, num_workers=config.workers):
-        x, mask, egc = (batch[name].to(device) for name in ("input", "mask", "egc"))
-        logits = model(x)
+    loader = DataLoader(
+        val_shard, config.batch_size, num_workers=config.workers, pin_memory=uses_pinned_memory(device)
+    )
+    for batch in loader:
+        x, mask, egc = (to_device(batch[name], device) for name in ("input", "mask", "egc"))
+        with autocast(device):
+            logits = model(x).float()
         loss_sum += loss_function(logits, mask, egc if config.egc_weight > 0 else None).total.item() * len(x)
         samples += len(x)
         counts.update(logits > 0, mask > 0.5)
-    totals = torch.tensor([*counts.as_list(), loss_sum, samples], dtype=torch.float64)
+    # On the run's device: NCCL reduces CUDA tensors only.
+    totals = torch.tensor([*counts.as_list(), loss_sum, samples], dtype=torch.float64, device=device)
     if world_size > 1:
         dist.all_reduce(totals)
     counts = PixelCounts(*(int(v) for v in totals[:4].tolist()))
