@@ -72,9 +72,9 @@ def _build_parser() -> argparse.ArgumentParser:
     build.add_argument("--ray-address", help="HOST:PORT of a running Ray cluster (default: start a local one)")
     build.add_argument("--ray-node-ip", help="this machine's address in the Ray cluster (ray start --node-ip-address)")
     build.add_argument("--workers", type=int, help="CPUs of the local Ray cluster: sequences side by side (default 2)")
-    build.add_argument("--cpus-per-task", type=float, default=1.0, help="CPUs Ray reserves per sequence (default 1)")
+    build.add_argument("--cpus-per-task", type=float, help="CPUs Ray reserves per sequence (default 1)")
     build.add_argument("--frames-per-worker", type=int, default=DEFAULT_FRAMES_PER_WORKER,
-                       help=f"start a fresh Blender process after this many frames (default {DEFAULT_FRAMES_PER_WORKER})")
+                       help=f"a fresh Blender process after this many frames (default {DEFAULT_FRAMES_PER_WORKER})")
     build.add_argument("--overwrite", action="store_true", help="replace an output made with another config")
 
     validate = commands.add_parser("validate", help="check a dataset against the data contract, list every problem")
@@ -83,6 +83,7 @@ def _build_parser() -> argparse.ArgumentParser:
     merge = commands.add_parser("merge", help="combine the outputs of `dataset build --shard I/N` into one dataset")
     merge.add_argument("shards", type=Path, nargs="+", help="the output directory of every shard")
     merge.add_argument("--out", type=Path, required=True, help="merged dataset root (hard links where possible)")
+    merge.add_argument("--overwrite", action="store_true", help="replace an output of another job in --out")
     return parser
 
 
@@ -155,10 +156,11 @@ def _dataset(args) -> int:
     if args.backend == "ray":
         from aquasim.distributed import ray_backend
 
-        backend = ray_backend(args.ray_address, args.workers or 2, args.cpus_per_task, args.ray_node_ip)
+        backend = ray_backend(args.ray_address, 2 if args.workers is None else args.workers,
+                              1.0 if args.cpus_per_task is None else args.cpus_per_task, args.ray_node_ip)
     else:
         for flag, value in (("--ray-address", args.ray_address), ("--ray-node-ip", args.ray_node_ip),
-                            ("--workers", args.workers)):
+                            ("--workers", args.workers), ("--cpus-per-task", args.cpus_per_task)):
             if value is not None:
                 raise AquaSimError(f"{flag}: only with --backend ray (the local backend renders one sequence at "
                                    f"a time; Cycles already uses every core)")
@@ -190,7 +192,8 @@ def _validate(args) -> int:
 def _merge(args) -> int:
     from aquasim.merge import merge_shards
 
-    print(f"wrote {merge_shards(args.shards, args.out, command='aquasim ' + shlex.join(sys.argv[1:]))}")
+    command = "aquasim " + shlex.join(sys.argv[1:])
+    print(f"wrote {merge_shards(args.shards, args.out, command=command, overwrite=args.overwrite)}")
     print(f"check it: aquasim validate {args.out}")
     return 0
 

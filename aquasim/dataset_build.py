@@ -27,7 +27,7 @@ from aquasim.dataset_config import DatasetConfig
 from aquasim.errors import AquaSimError
 from aquasim.files import read_png
 from aquasim.progress import Progress
-from aquasim.render import prepare_output, sequence_entry, sequence_seeds
+from aquasim.render import optional_layers, prepare_output, sequence_entry, sequence_seeds
 from aquasim.scene_spec import SCENES_DIR, available_scenes, load_scene, sample_scene
 from aquasim.settings import RenderSettings
 from aquasim.workers import DEFAULT_FRAMES_PER_WORKER, FrameCallback, SequencePlan, WorkerFailed, \
@@ -68,7 +68,8 @@ def plan_dataset(config: DatasetConfig) -> list[SequencePlan]:
             i = s * config.sequences_per_scene + k
             camera = {"alternate": ("above", "below")[k % 2], "scene": None}.get(config.camera, config.camera)
             plans.append(SequencePlan(index=i, scene=scene, seq_id=sequence_id(scene, k), seed=seeds[i],
-                                      n_frames=lengths[i], camera=camera, split=splits[i]))
+                                      n_frames=lengths[i], camera=camera, split=splits[i],
+                                      virtual_labels=config.virtual_labels))
     return plans
 
 
@@ -98,22 +99,23 @@ class Shard:
         return f"{self.index}/{self.count}"
 
 
-def scene_file_digests(scenes: tuple[str, ...]) -> dict[str, str]:
-    """sha256 of each scene file, validated first: a job.json with them refuses a resume after a scene changed."""
+def scene_digests(scenes: tuple[str, ...]) -> dict[str, str]:
+    """sha256 of each scene as loaded (extends merged in): a job.json with them refuses a resume after a change."""
     missing = [s for s in scenes if not (SCENES_DIR / f"{s}.toml").is_file()]
     if missing:
         raise AquaSimError(f"scenes {', '.join(missing)}: no scene file in {SCENES_DIR} (known: "
                            f"{', '.join(available_scenes())}); add them or remove them from the config")
     digests = {}
     for scene in scenes:
-        load_scene(scene)
-        digests[scene] = hashlib.sha256((SCENES_DIR / f"{scene}.toml").read_bytes()).hexdigest()
+        spec = load_scene(scene)
+        resolved = json.dumps({"name": spec.name, "sections": spec.sections, "objects": spec.objects}, sort_keys=True)
+        digests[scene] = hashlib.sha256(resolved.encode()).hexdigest()
     return digests
 
 
-def build_record(config: DatasetConfig, scene_files: dict[str, str], shard: Shard | None) -> dict:
+def build_record(config: DatasetConfig, scenes: dict[str, str], shard: Shard | None) -> dict:
     """job.json of a build: shards of one job differ only in shard."""
-    return {"kind": RECORD_KIND, "config": config.record(), "scene_files": scene_files,
+    return {"kind": RECORD_KIND, "config": config.record(), "scenes_sha256": scenes,
             "shard": None if shard is None else [shard.index, shard.count]}
 
 
@@ -127,6 +129,9 @@ class _JobProgress:
         self.bar = Progress(total=sum(self.frames_of.values()), label="frames", stream=stream)
 
     def __call__(self, seq_id: str, n: int, skipped: bool) -> None:
+        n = min(n, self.frames_of[seq_id] - self.done_of[seq_id])  # a retried Ray task reports its frames again
+        if n == 0:
+            return
         self.done_of[seq_id] += n
         if self.done_of[seq_id] == self.frames_of[seq_id]:
             self.sequences_done += 1
@@ -221,11 +226,11 @@ def build_dataset(config: DatasetConfig, root: Path, shard: Shard | None = None,
     if frames_per_worker < 1:
         raise AquaSimError(f"--frames-per-worker {frames_per_worker}: must be at least 1")
     start = time.monotonic()
-    scene_files = scene_file_digests(config.scenes)
+    scenes = scene_digests(config.scenes)
     plans = plan_dataset(config)
     if shard is not None:
         plans = shard.select(plans)
-    prepare_output(root, build_record(config, scene_files, shard), overwrite)
+    prepare_output(root, build_record(config, scenes, shard), overwrite)
     progress = _JobProgress(plans, stream)
     settings = config.settings
     try:
@@ -234,11 +239,12 @@ def build_dataset(config: DatasetConfig, root: Path, shard: Shard | None = None,
         complete = sum(progress.done_of.values())
         free = shutil.disk_usage(root).free
         disk = f" (only {free / 2**20:.0f} MiB free on {root}'s file system)" if free < LOW_DISK_BYTES else ""
-        raise AquaSimError(f"stopped: {exc}{disk}; {complete} complete frames are kept; "
-                           f"rerun the same command to resume") from None
+        raise AquaSimError(f"stopped: {exc}{disk}; {complete} of {progress.bar.total} frames are complete and "
+                           f"kept; rerun the same command to resume") from None
     specs = {scene: load_scene(scene) for scene in config.scenes}
     entries = [sequence_entry(sample_scene(specs[p.scene], p.seed, p.n_frames, settings.width, settings.height,
-                                           p.camera), p.seq_id, p.split) for p in plans]
+                                           p.camera), p.seq_id, p.split, optional_layers(p.virtual_labels))
+               for p in plans]
     manifest_path = write_manifest(root, entries, command=command, blender=blender_version_of(root, entries),
                                    aquasim=__version__)
     scenes, splits = summarize(root, json.loads(manifest_path.read_text()))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from aquasim.camera import parse_resolution
 from aquasim.errors import AquaSimError
-from aquasim.settings import ENGINES, PRESETS, RenderSettings, preset
+from aquasim.settings import DEVICES, ENGINES, PRESETS, RenderSettings, preset
 
 CONFIGS_DIR = Path(__file__).resolve().parent.parent / "configs" / "dataset"
 #: alternate: above, below, above, ... within each scene; scene: the scene file's rig.camera.
@@ -24,7 +24,7 @@ CAMERA_MODES = ("alternate", "above", "below", "scene")
 TOP_KEYS = {"name", "description", "seed", "scenes", "sequences_per_scene", "frames_per_sequence", "total_frames",
             "camera", "render"}
 REQUIRED = ("scenes", "sequences_per_scene", "frames_per_sequence")
-RENDER_KEYS = {"preset", "resolution", "samples", "engine"}
+RENDER_KEYS = {"preset", "resolution", "samples", "engine", "device", "virtual_labels"}
 _SCENE_NAME = re.compile(r"[a-z0-9_]+")
 
 
@@ -44,6 +44,8 @@ class DatasetConfig:
     resolution: tuple[int, int]
     samples: int
     engine: str
+    device: str = "auto"
+    virtual_labels: bool = False
 
     @property
     def n_sequences(self) -> int:
@@ -52,7 +54,8 @@ class DatasetConfig:
     @property
     def settings(self) -> RenderSettings:
         width, height = self.resolution
-        return preset(self.preset, engine=self.engine, samples=self.samples, width=width, height=height)
+        return preset(self.preset, engine=self.engine, samples=self.samples, width=width, height=height,
+                      device=self.device)
 
     def record(self) -> dict:
         """Everything that decides the output bytes, in the config file's own schema (name and description aside)."""
@@ -64,7 +67,8 @@ class DatasetConfig:
             "frames_per_sequence": low if low == high else [low, high],
             "camera": self.camera,
             "render": {"preset": self.preset, "resolution": f"{self.resolution[0]}x{self.resolution[1]}",
-                       "samples": self.samples, "engine": self.engine},
+                       "samples": self.samples, "engine": self.engine, "device": self.device,
+                       "virtual_labels": self.virtual_labels},
             "render_settings": asdict(self.settings),
         }
         if self.total_frames is not None:
@@ -148,6 +152,12 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
     engine = render.get("engine", base.engine)
     if engine not in ENGINES:
         bad("render.engine", engine, "one of " + ", ".join(ENGINES))
+    device = render.get("device", base.device)
+    if device not in DEVICES:
+        bad("render.device", device, "one of " + ", ".join(DEVICES))
+    virtual_labels = render.get("virtual_labels", False)
+    if not isinstance(virtual_labels, bool):
+        bad("render.virtual_labels", virtual_labels, "true or false")
     name = raw.get("name", default_name)
     description = raw.get("description", "")
     for key, value in (("name", name), ("description", description)):
@@ -155,7 +165,8 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
             bad(key, value, "a string")
     return DatasetConfig(name=name, description=description, seed=seed, scenes=tuple(scenes),
                          sequences_per_scene=per_scene, frames_per_sequence=(low, high), total_frames=total,
-                         camera=camera, preset=preset_name, resolution=resolution, samples=samples, engine=engine)
+                         camera=camera, preset=preset_name, resolution=resolution, samples=samples, engine=engine,
+                         device=device, virtual_labels=virtual_labels)
 
 
 def config_from_record(record: dict, source: str) -> DatasetConfig:

@@ -29,14 +29,16 @@ def _commit(tmp: Path, path: Path) -> None:
 
 
 def write_png(path: Path, image: np.ndarray) -> None:
-    """8-bit RGB (H,W,3, RGB order), 8-bit gray or 16-bit gray PNG."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary_name(path)
-    data = image[..., ::-1] if image.ndim == 3 else image  # OpenCV writes BGR
-    if not cv2.imwrite(str(tmp), np.ascontiguousarray(data)):
-        raise AquaSimError(f"{path}: could not write PNG (disk full or directory not writable?)")
-    _commit(tmp, path)
+    """8-bit RGB (H,W,3, RGB order), 8-bit gray or 16-bit gray PNG.
+
+    Encoded in memory and written by write_bytes: cv2.imwrite reports success
+    for a file it could not finish on a full disk (it never checks fclose).
+    """
+    data = image[..., ::-1] if image.ndim == 3 else image  # OpenCV encodes BGR
+    ok, encoded = cv2.imencode(".png", np.ascontiguousarray(data))
+    if not ok:
+        raise AquaSimError(f"{path}: could not encode a {image.dtype} {image.shape} image as PNG")
+    write_bytes(path, encoded.tobytes())
 
 
 def read_png(path: Path) -> np.ndarray:
@@ -64,16 +66,24 @@ def write_exr(path: Path, channels: dict[str, np.ndarray]) -> None:
 
 
 def read_exr(path: Path) -> dict[str, np.ndarray]:
-    """Every channel of every part of an EXR, by full channel name."""
+    """Every channel of every part of an EXR, by full channel name, as float32."""
+    return {name: pixels.astype(np.float32, copy=False) for name, pixels in read_exr_stored(path).items()}
+
+
+def read_exr_stored(path: Path) -> dict[str, np.ndarray]:
+    """Every channel of an EXR in the type it is stored in (float32, float16 or uint32), for checking files."""
     try:
         with OpenEXR.File(str(path), separate_channels=True) as exr:
-            return {
-                name: np.array(channel.pixels, dtype=np.float32)
+            channels = {
+                name: np.array(channel.pixels)
                 for part in exr.parts
                 for name, channel in part.channels.items()
             }
     except Exception as exc:
         raise AquaSimError(f"{path}: missing or not a readable EXR ({exc})") from None
+    if not channels:  # OpenEXR reads a truncated file's header, warns, and returns no channels instead of failing
+        raise AquaSimError(f"{path}: truncated or corrupt EXR (its pixel data cannot be read)")
+    return channels
 
 
 def write_json(path: Path, obj) -> None:

@@ -85,8 +85,11 @@ def prepare_output(root: Path, record: dict, overwrite: bool) -> None:
 def render_job(job: RenderJob, root: Path, overwrite: bool = False, command: str = "") -> Path:
     """Render every sequence of the job into root and return the manifest's path."""
     spec = load_scene(job.scene)
-    _report_device(job.settings.device)
+    device = _select_device(job.settings.device)  # before anything is written: --device gpu may fail
     prepare_output(root, job.record(), overwrite)
+    if job.settings.device != "cpu":
+        fallback = " (no GPU visible to Blender)" if device == "CPU" else ""
+        print(f"aquasim: Cycles renders on {device}{fallback}", file=sys.stderr)
     progress = Progress(total=job.sequences * job.n_frames, label="frames")
     splits = assign_splits(job.sequences, job.seed)
     entries = []
@@ -97,14 +100,10 @@ def render_job(job: RenderJob, root: Path, overwrite: bool = False, command: str
     return write_manifest(root, entries, command=command, blender=_blender_version(), aquasim=__version__)
 
 
-def _report_device(kind: str) -> None:
-    """Say where Cycles renders (and that auto fell back to the CPU when it did); --device gpu fails here."""
+def _select_device(kind: str) -> str:
     from aquasim.blender import select_device
 
-    device = select_device(kind)
-    if kind != "cpu":
-        fallback = " (no GPU visible to Blender)" if device == "CPU" else ""
-        print(f"aquasim: Cycles renders on {device}{fallback}", file=sys.stderr)
+    return select_device(kind)
 
 
 def _blender_version() -> str:

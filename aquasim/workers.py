@@ -25,9 +25,12 @@ from pathlib import Path
 
 from aquasim.dataset import frame_files
 from aquasim.errors import AquaSimError
+from aquasim.render import frame_done, optional_layers, render_sequence
+from aquasim.scene_spec import load_scene, sample_scene
 from aquasim.settings import RenderSettings
 
 REPORT_PREFIX = "aquasim-worker-report "
+ERROR_PREFIX = "aquasim: error: "
 DEFAULT_FRAMES_PER_WORKER = 50
 
 #: on_frames(seq_id, n, skipped): n frames of seq_id are complete (skipped: they already were).
@@ -45,6 +48,7 @@ class SequencePlan:
     n_frames: int
     camera: str | None  # None: the scene file's rig.camera
     split: str
+    virtual_labels: bool = False  # also write the optional virtual_labels layer
 
 
 class WorkerFailed(AquaSimError):
@@ -72,9 +76,8 @@ def render_planned_sequence(plan: SequencePlan, settings: RenderSettings, root: 
     Chunks of one sequence run one after another, never side by side: a worker
     clears the sequence's stale temporary files when it starts.
     """
-    from aquasim.render import frame_done
-
-    todo = [i for i in range(plan.n_frames) if not frame_done(root, frame_files(plan.seq_id, i))]
+    optional = optional_layers(plan.virtual_labels)
+    todo = [i for i in range(plan.n_frames) if not frame_done(root, frame_files(plan.seq_id, i, optional))]
     if len(todo) < plan.n_frames:
         on_frames(plan.seq_id, plan.n_frames - len(todo), True)
     chunks = frame_chunks(todo, frames_per_worker)
@@ -100,7 +103,8 @@ def _run_worker(plan: SequencePlan, settings: RenderSettings, root: Path, frames
                 on_frames(plan.seq_id, report["frames"], report["skipped"])
             elif line.strip():
                 last_lines.append(line.rstrip())
-                sys.stderr.write(line)
+                if not line.startswith(ERROR_PREFIX):  # an error comes back once, in WorkerFailed's message
+                    sys.stderr.write(line)
         code = process.wait()
     finally:
         if process.poll() is None:  # we are being interrupted: take the worker down with us
@@ -111,8 +115,8 @@ def _run_worker(plan: SequencePlan, settings: RenderSettings, root: Path, frames
         if code < 0:
             why = f"killed by signal {signal.Signals(-code).name}" + (" (out of memory?)" if code == -9 else "")
         else:
-            errors = [line for line in last_lines if line.startswith("aquasim: error: ")]
-            why = errors[-1].removeprefix("aquasim: error: ") if errors else (
+            errors = [line for line in last_lines if line.startswith(ERROR_PREFIX)]
+            why = errors[-1].removeprefix(ERROR_PREFIX) if errors else (
                 f"exit code {code}: {last_lines[-1] if last_lines else 'no output'}")
         raise WorkerFailed(f"worker for {where} failed: {why}")
 
@@ -133,9 +137,6 @@ class _ReportToParent:
 
 
 def worker_main(argv: list[str]) -> int:
-    from aquasim.render import render_sequence
-    from aquasim.scene_spec import load_scene, sample_scene
-
     task = json.loads(argv[0])
     plan = SequencePlan(**task["plan"])
     settings = RenderSettings(**task["settings"])
@@ -143,9 +144,9 @@ def worker_main(argv: list[str]) -> int:
         desc = sample_scene(load_scene(plan.scene), plan.seed, plan.n_frames, settings.width, settings.height,
                             plan.camera)
         render_sequence(desc, settings, Path(task["root"]), plan.seq_id, plan.split, progress=_ReportToParent(),
-                        frames=range(*task["frames"]))
+                        frames=range(*task["frames"]), virtual_labels=plan.virtual_labels)
     except AquaSimError as exc:
-        print(f"aquasim: error: {exc}", file=sys.stderr, flush=True)
+        print(f"{ERROR_PREFIX}{exc}", file=sys.stderr, flush=True)
         return 2
     return 0
 

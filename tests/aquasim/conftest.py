@@ -7,6 +7,7 @@ import pytest
 from aquasim.render import render_sequence
 from aquasim.scene import SceneDescription
 from aquasim.settings import RenderSettings
+from tests.aquasim.dataset_helpers import aquasim, write_tiny_config
 from tests.aquasim.helpers import FAST
 
 
@@ -20,3 +21,11 @@ def render_scene(tmp_path):
         return entry, tmp_path
 
     return render
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    """(config path, root, build result) of one serial `aquasim dataset build` of the tiny config, shared read-only."""
+    config = write_tiny_config(tmp_path_factory.mktemp("configs"))
+    root = tmp_path_factory.mktemp("tiny_dataset") / "out"
+    return config, root, aquasim("dataset", "build", "--config", config, "--out", root)
