@@ -16,7 +16,7 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/aquasim render --scene harbor --n 8 --preset tiny --out data/demo_harbor --overwrite
-	@echo "Look at it: data/demo_harbor/harbor/seq_0000/cam0/rgb/ (RGB) and .../cam0/mask/ (virtual = white)"
+	$(BIN)/aquasim preview data/demo_harbor
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

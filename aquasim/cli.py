@@ -98,7 +98,8 @@ def _render(args) -> int:
     command = "aquasim " + shlex.join(sys.argv[1:])
     manifest = render_job(job, args.out, overwrite=args.overwrite, command=command)
     print(f"wrote {manifest}")
-    print(f"look at it: {args.out}/{args.scene}/seq_0000/cam0/rgb/ (colour) and .../cam0/mask/ (virtual = white)")
+    print(f"look at it: {args.out}/{args.scene}/seq_0000/cam0/rgb/ (colour) and .../cam0/mask/ (virtual = white), "
+          f"or `aquasim preview {args.out}` for a contact sheet")
     return 0
 
 
