@@ -38,6 +38,9 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("--samples", type=int, help="samples per pixel (overrides the preset)")
     render.add_argument("--resolution", help="WIDTHxHEIGHT (overrides the preset), e.g. 960x540")
     render.add_argument("--camera", choices=CAMERA_PLACEMENTS, help="rig above or below the water (default: scene's)")
+    render.add_argument("--baseline", type=float, help="stereo baseline in metres (default: scene's, 0.12)")
+    render.add_argument("--fov", type=float, help="horizontal field of view in degrees (default: scene's)")
+    render.add_argument("--fps", type=float, help="frame rate (default: scene's, 30)")
     render.add_argument("--virtual-labels", action="store_true",
                         help="also write virtual_labels: the object each virtual pixel's reflection/refraction shows")
     render.add_argument("--overwrite", action="store_true", help="replace an output made with other parameters")
@@ -94,7 +97,9 @@ def _render(args) -> int:
     settings = preset(args.preset, engine=args.engine, samples=args.samples, width=width, height=height,
                       device=args.device)
     job = RenderJob(scene=args.scene, n_frames=args.n, sequences=args.sequences, seed=args.seed,
-                    preset=args.preset, settings=settings, camera=args.camera, virtual_labels=args.virtual_labels)
+                    preset=args.preset, settings=settings, camera=args.camera, virtual_labels=args.virtual_labels,
+                    rig={key: value for key, value in (("baseline_m", args.baseline), ("fov_deg", args.fov),
+                                                       ("fps", args.fps)) if value is not None})
     command = "aquasim " + shlex.join(sys.argv[1:])
     manifest = render_job(job, args.out, overwrite=args.overwrite, command=command)
     print(f"wrote {manifest}")

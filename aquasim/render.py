@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import shutil
 import sys
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,7 @@ from aquasim.files import write_exr, write_json, write_png, write_text
 from aquasim.image_noise import add_image_noise
 from aquasim.progress import Progress
 from aquasim.scene import SceneDescription
-from aquasim.scene_spec import load_scene, sample_scene
+from aquasim.scene_spec import load_scene, sample_scene, with_rig_overrides
 from aquasim.sensors.streams import SENSOR_FILES, write_sensor_streams
 from aquasim.settings import RenderSettings
 
@@ -43,6 +43,7 @@ class RenderJob:
     settings: RenderSettings
     camera: str | None = None
     virtual_labels: bool = False
+    rig: dict = field(default_factory=dict)  # [rig] values fixed on the command line: baseline_m, fov_deg, fps
 
     def __post_init__(self) -> None:
         if self.n_frames <= 0:
@@ -84,7 +85,7 @@ def prepare_output(root: Path, record: dict, overwrite: bool) -> None:
 
 def render_job(job: RenderJob, root: Path, overwrite: bool = False, command: str = "") -> Path:
     """Render every sequence of the job into root and return the manifest's path."""
-    spec = load_scene(job.scene)
+    spec = with_rig_overrides(load_scene(job.scene), job.rig)
     device = _select_device(job.settings.device)  # before anything is written: --device gpu may fail
     prepare_output(root, job.record(), overwrite)
     if job.settings.device != "cpu":

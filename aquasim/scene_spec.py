@@ -92,6 +92,16 @@ def _load_raw(name: str, directory: Path, chain: tuple[str, ...]) -> tuple[dict,
     return merged, path
 
 
+def with_rig_overrides(spec: SceneSpec, overrides: dict) -> SceneSpec:
+    """The scene with some [rig] values fixed from the command line (e.g. --baseline), checked like the file's."""
+    limits = {"baseline_m": (0.0, 10.0), "fov_deg": (0.0, 180.0), "fps": (0.0, 1000.0)}
+    for key, value in overrides.items():
+        low, high = limits[key]
+        if not (_is_number(value) and low < value < high):
+            raise AquaSimError(f"--{key.split('_')[0]} {value}: allowed is between {low:g} and {high:g} (exclusive)")
+    return replace(spec, sections={**spec.sections, "rig": {**spec.sections["rig"], **overrides}})
+
+
 def _validate(path: Path, raw: dict) -> None:
     _check_keys(path, "", raw, TOP_LEVEL)
     if "extends" in raw and not isinstance(raw["extends"], str):

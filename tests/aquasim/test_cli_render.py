@@ -114,6 +114,9 @@ def test_bad_input_gives_one_line_errors(tmp_path):
     _one_line_error(aquasim("render", "--scene", "harbor", "--out", str(blocker / "sub"), check=False), "--out")
     _one_line_error(aquasim("render", "--scene", "harbor", "--engine", "povray", "--out", out, check=False),
                     "--engine", "cycles")
+    _one_line_error(aquasim("render", "--scene", "harbor", "--fov", "200", "--out", out, check=False), "--fov", "180")
+    _one_line_error(aquasim("render", "--scene", "harbor", "--baseline", "-1", "--out", out, check=False),
+                    "--baseline")
     assert not Path(out).exists()  # nothing was started
 
 
@@ -154,3 +157,14 @@ def test_device_gpu_without_a_gpu_fails_in_one_line_and_auto_falls_back(tmp_path
     assert not (tmp_path / "gpu").exists()
     auto = aquasim("render", *small, "--device", "auto", "--out", str(tmp_path / "auto"))
     assert "renders on CPU (no GPU visible to Blender)" in auto.stderr
+
+
+def test_rig_options_reach_calibration_timestamps_and_imu(tmp_path):
+    aquasim("render", "--scene", "harbor", "--n", "2", "--resolution", "32x18", "--samples", "1", "--preset", "tiny",
+            "--baseline", "0.3", "--fov", "60", "--fps", "20", "--out", str(tmp_path))
+    (seq,) = read_manifest(tmp_path)["sequences"]
+    assert seq["fps"] == 20.0 and seq["frames"][1]["timestamp_ns"] == 50_000_000
+    assert seq["calibration"]["baseline_m"] == pytest.approx(0.3)
+    assert seq["calibration"]["K0"][0][0] == pytest.approx(32 / (2 * np.tan(np.radians(30))))
+    imu_times = np.loadtxt(tmp_path / seq["files"]["imu"], delimiter=",", comments="#")[:, 0]
+    assert np.diff(imu_times).max() == pytest.approx(1e9 / 200)  # 200 Hz is a multiple of 20 fps

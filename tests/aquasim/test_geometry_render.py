@@ -100,3 +100,32 @@ def test_blender_cameras_follow_groundtruth_composed_with_T_cam_imu(tmp_path):
             bpy.context.scene.frame_set(frame + 1)
             T_world_cam = np.array(built.cameras[c].matrix_world) @ CV_TO_BLENDER_CAMERA
             np.testing.assert_allclose(T_world_cam, T_world_imu @ np.linalg.inv(T_cam_imu), atol=1e-6)
+
+
+def test_cam0_pixels_reproject_into_cam1_onto_the_same_instance(render_scene):
+    """Back-project cam0's real pixels with depth and K0, move them by T_cam1_cam0, project with K1."""
+    from aquasim.files import read_png
+    from aquasim.scene_spec import load_scene, sample_scene
+
+    desc = sample_scene(load_scene("harbor"), seed=4, n_frames=1, width=SHARP.width, height=SHARP.height)
+    entry, root = render_scene(desc, SHARP)
+    calib = entry["calibration"]
+    K0, K1, T_cam1_cam0 = (np.asarray(calib[k]) for k in ("K0", "K1", "T_cam1_cam0"))
+    files = entry["frames"][0]
+    labels0, labels1 = (read_png(root / files[c]["labels"]) for c in ("cam0", "cam1"))
+    depth0 = read_frame(root, f"{desc.name}/seq_0000")["depth"]
+    real = (labels0 != 1) & np.isfinite(depth0)
+    v, u = np.nonzero(real)
+    points0 = (np.stack([u, v, np.ones_like(u)], axis=1) @ np.linalg.inv(K0).T) * depth0[real][:, None]
+    points1 = points0 @ T_cam1_cam0[:3, :3].T + T_cam1_cam0[:3, 3]
+    uv1 = points1 @ K1.T
+    uv1 = np.rint(uv1[:, :2] / uv1[:, 2:3]).astype(int)
+    inside = (uv1[:, 0] >= 0) & (uv1[:, 0] < SHARP.width) & (uv1[:, 1] >= 0) & (uv1[:, 1] < SHARP.height)
+    assert inside.mean() > 0.8 and len(set(np.unique(labels0[real]))) >= 3  # objects, not just sky
+    same = labels1[uv1[inside, 1], uv1[inside, 0]] == labels0[real][inside]
+    # Pixels hidden in cam1 behind a nearer surface are not "visible in both views": leave them out
+    # by requiring cam1's depth there to agree with the moved point's depth.
+    depth1 = read_frame(root, f"{desc.name}/seq_0000", cam="cam1")["depth"]
+    seen = np.abs(depth1[uv1[inside, 1], uv1[inside, 0]] - points1[inside, 2]) < 0.05 * points1[inside, 2]
+    assert seen.mean() > 0.8
+    assert same[seen].mean() >= 0.99, same[seen].mean()
