@@ -41,6 +41,8 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("--baseline", type=float, help="stereo baseline in metres (default: scene's, 0.12)")
     render.add_argument("--fov", type=float, help="horizontal field of view in degrees (default: scene's)")
     render.add_argument("--fps", type=float, help="frame rate (default: scene's, 30)")
+    render.add_argument("--camera-offset", help="X,Y,Z: the stereo rig's centre in the IMU frame, metres "
+                                                "(x forward, y left, z up; default 0.05,0,0)")
     render.add_argument("--virtual-labels", action="store_true",
                         help="also write virtual_labels: the object each virtual pixel's reflection/refraction shows")
     render.add_argument("--overwrite", action="store_true", help="replace an output made with other parameters")
@@ -94,12 +96,20 @@ def _render(args) -> int:
     from aquasim.render import RenderJob, render_job
 
     width, height = parse_resolution(args.resolution) if args.resolution else (None, None)
+    offset = None
+    if args.camera_offset is not None:
+        try:
+            offset = [float(v) for v in args.camera_offset.split(",")]
+        except ValueError:
+            raise AquaSimError(f"--camera-offset {args.camera_offset!r}: expected X,Y,Z in metres, "
+                               "e.g. 0.05,0,0.1") from None
     settings = preset(args.preset, engine=args.engine, samples=args.samples, width=width, height=height,
                       device=args.device)
     job = RenderJob(scene=args.scene, n_frames=args.n, sequences=args.sequences, seed=args.seed,
                     preset=args.preset, settings=settings, camera=args.camera, virtual_labels=args.virtual_labels,
                     rig={key: value for key, value in (("baseline_m", args.baseline), ("fov_deg", args.fov),
-                                                       ("fps", args.fps)) if value is not None})
+                                                       ("fps", args.fps), ("camera_offset_m", offset))
+                         if value is not None})
     command = "aquasim " + shlex.join(sys.argv[1:])
     manifest = render_job(job, args.out, overwrite=args.overwrite, command=command)
     print(f"wrote {manifest}")

@@ -43,7 +43,7 @@ SCHEMA: dict[str, dict[str, object]] = {
     "imu": {"grade": tuple(GRADES), "rate_hz": "int"},
     "rig": {"camera": SCENE_CAMERA_CHOICES, "fov_deg": "range", "baseline_m": "range", "fps": "range",
             "above_height_m": "range", "above_pitch_deg": "range", "below_depth_m": "range",
-            "below_pitch_deg": "range", "speed_m_s": "range"},
+            "below_pitch_deg": "range", "speed_m_s": "range", "camera_offset_m": "vector"},
 }
 OBJECT_SCHEMA = {"category": CATEGORIES, "count": "count", "medium": MEDIA, "distance_m": "range", "mesh": "mesh"}
 TOP_LEVEL = {"name", "description", "extends", "objects", *SCHEMA}
@@ -96,6 +96,10 @@ def with_rig_overrides(spec: SceneSpec, overrides: dict) -> SceneSpec:
     """The scene with some [rig] values fixed from the command line (e.g. --baseline), checked like the file's."""
     limits = {"baseline_m": (0.0, 10.0), "fov_deg": (0.0, 180.0), "fps": (0.0, 1000.0)}
     for key, value in overrides.items():
+        if key == "camera_offset_m":
+            if not (isinstance(value, list) and len(value) == 3 and all(_is_number(v) and abs(v) < 100 for v in value)):
+                raise AquaSimError(f"--camera-offset {value}: expected X,Y,Z in metres (IMU frame: x forward, y left)")
+            continue
         low, high = limits[key]
         if not (_is_number(value) and low < value < high):
             raise AquaSimError(f"--{key.split('_')[0]} {value}: allowed is between {low:g} and {high:g} (exclusive)")
@@ -163,6 +167,11 @@ def _check_value(path: Path, key: str, value, kind) -> None:
             isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value) and value[0] <= value[1])
         if not ok:
             bad("a number or a range [low, high] with low <= high")
+    elif kind == "vector":
+        if not (isinstance(value, list) and len(value) == 3):
+            bad("three components (x forward, y left, z up), each a number or [low, high]")
+        for component in value:
+            _check_value(path, key, component, "range")
     elif kind == "colour":
         if not (isinstance(value, list) and len(value) == 3):
             bad("three channels (red, green, blue), each a number or [low, high] in 0..1")
@@ -180,7 +189,7 @@ class _Sampler:
 
     def __call__(self, section: str, key: str, default):
         value = self.spec.sections[section].get(key, default)
-        if SCHEMA[section][key] == "colour":
+        if SCHEMA[section][key] in ("colour", "vector"):
             drawn = [self._range(channel) for channel in value]
         elif SCHEMA[section][key] in ("range", "int"):
             drawn = self._range(value)
@@ -250,7 +259,7 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
                   "pitch_rad": math.radians(draw("rig", "below_pitch_deg", -15.0))}
         trajectory = make_trajectory("rov", params, rng)
     times = frame_timestamps_ns(n_frames + 1, fps) / 1e9
-    T_cam0_imu = default_T_cam0_imu(baseline)
+    T_cam0_imu = default_T_cam0_imu(baseline, draw("rig", "camera_offset_m", [0.05, 0.0, 0.0]))
     T_cam1_imu = StereoRig(intrinsics, baseline).T_cam1_cam0 @ T_cam0_imu
     cam_poses = np.stack([camera_poses(trajectory, T_cam0_imu, times), camera_poses(trajectory, T_cam1_imu, times)])
     objects = _place_objects(spec, rng, cam_poses[0, 0], heading, intrinsics, floor_depth)

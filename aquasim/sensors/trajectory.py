@@ -330,16 +330,20 @@ def make_trajectory(
     return build(params, rng)
 
 
-def default_T_cam0_imu(baseline_m: float = 0.12) -> np.ndarray:
+def default_T_cam0_imu(baseline_m: float = 0.12, camera_offset_m=(0.05, 0.0, 0.0)) -> np.ndarray:
     """T_cam0_imu for a forward-looking stereo rig: optical axes along body +x.
 
-    The IMU sits midway between the two cameras and 5 cm behind their optical centres,
+    camera_offset_m is the midpoint between the two optical centres in the IMU frame
+    (FLU); by default the IMU sits midway between the cameras and 5 cm behind them,
     so cam0 (left) is at body (0.05, +baseline/2, 0) and cam1 at (0.05, -baseline/2, 0).
     Camera axes in body (FLU) terms: x right = -y, y down = -z, z forward = +x.
     """
     check_field(is_finite_number(baseline_m) and baseline_m > 0, "baseline_m", baseline_m, "a finite number > 0")
+    offset = np.asarray(camera_offset_m, dtype=float)
+    check_field(offset.shape == (3,) and bool(np.all(np.isfinite(offset))), "camera_offset_m",
+                camera_offset_m, "three finite numbers (x forward, y left, z up) in metres")
     R_imu_cam = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-    T_imu_cam0 = pose_matrix(R_imu_cam, np.array([0.05, baseline_m / 2.0, 0.0]))
+    T_imu_cam0 = pose_matrix(R_imu_cam, offset + np.array([0.0, baseline_m / 2.0, 0.0]))
     return invert_transform(T_imu_cam0)
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from aquasim.dataset import read_manifest
 from aquasim.files import read_exr, read_png
@@ -161,10 +162,13 @@ def test_device_gpu_without_a_gpu_fails_in_one_line_and_auto_falls_back(tmp_path
 
 def test_rig_options_reach_calibration_timestamps_and_imu(tmp_path):
     aquasim("render", "--scene", "harbor", "--n", "2", "--resolution", "32x18", "--samples", "1", "--preset", "tiny",
-            "--baseline", "0.3", "--fov", "60", "--fps", "20", "--out", str(tmp_path))
+            "--baseline", "0.3", "--fov", "60", "--fps", "20", "--camera-offset", "0.2,0,0.1", "--out", str(tmp_path))
     (seq,) = read_manifest(tmp_path)["sequences"]
     assert seq["fps"] == 20.0 and seq["frames"][1]["timestamp_ns"] == 50_000_000
     assert seq["calibration"]["baseline_m"] == pytest.approx(0.3)
     assert seq["calibration"]["K0"][0][0] == pytest.approx(32 / (2 * np.tan(np.radians(30))))
     imu_times = np.loadtxt(tmp_path / seq["files"]["imu"], delimiter=",", comments="#")[:, 0]
     assert np.diff(imu_times).max() == pytest.approx(1e9 / 200)  # 200 Hz is a multiple of 20 fps
+    calib = yaml.safe_load((tmp_path / seq["files"]["calib"]).read_text())
+    T_imu_cam0 = np.linalg.inv(np.array(calib["cam0"]["T_cam_imu"]))
+    np.testing.assert_allclose(T_imu_cam0[:3, 3], [0.2, 0.15, 0.1], atol=1e-9)  # offset + half the baseline left
