@@ -8,7 +8,6 @@ what a dataset's job.json holds, so a config can be rebuilt from a job.json
 
 from __future__ import annotations
 
-import difflib
 import re
 import tomllib
 from dataclasses import asdict, dataclass
@@ -16,6 +15,7 @@ from pathlib import Path
 
 from aquasim.camera import parse_resolution
 from aquasim.errors import AquaSimError
+from aquasim.scene_spec import check_keys
 from aquasim.settings import DEVICES, ENGINES, PRESETS, RenderSettings, preset
 
 CONFIGS_DIR = Path(__file__).resolve().parent.parent / "configs" / "dataset"
@@ -96,12 +96,12 @@ def load_dataset_config(path: Path) -> DatasetConfig:
 
 def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> DatasetConfig:
     """Validate a config's keys and values; every error names source, key and what is allowed."""
-    _check_keys(source, "", raw, TOP_KEYS)
+    check_keys(source, "", raw, TOP_KEYS)
     for key in REQUIRED:
         if key not in raw:
             raise AquaSimError(f"{source}: {key} is missing (required: {', '.join(REQUIRED)})")
     render = raw.get("render", {})
-    _check_keys(source, "render.", render, RENDER_KEYS)
+    check_keys(source, "render.", render, RENDER_KEYS)
 
     def bad(key, value, allowed):
         raise AquaSimError(f"{source}: {key} = {value!r} is not allowed; expected {allowed}")
@@ -178,12 +178,3 @@ def config_from_record(record: dict, source: str) -> DatasetConfig:
                            f"it was written by another aquasim version")
     return config
 
-
-def _check_keys(source: str, prefix: str, table, allowed) -> None:
-    if not isinstance(table, dict):
-        raise AquaSimError(f"{source}: {prefix.rstrip('.')} must be a table")
-    for key in table:
-        if key not in allowed:
-            close = difflib.get_close_matches(key, list(allowed), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise AquaSimError(f"{source}: unknown key {prefix}{key}{hint}; allowed: {', '.join(sorted(allowed))}")

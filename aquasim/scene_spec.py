@@ -107,17 +107,17 @@ def with_rig_overrides(spec: SceneSpec, overrides: dict) -> SceneSpec:
 
 
 def _validate(path: Path, raw: dict) -> None:
-    _check_keys(path, "", raw, TOP_LEVEL)
+    check_keys(path, "", raw, TOP_LEVEL)
     if "extends" in raw and not isinstance(raw["extends"], str):
         raise AquaSimError(f"{path}: extends = {raw['extends']!r} is not allowed; expected a scene name")
     for section, schema in SCHEMA.items():
         table = raw.get(section, {})
-        _check_keys(path, section + ".", table, schema)
+        check_keys(path, section + ".", table, schema)
         for key, value in table.items():
             _check_value(path, f"{section}.{key}", value, schema[key])
     for i, group in enumerate(raw.get("objects", [])):
         where = f"objects[{i}]."
-        _check_keys(path, where, group, OBJECT_SCHEMA)
+        check_keys(path, where, group, OBJECT_SCHEMA)
         for key in ("category", "medium"):
             if key not in group:
                 raise AquaSimError(f"{path}: {where}{key} is missing; allowed: {', '.join(OBJECT_SCHEMA[key])}")
@@ -129,7 +129,8 @@ def _validate(path: Path, raw: dict) -> None:
             _check_value(path, where + key, value, OBJECT_SCHEMA[key])
 
 
-def _check_keys(path: Path, prefix: str, table: dict, allowed) -> None:
+def check_keys(path, prefix: str, table: dict, allowed) -> None:
+    """Unknown keys of a table are errors naming the file and key, with a did-you-mean when close."""
     if not isinstance(table, dict):
         raise AquaSimError(f"{path}: {prefix.rstrip('.')} must be a table")
     for key in table:
