@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper train clean
+.PHONY: install demo test test-all bench dataset dataset-paper train results clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,11 @@ dataset-paper: $(STAMP)
 train: $(STAMP)
 	$(BIN)/marvis train --data data/dataset --resolution 480x270 --epochs 20 --threads 2 --out runs/marvis_dataset
 	$(BIN)/marvis eval --checkpoint runs/marvis_dataset/best.pt --data data/dataset --split test --json runs/marvis_dataset/test.json
+
+# MARVIS, its ablations and the baselines trained on seen scenes, scored in-domain and on unseen ones
+# (configs/results.toml); writes docs/results.md and docs/images/results.png; rerun to resume.
+results: dataset
+	$(BIN)/marvis results --config configs/results.toml --out runs/results --doc docs/results.md
 
 clean:
 	rm -rf $(VENV) data runs

@@ -35,14 +35,18 @@ def synthetic_sequence(frames: int, width: int, height: int, seed: int = 0) -> l
 
 def time_pipeline(
     flow_front_end,
-    lme: LocalMotionEntropy,
+    lme: LocalMotionEntropy | None,
     network,
     frames: list[np.ndarray],
     use_bf16: bool,
     device: torch.device = CPU,
     batch: int = 1,
+    image_channels: int = 1,
 ) -> dict[str, float]:
     """Median milliseconds per frame of each stage over batches of `batch` consecutive pairs.
+
+    Without an LME layer (the baselines) no flow is computed; with image_channels 3 the gray
+    frame is repeated into three channels, which costs the network what an RGB frame does.
 
     On the CPU stages are timed in CPU time of the calling thread, so other jobs on a shared
     machine do not inflate them (exact with one torch thread; with more, work on other threads is
@@ -66,13 +70,18 @@ def time_pipeline(
     for first in range(0, len(pairs) - batch + 1, batch):
         group = pairs[first : first + batch]
         wall_start, start = time.perf_counter(), now()
-        flows = np.stack([flow_front_end(gray_prev, gray_curr) for gray_prev, gray_curr in group])
+        if lme is not None:
+            flows = np.stack([flow_front_end(gray_prev, gray_curr) for gray_prev, gray_curr in group])
         after_flow = now()
         with torch.inference_mode():
-            lme_maps = lme(torch.from_numpy(flows).permute(0, 3, 1, 2).to(device))
-            after_lme = now()
             gray = torch.from_numpy(np.stack([gray_curr for _, gray_curr in group]))[:, None].to(device)
-            x = torch.cat([gray.float().div_(255), lme_maps], dim=1).contiguous(memory_format=torch.channels_last)
+            if lme is None:
+                lme_maps = gray.new_zeros((len(group), 0, *gray.shape[-2:]), dtype=torch.float32)
+            else:
+                lme_maps = lme(torch.from_numpy(flows).permute(0, 3, 1, 2).to(device))
+            after_lme = now()
+            image = gray.float().div_(255).expand(-1, image_channels, -1, -1)
+            x = torch.cat([image, lme_maps], dim=1).contiguous(memory_format=torch.channels_last)
             with torch.autocast(device.type, dtype=torch.bfloat16, enabled=use_bf16):
                 probability = torch.sigmoid(network(x).float()).cpu()
         end, wall_end = now(), time.perf_counter()
@@ -92,11 +101,12 @@ def time_pipeline(
 def compile_frozen(
     network,
     flow_front_end,
-    lme: LocalMotionEntropy,
+    lme: LocalMotionEntropy | None,
     frames: list[np.ndarray],
     use_bf16: bool,
     device: torch.device = CPU,
     batch: int = 1,
+    image_channels: int = 1,
 ):
     """torch.compile(network), compiled with freezing on by running it once on the first pair.
 
@@ -105,7 +115,7 @@ def compile_frozen(
     compiled = torch.compile(network)
     start = time.perf_counter()
     with inductor_config.patch(freezing=True):
-        time_pipeline(flow_front_end, lme, compiled, frames[: batch + 1], use_bf16, device, batch)
+        time_pipeline(flow_front_end, lme, compiled, frames[: batch + 1], use_bf16, device, batch, image_channels)
     return compiled, time.perf_counter() - start
 
 
@@ -128,29 +138,31 @@ def bench(
     dis_preset: str = "fast",
     device: torch.device = CPU,
     batch: int = 1,
+    image_channels: int = 1,
 ) -> list[str]:
     """Report lines: the eager float32 pipeline, then (compile_network) compiled float32 and bfloat16."""
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
     sequence = synthetic_sequence(frames, width, height)
     network = network.eval().to(device=device, memory_format=torch.channels_last)
-    lme, flow = LocalMotionEntropy(windows=lme_windows), DISFlow(dis_preset)
+    lme, flow = (LocalMotionEntropy(windows=lme_windows) if lme_windows else None), DISFlow(dis_preset)
     where = torch.cuda.get_device_name(device) if device.type == "cuda" else "the CPU"
     clock = "wall" if device.type == "cuda" else "CPU"
     lines = [
         f"torch {torch.__version__}, OpenCV {cv2.__version__}, {threads} thread(s); DIS preset {dis_preset}; "
-        f"LME windows {lme_windows}, {lme.bins} bins; network on {where}, batch {batch}; "
+        f"LME windows {lme_windows}{f', {lme.bins} bins' if lme else ' (no flow)'}; "
+        f"{image_channels} image channel(s); network on {where}, batch {batch}; "
         f"median ms per {width}x{height} frame over {frames - 1} pairs",
         format_times(
             "eager, float32, channels-last",
-            time_pipeline(flow, lme, network, sequence, False, device, batch),
+            time_pipeline(flow, lme, network, sequence, False, device, batch, image_channels),
             clock,
         ),
     ]
     if compile_network:
         for use_bf16, name in ((False, "torch.compile, float32"), (True, "torch.compile, bfloat16 autocast")):
-            compiled, seconds = compile_frozen(network, flow, lme, sequence, use_bf16, device, batch)
+            compiled, seconds = compile_frozen(network, flow, lme, sequence, use_bf16, device, batch, image_channels)
             lines.append(f"  ({name}: compiled in {seconds:.0f} s)")
-            times = time_pipeline(flow, lme, compiled, sequence, use_bf16, device, batch)
+            times = time_pipeline(flow, lme, compiled, sequence, use_bf16, device, batch, image_channels)
             lines.append(format_times(name, times, clock))
     return lines

@@ -10,27 +10,28 @@ from dataclasses import asdict
 from pathlib import Path
 
 import torch
+from torch import nn
 
 from marvis import __version__
 from marvis.data import FeatureSettings
 from marvis.errors import MarvisError
-from marvis.model import Marvis, MarvisConfig
+from marvis.networks import architecture_of, known_architectures, rebuild_network
 
 CHECKPOINT_FORMAT = "marvis.checkpoint"
 CHECKPOINT_VERSION = 1
-ARCHITECTURE = "marvis-unext-lme"
 
 
 def checkpoint_payload(
-    model: Marvis, features: FeatureSettings, train_config: dict, manifest_sha256: list[str], **state
+    model: nn.Module, features: FeatureSettings, train_config: dict, manifest_sha256: list[str], **state
 ) -> dict:
     """The dict saved to disk: identity, configs, dataset hashes, weights and any training state."""
+    architecture, model_config = architecture_of(model)
     return {
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
-        "architecture": ARCHITECTURE,
+        "architecture": architecture,
         "code_version": __version__,
-        "model_config": asdict(model.config),
+        "model_config": model_config,
         "feature_settings": asdict(features),
         "train_config": train_config,
         "dataset_manifest_sha256": list(manifest_sha256),
@@ -65,19 +66,19 @@ def read_checkpoint(path: str | Path) -> dict:
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         what = f"format {payload.get('format')!r}" if isinstance(payload, dict) else f"a {type(payload).__name__}"
         raise MarvisError(f"{path} is not a marvis checkpoint (it holds {what}); train one with `marvis train`")
-    if payload.get("architecture") != ARCHITECTURE or payload.get("version") != CHECKPOINT_VERSION:
+    if payload.get("architecture") not in known_architectures() or payload.get("version") != CHECKPOINT_VERSION:
         raise MarvisError(
             f"{path} is a {payload.get('architecture')!r} checkpoint, version {payload.get('version')!r} "
             f"(marvis {payload.get('code_version')}); "
-            f"this marvis {__version__} reads {ARCHITECTURE!r} version {CHECKPOINT_VERSION}"
+            f"this marvis {__version__} reads {', '.join(known_architectures())} version {CHECKPOINT_VERSION}"
         )
     return payload
 
 
-def load_model(path: str | Path) -> tuple[Marvis, FeatureSettings, dict]:
+def load_model(path: str | Path) -> tuple[nn.Module, FeatureSettings, dict]:
     """The trained network in eval mode, the feature settings it was trained on, and the checkpoint dict."""
     payload = read_checkpoint(path)
-    model = Marvis(MarvisConfig(**payload["model_config"]))
+    model = rebuild_network(payload["architecture"], payload["model_config"])
     try:
         model.load_state_dict(payload["model"])
     except RuntimeError as exc:

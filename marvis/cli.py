@@ -1,4 +1,4 @@
-"""`marvis` command line: train, eval, predict, bench."""
+"""`marvis` command line: train, eval, predict, bench, results."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 
 from marvis.errors import MarvisError
+
+MODELS = ("marvis", "unet", "fpn", "pspnet", "deeplabv3", "pan")  # marvis.networks.MODELS, without importing torch
 
 DEVICE_HELP = "cpu, cuda, or auto: CUDA when torch sees a device, else the CPU (default cpu)"
 
@@ -31,6 +33,15 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--lr", type=float, help="initial AdamW learning rate (default 1e-3)")
     train.add_argument("--resolution", help="WIDTHxHEIGHT to train at, e.g. 480x270 (default: as rendered)")
     train.add_argument("--flow", choices=["dis", "farneback", "ground_truth"], help="flow front end (default dis)")
+    train.add_argument(
+        "--model", choices=MODELS, help="marvis (default) or a baseline from segmentation_models_pytorch"
+    )
+    train.add_argument("--image", choices=["gray", "rgb"], help="frame channels the network sees (default gray)")
+    train.add_argument(
+        "--lme-windows", type=_windows, help="comma-separated LME window sizes, e.g. 3,7,11, or none (default 7)"
+    )
+    train.add_argument("--egc-weight", type=float, help="weight of the EGC loss term; 0 turns it off (default 0.1)")
+    train.add_argument("--scenes", type=_names, help="comma-separated scenes to train and validate on (default all)")
     train.add_argument("--device", choices=["cpu", "cuda", "auto"], help=DEVICE_HELP)
     train.add_argument("--workers", type=int, help="DataLoader workers per process (default 2)")
     train.add_argument("--threads", type=int, help="torch threads per process (default: one per core)")
@@ -43,7 +54,10 @@ def _build_parser() -> argparse.ArgumentParser:
     evaluate = commands.add_parser("eval", help="IoU, F1, precision, recall of a checkpoint on a split")
     evaluate.add_argument("--checkpoint", type=Path, required=True)
     evaluate.add_argument("--data", action="append", required=True, help="dataset root (repeat for several)")
-    evaluate.add_argument("--split", default="test", choices=["train", "val", "test"], help="default test")
+    evaluate.add_argument(
+        "--split", default="test", choices=["train", "val", "test", "all"], help="default test; all = every sequence"
+    )
+    evaluate.add_argument("--scenes", type=_names, default=(), help="comma-separated scenes to score (default all)")
     evaluate.add_argument("--json", type=Path, help="also write the report as JSON to this file")
     evaluate.add_argument(
         "--cache-dir", default="runs/feature_cache", help="feature cache (default runs/feature_cache)"
@@ -67,7 +81,26 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-compile", action="store_true", help="time only the eager network")
     bench.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
     bench.add_argument("--batch", type=int, default=1, help="consecutive frame pairs per network call (default 1)")
+
+    results = commands.add_parser("results", help="train and score MARVIS, ablations and baselines; write the table")
+    results.add_argument("--config", type=Path, default=Path("configs/results.toml"), help="the plan")
+    results.add_argument("--out", type=Path, default=Path("runs/results"), help="one directory per run")
+    results.add_argument("--doc", type=Path, default=Path("docs/results.md"), help="the Markdown report")
+    results.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
     return parser
+
+
+def _windows(text: str) -> tuple[int, ...]:
+    if text.strip().lower() == "none":
+        return ()
+    try:
+        return tuple(int(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected sizes like 3,7,11 or none, got {text!r}") from None
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(name.strip() for name in text.split(",") if name.strip())
 
 
 def _version() -> str:
@@ -100,6 +133,11 @@ def _train(args) -> int:
         lr=args.lr,
         resolution=parse_resolution(args.resolution) if args.resolution else None,
         flow=args.flow,
+        model=args.model,
+        image=args.image,
+        lme_windows=args.lme_windows,
+        egc_weight=args.egc_weight,
+        scenes=args.scenes,
         device=_chosen_device(args.device).type if args.device else None,
         workers=args.workers,
         threads=args.threads,
@@ -120,7 +158,13 @@ def _eval(args) -> int:
 
     device = _chosen_device(args.device).type
     report = evaluate(
-        args.checkpoint, args.data, args.split, cache_dir=args.cache_dir, workers=args.workers, device=device
+        args.checkpoint,
+        args.data,
+        args.split,
+        cache_dir=args.cache_dir,
+        workers=args.workers,
+        device=device,
+        scenes=args.scenes,
     )
     print(format_table(report))
     if args.json:
@@ -151,8 +195,8 @@ def _bench(args) -> int:
         )
     device = _chosen_device(args.device)
     width, height = parse_resolution(args.resolution)
-    model, settings, _ = load_model(args.checkpoint)
-    print(f"{args.checkpoint}: {count_parameters(model):,} parameters (paper 1.56M without its RAFT-S flow)")
+    model, settings, payload = load_model(args.checkpoint)
+    print(f"{args.checkpoint}: {payload['architecture']}, {count_parameters(model):,} parameters")
     for line in bench(
         model,
         settings.lme_windows,
@@ -164,14 +208,24 @@ def _bench(args) -> int:
         dis_preset=settings.dis_preset,
         device=device,
         batch=args.batch,
+        image_channels=settings.image_channels,
     ):
         print(line)
     return 0
 
 
+def _results(args) -> int:
+    from marvis.results import read_plan, run_results
+
+    plan = read_plan(args.config)
+    results = run_results(plan, args.out, args.doc, _chosen_device(args.device).type)
+    print(f"wrote {args.doc} ({len(results)} runs) and {args.out / 'results.json'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
-    handlers = {"train": _train, "eval": _eval, "predict": _predict, "bench": _bench}
+    handlers = {"train": _train, "eval": _eval, "predict": _predict, "bench": _bench, "results": _results}
     try:
         return handlers[args.command](args)
     except MarvisError as exc:

@@ -5,7 +5,8 @@ the pair (t-1, t) of cam0 in one sequence: the network sees gray t and the LME o
 flow t-1 -> t; the target is mask t; training adds the EGC map of the stereo pair (cam0 t, cam1 t).
 Flow, LME and EGC cost far more than a training step, so each sample's features are computed
 once, written to a cache directory keyed by the settings that produced them and the manifest's
-hash, and read back by DataLoader workers.
+hash, and read back by DataLoader workers. The baselines and ablations read the same samples with
+RGB instead of gray, or with no LME maps at all (then no flow is computed).
 """
 
 import hashlib
@@ -27,7 +28,8 @@ from marvis.lme import LocalMotionEntropy
 MANIFEST_FORMAT = "aquasim.dataset"
 KNOWN_MANIFEST_VERSIONS = (1,)
 SPLITS = ("train", "val", "test")
-FEATURE_CODE_VERSION = 1  # bump when compute_features changes what it writes, so old caches are not reused
+IMAGE_KINDS = ("gray", "rgb")
+FEATURE_CODE_VERSION = 2  # bump when compute_features changes what it writes, so old caches are not reused
 FLOW_FRONT_ENDS = ("dis", "farneback", "ground_truth")
 
 
@@ -134,7 +136,8 @@ class FeatureSettings:
 
     flow: str = "dis"  # dis, farneback or ground_truth (the renderer's flow, an oracle)
     dis_preset: str = "fast"
-    lme_windows: tuple[int, ...] = (7,)
+    image: str = "gray"  # the frame channel(s) the network sees: gray (MARVIS) or rgb (the paper's baselines)
+    lme_windows: tuple[int, ...] = (7,)  # () for no motion input
     lme_bins: int = 8
     egc: bool = True  # compute the stereo epipolar error map (training's EGC term)
     egc_ratio: float = LOWE_RATIO
@@ -147,10 +150,18 @@ class FeatureSettings:
             object.__setattr__(self, "resolution", tuple(self.resolution))
         if self.flow not in FLOW_FRONT_ENDS:
             raise MarvisError(f"flow must be one of {FLOW_FRONT_ENDS}, got {self.flow!r}")
+        if self.image not in IMAGE_KINDS:
+            raise MarvisError(f"image must be one of {IMAGE_KINDS}, got {self.image!r}")
+        if any(not isinstance(w, int) or w < 1 or w % 2 == 0 for w in self.lme_windows):
+            raise MarvisError(f"lme_windows must be odd sizes >= 1 (or empty for no LME), got {self.lme_windows}")
+
+    @property
+    def image_channels(self) -> int:
+        return 3 if self.image == "rgb" else 1
 
     @property
     def in_channels(self) -> int:
-        return 1 + len(self.lme_windows)
+        return self.image_channels + len(self.lme_windows)
 
     def key(self) -> str:
         text = json.dumps({"features": asdict(self), "code": FEATURE_CODE_VERSION}, sort_keys=True)
@@ -158,11 +169,13 @@ class FeatureSettings:
 
 
 class FeatureExtractor:
-    """Frames -> network input: flow t-1 -> t, its LME maps, and gray t; one per process (OpenCV state)."""
+    """Frames -> network input: flow t-1 -> t, its LME maps, and frame t; one per process (OpenCV state)."""
 
     def __init__(self, settings: FeatureSettings):
         self.settings = settings
-        self.lme = LocalMotionEntropy(windows=settings.lme_windows, bins=settings.lme_bins)
+        self.lme = (
+            LocalMotionEntropy(windows=settings.lme_windows, bins=settings.lme_bins) if settings.lme_windows else None
+        )
         self.flow_front_end = FarnebackFlow() if settings.flow == "farneback" else DISFlow(settings.dis_preset)
 
     def resize(self, image: np.ndarray, interpolation: int = cv2.INTER_AREA) -> np.ndarray:
@@ -172,22 +185,44 @@ class FeatureExtractor:
 
     def motion_entropy(self, flow: np.ndarray) -> np.ndarray:
         """LME maps (windows x H x W float32) of an H x W x 2 flow."""
+        if self.lme is None:
+            return np.zeros((0, *flow.shape[:2]), dtype=np.float32)
         with torch.inference_mode():
             return self.lme(torch.from_numpy(flow).permute(2, 0, 1)[None])[0].numpy()
 
     def estimate_flow(self, gray_prev: np.ndarray, gray_curr: np.ndarray) -> np.ndarray:
         return self.flow_front_end(gray_prev, gray_curr)
 
+    def lme_of(self, gray_prev: np.ndarray, gray_curr: np.ndarray) -> np.ndarray:
+        """LME maps of the flow gray_prev -> gray_curr; no flow is estimated when there are no LME windows."""
+        if self.lme is None:
+            return np.zeros((0, *gray_curr.shape), dtype=np.float32)
+        return self.motion_entropy(self.estimate_flow(gray_prev, gray_curr))
 
-def network_input(gray: np.ndarray | torch.Tensor, lme_maps: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """(1 + windows) x H x W: gray in [0, 1] (uint8 input is divided by 255) then the LME maps."""
-    gray = torch.as_tensor(gray)
-    gray = gray.float().div(255) if gray.dtype == torch.uint8 else gray.float()
-    return torch.cat([gray[None], torch.as_tensor(lme_maps).float()])
+    def read_frame(self, path: Path) -> tuple[np.ndarray, np.ndarray]:
+        """A frame file resized to the settings' resolution, as BGR and as gray (both ways the same pixels)."""
+        bgr = self.resize(read_bgr(path))
+        return bgr, cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+
+    def network_image(self, bgr: np.ndarray) -> np.ndarray:
+        """The network's image channels (C x H x W uint8, C = 1 gray or 3 RGB) of a BGR frame."""
+        if self.settings.image == "rgb":
+            return np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).transpose(2, 0, 1))
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)[None]
 
 
-def read_gray(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+def network_input(image: np.ndarray | torch.Tensor, lme_maps: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """(channels + windows) x H x W: the image (C x H x W, or H x W gray) in [0, 1], then the LME maps.
+
+    uint8 images are divided by 255; float ones are taken as already in [0, 1].
+    """
+    image = torch.as_tensor(image)
+    image = image.float().div(255) if image.dtype == torch.uint8 else image.float()
+    return torch.cat([image[None] if image.ndim == 2 else image, torch.as_tensor(lme_maps).float()])
+
+
+def read_bgr(path: Path) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if image is None:
         raise MarvisError(f"cannot read image {path}")
     return image
@@ -204,19 +239,21 @@ def _scaled_intrinsics(K: list, scale_x: float, scale_y: float) -> np.ndarray:
 
 
 def compute_features(dataset: DatasetIndex, sequence: SequenceEntry, t: int, extractor: FeatureExtractor) -> dict:
-    """The cached arrays of sample (t-1, t): gray t (uint8), LME (float16), mask t (0/1 uint8), EGC (float16)."""
+    """The cached arrays of sample (t-1, t): image t (C x H x W uint8), LME (float16), mask t (0/1 uint8),
+    EGC (float16)."""
     settings = extractor.settings
     previous, current = sequence.frames[t - 1]["cam0"], sequence.frames[t]["cam0"]
-    gray_prev = extractor.resize(read_gray(dataset.path(previous["rgb"])))
-    gray_curr = extractor.resize(read_gray(dataset.path(current["rgb"])))
+    bgr_curr, gray_curr = extractor.read_frame(dataset.path(current["rgb"]))
     height, width = gray_curr.shape
-    if settings.flow == "ground_truth":
+    if not settings.lme_windows:
+        flow = None
+    elif settings.flow == "ground_truth":
         # The dataset's flow of frame t-1 is the forward flow t-1 -> t on t-1's grid.
         flow = read_flow_exr(dataset.path(previous["flow"]))
         scale_x, scale_y = width / flow.shape[1], height / flow.shape[0]
         flow = extractor.resize(flow, cv2.INTER_LINEAR) * np.float32([scale_x, scale_y])
     else:
-        flow = extractor.estimate_flow(gray_prev, gray_curr)
+        flow = extractor.estimate_flow(extractor.read_frame(dataset.path(previous["rgb"]))[1], gray_curr)
     mask = cv2.imread(str(dataset.path(current["mask"])), cv2.IMREAD_GRAYSCALE)
     if mask is None:
         raise MarvisError(f"cannot read mask {dataset.path(current['mask'])}")
@@ -224,7 +261,7 @@ def compute_features(dataset: DatasetIndex, sequence: SequenceEntry, t: int, ext
     egc = np.zeros((height, width), dtype=np.float16)
     right = sequence.frames[t].get("cam1") or {}
     if settings.egc and right.get("rgb"):
-        gray_right = extractor.resize(read_gray(dataset.path(right["rgb"])))
+        gray_right = extractor.read_frame(dataset.path(right["rgb"]))[1]
         rendered_width, rendered_height = sequence.resolution
         scale_x, scale_y = width / rendered_width, height / rendered_height
         calibration = sequence.calibration
@@ -237,16 +274,19 @@ def compute_features(dataset: DatasetIndex, sequence: SequenceEntry, t: int, ext
             ratio=settings.egc_ratio,
             saturation_px=settings.egc_saturation_px,
         ).astype(np.float16)
-    lme = extractor.motion_entropy(np.ascontiguousarray(flow, dtype=np.float32)).astype(np.float16)
-    return {"gray": gray_curr, "lme": lme, "mask": mask, "egc": egc}
+    if flow is None:
+        lme = np.zeros((0, height, width), dtype=np.float16)
+    else:
+        lme = extractor.motion_entropy(np.ascontiguousarray(flow, dtype=np.float32)).astype(np.float16)
+    return {"image": extractor.network_image(bgr_curr), "lme": lme, "mask": mask, "egc": egc}
 
 
 @dataclass(frozen=True)
 class Augmentation:
-    """Photometric jitter, noise and blur of the gray channel, and a horizontal flip of every map together.
+    """Photometric jitter, noise and blur of the image channels, and a horizontal flip of every map together.
 
     Flow, LME and EGC are computed once from the clean frames (they are cached), so the jitter
-    touches only the network's gray input. A flip is applied to gray, LME, mask and EGC alike: the
+    touches only the network's image input (gain, bias and gamma alike on every colour channel). A flip is applied to gray, LME, mask and EGC alike: the
     LME of a mirrored flow is the mirrored LME (magnitudes are kept and the 8 angle sectors map onto
     each other), and an EGC value stays with its keypoint. Nothing is flipped vertically or swapped
     between cameras, which would break the water-sky layout and the stereo geometry.
@@ -261,12 +301,13 @@ class Augmentation:
     flip_probability: float = 0.5
 
     def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
-        gray = sample["gray"].astype(np.float32) / 255
+        image = sample["image"].astype(np.float32) / 255  # C x H x W
         if rng.random() < self.blur_probability:
-            gray = cv2.GaussianBlur(gray, (0, 0), rng.uniform(*self.blur_sigma))
-        gray = np.clip(gray * rng.uniform(*self.gain) + rng.uniform(*self.bias), 0, 1) ** rng.uniform(*self.gamma)
-        gray = np.clip(gray + rng.normal(0, rng.uniform(*self.noise_std), gray.shape), 0, 1).astype(np.float32)
-        out = dict(sample, gray=gray)
+            sigma = rng.uniform(*self.blur_sigma)
+            image = np.stack([cv2.GaussianBlur(channel, (0, 0), sigma) for channel in image])
+        image = np.clip(image * rng.uniform(*self.gain) + rng.uniform(*self.bias), 0, 1) ** rng.uniform(*self.gamma)
+        image = np.clip(image + rng.normal(0, rng.uniform(*self.noise_std), image.shape), 0, 1).astype(np.float32)
+        out = dict(sample, image=image)
         if rng.random() < self.flip_probability:
             out = {name: np.ascontiguousarray(np.flip(value, axis=-1)) for name, value in out.items()}
         return out
@@ -284,7 +325,9 @@ def _write_npz_atomically(path: Path, arrays: dict) -> None:
 class MarvisSamples(torch.utils.data.Dataset):
     """The (t-1, t) cam0 samples of one split over several datasets, with features cached on disk.
 
-    Items are dicts: input ((1 + windows) x H x W), mask (1 x H x W, 1 = virtual), egc (1 x H x W)
+    split "all" takes every sequence; a non-empty `scenes` keeps only those scenes' sequences
+    (the unseen-domain test trains on some scene families and tests on others).
+    Items are dicts: input ((channels + windows) x H x W), mask (1 x H x W, 1 = virtual), egc (1 x H x W)
     and index. With an augmentation, sample i of epoch e is augmented by a generator seeded with
     (seed, e, i), so a run is reproducible whatever the number of workers, and a resumed run
     matches an uninterrupted one. Set `epoch` before iterating each epoch.
@@ -296,22 +339,31 @@ class MarvisSamples(torch.utils.data.Dataset):
     cache_root: Path
     augmentation: Augmentation | None = None
     seed: int = 0
+    scenes: tuple[str, ...] = ()
     epoch: int = 0
     items: list[tuple[int, int, int]] = field(init=False)
 
     def __post_init__(self):
         self.cache_root = Path(self.cache_root)
+        self.scenes = tuple(self.scenes)
+        if self.split not in (*SPLITS, "all"):
+            raise MarvisError(f"split must be one of {', '.join(SPLITS)} or all, got {self.split!r}")
+        known_scenes = {sequence.scene for dataset in self.datasets for sequence in dataset.sequences}
+        unknown = sorted(set(self.scenes) - known_scenes)
+        if unknown:
+            raise MarvisError(f"scenes {unknown} are not in the datasets; they hold {sorted(known_scenes)}")
         self.items = [
             (dataset_index, sequence_index, t)
             for dataset_index, dataset in enumerate(self.datasets)
             for sequence_index, sequence in enumerate(dataset.sequences)
-            if sequence.split == self.split
+            if self.split in ("all", sequence.split) and (not self.scenes or sequence.scene in self.scenes)
             for t in range(1, len(sequence.frames))
         ]
         if not self.items:
             roots = ", ".join(str(d.root) for d in self.datasets)
+            among = f" among scenes {', '.join(self.scenes)}" if self.scenes else ""
             raise MarvisError(
-                f"no {self.split} samples in {roots}: no {self.split} sequence with at least 2 frames "
+                f"no {self.split} samples in {roots}{among}: no {self.split} sequence with at least 2 frames "
                 f"(splits are per sequence; render 3 or more sequences to get train, val and test)"
             )
         self._extractor = None
@@ -356,7 +408,7 @@ class MarvisSamples(torch.utils.data.Dataset):
         if self.augmentation is not None:
             arrays = self.augmentation(arrays, np.random.default_rng([self.seed, self.epoch, index]))
         return {
-            "input": network_input(torch.from_numpy(arrays["gray"]), torch.from_numpy(arrays["lme"])),
+            "input": network_input(torch.from_numpy(arrays["image"]), torch.from_numpy(arrays["lme"])),
             "mask": torch.from_numpy(arrays["mask"]).float()[None],
             "egc": torch.from_numpy(arrays["egc"]).float()[None],
             "index": index,

@@ -1,6 +1,7 @@
 """`marvis eval`: IoU, F1, precision and recall of the virtual class on a split, overall and by group.
 
 Groups: each scene, and the rig above or below the water (from each sequence's scene.json).
+`scenes` and split "all" score a chosen set of scene families whole, as the unseen-domain test does.
 Frames are scored at the resolution the checkpoint was trained at (its feature settings), where
 the network, flow and LME see what they saw in training; the masks are resized to it (nearest).
 On CUDA the network runs under mixed precision (marvis/device.py); the CPU scores in float32.
@@ -28,11 +29,12 @@ def evaluate(
     batch_size: int = 8,
     workers: int = 2,
     device: str = "cpu",
+    scenes: tuple[str, ...] = (),
 ) -> dict:
     run_on = resolve_device(device)
     model, features, payload = load_model(checkpoint)
     model = prepare_network(model, run_on)
-    samples = MarvisSamples([read_manifest(root) for root in data], split, features, Path(cache_dir))
+    samples = MarvisSamples([read_manifest(root) for root in data], split, features, Path(cache_dir), scenes=scenes)
     overall, per_scene, per_camera = PixelCounts(), {}, {}
     for batch in DataLoader(samples, batch_size, num_workers=workers, pin_memory=uses_pinned_memory(run_on)):
         with autocast(run_on):
@@ -47,6 +49,7 @@ def evaluate(
         "checkpoint": str(checkpoint),
         "epoch": payload.get("epoch"),
         "split": split,
+        "scenes": list(scenes) or sorted(per_scene),
         "samples": len(samples),
         "resolution": [width, height],
         "overall": overall.summary(),

@@ -1,7 +1,8 @@
 """`marvis predict`: a mask per frame of a video or a frame directory, and an overlay, streamed.
 
 Frames are read one at a time and only the previous one is kept, so a long video never fills
-memory. Frame t's mask comes from gray t and the LME of the flow t-1 -> t, as in training; frame
+memory. Frame t's mask comes from frame t (gray or RGB, as the checkpoint was trained) and the LME
+of the gray flow t-1 -> t, as in training; frame
 0 has no predecessor and uses the flow 1 -> 0 instead (the LME does not depend on the flow's sign:
 magnitudes are kept and reversing every vector maps the angle sectors onto each other).
 Frames are resized to the checkpoint's training resolution for the network and the probabilities
@@ -64,7 +65,7 @@ def video_fps(source: Path) -> float:
 
 
 class MaskPredictor:
-    """Checkpoint -> virtual probability of frame t from gray t-1 and gray t (any size)."""
+    """Checkpoint -> virtual probability of frame t from BGR frames t-1 and t (any size)."""
 
     def __init__(self, checkpoint: str | Path, device: str = "cpu"):
         self.device = resolve_device(device)
@@ -79,13 +80,15 @@ class MaskPredictor:
         self.extractor = FeatureExtractor(self.settings)
 
     @torch.no_grad()
-    def probability(self, gray_prev: np.ndarray, gray_curr: np.ndarray) -> np.ndarray:
+    def probability(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> np.ndarray:
         """H x W float32 in [0, 1] at the frames' own size."""
-        height, width = gray_curr.shape
-        prev, curr = self.extractor.resize(gray_prev), self.extractor.resize(gray_curr)
-        lme = self.extractor.motion_entropy(self.extractor.estimate_flow(prev, curr))
+        height, width = bgr_curr.shape[:2]
+        prev, curr = self.extractor.resize(bgr_prev), self.extractor.resize(bgr_curr)
+        gray_prev, gray_curr = (cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) for frame in (prev, curr))
+        lme = self.extractor.lme_of(gray_prev, gray_curr)
+        x = network_input(self.extractor.network_image(curr), lme)[None]
         with autocast(self.device):
-            logits = self.model(to_device(network_input(curr, lme)[None], self.device)).float()
+            logits = self.model(to_device(x, self.device)).float()
         if logits.shape[-2:] != (height, width):
             logits = F.interpolate(logits, size=(height, width), mode="bilinear", align_corners=False)
         return torch.sigmoid(logits)[0, 0].cpu().numpy()
@@ -132,21 +135,19 @@ def predict(checkpoint: str | Path, source: str | Path, out: str | Path, device:
     source, out = Path(source), Path(out)
     predictor = MaskPredictor(checkpoint, device)
     frames = read_frames(source)
-    first_frame = next(frames)
-    first_gray = previous_gray = cv2.cvtColor(first_frame, cv2.COLOR_BGR2GRAY)
+    first_frame = previous_frame = next(frames)
     writer = PredictionWriter(out, None if source.is_dir() else video_fps(source))
     count = 1
     try:
         for frame in frames:
-            gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-            if gray.shape != previous_gray.shape:
+            if frame.shape != previous_frame.shape:
                 raise MarvisError(
-                    f"{source}: frame {count} is {gray.shape[1]}x{gray.shape[0]}, unlike the frames before it"
+                    f"{source}: frame {count} is {frame.shape[1]}x{frame.shape[0]}, unlike the frames before it"
                 )
             if count == 1:
-                writer.write(0, first_frame, predictor.probability(gray, first_gray))
-            writer.write(count, frame, predictor.probability(previous_gray, gray))
-            previous_gray, count = gray, count + 1
+                writer.write(0, first_frame, predictor.probability(frame, first_frame))
+            writer.write(count, frame, predictor.probability(previous_frame, frame))
+            previous_frame, count = frame, count + 1
     finally:
         writer.close()
     if count == 1:

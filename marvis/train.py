@@ -4,7 +4,9 @@ Defaults are the paper's (Sec. V): AdamW at lr 1e-3, the learning rate times 0.9
 epoch, loss 0.8 BCE + 0.1 Dice + 0.1 EGC, grayscale input, one 7x7 LME window. Runs on one
 process, or on several under torchrun (DistributedDataParallel; gloo on CPU, NCCL on CUDA).
 Every epoch validates on the val split, appends a row to metrics.csv, redraws curves.png and
-writes last.pt (and best.pt when val IoU improves), each atomically.
+writes last.pt (and best.pt when val IoU improves), each atomically. `model` picks MARVIS or one
+of the baselines (marvis/baselines.py); `image`, `lme_windows` and `egc_weight` pick its inputs and
+loss, which is how the ablations are run; `scenes` restricts every split to some scene families.
 """
 
 import csv
@@ -34,7 +36,7 @@ from marvis.device import (
 from marvis.errors import MarvisError
 from marvis.losses import MarvisLoss
 from marvis.metrics import PixelCounts
-from marvis.model import Marvis, MarvisConfig
+from marvis.networks import MODELS, build_network
 
 # Fields a resumed run may change; anything else must match the checkpoint's run.
 RESUMABLE_CHANGES = ("epochs", "out", "cache_dir", "device", "workers", "threads", "resume", "progress")
@@ -48,7 +50,10 @@ METRIC_COLUMNS = [
 @dataclass(frozen=True)
 class TrainConfig:
     data: tuple[str, ...] = ()  # dataset roots (each holds manifest.json)
+    scenes: tuple[str, ...] = ()  # train and validate on these scenes' sequences only; () = all
     out: str = "runs/marvis"
+    model: str = "marvis"  # marvis, or a baseline: unet, fpn, pspnet, deeplabv3, pan
+    encoder: str = "resnet18"  # the baselines' encoder
     epochs: int = 30
     batch_size: int = 8
     lr: float = 1e-3
@@ -59,7 +64,8 @@ class TrainConfig:
     egc_weight: float = 0.1
     resolution: tuple[int, int] | None = None  # (width, height) to train at; None: as rendered
     flow: str = "dis"
-    lme_windows: tuple[int, ...] = (7,)
+    image: str = "gray"  # gray or rgb: the frame channels the network sees
+    lme_windows: tuple[int, ...] = (7,)  # () for no LME input (the baselines, and an ablation)
     augment: bool = True
     device: str = "cpu"  # cpu, cuda, or auto (CUDA when torch sees a device)
     workers: int = 2  # DataLoader worker processes per rank
@@ -71,6 +77,7 @@ class TrainConfig:
 
     def __post_init__(self):
         object.__setattr__(self, "data", tuple(str(d) for d in self.data))
+        object.__setattr__(self, "scenes", tuple(self.scenes))
         object.__setattr__(self, "lme_windows", tuple(self.lme_windows))
         if self.resolution is not None:
             object.__setattr__(self, "resolution", tuple(self.resolution))
@@ -86,12 +93,19 @@ class TrainConfig:
                 f"epochs, batch size and threads must be >= 1 and workers >= 0, "
                 f"got {self.epochs}, {self.batch_size}, {self.threads}, {self.workers}"
             )
+        if self.model not in MODELS:
+            raise MarvisError(f"model {self.model!r}: allowed are {', '.join(MODELS)}")
         resolve_device(self.device)  # refuses an unknown kind, and cuda where torch sees none
+        self.features()  # refuses unknown image kinds, flows and LME windows
 
     def features(self) -> FeatureSettings:
         # EGC maps are only worth computing when the EGC term has weight.
         return FeatureSettings(
-            flow=self.flow, lme_windows=self.lme_windows, egc=self.egc_weight > 0, resolution=self.resolution
+            flow=self.flow,
+            image=self.image,
+            lme_windows=self.lme_windows,
+            egc=self.egc_weight > 0,
+            resolution=self.resolution,
         )
 
 
@@ -111,7 +125,7 @@ def read_config_file(path: str | Path) -> dict:
 
 @dataclass
 class TrainResult:
-    model: Marvis
+    model: torch.nn.Module
     history: list[dict]
     last_checkpoint: Path
     best_checkpoint: Path
@@ -146,12 +160,18 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     datasets = [read_manifest(root) for root in config.data]
     features = config.features()
     train_samples = MarvisSamples(
-        datasets, "train", features, Path(config.cache_dir), Augmentation() if config.augment else None, config.seed
+        datasets,
+        "train",
+        features,
+        Path(config.cache_dir),
+        Augmentation() if config.augment else None,
+        config.seed,
+        config.scenes,
     )
-    val_samples = MarvisSamples(datasets, "val", features, Path(config.cache_dir))
+    val_samples = MarvisSamples(datasets, "val", features, Path(config.cache_dir), scenes=config.scenes)
 
     torch.manual_seed(config.seed)
-    model = prepare_network(Marvis(MarvisConfig(in_channels=features.in_channels)), device)
+    model = prepare_network(build_network(config.model, features.in_channels, config.encoder), device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_gamma)
     loss_function = MarvisLoss(config.bce_weight, config.dice_weight, config.egc_weight)
@@ -178,6 +198,9 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     val_shard = Subset(val_samples, range(rank, len(val_samples), world_size))
     manifest_hashes = [d.manifest_sha256 for d in datasets]
     writer = _tensorboard_writer(out) if rank == 0 else None
+    # BatchNorm cannot normalise a batch of one pooled value (PSPNet's and DeepLabV3's pooling
+    # branches): a last batch of a single sample is dropped.
+    drop_last = len(sampler) > 1 and len(sampler) % config.batch_size == 1
     for epoch in range(start_epoch, config.epochs + 1):
         sampler.set_epoch(epoch)
         train_samples.epoch = epoch
@@ -186,7 +209,7 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
             config.batch_size,
             sampler=sampler,
             num_workers=config.workers,
-            drop_last=False,
+            drop_last=drop_last,
             pin_memory=uses_pinned_memory(device),
         )
         lr = optimizer.param_groups[0]["lr"]
@@ -307,9 +330,7 @@ def _validate(model, val_shard, loss_function, device, config: TrainConfig, worl
     """Val loss and micro metrics over the whole split: each rank scores its shard, then the counts are summed."""
     model.eval()
     counts, loss_sum, samples = PixelCounts(), 0.0, 0
-    loader = DataLoader(
-        val_shard, config.batch_size, num_workers=config.workers, pin_memory=uses_pinned_memory(device)
-    )
+    loader = DataLoader(val_shard, config.batch_size, num_workers=config.workers, pin_memory=uses_pinned_memory(device))
     for batch in loader:
         x, mask, egc = (to_device(batch[name], device) for name in ("input", "mask", "egc"))
         with autocast(device):

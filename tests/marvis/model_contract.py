@@ -13,6 +13,11 @@ from torch import nn
 
 class ModelContract:
     in_channels: int
+    # Large BatchNorm'd encoders (the baselines) need a gentler rate and more steps to fit one batch.
+    fit_learning_rate: float = 1e-2
+    fit_steps: int = 30
+    # Parameters whose gradient is zero by construction (a convolution bias that BatchNorm cancels).
+    zero_gradient_by_design: tuple[str, ...] = ()
 
     def make_model(self) -> nn.Module:
         raise NotImplementedError
@@ -41,22 +46,26 @@ class ModelContract:
         for name, parameter in model.named_parameters():
             assert parameter.grad is not None, f"{name} gets no gradient"
             assert torch.isfinite(parameter.grad).all(), f"{name} has a non-finite gradient"
-        still = [name for name, p in model.named_parameters() if not p.grad.abs().sum() > 0]
+        still = [
+            name
+            for name, p in model.named_parameters()
+            if not p.grad.abs().sum() > 0 and name not in self.zero_gradient_by_design
+        ]
         assert not still, f"all-zero gradient: {still}"
 
     def test_a_few_steps_fit_one_batch(self, model):
         # The model can learn: a mask that is a threshold of the input is fitted within a few steps.
         x = self.batch(height=64, width=64)
         target = (x[:, :1] > 0.5).float()
-        optimizer = torch.optim.AdamW(model.parameters(), lr=1e-2)
+        optimizer = torch.optim.AdamW(model.parameters(), lr=self.fit_learning_rate)
         model.train()
-        for _ in range(30):
+        for _ in range(self.fit_steps):
             optimizer.zero_grad()
             F.binary_cross_entropy_with_logits(model(x), target).backward()
             optimizer.step()
         with torch.no_grad():
             accuracy = ((model(x) > 0) == (target > 0)).float().mean().item()
-        assert accuracy > 0.9, f"pixel accuracy after 30 steps: {accuracy:.3f}"
+        assert accuracy > 0.9, f"pixel accuracy after {self.fit_steps} steps: {accuracy:.3f}"
 
     def test_eval_mode_is_deterministic_and_batch_independent(self, model):
         model.eval()

@@ -89,13 +89,15 @@ def write_dataset(
     width: int = 64,
     height: int = 36,
     version: int = 1,
+    scenes: tuple[str, ...] | None = None,
 ) -> Path:
-    """One sequence per entry of `splits`; sequence k is seed k, cameras alternate above and below."""
+    """One sequence per entry of `splits` (of scene `scenes[k]`, default "synthetic"); sequence k is
+    seed k, cameras alternate above and below."""
     root.mkdir(parents=True, exist_ok=True)
     sequences = [
         write_sequence(
             root,
-            f"synthetic/seq_{k:04d}",
+            f"{scenes[k] if scenes else 'synthetic'}/seq_{k:04d}",
             split,
             n_frames,
             width,

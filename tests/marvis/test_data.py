@@ -94,7 +94,7 @@ def test_features_are_cached_read_back_and_rebuilt_for_other_settings(synthetic_
     # What the cache holds is what a sample is made of: change the file, and the sample changes.
     with np.load(path) as arrays:
         cached = {name: arrays[name] for name in arrays.files}
-    cached["gray"] = np.zeros_like(cached["gray"])
+    cached["image"] = np.zeros_like(cached["image"])
     np.savez(path, **cached)
     assert samples[0]["input"][0].abs().max() == 0 and first["input"][0].abs().max() > 0
     # Other settings have another key: a new file, built from the frames, with their shape.
@@ -119,7 +119,7 @@ def test_epipolar_map_is_larger_in_the_water_where_cam1_is_shifted_off_the_epipo
 def sample_arrays(seed=0, height=12, width=16):
     rng = np.random.default_rng(seed)
     return {
-        "gray": (rng.random((height, width)) * 255).astype(np.uint8),
+        "image": (rng.random((1, height, width)) * 255).astype(np.uint8),
         "lme": rng.random((1, height, width)).astype(np.float16),
         "mask": (rng.random((height, width)) < 0.5).astype(np.uint8),
         "egc": rng.random((height, width)).astype(np.float16),
@@ -134,13 +134,13 @@ def test_augmentation_flips_every_map_together_and_jitters_only_gray():
     flipped = flip_only(arrays, np.random.default_rng(0))
     for name in ("lme", "mask", "egc"):
         np.testing.assert_array_equal(flipped[name], arrays[name][..., ::-1])
-    np.testing.assert_allclose(flipped["gray"], arrays["gray"][:, ::-1] / 255, atol=1e-6)
+    np.testing.assert_allclose(flipped["image"], arrays["image"][..., ::-1] / 255, atol=1e-6)
     jitter_only = Augmentation(flip_probability=0, blur_probability=1)
     jittered = jitter_only(arrays, np.random.default_rng(1))
     for name in ("lme", "mask", "egc"):
         np.testing.assert_array_equal(jittered[name], arrays[name])
-    assert jittered["gray"].min() >= 0 and jittered["gray"].max() <= 1
-    assert np.abs(jittered["gray"] - arrays["gray"] / 255).mean() > 0.01
+    assert jittered["image"].min() >= 0 and jittered["image"].max() <= 1
+    assert np.abs(jittered["image"] - arrays["image"] / 255).mean() > 0.01
 
 
 def test_the_lme_of_a_mirrored_or_reversed_flow_is_the_mirrored_or_same_lme():

@@ -10,8 +10,9 @@ import cv2
 import pytest
 import torch
 
-from marvis.checkpoint import ARCHITECTURE, read_checkpoint
+from marvis.checkpoint import read_checkpoint
 from marvis.errors import MarvisError
+from marvis.networks import MARVIS_ARCHITECTURE
 from marvis.train import METRIC_COLUMNS, TrainConfig, train
 from tests.marvis.conftest import tiny_train_config
 from tests.marvis.synthetic_dataset import write_dataset
@@ -28,7 +29,7 @@ def test_a_run_writes_metrics_curves_and_checkpoints_that_carry_their_provenance
     curves = cv2.imread(str(out / "curves.png"))
     assert curves is not None and curves.shape[0] > 100
     payload = torch.load(result.last_checkpoint, map_location="cpu", weights_only=True)
-    assert payload["architecture"] == ARCHITECTURE and payload["epoch"] == 2
+    assert payload["architecture"] == MARVIS_ARCHITECTURE and payload["epoch"] == 2
     assert payload["dataset_manifest_sha256"] == [
         hashlib.sha256((synthetic_dataset / "manifest.json").read_bytes()).hexdigest()
     ]

@@ -1,0 +1,110 @@
+"""`marvis results` end to end on a synthetic dataset: train, score in-domain and unseen-domain, report, resume."""
+
+import json
+import subprocess
+import sys
+
+import cv2
+import pytest
+
+from marvis.errors import MarvisError
+from marvis.results import read_plan
+from tests.marvis.synthetic_dataset import write_dataset
+
+PLAN = """
+dataset = "{dataset}"
+seen_scenes = ["harbor"]
+unseen_scenes = ["pond"]
+fps_resolution = "64x36"
+fps_frames = 3
+
+[train]
+epochs = 1
+batch_size = 2
+workers = 0
+threads = 1
+
+[[run]]
+name = "MARVIS"
+group = "MARVIS"
+
+[[run]]
+name = "PSPNet gray"
+group = "baseline"
+model = "pspnet"
+lme_windows = []
+egc_weight = 0.0
+"""
+
+
+def marvis(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "marvis.cli", *args], cwd=cwd, capture_output=True, text=True)
+
+
+@pytest.fixture
+def plan_file(tmp_path):
+    dataset = write_dataset(
+        tmp_path / "data",
+        splits=("train", "train", "val", "test", "train", "test"),
+        scenes=("harbor", "harbor", "harbor", "harbor", "pond", "pond"),
+    )
+    path = tmp_path / "plan.toml"
+    path.write_text(PLAN.format(dataset=dataset))
+    return path
+
+
+def test_results_train_score_and_report_every_run_and_a_rerun_skips_them(plan_file, tmp_path):
+    out, doc = tmp_path / "runs", tmp_path / "docs" / "results.md"
+    done = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    results = json.loads((out / "results.json").read_text())
+    assert [r["name"] for r in results] == ["MARVIS", "PSPNet gray"]
+    for result in results:
+        # In-domain: harbor's one test sequence (3 samples); unseen: both pond sequences, whatever their split.
+        assert result["in_domain_samples"] == 3 and result["unseen_samples"] == 6
+        assert set(result["unseen_per_scene"]) == {"pond"}
+        assert 0 <= result["in_domain"]["iou"] <= 1 and 0 <= result["unseen"]["f1"] <= 1
+        assert result["cpu"]["fps"] > 0 and result["parameters"] > 0
+    assert results[0]["input"] == "gray + LME 7x7" and results[1]["input"] == "gray"
+    text = doc.read_text()
+    rows = [line for line in text.splitlines() if line.startswith(("| MARVIS |", "| PSPNet gray |"))]
+    assert len(rows) == 2
+    assert f"{100 * results[1]['unseen']['iou']:.2f}" in rows[1]
+    assert cv2.imread(str(doc.parent / "images" / "results.png")) is not None
+    # A rerun finds every result.json current and trains nothing.
+    stamps = {
+        r["name"]: (out / name / "result.json").stat().st_mtime_ns
+        for r, name in zip(results, ("marvis", "pspnet_gray"))
+    }
+    again = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert "epoch 1/1" not in again.stderr
+    assert stamps == {
+        r["name"]: (out / name / "result.json").stat().st_mtime_ns
+        for r, name in zip(results, ("marvis", "pspnet_gray"))
+    }
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ('seen_scenes = ["harbor"]', "unknown keys ['colour']"),
+        ('name = "MARVIS"\ngroup = "MARVIS"', "sets ['out']"),
+        ('unseen_scenes = ["pond"]', "must be non-empty and disjoint"),
+        ('name = "PSPNet gray"', "distinct name"),
+        ("lme_windows = []", "lme_windows must be odd"),
+    ],
+)
+def test_a_bad_plan_is_refused_naming_what_is_wrong(plan_file, change, message):
+    replacement = {
+        'seen_scenes = ["harbor"]': 'seen_scenes = ["harbor"]\ncolour = "blue"',
+        'name = "MARVIS"\ngroup = "MARVIS"': 'name = "MARVIS"\ngroup = "MARVIS"\nout = "elsewhere"',
+        'unseen_scenes = ["pond"]': 'unseen_scenes = ["harbor"]',
+        'name = "PSPNet gray"': 'name = "MARVIS"',
+        "lme_windows = []": "lme_windows = [4]",
+    }[change]
+    plan_file.write_text(plan_file.read_text().replace(change, replacement))
+    with pytest.raises(MarvisError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        read_plan(plan_file)
+    done = marvis("results", "--config", str(plan_file), cwd=plan_file.parent)
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
