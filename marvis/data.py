@@ -309,7 +309,9 @@ class Augmentation:
         image = np.clip(image + rng.normal(0, rng.uniform(*self.noise_std), image.shape), 0, 1).astype(np.float32)
         out = dict(sample, image=image)
         if rng.random() < self.flip_probability:
-            out = {name: np.ascontiguousarray(np.flip(value, axis=-1)) for name, value in out.items()}
+            # copy(), not ascontiguousarray(): an empty array (no LME maps) counts as contiguous, so
+            # ascontiguousarray would hand back the flipped view with its negative stride.
+            out = {name: np.flip(value, axis=-1).copy() for name, value in out.items()}
         return out
 
 

@@ -15,7 +15,6 @@ import platform
 import re
 import sys
 import time
-import tomllib
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -32,7 +31,7 @@ from marvis.evaluate import evaluate
 from marvis.flow import DISFlow
 from marvis.lme import LocalMotionEntropy
 from marvis.model import count_parameters
-from marvis.train import TrainConfig, train
+from marvis.train import TrainConfig, read_toml, train
 
 PLAN_KEYS = {"dataset", "seen_scenes", "unseen_scenes", "fps_resolution", "fps_frames", "train", "run"}
 RUN_KEYS = {"name", "group"}  # besides TrainConfig fields
@@ -70,10 +69,7 @@ def slug(name: str) -> str:
 def read_plan(path: str | Path) -> ResultsPlan:
     """The plan, checked: known keys, distinct run names, disjoint scene sets, valid TrainConfigs."""
     path = Path(path)
-    try:
-        values = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise MarvisError(f"cannot read results plan {path}: {exc}") from None
+    values = read_toml(path, "results plan")
     unknown = sorted(set(values) - PLAN_KEYS)
     if unknown:
         raise MarvisError(f"{path}: unknown keys {unknown}; known: {sorted(PLAN_KEYS)}")

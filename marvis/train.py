@@ -109,13 +109,18 @@ class TrainConfig:
         )
 
 
+def read_toml(path: Path, what: str) -> dict:
+    """A TOML file's table, or a one-line error naming the file as `what`."""
+    try:
+        return tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise MarvisError(f"cannot read {what} {path}: {exc}") from None
+
+
 def read_config_file(path: str | Path) -> dict:
     """TrainConfig fields from a TOML file (keys are the field names)."""
     path = Path(path)
-    try:
-        values = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise MarvisError(f"cannot read config {path}: {exc}") from None
+    values = read_toml(path, "config")
     known = {f.name for f in fields(TrainConfig)}
     unknown = sorted(set(values) - known)
     if unknown:

@@ -161,3 +161,13 @@ def test_augmentation_depends_on_seed_epoch_and_index_only(synthetic_dataset, tm
     torch.testing.assert_close(samples[2]["input"], first, atol=0, rtol=0)
     samples.epoch = 2
     assert not torch.equal(samples[2]["input"], first)
+
+
+def test_samples_without_lme_maps_flip_and_batch(synthetic_dataset, tmp_path):
+    # No LME windows: the flipped, empty LME array must still become a tensor (a negative stride would not).
+    settings = FeatureSettings(lme_windows=(), egc=False)
+    samples = MarvisSamples(
+        [read_manifest(synthetic_dataset)], "train", settings, tmp_path / "cache", Augmentation(flip_probability=1)
+    )
+    sample = samples[0]
+    assert sample["input"].shape == (1, 36, 64) and settings.in_channels == 1
