@@ -38,7 +38,7 @@ dataset-paper: $(STAMP)
 
 # A first real model on `make dataset`'s output (docs/marvis.md); checkpoints and caches go under runs/.
 train: $(STAMP)
-	$(BIN)/marvis train --data data/dataset --resolution 480x270 --epochs 20 --threads 2 --out runs/marvis_dataset
+	$(BIN)/marvis train --data data/dataset --epochs 30 --threads 2 --workers 1 --out runs/marvis_dataset
 	$(BIN)/marvis eval --checkpoint runs/marvis_dataset/best.pt --data data/dataset --split test --json runs/marvis_dataset/test.json
 
 # MARVIS, its ablations and the baselines trained on seen scenes, scored in-domain and on unseen ones

@@ -60,6 +60,9 @@ def _build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--scenes", type=_names, default=(), help="comma-separated scenes to score (default all)")
     evaluate.add_argument("--json", type=Path, help="also write the report as JSON to this file")
     evaluate.add_argument(
+        "--sheet", type=Path, help="also draw each sequence's middle frame, truth and prediction (PNG)"
+    )
+    evaluate.add_argument(
         "--cache-dir", default="runs/feature_cache", help="feature cache (default runs/feature_cache)"
     )
     evaluate.add_argument("--workers", type=int, default=2, help="DataLoader workers (default 2)")
@@ -165,12 +168,15 @@ def _eval(args) -> int:
         workers=args.workers,
         device=device,
         scenes=args.scenes,
+        sheet=args.sheet,
     )
     print(format_table(report))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(report_json(report) + "\n")
         print(f"wrote {args.json}")
+    if args.sheet:
+        print(f"wrote {args.sheet}")
     return 0
 
 

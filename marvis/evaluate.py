@@ -5,12 +5,16 @@ Groups: each scene, and the rig above or below the water (from each sequence's s
 Frames are scored at the resolution the checkpoint was trained at (its feature settings), where
 the network, flow and LME see what they saw in training; the masks are resized to it (nearest).
 On CUDA the network runs under mixed precision (marvis/device.py); the CPU scores in float32.
+With `sheet`, the middle frame of every sequence is drawn with its truth and prediction.
 """
 
 import json
 import math
+import os
 from pathlib import Path
 
+import cv2
+import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
@@ -30,21 +34,28 @@ def evaluate(
     workers: int = 2,
     device: str = "cpu",
     scenes: tuple[str, ...] = (),
+    sheet: Path | None = None,
 ) -> dict:
     run_on = resolve_device(device)
     model, features, payload = load_model(checkpoint)
     model = prepare_network(model, run_on)
     samples = MarvisSamples([read_manifest(root) for root in data], split, features, Path(cache_dir), scenes=scenes)
-    overall, per_scene, per_camera = PixelCounts(), {}, {}
+    overall, per_scene, per_camera, rows = PixelCounts(), {}, {}, []
     for batch in DataLoader(samples, batch_size, num_workers=workers, pin_memory=uses_pinned_memory(run_on)):
         with autocast(run_on):
             predicted = (model(to_device(batch["input"], run_on)).float() > 0).cpu()
-        for prediction, mask, index in zip(predicted, batch["mask"] > 0.5, batch["index"].tolist(), strict=True):
+        for x, prediction, mask, index in zip(
+            batch["input"], predicted, batch["mask"] > 0.5, batch["index"].tolist(), strict=True
+        ):
             sequence = samples.sequence_of(index)
+            if sheet is not None and samples.items[index][2] == len(sequence.frames) // 2:
+                rows.append((sequence.id, x[: features.image_channels], mask[0], prediction[0]))
             overall.update(prediction, mask)
             per_scene.setdefault(sequence.scene, PixelCounts()).update(prediction, mask)
             per_camera.setdefault(sequence.camera, PixelCounts()).update(prediction, mask)
     height, width = samples[0]["mask"].shape[-2:]
+    if sheet is not None:
+        write_sheet(rows, Path(sheet))
     return {
         "checkpoint": str(checkpoint),
         "epoch": payload.get("epoch"),
@@ -56,6 +67,33 @@ def evaluate(
         "per_scene": {name: counts.summary() for name, counts in sorted(per_scene.items())},
         "per_camera": {name: counts.summary() for name, counts in sorted(per_camera.items())},
     }
+
+
+def write_sheet(rows: list, path: Path) -> None:
+    """One row per sequence: the frame, its truth mask, and the prediction coloured by outcome.
+
+    Prediction colours: white = virtual and right, black = real and right, red = called virtual
+    but real (false positive), blue = missed virtual (false negative).
+    """
+    lines = []
+    for name, image, truth, prediction in rows:
+        frame = (image.clamp(0, 1) * 255).byte().numpy()
+        frame = cv2.cvtColor(frame[0], cv2.COLOR_GRAY2BGR) if len(frame) == 1 else frame.transpose(1, 2, 0)[..., ::-1]
+        truth, prediction = truth.numpy(), prediction.numpy()
+        outcome = np.zeros((*truth.shape, 3), dtype=np.uint8)
+        outcome[truth & prediction] = (255, 255, 255)
+        outcome[~truth & prediction] = (0, 0, 255)
+        outcome[truth & ~prediction] = (255, 0, 0)
+        tiles = [np.ascontiguousarray(frame), cv2.cvtColor(truth.astype(np.uint8) * 255, cv2.COLOR_GRAY2BGR), outcome]
+        row = np.hstack([np.pad(tile, ((0, 0), (0, 4), (0, 0)), constant_values=128) for tile in tiles])
+        label = np.full((18, row.shape[1], 3), 255, dtype=np.uint8)
+        cv2.putText(label, f"{name}: frame | truth | prediction", (4, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+        lines += [label, row]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(path.stem + ".tmp" + path.suffix)
+    if not cv2.imwrite(str(temporary), np.vstack(lines)):
+        raise OSError(f"cannot write {path}")
+    os.replace(temporary, path)
 
 
 def format_table(report: dict) -> str:

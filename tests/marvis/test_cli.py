@@ -71,6 +71,33 @@ def test_eval_reports_sklearn_metrics_overall_and_per_camera(trained_run, synthe
     assert f"{100 * report['overall']['iou']:.2f}" in table.splitlines()[2]
 
 
+def test_eval_sheet_draws_each_sequences_middle_frame_truth_and_outcome(trained_run, synthetic_dataset, tmp_path):
+    config, result = trained_run
+    sheet = tmp_path / "sheet.png"
+    done = run_marvis(
+        "eval", "--checkpoint", result.last_checkpoint, "--data", synthetic_dataset, "--split", "train",
+        "--cache-dir", config.cache_dir, "--workers", "0", "--sheet", sheet,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    image = cv2.imread(str(sheet))
+    label, height, width = 18, 36, 64  # two train sequences of 64x36 frames, three tiles of width + 4 each
+    assert image.shape == (2 * (label + height), 3 * (width + 4), 3)
+    model, settings, _ = load_model(result.last_checkpoint)
+    samples = MarvisSamples([read_manifest(synthetic_dataset)], "train", settings, config.cache_dir)
+    middle = next(i for i, (_, sequence, t) in enumerate(samples.items) if sequence == 0 and t == 2)
+    with torch.no_grad():
+        predicted = (model(samples[middle]["input"][None]) > 0)[0, 0].numpy()
+    truth = samples[middle]["mask"][0].numpy() > 0.5
+    row = image[label : label + height]
+    np.testing.assert_array_equal(row[:, width + 4 : 2 * width + 4, 0] > 127, truth)
+    outcome = row[:, 2 * (width + 4) : 3 * width + 8]
+    expected = np.zeros_like(outcome)
+    expected[truth & predicted] = 255
+    expected[~truth & predicted] = (0, 0, 255)
+    expected[truth & ~predicted] = (255, 0, 0)
+    np.testing.assert_array_equal(outcome, expected)
+
+
 def test_predict_streams_a_video_of_any_size_to_masks_and_an_overlay_video(trained_run, tmp_path):
     _, result = trained_run
     video = tmp_path / "clip.mp4"
