@@ -90,6 +90,7 @@ def _build_parser() -> argparse.ArgumentParser:
     results.add_argument("--out", type=Path, default=Path("runs/results"), help="one directory per run")
     results.add_argument("--doc", type=Path, default=Path("docs/results.md"), help="the Markdown report")
     results.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
+    results.add_argument("--retime", action="store_true", help="measure the CPU speed of finished runs again")
     return parser
 
 
@@ -224,7 +225,7 @@ def _results(args) -> int:
     from marvis.results import read_plan, run_results
 
     plan = read_plan(args.config)
-    results = run_results(plan, args.out, args.doc, _chosen_device(args.device).type)
+    results = run_results(plan, args.out, args.doc, _chosen_device(args.device).type, args.retime)
     print(f"wrote {args.doc} ({len(results)} runs) and {args.out / 'results.json'}")
     return 0
 

@@ -7,6 +7,7 @@ split), and its best checkpoint is scored twice: in-domain on the seen scenes' t
 unseen-domain on every sequence of the unseen scenes, like the paper's synthetic and real columns.
 Each run's outcome is written to OUT/NAME/result.json as soon as it is known, so a rerun skips the
 finished runs and resumes an interrupted one; the Markdown table is rewritten after every run.
+`retime` measures every finished run's speed again (for an idle machine, after a shared one).
 """
 
 import json
@@ -137,7 +138,7 @@ def _finite(report: dict) -> dict:
     return {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in report.items()}
 
 
-def run_one(plan: ResultsPlan, run: dict, out: Path, device: str) -> dict:
+def run_one(plan: ResultsPlan, run: dict, out: Path, device: str, retime: bool = False) -> dict:
     """Train (or resume) one run, score it in-domain and unseen-domain, time it; result.json holds the outcome."""
     config = plan.config(run, out)
     run_dir = Path(config.out)
@@ -146,6 +147,10 @@ def run_one(plan: ResultsPlan, run: dict, out: Path, device: str) -> dict:
     if result_path.is_file():
         result = json.loads(result_path.read_text())
         if result.get("train_config") == wanted:
+            if retime:
+                network, settings, _ = load_model(run_dir / "best.pt")
+                result["cpu"] = cpu_fps(network, settings, *plan.fps_resolution, plan.fps_frames)
+                _write_json(result_path, result)
             return result
     last = run_dir / "last.pt"
     started = time.perf_counter()
@@ -189,13 +194,13 @@ def _describe_input(settings) -> str:
     return " + ".join(parts)
 
 
-def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu") -> list[dict]:
+def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", retime: bool = False) -> list[dict]:
     out.mkdir(parents=True, exist_ok=True)
     dataset = read_manifest(plan.dataset)  # refuses a missing or foreign dataset before any training
     results, started = [], time.perf_counter()
     for index, run in enumerate(plan.runs, start=1):
         print(f"[{index}/{len(plan.runs)}] {run['name']}", file=sys.stderr, flush=True)
-        result = run_one(plan, run, out, device)
+        result = run_one(plan, run, out, device, retime)
         results.append(result)
         elapsed = time.perf_counter() - started
         remaining = elapsed / index * (len(plan.runs) - index)
@@ -244,6 +249,17 @@ def write_report(plan: ResultsPlan, manifest_sha256: str, results: list[dict], d
         for r in results
     ]
     shared = ", ".join(f"{k} = {v}" for k, v in sorted(plan.train.items()))
+    scenes = sorted({scene for r in results for scene in r["unseen_per_scene"]})
+    per_scene = "\n".join(
+        [
+            "| Model | " + " | ".join(f"{scene} IoU" for scene in scenes) + " |",
+            "|---|" + "---:|" * len(scenes),
+            *(
+                f"| {r['name']} | " + " | ".join(_pct(r["unseen_per_scene"][scene]["iou"]) for scene in scenes) + " |"
+                for r in results
+            ),
+        ]
+    )
     text = f"""# Results: MARVIS, ablations and baselines
 
 Written by `marvis results --config {plan.path}` (`make results`); every number below comes from
@@ -269,6 +285,10 @@ the runs under the plan's output directory, and a rerun skips finished runs.
 {chr(10).join(rows)}
 
 ![In-domain and unseen-domain IoU of every run](images/{chart.name})
+
+Unseen domain by scene:
+
+{per_scene}
 
 This is a small-scale reproduction (see the data and training lines above): the test splits are small,
 so differences of a few points between runs are within the noise of a single seed. The paper's Table III

@@ -68,8 +68,9 @@ def test_results_train_score_and_report_every_run_and_a_rerun_skips_them(plan_fi
     assert results[0]["input"] == "gray + LME 7x7" and results[1]["input"] == "gray"
     text = doc.read_text()
     rows = [line for line in text.splitlines() if line.startswith(("| MARVIS |", "| PSPNet gray |"))]
-    assert len(rows) == 2
+    assert len(rows) == 4  # the main table, then the unseen-domain table by scene
     assert f"{100 * results[1]['unseen']['iou']:.2f}" in rows[1]
+    assert f"{100 * results[1]['unseen_per_scene']['pond']['iou']:.2f}" in rows[3]
     assert cv2.imread(str(doc.parent / "images" / "results.png")) is not None
     # A rerun finds every result.json current and trains nothing.
     stamps = {
@@ -79,10 +80,19 @@ def test_results_train_score_and_report_every_run_and_a_rerun_skips_them(plan_fi
     again = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
     assert again.returncode == 0, again.stderr
     assert "epoch 1/1" not in again.stderr
+    assert "| pond IoU |" in doc.read_text()
     assert stamps == {
         r["name"]: (out / name / "result.json").stat().st_mtime_ns
         for r, name in zip(results, ("marvis", "pspnet_gray"))
     }
+    # --retime measures the speed again and trains nothing.
+    retimed = marvis(
+        "results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), "--retime", cwd=tmp_path
+    )
+    assert retimed.returncode == 0 and "epoch 1/1" not in retimed.stderr, retimed.stderr
+    after = json.loads((out / "results.json").read_text())
+    assert [r["cpu"] for r in after] != [r["cpu"] for r in results]
+    assert [r["unseen"] for r in after] == [r["unseen"] for r in results]
 
 
 @pytest.mark.parametrize(
