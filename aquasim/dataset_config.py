@@ -16,7 +16,7 @@ from pathlib import Path
 from aquasim.camera import parse_resolution
 from aquasim.errors import AquaSimError
 from aquasim.scene_spec import check_keys
-from aquasim.settings import DEVICES, ENGINES, PRESETS, RenderSettings, preset
+from aquasim.settings import DEVICES, ENGINES, PRESETS, RenderSettings, preset, with_added_fields
 
 CONFIGS_DIR = Path(__file__).resolve().parent.parent / "configs" / "dataset"
 #: alternate: above, below, above, ... within each scene; scene: the scene file's rig.camera.
@@ -173,7 +173,7 @@ def config_from_record(record: dict, source: str) -> DatasetConfig:
     """The config a job.json was made from (its render_settings are derived, so they are checked, not read)."""
     raw = {k: v for k, v in record.items() if k != "render_settings"}
     config = config_from_dict(raw, source)
-    if asdict(config.settings) != record.get("render_settings"):
+    if asdict(config.settings) != with_added_fields(record.get("render_settings") or {}):
         raise AquaSimError(f"{source}: render_settings differ from what this aquasim makes of the same preset; "
                            f"it was written by another aquasim version")
     return config

@@ -26,7 +26,7 @@ from aquasim.progress import Progress
 from aquasim.scene import SceneDescription
 from aquasim.scene_spec import load_scene, sample_scene, with_rig_overrides
 from aquasim.sensors.streams import SENSOR_FILES, write_sensor_streams
-from aquasim.settings import RenderSettings
+from aquasim.settings import RenderSettings, with_added_fields
 
 JOB_FILE = "job.json"
 
@@ -60,6 +60,16 @@ def sequence_seeds(seed: int, count: int) -> list[int]:
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(count)]
 
 
+def _with_added_settings(record: dict) -> dict:
+    """A job record (render or dataset build) with render-setting fields added since it was written at their defaults."""
+    if isinstance(record.get("settings"), dict):
+        record = {**record, "settings": with_added_fields(record["settings"])}
+    config = record.get("config")
+    if isinstance(config, dict) and isinstance(config.get("render_settings"), dict):
+        record = {**record, "config": {**config, "render_settings": with_added_fields(config["render_settings"])}}
+    return record
+
+
 def prepare_output(root: Path, record: dict, overwrite: bool) -> None:
     """Make root ready: new, a resumable run of the same job, or (with overwrite) emptied of an old job."""
     job_path = root / JOB_FILE
@@ -68,7 +78,7 @@ def prepare_output(root: Path, record: dict, overwrite: bool) -> None:
     if root.is_dir() and any(root.iterdir()):
         if not job_path.is_file():
             raise AquaSimError(f"--out {root}: not empty and not an aquasim output; choose a new or empty directory")
-        previous = json.loads(job_path.read_text())
+        previous = _with_added_settings(json.loads(job_path.read_text()))
         if previous != record:
             if not overwrite:
                 changed = sorted(k for k in set(previous) | set(record) if previous.get(k) != record.get(k))

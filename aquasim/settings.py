@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 
 from aquasim.errors import AquaSimError
 
@@ -16,11 +16,16 @@ class RenderSettings:
     width: int = 960
     height: int = 540
     samples: int = 32
-    adaptive_threshold: float = 0.05
+    adaptive_threshold: float = 0.05  # 0 turns adaptive sampling off
     denoise: bool = True
-    max_bounces: int = 8
+    max_bounces: int = 8  # each limit below is capped by this one
+    glossy_bounces: int = 8
     transmission_bounces: int = 8
     volume_bounces: int = 0
+    transparent_bounces: int = 16  # the water's closing faces are transparent: never let them end a path
+    caustics_reflective: bool = False
+    caustics_refractive: bool = False
+    persistent_data: bool = True
     device: str = "auto"
 
     def __post_init__(self) -> None:
@@ -30,13 +35,30 @@ class RenderSettings:
             raise AquaSimError(f"--device {self.device!r}: allowed are {', '.join(DEVICES)}")
         if self.samples < 1:
             raise AquaSimError(f"--samples {self.samples}: must be at least 1")
+        if self.adaptive_threshold < 0:
+            raise AquaSimError(f"adaptive_threshold {self.adaptive_threshold}: must be at least 0 (0 is off)")
+        for field in ("max_bounces", "glossy_bounces", "transmission_bounces", "volume_bounces", "transparent_bounces"):
+            if getattr(self, field) < 0:
+                raise AquaSimError(f"{field} {getattr(self, field)}: must be at least 0")
 
 
 PRESETS = {
     "tiny": RenderSettings(width=128, height=72, samples=4, max_bounces=4, transmission_bounces=4),
     "preview": RenderSettings(width=480, height=270, samples=16),
-    "final": RenderSettings(width=960, height=540, samples=64, adaptive_threshold=0.02),
+    # Caustics on: without them no indirect ray passes the water (its reflections and refractions light
+    # nothing), which darkened the image and cost 5 dB PSNR against a converged one (bench/render_quality.py).
+    "final": RenderSettings(width=960, height=540, samples=64, adaptive_threshold=0.02, caustics_reflective=True,
+                            caustics_refractive=True),
 }
+
+
+def with_added_fields(recorded: dict) -> dict:
+    """A RenderSettings dict written by an older aquasim, completed with the fields added since.
+
+    Each added field's default renders what the older version did (the bounce limits and caustics
+    it hard-coded), so a job recorded before a field existed still resumes.
+    """
+    return {**{k: v for k, v in asdict(RenderSettings()).items() if k not in recorded}, **recorded}
 
 
 def preset(name: str, **overrides) -> RenderSettings:

@@ -12,6 +12,7 @@ exact, unfiltered, and the same for both engines.
 from __future__ import annotations
 
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import bpy
@@ -36,26 +37,50 @@ def blender_version() -> str:
 
 def _configure_cycles(scene, settings: RenderSettings, samples: int, denoise: bool, max_bounces: int,
                       device: str = "CPU") -> None:
+    """The settings of one render, all set before every render so no state carries over (the limits and
+    samples left alone, such as diffuse_bounces, keep Blender's factory values: `factory_settings` needs no more)."""
     scene.render.engine = "CYCLES"
     cycles = scene.cycles
     cycles.device = "CPU" if device == "CPU" else "GPU"
     cycles.samples = samples
-    cycles.use_adaptive_sampling = samples > 1
+    cycles.use_adaptive_sampling = samples > 1 and settings.adaptive_threshold > 0
     cycles.adaptive_threshold = settings.adaptive_threshold
     cycles.use_denoising = denoise
     cycles.max_bounces = max_bounces
+    cycles.glossy_bounces = min(settings.glossy_bounces, max_bounces)
     cycles.transmission_bounces = min(settings.transmission_bounces, max_bounces)
-    cycles.glossy_bounces = max_bounces  # every bounce limit is set before every render: no state carries over
     cycles.volume_bounces = settings.volume_bounces
-    cycles.transparent_max_bounces = 16  # the closing faces are transparent: never let them end a path
-    cycles.caustics_reflective = False
-    cycles.caustics_refractive = False
+    cycles.transparent_max_bounces = settings.transparent_bounces
+    cycles.caustics_reflective = settings.caustics_reflective
+    cycles.caustics_refractive = settings.caustics_refractive
+    scene.render.use_persistent_data = settings.persistent_data
 
 
-def _configure_common(built: BuiltScene, seed: int) -> None:
+def factory_settings(settings: RenderSettings) -> RenderSettings:
+    """`settings` with every field that _configure_cycles sets replaced by Blender's factory default."""
+    cycles = bpy.types.Scene.bl_rna.properties["cycles"].fixed_type.properties
+    render = bpy.types.RenderSettings.bl_rna.properties
+    return replace(
+        settings, samples=cycles["samples"].default,
+        adaptive_threshold=cycles["adaptive_threshold"].default if cycles["use_adaptive_sampling"].default else 0.0,
+        denoise=cycles["use_denoising"].default, max_bounces=cycles["max_bounces"].default,
+        glossy_bounces=cycles["glossy_bounces"].default,
+        transmission_bounces=cycles["transmission_bounces"].default, volume_bounces=cycles["volume_bounces"].default,
+        transparent_bounces=cycles["transparent_max_bounces"].default,
+        caustics_reflective=cycles["caustics_reflective"].default,
+        caustics_refractive=cycles["caustics_refractive"].default,
+        persistent_data=render["use_persistent_data"].default)
+
+
+def _configure_common(built: BuiltScene, seed: int, region: tuple[int, int, int, int] | None) -> None:
     scene = built.scene
     scene.render.use_motion_blur = False  # the vector pass needs it off
-    scene.render.use_persistent_data = True
+    scene.render.use_border = scene.render.use_crop_to_border = region is not None
+    if region is not None:
+        x0, y0, x1, y1 = region  # pixels from the top left; Blender's border is fractions from the bottom left
+        width, height = scene.render.resolution_x, scene.render.resolution_y
+        scene.render.border_min_x, scene.render.border_max_x = x0 / width, x1 / width
+        scene.render.border_min_y, scene.render.border_max_y = 1 - y1 / height, 1 - y0 / height
     scene.cycles.seed = seed % (2**31)
     scene.cycles.use_animated_seed = True
 
@@ -90,14 +115,16 @@ def _render_to_files(scene, exr_path: Path | None, png_path: Path | None) -> Non
 
 
 def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path: Path,
-                ground_truth: bool = True, virtual_source: bool = False) -> dict[str, np.ndarray]:
+                ground_truth: bool = True, virtual_source: bool = False,
+                region: tuple[int, int, int, int] | None = None) -> dict[str, np.ndarray]:
     """{'rgb': uint8 (H,W,3), 'depth': (H,W), 'vector': (H,W,4), 'object_index': (H,W)} of one view,
     plus 'virtual_source' (H,W): the id each pixel's reflected or refracted ray reaches, when asked for.
 
-    ground_truth=False renders the colour image alone (bench/render.py measures what the passes cost).
+    ground_truth=False renders the colour image alone (bench/render.py measures what the passes cost);
+    region=(x0, y0, x1, y1) renders and returns only those pixels (bench/render_quality.py's costly reference).
     """
     scene, settings = built.scene, built.settings
-    _configure_common(built, seed)
+    _configure_common(built, seed, region)
     scene.camera = built.cameras[camera]
     scene.frame_set(blender_frame(frame))
     with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, blender_output_to(log_path):

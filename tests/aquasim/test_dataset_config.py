@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 
 import pytest
 
-from aquasim.dataset_build import Shard, frame_counts, plan_dataset
+from aquasim.dataset_build import Shard, build_record, frame_counts, plan_dataset, scene_digests
 from aquasim.dataset_config import CONFIGS_DIR, config_from_dict, config_from_record, load_dataset_config
 from aquasim.errors import AquaSimError
+from aquasim.render import prepare_output
 from aquasim.workers import frame_chunks
 from tests.aquasim.dataset_helpers import TINY_CONFIG, aquasim, one_line_error
 
@@ -173,3 +175,22 @@ def test_plan_command_prints_every_sequence_of_a_shard(tmp_path):
     config.write_text(TINY_CONFIG.format(seed=3))
     printed = aquasim("dataset", "plan", "--config", config, "--shard", "1/2").stdout
     assert "1 of 3 sequences" in printed and "harbor/seq_0001" in printed and "harbor/seq_0000" not in printed
+
+
+def test_a_job_recorded_before_a_render_setting_existed_still_resumes(tmp_path):
+    # job.json of an aquasim without glossy_bounces, transparent_bounces, caustics and persistent_data:
+    # their defaults render what that version hard-coded, so the same config resumes there.
+    config = load_dataset_config(CONFIGS_DIR / "default.toml")
+    record = build_record(config, scene_digests(config.scenes), None)
+    older = json.loads(json.dumps(record))
+    for name in ("glossy_bounces", "transparent_bounces", "caustics_reflective", "caustics_refractive",
+                 "persistent_data"):
+        del older["config"]["render_settings"][name]
+    (tmp_path / "job.json").write_text(json.dumps(older))
+    prepare_output(tmp_path, record, overwrite=False)  # no error: the same job
+    assert config_from_record(older["config"], "job.json").settings == config.settings
+    # A recorded value that differs from the default is still a different job.
+    older["config"]["render_settings"]["max_bounces"] = 12
+    (tmp_path / "job.json").write_text(json.dumps(older))
+    with pytest.raises(AquaSimError, match="differs in: config"):
+        prepare_output(tmp_path, record, overwrite=False)

@@ -1,0 +1,199 @@
+"""Speed and quality of the render presets on the harbor scene, against Blender's factory Cycles settings.
+
+Run: .venv/bin/python bench/render_quality.py [--repeats 3] [--cache DIR] [--quick]
+
+Time: seconds per stereo pair (colour only: both cameras of frame 1), each config warmed up first with a
+one-sample render of frame 0. Configs alternate within each round and the table holds the median over
+rounds, because the machine may be shared (training runs) and its load drifts.
+
+Quality: PSNR of the 8-bit RGB images against a reference of the same frame and cameras: 1024 samples,
+no adaptive sampling, no denoising, Blender's factory bounce limits and caustics, and another seed, so
+its noise is independent of every row's. On 2 CPU cores the reference and the 960x540 rows would take
+minutes to hours per full frame (Blender's defaults: many hours), so those are rendered only in a fixed
+crop (REGION, 1/25 of the frame), and PSNR is taken there for every row, leaving out a margin (MARGIN)
+where a cropped render's denoiser lacks context; rows timed on full frames use the same pixels of them.
+The speed-up is the ratio of crop times (the same pixels, rendered by each row). A crop-only row's
+full-frame time is extrapolated by the full/crop time ratio of the old `final` preset, which is timed both
+ways. Blender's defaults take about half an hour for one crop pair, so they are rendered once, in the
+first round, and (like the reference) kept in --cache for later runs.
+
+Ground truth: what render_view(ground_truth=True) adds to a view (the one-sample pass render), measured
+with a one-sample colour render so the difference is not lost in the colour render's noise, as a share
+of a `final` view's colour time.
+
+--quick renders everything at 64x36 with a few samples, for the test: its numbers mean nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+
+from aquasim.blender import build_scene
+from aquasim.blender.render import factory_settings, render_view
+from aquasim.scene_spec import load_scene, sample_scene
+from aquasim.settings import PRESETS, RenderSettings
+
+REGION = (0.475, 0.5, 0.675, 0.7)  # x0, y0, x1, y1 as fractions of the frame: water, a boat's bow, reflections
+MARGIN = 1 / 120  # of the frame width, left out of PSNR at the crop's edges
+FRAME, WARM_UP_FRAME = 1, 0
+SEED, REFERENCE_SEED = 0, 1
+REFERENCE_SAMPLES = 1024
+#: The `final` preset before it was tuned for speed (bench rows compare against it).
+FINAL_BEFORE = RenderSettings(width=960, height=540, samples=64, adaptive_threshold=0.02)
+
+
+def region_pixels(width: int, height: int) -> tuple[int, int, int, int]:
+    x0, y0, x1, y1 = REGION
+    return round(x0 * width), round(y0 * height), round(x1 * width), round(y1 * height)
+
+
+def inner(crop: np.ndarray, width: int) -> np.ndarray:
+    m = max(1, round(MARGIN * width))
+    return crop[m:-m, m:-m]
+
+
+def psnr(images: list[np.ndarray], references: list[np.ndarray]) -> float:
+    errors = np.concatenate([(a.astype(np.float64) - b.astype(np.float64)).ravel() for a, b in zip(images, references)])
+    mse = float(np.mean(errors**2))
+    return float("inf") if mse == 0 else 10 * np.log10(255.0**2 / mse)
+
+
+class Bench:
+    """The built harbor scene, rebuilt when the resolution changes (a build replaces Blender's whole state);
+    configs of one resolution swap in as `built.settings` between renders."""
+
+    def __init__(self, log: Path, cache: Path | None, reference_samples: int = REFERENCE_SAMPLES):
+        self.log, self.cache, self.reference_samples = log, cache, reference_samples
+        self.spec, self.built, self.warm = load_scene("harbor"), None, set()
+
+    def scene(self, settings: RenderSettings):
+        if self.built is None or (self.built.settings.width, self.built.settings.height) != (settings.width,
+                                                                                            settings.height):
+            desc = sample_scene(self.spec, seed=0, n_frames=FRAME + 1, width=settings.width, height=settings.height)
+            self.built, self.warm = build_scene(desc, settings), set()
+        self.built.settings = settings
+        return self.built
+
+    def pair(self, settings: RenderSettings, crop: bool, seed: int = SEED, ground_truth: bool = False):
+        """(seconds, [cam0 rgb, cam1 rgb]) of frame FRAME, the crop or the full frame, after a warm-up."""
+        built = self.scene(settings)
+        region = region_pixels(settings.width, settings.height)
+        if (settings, seed) not in self.warm:
+            built.settings = replace(settings, samples=1)  # kernels, caches and BVH for this config
+            render_view(built, 0, WARM_UP_FRAME, seed, self.log, ground_truth=False, region=region)
+            built.settings = settings
+            self.warm.add((settings, seed))
+        start = time.perf_counter()
+        images = [render_view(built, camera, FRAME, seed, self.log, ground_truth=ground_truth,
+                              region=region if crop else None)["rgb"] for camera in (0, 1)]
+        return time.perf_counter() - start, images
+
+    def cached_pair(self, settings: RenderSettings, seed: int) -> tuple[float, list[np.ndarray], bool]:
+        """(seconds, crops, whether from --cache) of a crop pair too costly to render on every run."""
+        path = None
+        if self.cache is not None:
+            key = hashlib.sha256(json.dumps([asdict(settings), REGION, FRAME, seed]).encode()).hexdigest()[:16]
+            path = self.cache / f"crop_pair_{settings.width}x{settings.height}_{key}.npz"
+            if path.is_file():
+                stored = np.load(path)
+                return float(stored["seconds"]), list(stored["images"]), True
+        seconds, images = self.pair(settings, crop=True, seed=seed)
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(path, seconds=seconds, images=np.stack(images))
+        return seconds, images, False
+
+    def reference(self, settings: RenderSettings) -> list[np.ndarray]:
+        """The reference crops of both cameras at this row's resolution."""
+        ref = replace(factory_settings(settings), samples=self.reference_samples, adaptive_threshold=0.0, denoise=False)
+        return self.cached_pair(ref, REFERENCE_SEED)[1]
+
+
+def rows(quick: bool) -> list[tuple[str, RenderSettings, str]]:
+    """(name, settings, where its time is measured: 'crop', 'full', 'both', or 'once': the crop in the first
+    round alone, kept in --cache, as Blender's defaults take the better part of an hour for one crop pair)."""
+    final = PRESETS["final"]
+    table = [("Blender defaults", factory_settings(final), "once"), ("final (before tuning)", FINAL_BEFORE, "both"),
+             ("final", final, "crop"), ("preview", PRESETS["preview"], "full"), ("tiny", PRESETS["tiny"], "full")]
+    if quick:
+        table = [(name, replace(s, width=64, height=36, samples=min(s.samples, 4)), where) for name, s, where in table]
+    return table
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=3, help="rounds of alternating measurements (median)")
+    parser.add_argument("--cache", type=Path, help="directory that keeps the reference crops between runs")
+    parser.add_argument("--quick", action="store_true", help="64x36, a few samples: checks the bench runs")
+    args = parser.parse_args()
+    table = rows(args.quick)
+    reference_samples = 16 if args.quick else REFERENCE_SAMPLES
+    with tempfile.TemporaryDirectory() as scratch:
+        bench = Bench(Path(scratch) / "blender.log", args.cache, reference_samples)
+        crop_s, full_s, images = {}, {}, {}
+        gt_colour, gt_total = [], []
+        gt_probe = replace(table[2][1], samples=1, denoise=False)
+        for round_ in range(args.repeats):
+            for name, settings, where in table[round_ % len(table):] + table[: round_ % len(table)]:
+                if where == "once" and round_ == 0:
+                    seconds, images[name], factory_cached = bench.cached_pair(settings, SEED)
+                    crop_s[name] = [seconds]
+                if where in ("crop", "both"):
+                    seconds, crops = bench.pair(settings, crop=True)
+                    crop_s.setdefault(name, []).append(seconds)
+                    images.setdefault(name, crops)
+                    print(f"round {round_ + 1}: {name}, crop pair {seconds:.2f} s", file=sys.stderr, flush=True)
+                if where in ("full", "both"):
+                    seconds, frames = bench.pair(settings, crop=False)
+                    full_s.setdefault(name, []).append(seconds)
+                    x0, y0, x1, y1 = region_pixels(settings.width, settings.height)
+                    images[name] = [f[y0:y1, x0:x1] for f in frames]
+                    print(f"round {round_ + 1}: {name}, full pair {seconds:.2f} s", file=sys.stderr, flush=True)
+            gt_colour.append(bench.pair(gt_probe, crop=False)[0])
+            gt_total.append(bench.pair(gt_probe, crop=False, ground_truth=True)[0])
+        quality = {}
+        for name, settings, _ in table:
+            width = settings.width
+            refs = bench.reference(settings)
+            quality[name] = psnr([inner(i, width) for i in images[name]], [inner(r, width) for r in refs])
+    crop = {name: statistics.median(v) for name, v in crop_s.items()}
+    full = {name: statistics.median(v) for name, v in full_s.items()}
+    factory, before = table[0][0], table[1][0]
+    for name, _, where in table:
+        if where in ("once", "crop"):
+            full[name] = crop[name] * full[before] / crop[before]
+    x0, y0, x1, y1 = region_pixels(table[0][1].width, table[0][1].height)
+    print(f"harbor scene, frame {FRAME}, both cameras; median of {args.repeats} alternating rounds "
+          f"(the machine may be shared: other jobs skew absolute times)")
+    print(f"PSNR: 8-bit RGB in the crop x {x0}..{x1}, y {y0}..{y1} of {table[0][1].width}x{table[0][1].height} "
+          f"(same fractions at other sizes, "
+          f"less a {MARGIN * 100:.2g}%-of-width margin), against {reference_samples} samples, no adaptive "
+          f"sampling, no denoising, factory bounces and caustics")
+    print(f"{'row':22s} {'resolution':>10s} {'samples':>7s} {'adaptive':>8s} {'s/pair':>8s} {'crop s/pair':>11s} "
+          f"{'speed-up':>8s} {'PSNR dB':>7s}")
+    for name, settings, _ in table:
+        seconds = ("" if name in full_s else "~") + f"{full[name]:.2f}"
+        ratio = f"{crop[factory] / crop[name]:8.1f}" if name in crop else f"{'-':>8s}"
+        crop_text = f"{crop[name]:11.2f}" if name in crop else f"{'-':>11s}"
+        print(f"{name:22s} {settings.width:>5d}x{settings.height:<4d} {settings.samples:>7d} "
+              f"{settings.adaptive_threshold:>8.3g} {seconds:>8s} {crop_text} {ratio} {quality[name]:7.2f}")
+    print(f"~ extrapolated: crop time x the full/crop time ratio of {before!r}; speed-up: ratio of crop times; "
+          f"{factory!r}: one crop pair, {'read from --cache (an earlier run)' if factory_cached else 'this run'}")
+    gt_added = statistics.median(t - c for t, c in zip(gt_total, gt_colour)) / 2
+    final = table[2][0]
+    print(f"ground-truth pass at {table[2][1].width}x{table[2][1].height}: +{gt_added:.2f} s per view = "
+          f"{100 * gt_added / (full[final] / 2):.1f}% of a {final!r} view's colour render")
+
+
+if __name__ == "__main__":
+    main()
