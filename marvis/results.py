@@ -113,15 +113,16 @@ def cpu_fps(network, settings, width: int, height: int, frames: int) -> dict:
     cv2.setNumThreads(1)
     try:
         lme = LocalMotionEntropy(windows=settings.lme_windows) if settings.lme_windows else None
-        times = time_pipeline(
-            DISFlow(settings.dis_preset),
-            lme,
-            network.eval().to(memory_format=torch.channels_last),
-            synthetic_sequence(frames, width, height),
-            use_bf16=False,
-            device=CPU,
-            image_channels=settings.image_channels,
-        )
+        network = network.eval().to(memory_format=torch.channels_last)
+        sequence = synthetic_sequence(frames, width, height)
+        timed = [
+            # The first pass is a warm-up (oneDNN builds its kernels, buffers are allocated): not reported.
+            time_pipeline(
+                DISFlow(settings.dis_preset), lme, network, pairs, False, CPU, image_channels=settings.image_channels
+            )
+            for pairs in (sequence[:2], sequence)
+        ]
+        times = timed[-1]
     finally:
         torch.set_num_threads(threads)
         cv2.setNumThreads(cv2_threads)
@@ -290,14 +291,36 @@ Unseen domain by scene:
 
 {per_scene}
 
-This is a small-scale reproduction (see the data and training lines above): the test splits are small,
-so differences of a few points between runs are within the noise of a single seed. The paper's Table III
+This is a small-scale reproduction (see the data and training lines above) with small test splits.
+{_seed_spread(results)}"Train min" is wall time under whatever else the machine ran at the time. The paper's Table III
 (960x540, 3012 pairs, real-world unseen domain) reports MARVIS 94.08 / 78.56 IoU (synthetic / real)
 against 89.02 / 68.68 for DeepLabv3, the best baseline on real images.
 """
     temporary = doc.with_name(doc.name + ".tmp")
     temporary.write_text(text)
     os.replace(temporary, doc)
+
+
+def _seed_spread(results: list[dict]) -> str:
+    """Sentences on runs that differ only in their seed: the yardstick for every other difference."""
+    groups = {}
+    for r in results:
+        key = json.dumps({k: v for k, v in r["train_config"].items() if k not in ("seed", "out")}, sort_keys=True)
+        groups.setdefault(key, []).append(r)
+    lines = []
+    for runs in groups.values():
+        if len(runs) < 2:
+            continue
+        unseen = [100 * (r["unseen"]["iou"] or 0) for r in runs]
+        in_domain = [100 * (r["in_domain"]["iou"] or 0) for r in runs]
+        fps = [r["cpu"]["fps"] for r in runs]
+        lines.append(
+            f"Runs that differ only in their seed ({', '.join(r['name'] for r in runs)}) span "
+            f"{min(in_domain):.2f} to {max(in_domain):.2f} in-domain IoU, {min(unseen):.2f} to {max(unseen):.2f} "
+            f"unseen IoU (mean {np.mean(unseen):.2f}) and {min(fps):.2f} to {max(fps):.2f} FPS for the same network: "
+            f"differences smaller than that say nothing."
+        )
+    return "".join(line + "\n" for line in lines)
 
 
 def _plot(results: list[dict], path: Path) -> None:
@@ -316,7 +339,7 @@ def _plot(results: list[dict], path: Path) -> None:
     axes.set_xticks(position, names, rotation=45, ha="right")
     axes.set(ylabel="IoU of the virtual class (%)", ylim=(0, 100))
     axes.grid(axis="y", alpha=0.3)
-    axes.legend()
+    axes.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, frameon=False)
     figure.tight_layout()
     temporary = path.with_name(path.stem + ".tmp.png")
     figure.savefig(temporary, dpi=100)
