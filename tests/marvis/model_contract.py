@@ -1,4 +1,4 @@
-"""The contract every marvis segmentation model passes: MARVIS now, the baselines later.
+"""The contract every marvis segmentation model passes: MARVIS and the baselines (tests/marvis/test_baselines.py).
 
 Subclass ModelContract in a Test* class and define `make_model()` and `in_channels`; pytest
 then runs every check below on that model. One forward contract for all of them:
