@@ -158,11 +158,14 @@ def run_one(plan: ResultsPlan, run: dict, out: Path, device: str, retime: bool =
     if not last.is_file() or read_checkpoint(last)["epoch"] < config.epochs:
         train(TrainConfig(**{**asdict(config), "resume": last.is_file(), "device": device}))
     best = run_dir / "best.pt"
-    cache = str(out / "feature_cache")
-    in_domain = evaluate(
-        best, [plan.dataset], "test", cache, config.batch_size, config.workers, device, plan.seen_scenes
-    )
-    unseen = evaluate(best, [plan.dataset], "all", cache, config.batch_size, config.workers, device, plan.unseen_scenes)
+    scoring = {
+        "cache_dir": config.cache_dir,
+        "batch_size": config.batch_size,
+        "workers": config.workers,
+        "device": device,
+    }
+    in_domain = evaluate(best, [plan.dataset], "test", scenes=plan.seen_scenes, **scoring)
+    unseen = evaluate(best, [plan.dataset], "all", scenes=plan.unseen_scenes, **scoring)
     network, settings, payload = load_model(best)
     result = {
         "name": run["name"],

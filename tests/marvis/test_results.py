@@ -72,19 +72,17 @@ def test_results_train_score_and_report_every_run_and_a_rerun_skips_them(plan_fi
     assert f"{100 * results[1]['unseen']['iou']:.2f}" in rows[1]
     assert f"{100 * results[1]['unseen_per_scene']['pond']['iou']:.2f}" in rows[3]
     assert cv2.imread(str(doc.parent / "images" / "results.png")) is not None
+
     # A rerun finds every result.json current and trains nothing.
-    stamps = {
-        r["name"]: (out / name / "result.json").stat().st_mtime_ns
-        for r, name in zip(results, ("marvis", "pspnet_gray"))
-    }
+    def stamps():
+        return {name: (out / name / "result.json").stat().st_mtime_ns for name in ("marvis", "pspnet_gray")}
+
+    before = stamps()
     again = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
     assert again.returncode == 0, again.stderr
     assert "epoch 1/1" not in again.stderr
     assert "| pond IoU |" in doc.read_text()
-    assert stamps == {
-        r["name"]: (out / name / "result.json").stat().st_mtime_ns
-        for r, name in zip(results, ("marvis", "pspnet_gray"))
-    }
+    assert stamps() == before
     # --retime measures the speed again and trains nothing.
     retimed = marvis(
         "results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), "--retime", cwd=tmp_path
