@@ -160,25 +160,28 @@ VOLUME_SCALE = "aquasim_volume_scale"
 
 
 def _water_volume(tree, water: Water):
-    """Absorption plus scattering, both densities multiplied by the material's VOLUME_SCALE value."""
+    """Absorption and scattering as one Volume Coefficients closure, scaled by the material's VOLUME_SCALE value.
+
+    sigma_a = absorption * (1 - colour) and sigma_s = turbidity * colour, what an Absorption and a Scatter
+    node of that colour give, but one closure: Cycles sizes its closure buffer for every volume closure
+    times the volume stack depth, and two of them overflowed its limit of 64 (a warning on every render).
+    """
     volume_scale = tree.nodes.new("ShaderNodeValue")
     volume_scale.name = VOLUME_SCALE
     volume_scale.outputs["Value"].default_value = 1.0
-    absorption = tree.nodes.new("ShaderNodeVolumeAbsorption")
-    absorption.inputs["Color"].default_value = (*water.colour, 1.0)
-    scatter = tree.nodes.new("ShaderNodeVolumeScatter")
-    scatter.inputs["Color"].default_value = (*water.colour, 1.0)
-    scatter.inputs["Anisotropy"].default_value = 0.8
-    for shader, density in ((absorption, water.absorption_per_m), (scatter, water.turbidity_per_m)):
-        scaled = tree.nodes.new("ShaderNodeMath")
-        scaled.operation = "MULTIPLY"
-        scaled.inputs[0].default_value = density
-        tree.links.new(volume_scale.outputs["Value"], scaled.inputs[1])
-        tree.links.new(scaled.outputs["Value"], shader.inputs["Density"])
-    add = tree.nodes.new("ShaderNodeAddShader")
-    tree.links.new(absorption.outputs["Volume"], add.inputs[0])
-    tree.links.new(scatter.outputs["Volume"], add.inputs[1])
-    return add
+    volume = tree.nodes.new("ShaderNodeVolumeCoefficients")
+    volume.phase = "HENYEY_GREENSTEIN"
+    volume.inputs["Anisotropy"].default_value = 0.8
+    volume.inputs["Emission Coefficients"].default_value = (0.0, 0.0, 0.0)
+    colour = np.asarray(water.colour, dtype=float)
+    for socket, coefficients in (("Absorption Coefficients", water.absorption_per_m * (1.0 - colour)),
+                                 ("Scatter Coefficients", water.turbidity_per_m * colour)):
+        scaled = tree.nodes.new("ShaderNodeVectorMath")
+        scaled.operation = "SCALE"
+        scaled.inputs[0].default_value = tuple(coefficients)
+        tree.links.new(volume_scale.outputs["Value"], scaled.inputs["Scale"])
+        tree.links.new(scaled.outputs["Vector"], volume.inputs[socket])
+    return volume
 
 
 def _interface_material(water: Water) -> bpy.types.Material:
@@ -209,7 +212,7 @@ def _interface_material(water: Water) -> bpy.types.Material:
     surface = _mix_shader(tree, light_path.outputs["Is Shadow Ray"], bsdf.outputs["BSDF"], through.outputs["BSDF"])
     output = tree.nodes.new("ShaderNodeOutputMaterial")
     tree.links.new(surface.outputs["Shader"], output.inputs["Surface"])
-    tree.links.new(_water_volume(tree, water).outputs["Shader"], output.inputs["Volume"])
+    tree.links.new(_water_volume(tree, water).outputs["Volume"], output.inputs["Volume"])
     return mat
 
 
@@ -220,7 +223,7 @@ def _closing_material(water: Water) -> bpy.types.Material:
     transparent.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
     output = tree.nodes.new("ShaderNodeOutputMaterial")
     tree.links.new(transparent.outputs["BSDF"], output.inputs["Surface"])
-    tree.links.new(_water_volume(tree, water).outputs["Shader"], output.inputs["Volume"])
+    tree.links.new(_water_volume(tree, water).outputs["Volume"], output.inputs["Volume"])
     return mat
 
 

@@ -170,3 +170,10 @@ def test_each_water_material_parameter_changes_the_view(log, change):
     a = _render(above_view(), tmp_log=log)["rgb"].astype(float)
     b = _render(above_view(dataclasses.replace(BASE_WATER, **change)), tmp_log=log)["rgb"].astype(float)
     assert np.abs(a - b).mean() > 1.0
+
+
+def test_water_shaders_fit_the_closure_limit_of_cycles(log):
+    """Over the limit, Cycles logs a warning and clips its closure buffer; a turbid, textured water must stay under."""
+    water = dataclasses.replace(BASE_WATER, turbidity_per_m=0.5, texture=SurfaceTexture(strength=0.002))
+    _render(below_view(water), dataclasses.replace(SETTINGS, samples=1), tmp_log=log)
+    assert "Maximum number of closures exceeded" not in log.read_text(errors="replace")
