@@ -1,6 +1,6 @@
 """Speed and quality of the render presets on the harbor scene, against Blender's factory Cycles settings.
 
-Run: .venv/bin/python bench/render_quality.py [--repeats 3] [--cache DIR] [--quick]
+Run: .venv/bin/python bench/render_quality.py [--repeats 3] [--cache DIR] [--sweep 256 512 ...] [--quick]
 
 Time: seconds per stereo pair (colour only: both cameras of frame 1), each config warmed up first with a
 one-sample render of frame 0. Configs alternate within each round and the table holds the median over
@@ -20,6 +20,8 @@ first round, and (like the reference) kept in --cache for later runs.
 Ground truth: what render_view(ground_truth=True) adds to a view (the one-sample pass render), measured
 with a one-sample colour render so the difference is not lost in the colour render's noise, as a share
 of a `final` view's colour time.
+
+--sweep adds rows of the `final` preset at other sample counts (crop only): how its PSNR grows with time.
 
 --quick renders everything at 64x36 with a few samples, for the test: its numbers mean nothing.
 """
@@ -119,7 +121,7 @@ class Bench:
         return self.cached_pair(ref, REFERENCE_SEED)[1]
 
 
-def rows(quick: bool) -> list[tuple[str, RenderSettings, str]]:
+def rows(quick: bool, sweep: list[int]) -> list[tuple[str, RenderSettings, str]]:
     """(name, settings, where its time is measured: 'crop', 'full', 'both', or 'once': the crop in the first
     round alone, kept in --cache, as Blender's defaults take the better part of an hour for one crop pair)."""
     final = PRESETS["final"]
@@ -127,16 +129,21 @@ def rows(quick: bool) -> list[tuple[str, RenderSettings, str]]:
              ("final", final, "crop"), ("preview", PRESETS["preview"], "full"), ("tiny", PRESETS["tiny"], "full")]
     if quick:
         table = [(name, replace(s, width=64, height=36, samples=min(s.samples, 4)), where) for name, s, where in table]
-    return table
+    final = table[2][1]
+    return table + [(f"final, {n} samples", replace(final, samples=n), "crop") for n in sweep]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3, help="rounds of alternating measurements (median)")
     parser.add_argument("--cache", type=Path, help="directory that keeps the reference crops between runs")
+    parser.add_argument("--sweep", type=int, nargs="*", default=[], metavar="SAMPLES",
+                        help="also time the final preset's crop at these sample counts")
     parser.add_argument("--quick", action="store_true", help="64x36, a few samples: checks the bench runs")
     args = parser.parse_args()
-    table = rows(args.quick)
+    if any(n < 1 for n in args.sweep):
+        parser.error(f"--sweep {args.sweep}: sample counts must be at least 1")
+    table = rows(args.quick, args.sweep)
     reference_samples = 16 if args.quick else REFERENCE_SAMPLES
     with tempfile.TemporaryDirectory() as scratch:
         bench = Bench(Path(scratch) / "blender.log", args.cache, reference_samples)

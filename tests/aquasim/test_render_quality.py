@@ -13,12 +13,12 @@ import pytest
 pytestmark = pytest.mark.render
 
 BENCH = Path(__file__).resolve().parents[2] / "bench" / "render_quality.py"
-ROWS = ("Blender defaults", "final (before tuning)", "final", "preview", "tiny")
+ROWS = ("Blender defaults", "final (before tuning)", "final", "preview", "tiny", "final, 8 samples")
 
 
 def test_quick_bench_prints_finite_psnr_for_every_row():
-    result = subprocess.run([sys.executable, str(BENCH), "--quick", "--repeats", "1"], capture_output=True, text=True,
-                            timeout=600)
+    result = subprocess.run([sys.executable, str(BENCH), "--quick", "--repeats", "1", "--sweep", "8"],
+                            capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     header = next(i for i, line in enumerate(lines) if line.startswith("row "))
@@ -30,6 +30,7 @@ def test_quick_bench_prints_finite_psnr_for_every_row():
     assert set(table) == set(ROWS)
     for name, fields in table.items():
         assert fields[0] == "64x36", (name, fields)
+        assert name != "final, 8 samples" or fields[1] == "8", fields
         seconds, speed_up, psnr = fields[3].lstrip("~"), fields[5], float(fields[6])
         assert float(seconds) > 0 and math.isfinite(psnr), (name, fields)
         assert speed_up == "-" or float(speed_up) > 0, (name, fields)
