@@ -295,7 +295,9 @@ def _add_water(scene, water: Water, fps: float, n_frames: int):
     ocean.geometry_mode = "DISPLACE"
     ocean.spectrum = waves.spectrum
     ocean.spatial_size = waves.spatial_size_m
-    ocean.resolution = waves.resolution
+    # The same resolution in the viewport: floating objects and the wave height are read from the evaluated
+    # (viewport) mesh, and at its default of 7 they rode a surface 3 mm RMS off the rendered one.
+    ocean.resolution = ocean.viewport_resolution = waves.resolution
     ocean.choppiness = waves.choppiness
     ocean.wave_alignment = waves.alignment
     ocean.wave_direction = waves.direction_rad
