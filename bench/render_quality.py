@@ -8,14 +8,16 @@ rounds, because the machine may be shared (training runs) and its load drifts.
 
 Quality: PSNR of the 8-bit RGB images against a reference of the same frame and cameras: 1024 samples,
 no adaptive sampling, no denoising, Blender's factory bounce limits and caustics, and another seed, so
-its noise is independent of every row's. On 2 CPU cores the reference and the 960x540 rows would take
-minutes to hours per full frame (Blender's defaults: many hours), so those are rendered only in a fixed
-crop (REGION, 1/25 of the frame), and PSNR is taken there for every row, leaving out a margin (MARGIN)
-where a cropped render's denoiser lacks context; rows timed on full frames use the same pixels of them.
-The speed-up is the ratio of crop times (the same pixels, rendered by each row). A crop-only row's
-full-frame time is extrapolated by the full/crop time ratio of the old `final` preset, which is timed both
-ways. Blender's defaults take about half an hour for one crop pair, so they are rendered once, in the
-first round, and (like the reference) kept in --cache for later runs.
+its noise is independent of every row's. That noise adds to every row's error, so a second reference of a
+third seed measures it and the `unbiased` column takes it out: PSNR against the noise-free image.
+On 2 CPU cores the reference and the 960x540 rows would take minutes to hours per full frame (Blender's
+defaults: hours), so those are rendered only in a fixed crop (REGION, 1/25 of the frame), and PSNR is
+taken there for every row, leaving out a margin (MARGIN) where a cropped render's denoiser lacks context;
+rows timed on full frames use the same pixels of them. The speed-up is the ratio of crop times (the same
+pixels, rendered by each row). A crop-only row's full-frame time is extrapolated by the full/crop time
+ratio of the old `final` preset, which is timed both ways. Blender's defaults take 7 to 35 minutes for one
+crop pair (idle or loaded machine), so they are rendered once, in the first round, and (like the
+references) kept in --cache for later runs.
 
 Ground truth: what render_view(ground_truth=True) adds to a view (the one-sample pass render), measured
 with a one-sample colour render so the difference is not lost in the colour render's noise, as a share
@@ -48,7 +50,7 @@ from aquasim.settings import PRESETS, RenderSettings
 REGION = (0.475, 0.5, 0.675, 0.7)  # x0, y0, x1, y1 as fractions of the frame: water, a boat's bow, reflections
 MARGIN = 1 / 120  # of the frame width, left out of PSNR at the crop's edges
 FRAME, WARM_UP_FRAME = 1, 0
-SEED, REFERENCE_SEED = 0, 1
+SEED, REFERENCE_SEED, SECOND_REFERENCE_SEED = 0, 1, 2
 REFERENCE_SAMPLES = 1024
 #: The `final` preset before it was tuned for speed (bench rows compare against it).
 FINAL_BEFORE = RenderSettings(width=960, height=540, samples=64, adaptive_threshold=0.02)
@@ -64,10 +66,13 @@ def inner(crop: np.ndarray, width: int) -> np.ndarray:
     return crop[m:-m, m:-m]
 
 
-def psnr(images: list[np.ndarray], references: list[np.ndarray]) -> float:
+def mse(images: list[np.ndarray], references: list[np.ndarray]) -> float:
     errors = np.concatenate([(a.astype(np.float64) - b.astype(np.float64)).ravel() for a, b in zip(images, references)])
-    mse = float(np.mean(errors**2))
-    return float("inf") if mse == 0 else 10 * np.log10(255.0**2 / mse)
+    return float(np.mean(errors**2))
+
+
+def psnr_of(mean_squared_error: float) -> float:
+    return float("inf") if mean_squared_error <= 0 else 10 * np.log10(255.0**2 / mean_squared_error)
 
 
 class Bench:
@@ -115,10 +120,10 @@ class Bench:
             np.savez(path, seconds=seconds, images=np.stack(images))
         return seconds, images, False
 
-    def reference(self, settings: RenderSettings) -> list[np.ndarray]:
+    def reference(self, settings: RenderSettings, seed: int = REFERENCE_SEED) -> list[np.ndarray]:
         """The reference crops of both cameras at this row's resolution."""
         ref = replace(factory_settings(settings), samples=self.reference_samples, adaptive_threshold=0.0, denoise=False)
-        return self.cached_pair(ref, REFERENCE_SEED)[1]
+        return self.cached_pair(ref, seed)[1]
 
 
 def rows(quick: bool, sweep: list[int]) -> list[tuple[str, RenderSettings, str]]:
@@ -168,11 +173,15 @@ def main() -> None:
                     print(f"round {round_ + 1}: {name}, full pair {seconds:.2f} s", file=sys.stderr, flush=True)
             gt_colour.append(bench.pair(gt_probe, crop=False)[0])
             gt_total.append(bench.pair(gt_probe, crop=False, ground_truth=True)[0])
-        quality = {}
+        quality, unbiased, reference_noise = {}, {}, {}
         for name, settings, _ in table:
             width = settings.width
-            refs = bench.reference(settings)
-            quality[name] = psnr([inner(i, width) for i in images[name]], [inner(r, width) for r in refs])
+            refs = [inner(r, width) for r in bench.reference(settings)]
+            if width not in reference_noise:  # two references of independent seeds: each holds half their difference
+                twins = [inner(r, width) for r in bench.reference(settings, SECOND_REFERENCE_SEED)]
+                reference_noise[width] = mse(refs, twins) / 2
+            error = mse([inner(i, width) for i in images[name]], refs)
+            quality[name], unbiased[name] = psnr_of(error), psnr_of(error - reference_noise[width])
     crop = {name: statistics.median(v) for name, v in crop_s.items()}
     full = {name: statistics.median(v) for name, v in full_s.items()}
     factory, before = table[0][0], table[1][0]
@@ -187,15 +196,21 @@ def main() -> None:
           f"less a {MARGIN * 100:.2g}%-of-width margin), against {reference_samples} samples, no adaptive "
           f"sampling, no denoising, factory bounces and caustics")
     print(f"{'row':22s} {'resolution':>10s} {'samples':>7s} {'adaptive':>8s} {'s/pair':>8s} {'crop s/pair':>11s} "
-          f"{'speed-up':>8s} {'PSNR dB':>7s}")
+          f"{'speed-up':>8s} {'PSNR dB':>7s} {'unbiased':>8s}")
     for name, settings, _ in table:
         seconds = ("" if name in full_s else "~") + f"{full[name]:.2f}"
         ratio = f"{crop[factory] / crop[name]:8.1f}" if name in crop else f"{'-':>8s}"
         crop_text = f"{crop[name]:11.2f}" if name in crop else f"{'-':>11s}"
         print(f"{name:22s} {settings.width:>5d}x{settings.height:<4d} {settings.samples:>7d} "
-              f"{settings.adaptive_threshold:>8.3g} {seconds:>8s} {crop_text} {ratio} {quality[name]:7.2f}")
+              f"{settings.adaptive_threshold:>8.3g} {seconds:>8s} {crop_text} {ratio} {quality[name]:7.2f} "
+              f"{unbiased[name]:8.2f}")
     print(f"~ extrapolated: crop time x the full/crop time ratio of {before!r}; speed-up: ratio of crop times; "
           f"{factory!r}: one crop pair, {'read from --cache (an earlier run)' if factory_cached else 'this run'}")
+    final_settings = table[2][1]
+    print(f"unbiased: PSNR against the noise-free image, estimated by taking the reference's own noise (half the "
+          f"mean squared difference of two references with independent seeds) out of the error; the reference "
+          f"itself is {psnr_of(reference_noise[final_settings.width]):.2f} dB at "
+          f"{final_settings.width}x{final_settings.height}, so plain PSNR saturates near that")
     gt_added = statistics.median(t - c for t, c in zip(gt_total, gt_colour)) / 2
     final = table[2][0]
     print(f"ground-truth pass at {table[2][1].width}x{table[2][1].height}: +{gt_added:.2f} s per view = "

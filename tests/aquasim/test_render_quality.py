@@ -31,7 +31,9 @@ def test_quick_bench_prints_finite_psnr_for_every_row():
     for name, fields in table.items():
         assert fields[0] == "64x36", (name, fields)
         assert name != "final, 8 samples" or fields[1] == "8", fields
-        seconds, speed_up, psnr = fields[3].lstrip("~"), fields[5], float(fields[6])
+        seconds, speed_up, psnr, unbiased = fields[3].lstrip("~"), fields[5], float(fields[6]), float(fields[7])
         assert float(seconds) > 0 and math.isfinite(psnr), (name, fields)
+        assert unbiased >= psnr, (name, fields)  # the reference's own noise taken out of the error
         assert speed_up == "-" or float(speed_up) > 0, (name, fields)
+    assert re.search(r"^unbiased: .* the reference itself is [\d.]+ dB at 64x36", result.stdout, re.MULTILINE)
     assert re.search(r"^ground-truth pass at 64x36: \+-?[\d.]+ s per view = -?[\d.]+% ", result.stdout, re.MULTILINE)
