@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import pickle
 import statistics
 import sys
 import tempfile
@@ -75,6 +76,17 @@ def psnr_of(mean_squared_error: float) -> float:
     return float("inf") if mean_squared_error <= 0 else 10 * np.log10(255.0**2 / mean_squared_error)
 
 
+def scene_fingerprint(settings: RenderSettings) -> str:
+    """What the cached renders depend on besides their settings: the sampled scene and the code that builds and
+    renders it in Blender, so a change to either renders the cache again instead of comparing with a stale one."""
+    desc = sample_scene(load_scene("harbor"), seed=0, n_frames=FRAME + 1, width=settings.width, height=settings.height)
+    blender_code = sorted(Path(build_scene.__code__.co_filename).parent.glob("*.py"))
+    digest = hashlib.sha256(pickle.dumps(desc, protocol=4))
+    for path in blender_code:
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 class Bench:
     """The built harbor scene, rebuilt when the resolution changes (a build replaces Blender's whole state);
     configs of one resolution swap in as `built.settings` between renders."""
@@ -109,7 +121,8 @@ class Bench:
         """(seconds, crops, whether from --cache) of a crop pair too costly to render on every run."""
         path = None
         if self.cache is not None:
-            key = hashlib.sha256(json.dumps([asdict(settings), REGION, FRAME, seed]).encode()).hexdigest()[:16]
+            key = hashlib.sha256(json.dumps([asdict(settings), REGION, FRAME, seed, scene_fingerprint(settings)])
+                                 .encode()).hexdigest()[:16]
             path = self.cache / f"crop_pair_{settings.width}x{settings.height}_{key}.npz"
             if path.is_file():
                 stored = np.load(path)
