@@ -141,7 +141,7 @@ class Bench:
 
 def rows(quick: bool, sweep: list[int]) -> list[tuple[str, RenderSettings, str]]:
     """(name, settings, where its time is measured: 'crop', 'full', 'both', or 'once': the crop in the first
-    round alone, kept in --cache, as Blender's defaults take the better part of an hour for one crop pair)."""
+    round alone, kept in --cache, as Blender's defaults take 7 to 35 minutes for one crop pair)."""
     final = PRESETS["final"]
     table = [("Blender defaults", factory_settings(final), "once"), ("final (before tuning)", FINAL_BEFORE, "both"),
              ("final", final, "crop"), ("preview", PRESETS["preview"], "full"), ("tiny", PRESETS["tiny"], "full")]
