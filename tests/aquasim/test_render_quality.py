@@ -35,5 +35,11 @@ def test_quick_bench_prints_finite_psnr_for_every_row():
         assert float(seconds) > 0 and math.isfinite(psnr), (name, fields)
         assert unbiased >= psnr, (name, fields)  # the reference's own noise taken out of the error
         assert speed_up == "-" or float(speed_up) > 0, (name, fields)
-    assert re.search(r"^unbiased: .* the reference itself is [\d.]+ dB at 64x36", result.stdout, re.MULTILINE)
+    noise = re.search(r"^unbiased: .* the reference itself is ([\d.]+) dB at 64x36", result.stdout, re.MULTILINE)
+    assert noise, result.stdout
+    for name, fields in table.items():  # every row's error less its unbiased error is the reference's own noise
+        psnr, unbiased = float(fields[6]), float(fields[7])
+        if math.isfinite(unbiased):
+            assert 10 ** (-psnr / 10) - 10 ** (-unbiased / 10) == pytest.approx(10 ** (-float(noise[1]) / 10),
+                                                                              rel=0.05), (name, fields)
     assert re.search(r"^ground-truth pass at 64x36: \+-?[\d.]+ s per view = -?[\d.]+% ", result.stdout, re.MULTILINE)
