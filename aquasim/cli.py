@@ -8,11 +8,11 @@ import shlex
 import sys
 from pathlib import Path
 
-from aquasim.camera import parse_resolution
+from aquasim.dataset.workers import DEFAULT_FRAMES_PER_WORKER
 from aquasim.errors import AquaSimError
-from aquasim.scene_spec import CAMERA_PLACEMENTS, available_scenes, load_scene
-from aquasim.settings import DEVICES, ENGINES, PRESETS, preset
-from aquasim.workers import DEFAULT_FRAMES_PER_WORKER
+from aquasim.render.settings import DEVICES, ENGINES, PRESETS, preset
+from aquasim.scene.camera import parse_resolution
+from aquasim.scene.spec import CAMERA_PLACEMENTS, available_scenes, load_scene
 
 
 class _Parser(argparse.ArgumentParser):
@@ -93,7 +93,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def _render(args) -> int:
-    from aquasim.render import RenderJob, render_job
+    from aquasim.render.jobs import RenderJob, render_job
 
     width, height = parse_resolution(args.resolution) if args.resolution else (None, None)
     offset = None
@@ -131,7 +131,7 @@ def _scenes(_args) -> int:
 
 
 def _show(args) -> int:
-    from aquasim.scene_spec import sample_scene
+    from aquasim.scene.spec import sample_scene
 
     desc = sample_scene(load_scene(args.scene), args.seed, n_frames=1, width=960, height=540, camera=args.camera)
     summary = desc.summary()
@@ -146,7 +146,7 @@ def _show(args) -> int:
 
 
 def _preview(args) -> int:
-    from aquasim.preview import write_previews
+    from aquasim.dataset.preview import write_previews
 
     for path in write_previews(args.dataset, args.out):
         print(f"wrote {path}")
@@ -161,8 +161,8 @@ def _export(args) -> int:
 
 
 def _dataset(args) -> int:
-    from aquasim.dataset_build import Shard, build_dataset, plan_text, render_serially
-    from aquasim.dataset_config import load_dataset_config
+    from aquasim.dataset.build import Shard, build_dataset, plan_text, render_serially
+    from aquasim.dataset.config import load_dataset_config
 
     config = load_dataset_config(args.config)
     shard = Shard.parse(args.shard) if args.shard else None
@@ -170,7 +170,7 @@ def _dataset(args) -> int:
         print(plan_text(config, shard))
         return 0
     if args.backend == "ray":
-        from aquasim.distributed import ray_backend
+        from aquasim.dataset.ray_backend import ray_backend
 
         backend = ray_backend(args.ray_address, 2 if args.workers is None else args.workers,
                               1.0 if args.cpus_per_task is None else args.cpus_per_task, args.ray_node_ip)
@@ -192,7 +192,7 @@ def _dataset(args) -> int:
 
 
 def _validate(args) -> int:
-    from aquasim.validate import validate_dataset
+    from aquasim.dataset.validate import validate_dataset
 
     report = validate_dataset(args.dataset, stream=sys.stderr)
     for problem in report.problems:
@@ -206,7 +206,7 @@ def _validate(args) -> int:
 
 
 def _merge(args) -> int:
-    from aquasim.merge import merge_shards
+    from aquasim.dataset.merge import merge_shards
 
     command = "aquasim " + shlex.join(sys.argv[1:])
     print(f"wrote {merge_shards(args.shards, args.out, command=command, overwrite=args.overwrite)}")

@@ -51,7 +51,7 @@ def main() -> None:
             try:
                 parent_peak = max(parent_peak, parent.memory_info().rss)
                 for child in parent.children(recursive=True):
-                    if "aquasim.workers" in child.cmdline():  # not a child between fork and exec
+                    if "aquasim.dataset.workers" in child.cmdline():  # not a child between fork and exec
                         worker_peaks[child.pid] = max(worker_peaks.get(child.pid, 0), child.memory_info().rss)
             except psutil.NoSuchProcess:
                 pass

@@ -13,9 +13,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from aquasim.blender import build_scene, render_view
-from aquasim.scene_spec import load_scene, sample_scene
-from aquasim.settings import PRESETS
+from aquasim.render.blender import build_scene, render_view
+from aquasim.render.settings import PRESETS
+from aquasim.scene.spec import load_scene, sample_scene
 
 
 def seconds_per_stereo_frame(built, frames: int, log: Path, **layers) -> float:

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import psutil
 
-from aquasim.camera import parse_resolution
-from aquasim.render import RenderJob, render_job
-from aquasim.settings import preset
+from aquasim.render.jobs import RenderJob, render_job
+from aquasim.render.settings import preset
+from aquasim.scene.camera import parse_resolution
 
 
 def main() -> None:

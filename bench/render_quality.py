@@ -43,10 +43,10 @@ from pathlib import Path
 
 import numpy as np
 
-from aquasim.blender import build_scene
-from aquasim.blender.render import factory_settings, render_view
-from aquasim.scene_spec import load_scene, sample_scene
-from aquasim.settings import PRESETS, RenderSettings
+from aquasim.render.blender import build_scene
+from aquasim.render.blender.render import factory_settings, render_view
+from aquasim.render.settings import PRESETS, RenderSettings
+from aquasim.scene.spec import load_scene, sample_scene
 
 REGION = (0.475, 0.5, 0.675, 0.7)  # x0, y0, x1, y1 as fractions of the frame: water, a boat's bow, reflections
 MARGIN = 1 / 120  # of the frame width, left out of PSNR at the crop's edges

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aquasim.camera import pixel_rays
+from aquasim.scene.camera import pixel_rays
 
 
 @dataclass(frozen=True)

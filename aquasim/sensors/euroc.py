@@ -15,8 +15,8 @@ import cv2
 import numpy as np
 import yaml
 
+from aquasim.contract.files import write_bytes
 from aquasim.errors import AquaSimError
-from aquasim.files import write_bytes
 from aquasim.sensors.rotations import invert_transform
 from aquasim.sensors.streams import (
     SENSOR_FILES,

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from aquasim.contract.files import write_bytes
 from aquasim.errors import AquaSimError
-from aquasim.files import write_bytes
 from aquasim.sensors.imu import ImuConfig, kalibr_imu_parameters, simulate_imu, true_imu
 from aquasim.sensors.trajectory import WaveTrajectory, check_field, is_finite_number
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from aquasim.render import render_sequence
-from aquasim.scene import SceneDescription
-from aquasim.settings import RenderSettings
+from aquasim.render.jobs import render_sequence
+from aquasim.render.settings import RenderSettings
+from aquasim.scene.description import SceneDescription
 from tests.aquasim.dataset_helpers import aquasim, write_tiny_config
 from tests.aquasim.helpers import FAST
 

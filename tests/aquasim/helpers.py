@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from aquasim.camera import Intrinsics, StereoRig, look_at
-from aquasim.files import read_exr, read_png
-from aquasim.settings import RenderSettings
+from aquasim.contract.files import read_exr, read_png
+from aquasim.render.settings import RenderSettings
+from aquasim.scene.camera import Intrinsics, StereoRig, look_at
 
 FAST = RenderSettings(width=96, height=54, samples=1, denoise=False, max_bounces=2, transmission_bounces=2)
 

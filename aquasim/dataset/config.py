@@ -1,0 +1,180 @@
+"""Dataset configs (configs/dataset/*.toml): which scenes, how many sequences and frames, how they are rendered.
+
+A config is data, checked key by key with one-line errors that name the file,
+the key and what is allowed. Its normalised form (`DatasetConfig.record`) is
+what a dataset's job.json holds, so a config can be rebuilt from a job.json
+(aquasim.shards does that to check shards against their plan).
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from aquasim.errors import AquaSimError
+from aquasim.render.settings import DEVICES, ENGINES, PRESETS, RenderSettings, preset, with_added_fields
+from aquasim.scene.camera import parse_resolution
+from aquasim.scene.spec import check_keys
+
+CONFIGS_DIR = Path(__file__).resolve().parents[2] / "configs" / "dataset"
+#: alternate: above, below, above, ... within each scene; scene: the scene file's rig.camera.
+CAMERA_MODES = ("alternate", "above", "below", "scene")
+TOP_KEYS = {"name", "description", "seed", "scenes", "sequences_per_scene", "frames_per_sequence", "total_frames",
+            "camera", "render"}
+REQUIRED = ("scenes", "sequences_per_scene", "frames_per_sequence")
+RENDER_KEYS = {"preset", "resolution", "samples", "engine", "device", "virtual_labels"}
+_SCENE_NAME = re.compile(r"[a-z0-9_]+")
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """A validated dataset config. frames_per_sequence is (low, high); low == high for a fixed length."""
+
+    name: str
+    description: str
+    seed: int
+    scenes: tuple[str, ...]
+    sequences_per_scene: int
+    frames_per_sequence: tuple[int, int]
+    total_frames: int | None
+    camera: str
+    preset: str
+    resolution: tuple[int, int]
+    samples: int
+    engine: str
+    device: str = "auto"
+    virtual_labels: bool = False
+
+    @property
+    def n_sequences(self) -> int:
+        return len(self.scenes) * self.sequences_per_scene
+
+    @property
+    def settings(self) -> RenderSettings:
+        width, height = self.resolution
+        return preset(self.preset, engine=self.engine, samples=self.samples, width=width, height=height,
+                      device=self.device)
+
+    def record(self) -> dict:
+        """Everything that decides the output bytes, in the config file's own schema (name and description aside)."""
+        low, high = self.frames_per_sequence
+        record = {
+            "seed": self.seed,
+            "scenes": list(self.scenes),
+            "sequences_per_scene": self.sequences_per_scene,
+            "frames_per_sequence": low if low == high else [low, high],
+            "camera": self.camera,
+            "render": {"preset": self.preset, "resolution": f"{self.resolution[0]}x{self.resolution[1]}",
+                       "samples": self.samples, "engine": self.engine, "device": self.device,
+                       "virtual_labels": self.virtual_labels},
+            "render_settings": asdict(self.settings),
+        }
+        if self.total_frames is not None:
+            record["total_frames"] = self.total_frames
+        return record
+
+
+def available_configs(directory: Path = CONFIGS_DIR) -> list[str]:
+    return sorted(p.stem for p in directory.glob("*.toml"))
+
+
+def load_dataset_config(path: Path) -> DatasetConfig:
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        known = ", ".join(str(CONFIGS_DIR / f"{name}.toml") for name in available_configs())
+        raise AquaSimError(f"--config {path}: no such file; the repository's configs: {known}") from None
+    except IsADirectoryError:
+        raise AquaSimError(f"--config {path}: is a directory, not a TOML file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise AquaSimError(f"{path}: not valid TOML ({exc})") from None
+    return config_from_dict(raw, str(path), default_name=path.stem)
+
+
+def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> DatasetConfig:
+    """Validate a config's keys and values; every error names source, key and what is allowed."""
+    check_keys(source, "", raw, TOP_KEYS)
+    for key in REQUIRED:
+        if key not in raw:
+            raise AquaSimError(f"{source}: {key} is missing (required: {', '.join(REQUIRED)})")
+    render = raw.get("render", {})
+    check_keys(source, "render.", render, RENDER_KEYS)
+
+    def bad(key, value, allowed):
+        raise AquaSimError(f"{source}: {key} = {value!r} is not allowed; expected {allowed}")
+
+    def whole(key, value, low=1):
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
+            bad(key, value, f"a whole number >= {low}")
+        return value
+
+    seed = whole("seed", raw.get("seed", 0), low=0)
+    scenes = raw["scenes"]
+    if not (isinstance(scenes, list) and scenes and all(isinstance(s, str) and _SCENE_NAME.fullmatch(s)
+                                                        for s in scenes)):
+        bad("scenes", scenes, "a non-empty list of scene names (lower case, digits, _), e.g. [\"harbor\"]")
+    if len(set(scenes)) != len(scenes):
+        bad("scenes", scenes, "each scene once (raise sequences_per_scene for more of one scene)")
+    per_scene = whole("sequences_per_scene", raw["sequences_per_scene"])
+    frames = raw["frames_per_sequence"]
+    if isinstance(frames, list):
+        if not (len(frames) == 2 and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in frames)
+                and frames[0] <= frames[1]):
+            bad("frames_per_sequence", frames, "a whole number >= 1 or a range [low, high] with 1 <= low <= high")
+        low, high = frames
+    else:
+        low = high = whole("frames_per_sequence", frames)
+    n_sequences = len(scenes) * per_scene
+    total = raw.get("total_frames")
+    if total is not None:
+        whole("total_frames", total)
+        if not n_sequences * low <= total <= n_sequences * high:
+            bad("total_frames", total, f"a total that {n_sequences} sequences of {low} to {high} frames can reach "
+                                       f"({n_sequences * low} to {n_sequences * high})")
+    camera = raw.get("camera", "alternate")
+    if camera not in CAMERA_MODES:
+        bad("camera", camera, "one of " + ", ".join(CAMERA_MODES))
+    preset_name = render.get("preset", "tiny")
+    if preset_name not in PRESETS:
+        bad("render.preset", preset_name, "one of " + ", ".join(PRESETS))
+    base = PRESETS[preset_name]
+    resolution_text = render.get("resolution", f"{base.width}x{base.height}")
+    try:
+        resolution = parse_resolution(resolution_text) if isinstance(resolution_text, str) else None
+    except AquaSimError:
+        resolution = None
+    if resolution is None:
+        bad("render.resolution", resolution_text, "\"WIDTHxHEIGHT\", each 8 to 8192 pixels, e.g. \"960x540\"")
+    samples = whole("render.samples", render.get("samples", base.samples))
+    engine = render.get("engine", base.engine)
+    if engine not in ENGINES:
+        bad("render.engine", engine, "one of " + ", ".join(ENGINES))
+    device = render.get("device", base.device)
+    if device not in DEVICES:
+        bad("render.device", device, "one of " + ", ".join(DEVICES))
+    virtual_labels = render.get("virtual_labels", False)
+    if not isinstance(virtual_labels, bool):
+        bad("render.virtual_labels", virtual_labels, "true or false")
+    name = raw.get("name", default_name)
+    description = raw.get("description", "")
+    for key, value in (("name", name), ("description", description)):
+        if not isinstance(value, str):
+            bad(key, value, "a string")
+    return DatasetConfig(name=name, description=description, seed=seed, scenes=tuple(scenes),
+                         sequences_per_scene=per_scene, frames_per_sequence=(low, high), total_frames=total,
+                         camera=camera, preset=preset_name, resolution=resolution, samples=samples, engine=engine,
+                         device=device, virtual_labels=virtual_labels)
+
+
+def config_from_record(record: dict, source: str) -> DatasetConfig:
+    """The config a job.json was made from (its render_settings are derived, so they are checked, not read)."""
+    raw = {k: v for k, v in record.items() if k != "render_settings"}
+    config = config_from_dict(raw, source)
+    if asdict(config.settings) != with_added_fields(record.get("render_settings") or {}):
+        raise AquaSimError(f"{source}: render_settings differ from what this aquasim makes of the same preset; "
+                           f"it was written by another aquasim version")
+    return config
+

@@ -1,0 +1,84 @@
+"""Contact sheets of a dataset: colour frames, the virtual mask overlaid, labels colour-coded, key parameters."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from aquasim.contract.files import read_png, write_png
+from aquasim.contract.layout import read_manifest
+
+TILE_WIDTH = 240
+MARGIN = 200
+
+
+def _label_colours(labels: np.ndarray) -> np.ndarray:
+    """A fixed colour per id (golden-ratio hues), black background, pale blue interface."""
+    hue = (labels.astype(np.float64) * 0.618034 % 1.0 * 179).astype(np.uint8)
+    hsv = np.stack([hue, np.full_like(hue, 200), np.full_like(hue, 230)], axis=-1)
+    rgb = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+    rgb[labels == 0] = 0
+    rgb[labels == 1] = (170, 210, 255)
+    return rgb
+
+
+def _overlay(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    tinted = rgb.astype(np.float64)
+    virtual = mask == 255
+    tinted[virtual] = 0.45 * tinted[virtual] + 0.55 * np.array([255.0, 40.0, 160.0])
+    return tinted.astype(np.uint8)
+
+
+def _tile(image: np.ndarray) -> np.ndarray:
+    height = int(round(image.shape[0] * TILE_WIDTH / image.shape[1]))
+    return cv2.resize(image, (TILE_WIDTH, height), interpolation=cv2.INTER_NEAREST)
+
+
+def _margin_text(scene: dict, height: int) -> np.ndarray:
+    drawn = scene.get("parameters", {}).get("drawn", {})
+    water, waves, light, rig = (drawn.get(k, {}) for k in ("water", "waves", "light", "rig"))
+    lines = [scene["scene"], f"seed {scene['seed']}", f"camera {rig.get('camera', '?')}"]
+    if water:
+        lines += ["water rgb " + " ".join(f"{c:.2f}" for c in water.get("colour", [])),
+                  f"turbidity {water.get('turbidity_per_m', 0):.3f}/m", f"floor {water.get('floor_depth_m', 0):.1f} m"]
+    if waves:
+        lines += [f"waves {waves.get('height_m', 0):.2f} m", f"spectrum {waves.get('spectrum', '')}"]
+    if light:
+        lines += [f"sun elevation {light.get('sun_elevation_deg', 0):.0f} deg",
+                  f"sun {light.get('sun_strength', 0):.1f} W/m2"]
+    lines.append(f"{len(scene.get('objects', []))} objects")
+    panel = np.full((height, MARGIN, 3), 255, np.uint8)
+    for i, line in enumerate(lines):
+        cv2.putText(panel, line, (8, 22 + 20 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (20, 20, 20), 1, cv2.LINE_AA)
+    return panel
+
+
+def contact_sheet(root: Path, sequence: dict, columns: int = 5) -> np.ndarray:
+    """Rows: colour, colour with the virtual mask in magenta, labels; columns: frames spread over the sequence."""
+    frames = sequence["frames"]
+    picks = np.unique(np.linspace(0, len(frames) - 1, min(columns, len(frames))).round().astype(int))
+    rows = [[], [], []]
+    for index in picks:
+        files = frames[index]["cam0"]
+        rgb, mask, labels = (read_png(root / files[k]) for k in ("rgb", "mask", "labels"))
+        rows[0].append(_tile(rgb))
+        rows[1].append(_tile(_overlay(rgb, mask)))
+        rows[2].append(_tile(_label_colours(labels)))
+    grid = np.concatenate([np.concatenate(r, axis=1) for r in rows], axis=0)
+    scene = json.loads((root / sequence["files"]["scene"]).read_text())
+    return np.concatenate([_margin_text(scene, grid.shape[0]), grid], axis=1)
+
+
+def write_previews(root: Path, out: Path | None = None) -> list[Path]:
+    """One contact sheet PNG per sequence, into out (default: ROOT/preview/)."""
+    root = Path(root)
+    out = Path(out) if out is not None else root / "preview"
+    written = []
+    for sequence in read_manifest(root)["sequences"]:
+        path = out / (sequence["id"].replace("/", "__") + ".png")
+        write_png(path, contact_sheet(root, sequence))
+        written.append(path)
+    return written

@@ -1,0 +1,416 @@
+"""SceneDescription -> Blender scene: water body, floor, objects, sky, sun and the stereo cameras.
+
+Instance ids go into `pass_index`, so the Object Index pass is the label image.
+The water is one closed mesh with two materials: the interface (top faces)
+refracts and reflects; the closing faces (sides and bottom) are fully
+transparent, so every pass looks straight through them, and they only bound
+the volume.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+from mathutils import Matrix, Vector
+
+from aquasim.render.blender.device import select_device
+from aquasim.render.settings import RenderSettings
+from aquasim.scene.camera import CV_TO_BLENDER_CAMERA
+from aquasim.scene.description import INTERFACE_ID, Light, Material, SceneDescription, SceneObject, Water
+from aquasim.scene.floating import float_on_surface, footprint
+from aquasim.scene.water import water_body_mesh
+
+
+@dataclass
+class BuiltScene:
+    """Handles into the Blender scene that the renderer needs."""
+
+    scene: bpy.types.Scene
+    cameras: tuple[bpy.types.Object, bpy.types.Object]
+    settings: RenderSettings
+    volume_scales: list  # the water materials' Value nodes that scale their volume densities
+    object_poses: dict  # instance id -> (n_frames + 1, 4, 4) poses as keyed, floating ones riding the waves
+    virtual_source_material: bpy.types.Material
+    sun: bpy.types.Object
+    compute_device: str  # 'CPU' or the Cycles GPU backend in use
+
+
+def blender_frame(index: int) -> int:
+    """Dataset frame i is Blender frame i + 1, so frame 0's previous frame is not negative."""
+    return index + 1
+
+
+def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.context.preferences.edit.keyframe_new_interpolation_type = "LINEAR"
+    scene = bpy.context.scene
+    scene.render.fps = int(round(desc.fps))
+    scene.render.resolution_x, scene.render.resolution_y = settings.width, settings.height
+    scene.render.resolution_percentage = 100
+    scene.frame_start, scene.frame_end = blender_frame(0), blender_frame(desc.n_frames - 1)
+    _add_world(scene, desc.light)
+    sun = _add_sun(scene, desc.light)
+    water = None
+    if desc.water is not None:
+        water = _add_water(scene, desc.water, desc.fps, desc.n_frames)
+    if desc.floor is not None:
+        size = desc.water.size_m if desc.water is not None else 200.0
+        _add_floor(scene, desc.floor.depth_m, size, desc.floor.colour)
+    object_poses = {obj.instance_id: obj.poses for obj in desc.objects}
+    floating = [o for o in desc.objects if o.medium == "floating"]
+    if water is not None and water.modifiers and floating:
+        object_poses |= _ride_the_waves(scene, water, desc.water.size_m, floating, desc.n_frames)
+    for obj in desc.objects:
+        _add_object(scene, obj, object_poses[obj.instance_id])
+    cameras = tuple(_add_camera(scene, f"cam{c}", desc, c) for c in range(2))
+    volume_scales = [m.node_tree.nodes[VOLUME_SCALE] for m in bpy.data.materials
+                     if m.node_tree is not None and VOLUME_SCALE in m.node_tree.nodes]
+    ior = desc.water.ior if desc.water is not None else 1.333
+    return BuiltScene(scene=scene, cameras=cameras, settings=settings, volume_scales=volume_scales,
+                      object_poses=object_poses, virtual_source_material=_virtual_source_material(ior), sun=sun,
+                      compute_device=select_device(settings.device))
+
+
+def _node_tree(owner):
+    """The owner's emptied node tree (Blender 5 creates materials and worlds with one already)."""
+    if owner.node_tree is None:
+        owner.use_nodes = True
+    tree = owner.node_tree
+    tree.nodes.clear()
+    return tree
+
+
+def _add_world(scene, light: Light) -> None:
+    world = bpy.data.worlds.new("sky")
+    scene.world = world
+    # Cycles rebuilds the sky's importance map at every sync; at its automatic size (1024) that
+    # costs seconds per render, at 256 a few milliseconds, and the sun is a lamp of its own anyway.
+    world.cycles.sampling_method = "MANUAL"
+    world.cycles.sample_map_resolution = 256
+    tree = _node_tree(world)
+    sky = tree.nodes.new("ShaderNodeTexSky")
+    sky.sky_type = "SINGLE_SCATTERING"
+    sky.sun_disc = False
+    sky.sun_elevation = light.sun_elevation_rad
+    sky.sun_rotation = light.sun_azimuth_rad
+    background = tree.nodes.new("ShaderNodeBackground")
+    background.inputs["Strength"].default_value = light.sky_strength
+    output = tree.nodes.new("ShaderNodeOutputWorld")
+    tree.links.new(sky.outputs["Color"], background.inputs["Color"])
+    tree.links.new(background.outputs["Background"], output.inputs["Surface"])
+
+
+def _add_sun(scene, light: Light):
+    data = bpy.data.lights.new("sun", "SUN")
+    data.energy = light.sun_strength
+    data.color = light.sun_colour
+    data.angle = math.radians(0.6)
+    sun = bpy.data.objects.new("sun", data)
+    to_sun = Vector((
+        math.cos(light.sun_elevation_rad) * math.cos(light.sun_azimuth_rad),
+        math.cos(light.sun_elevation_rad) * math.sin(light.sun_azimuth_rad),
+        math.sin(light.sun_elevation_rad),
+    ))
+    sun.rotation_mode = "QUATERNION"
+    sun.rotation_quaternion = (-to_sun).to_track_quat("-Z", "Y")
+    scene.collection.objects.link(sun)
+    return sun
+
+
+def _mix_shader(tree, factor, first, second):
+    """A Mix Shader node: `first` where factor is 0, `second` where it is 1 (sockets in, node out)."""
+    mix = tree.nodes.new("ShaderNodeMixShader")
+    tree.links.new(factor, mix.inputs["Fac"])
+    tree.links.new(first, mix.inputs[1])
+    tree.links.new(second, mix.inputs[2])
+    return mix
+
+
+def _metric_noise(tree):
+    """A noise texture over object coordinates, so its scale is in features per metre whatever the object's size."""
+    coordinates = tree.nodes.new("ShaderNodeTexCoord")
+    noise = tree.nodes.new("ShaderNodeTexNoise")
+    tree.links.new(coordinates.outputs["Object"], noise.inputs["Vector"])
+    return noise
+
+
+def _principled(tree, material: Material):
+    bsdf = tree.nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.inputs["Base Color"].default_value = (*material.base_color, 1.0)
+    bsdf.inputs["Roughness"].default_value = material.roughness
+    bsdf.inputs["Metallic"].default_value = material.metallic
+    return bsdf
+
+
+def _surface_material(material: Material) -> bpy.types.Material:
+    mat = bpy.data.materials.new(material.name)
+    tree = _node_tree(mat)
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(_principled(tree, material).outputs["BSDF"], output.inputs["Surface"])
+    return mat
+
+
+#: Name of the Value node in each water material that multiplies its volume densities.
+#: Ground-truth renders set it to 0: a camera ray that scatters or is absorbed in the water
+#: before its first hit records no hit at all in Cycles' data passes.
+VOLUME_SCALE = "aquasim_volume_scale"
+
+
+def _water_volume(tree, water: Water):
+    """Absorption and scattering as one Volume Coefficients closure, scaled by the material's VOLUME_SCALE value.
+
+    sigma_a = absorption * (1 - colour) and sigma_s = turbidity * colour, what an Absorption and a Scatter
+    node of that colour give, but one closure: Cycles sizes its closure buffer for every volume closure
+    times the volume stack depth, and two of them overflowed its limit of 64 (a warning on every render).
+    """
+    volume_scale = tree.nodes.new("ShaderNodeValue")
+    volume_scale.name = VOLUME_SCALE
+    volume_scale.outputs["Value"].default_value = 1.0
+    volume = tree.nodes.new("ShaderNodeVolumeCoefficients")
+    volume.phase = "HENYEY_GREENSTEIN"
+    volume.inputs["Anisotropy"].default_value = 0.8
+    volume.inputs["Emission Coefficients"].default_value = (0.0, 0.0, 0.0)
+    colour = np.asarray(water.colour, dtype=float)
+    for socket, coefficients in (("Absorption Coefficients", water.absorption_per_m * (1.0 - colour)),
+                                 ("Scatter Coefficients", water.turbidity_per_m * colour)):
+        scaled = tree.nodes.new("ShaderNodeVectorMath")
+        scaled.operation = "SCALE"
+        scaled.inputs[0].default_value = tuple(coefficients)
+        tree.links.new(volume_scale.outputs["Value"], scaled.inputs["Scale"])
+        tree.links.new(scaled.outputs["Vector"], volume.inputs[socket])
+    return volume
+
+
+def _interface_material(water: Water) -> bpy.types.Material:
+    mat = bpy.data.materials.new("water_interface")
+    mat.pass_index = INTERFACE_ID
+    tree = _node_tree(mat)
+    bsdf = _principled(tree, Material("water", (1.0, 1.0, 1.0), water.roughness, water.texture.metallic))
+    bsdf.inputs["Transmission Weight"].default_value = 1.0
+    bsdf.inputs["IOR"].default_value = water.ior
+    texture = water.texture
+    if texture.strength > 0.0:
+        noise = _metric_noise(tree)
+        noise.noise_dimensions = "3D"
+        noise.noise_type = "FBM"
+        noise.inputs["Scale"].default_value = texture.scale
+        noise.inputs["Detail"].default_value = texture.detail
+        noise.inputs["Roughness"].default_value = texture.dimension
+        noise.inputs["Lacunarity"].default_value = texture.lacunarity
+        bump = tree.nodes.new("ShaderNodeBump")
+        bump.inputs["Strength"].default_value = 1.0
+        bump.inputs["Distance"].default_value = texture.strength  # ripple height in metres (noise spans 0..1)
+        tree.links.new(noise.outputs["Fac"], bump.inputs["Height"])
+        tree.links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
+    # Shadow rays pass the interface as if it were not there, so sunlight reaches what is under
+    # water without caustic paths (which a path tracer converges on very slowly).
+    light_path = tree.nodes.new("ShaderNodeLightPath")
+    through = tree.nodes.new("ShaderNodeBsdfTransparent")
+    surface = _mix_shader(tree, light_path.outputs["Is Shadow Ray"], bsdf.outputs["BSDF"], through.outputs["BSDF"])
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(surface.outputs["Shader"], output.inputs["Surface"])
+    tree.links.new(_water_volume(tree, water).outputs["Volume"], output.inputs["Volume"])
+    return mat
+
+
+def _closing_material(water: Water) -> bpy.types.Material:
+    mat = bpy.data.materials.new("water_closing")
+    tree = _node_tree(mat)
+    transparent = tree.nodes.new("ShaderNodeBsdfTransparent")
+    transparent.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(transparent.outputs["BSDF"], output.inputs["Surface"])
+    tree.links.new(_water_volume(tree, water).outputs["Volume"], output.inputs["Volume"])
+    return mat
+
+
+#: Face attribute of the water mesh: 1 on the faces that only close the volume, 0 on the interface.
+CLOSING_ATTRIBUTE = "aquasim_closing"
+
+
+def _virtual_source_material(ior: float) -> bpy.types.Material:
+    """The override of the virtual-source render: objects emit their instance id (red channel), the
+    interface is a perfect mirror or refractor, whichever of the two Fresnel weighs more, and the
+    closing faces stay transparent. A virtual pixel then reads the id of what its image shows."""
+    mat = bpy.data.materials.new("virtual_source")
+    tree = _node_tree(mat)
+    info = tree.nodes.new("ShaderNodeObjectInfo")
+    emission = tree.nodes.new("ShaderNodeEmission")
+    emission.inputs["Strength"].default_value = 1.0
+    combine = tree.nodes.new("ShaderNodeCombineColor")
+    tree.links.new(info.outputs["Object Index"], combine.inputs["Red"])
+    tree.links.new(combine.outputs["Color"], emission.inputs["Color"])
+    fresnel = tree.nodes.new("ShaderNodeFresnel")
+    fresnel.inputs["IOR"].default_value = ior
+    mostly_reflected = tree.nodes.new("ShaderNodeMath")
+    mostly_reflected.operation = "GREATER_THAN"
+    mostly_reflected.inputs[1].default_value = 0.5
+    tree.links.new(fresnel.outputs["Fac"], mostly_reflected.inputs[0])
+    refraction = tree.nodes.new("ShaderNodeBsdfRefraction")
+    refraction.inputs["IOR"].default_value = ior
+    refraction.inputs["Roughness"].default_value = 0.0
+    mirror = tree.nodes.new("ShaderNodeBsdfGlossy")
+    mirror.inputs["Roughness"].default_value = 0.0
+    for lobe in (refraction, mirror):  # white: a bounce must not scale the id the ray carries
+        lobe.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    interface = _mix_shader(tree, mostly_reflected.outputs["Value"], refraction.outputs["BSDF"],
+                            mirror.outputs["BSDF"])
+    closing = tree.nodes.new("ShaderNodeAttribute")
+    closing.attribute_type = "GEOMETRY"
+    closing.attribute_name = CLOSING_ATTRIBUTE
+    water = _mix_shader(tree, closing.outputs["Fac"], interface.outputs["Shader"],
+                        tree.nodes.new("ShaderNodeBsdfTransparent").outputs["BSDF"])
+    is_water = tree.nodes.new("ShaderNodeMath")
+    is_water.operation = "COMPARE"
+    is_water.inputs[1].default_value = float(INTERFACE_ID)
+    is_water.inputs[2].default_value = 0.5
+    tree.links.new(info.outputs["Object Index"], is_water.inputs[0])
+    surface = _mix_shader(tree, is_water.outputs["Value"], emission.outputs["Emission"], water.outputs["Shader"])
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(surface.outputs["Shader"], output.inputs["Surface"])
+    return mat
+
+
+def _add_water(scene, water: Water, fps: float, n_frames: int):
+    vertices, faces, materials = water_body_mesh(water.size_m, water.grid_step_m, water.bottom_m)
+    mesh = bpy.data.meshes.new("water")
+    mesh.from_pydata(vertices.tolist(), [], faces)
+    mesh.materials.append(_interface_material(water))
+    mesh.materials.append(_closing_material(water))
+    mesh.polygons.foreach_set("material_index", materials)
+    mesh.validate()
+    closing = mesh.attributes.new(CLOSING_ATTRIBUTE, "FLOAT", "FACE")
+    closing.data.foreach_set("value", [float(m) for m in materials])
+    mesh["aquasim_top_vertices"] = int(np.sum(vertices[:, 2] == 0.0))  # the top grid comes first
+    obj = bpy.data.objects.new("water", mesh)
+    obj.pass_index = INTERFACE_ID
+    scene.collection.objects.link(obj)
+    waves = water.waves
+    if waves.height_m <= 0.0:
+        return obj
+    ocean = obj.modifiers.new("ocean", "OCEAN")
+    ocean.geometry_mode = "DISPLACE"
+    ocean.spectrum = waves.spectrum
+    ocean.spatial_size = waves.spatial_size_m
+    # The same resolution in the viewport: floating objects and the wave height are read from the evaluated
+    # (viewport) mesh, and at its default of 7 they rode a surface 3 mm RMS off the rendered one.
+    ocean.resolution = ocean.viewport_resolution = waves.resolution
+    ocean.choppiness = waves.choppiness
+    ocean.wave_alignment = waves.alignment
+    ocean.wave_direction = waves.direction_rad
+    ocean.random_seed = waves.seed
+    ocean.wave_scale = 1.0
+    # Frames 0 .. n_frames + 1 cover the previous and next frame of every rendered one (vector pass).
+    for frame in range(0, blender_frame(n_frames) + 1):
+        ocean.time = (frame - blender_frame(0)) / fps * waves.time_scale
+        ocean.keyframe_insert("time", frame=frame)
+    ocean.wave_scale = _wave_scale_for_height(scene, obj, waves.height_m)
+    return obj
+
+
+def _top_grid_z(water_obj) -> np.ndarray:
+    """The displaced z of the water's top grid (its first vertices) at the current frame, as a square
+    (row = y, col = x) array."""
+    evaluated = water_obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = evaluated.to_mesh()
+    co = np.empty(len(mesh.vertices) * 3)
+    mesh.vertices.foreach_get("co", co)
+    evaluated.to_mesh_clear()
+    n_top = int(round(math.sqrt(water_obj.data["aquasim_top_vertices"])))
+    return co.reshape(-1, 3)[: n_top * n_top, 2].reshape(n_top, n_top)
+
+
+def _ride_the_waves(scene, water_obj, size_m: float, floating, n_frames: int) -> dict:
+    """Per-frame poses of the floating objects on the animated surface (one more frame for the flow)."""
+    prints = {o.instance_id: footprint(o.vertices) for o in floating}
+    poses = {o.instance_id: np.empty((n_frames + 1, 4, 4)) for o in floating}
+    for frame in range(n_frames + 1):
+        scene.frame_set(blender_frame(frame))
+        z_grid = _top_grid_z(water_obj)
+        for o in floating:
+            poses[o.instance_id][frame] = float_on_surface(o.pose(frame), prints[o.instance_id], z_grid, size_m)
+    return poses
+
+
+def _wave_scale_for_height(scene, obj, height_m: float) -> float:
+    """The Ocean modifier's wave_scale that gives this significant height (4 sigma) at frame 0."""
+    scene.frame_set(blender_frame(0))
+    sigma = float(np.std(_top_grid_z(obj)))
+    return height_m / (4.0 * sigma) if sigma > 0 else 0.0
+
+
+def _add_floor(scene, depth_m: float, size_m: float, colour) -> None:
+    half = size_m / 2 - 0.01
+    mesh = bpy.data.meshes.new("floor")
+    mesh.from_pydata([(-half, -half, -depth_m), (half, -half, -depth_m), (half, half, -depth_m),
+                      (-half, half, -depth_m)], [], [(0, 1, 2, 3)])
+    mat = bpy.data.materials.new("floor_sand")
+    tree = _node_tree(mat)
+    bsdf = _principled(tree, Material("sand", tuple(colour), roughness=0.9))
+    noise = _metric_noise(tree)
+    noise.inputs["Scale"].default_value = 1.5
+    noise.inputs["Detail"].default_value = 6.0
+    ramp = tree.nodes.new("ShaderNodeValToRGB")  # sand with darker patches, so flow and SIFT find texture
+    ramp.color_ramp.elements[0].color = (*[c * 0.35 for c in colour], 1.0)
+    ramp.color_ramp.elements[1].color = (*colour, 1.0)
+    tree.links.new(noise.outputs["Fac"], ramp.inputs["Fac"])
+    tree.links.new(ramp.outputs["Color"], bsdf.inputs["Base Color"])
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
+    mesh.materials.append(mat)
+    obj = bpy.data.objects.new("floor", mesh)
+    obj.pass_index = 0  # the floor is scenery: real, but no object instance
+    scene.collection.objects.link(obj)
+
+
+def _matrix(array: np.ndarray) -> Matrix:
+    return Matrix([list(row) for row in np.asarray(array, float)])
+
+
+def _keyframe_poses(obj, poses: np.ndarray) -> None:
+    """Pose per dataset frame; a static pose is set once, a moving one keyed on every frame."""
+    obj.rotation_mode = "QUATERNION"
+    if len(poses) == 1:
+        obj.matrix_world = _matrix(poses[0])
+        return
+    previous = None
+    for index, pose in enumerate(poses):
+        obj.matrix_world = _matrix(pose)
+        if previous is not None and previous.dot(obj.rotation_quaternion) < 0:
+            obj.rotation_quaternion = -obj.rotation_quaternion  # keep the shortest interpolation path
+        previous = obj.rotation_quaternion.copy()
+        obj.keyframe_insert("location", frame=blender_frame(index))
+        obj.keyframe_insert("rotation_quaternion", frame=blender_frame(index))
+
+
+def _add_object(scene, spec: SceneObject, poses: np.ndarray) -> None:
+    mesh = bpy.data.meshes.new(f"{spec.category}_{spec.instance_id}")
+    mesh.from_pydata(spec.vertices.tolist(), [], spec.faces.tolist())
+    for material in spec.materials:
+        mesh.materials.append(_surface_material(material))
+    mesh.polygons.foreach_set("material_index", spec.face_materials.tolist())
+    if spec.smooth:
+        mesh.shade_smooth()
+        mesh.set_sharp_from_angle(angle=math.radians(40.0))  # keep box edges, caps and chines crisp
+    mesh.validate()
+    obj = bpy.data.objects.new(mesh.name, mesh)
+    obj.pass_index = spec.instance_id
+    scene.collection.objects.link(obj)
+    _keyframe_poses(obj, poses)
+
+
+def _add_camera(scene, name: str, desc: SceneDescription, index: int):
+    data = bpy.data.cameras.new(name)
+    data.sensor_fit = "HORIZONTAL"
+    data.sensor_width = desc.intrinsics.sensor_width_mm
+    data.lens = desc.intrinsics.focal_mm
+    data.clip_start, data.clip_end = 0.01, 1000.0
+    cam = bpy.data.objects.new(name, data)
+    scene.collection.objects.link(cam)
+    # Keyed from the frame before the first to the one after the last, for the vector pass.
+    poses = desc.cam_poses[index] @ CV_TO_BLENDER_CAMERA
+    _keyframe_poses(cam, poses)
+    return cam

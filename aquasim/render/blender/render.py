@@ -1,0 +1,189 @@
+"""Render one camera at one frame and return its colour image and ground-truth passes as arrays.
+
+Two renders per view: the colour image (Cycles or EEVEE, with all the
+samples), then the ground truth (depth, vector, object index) from a
+one-sample Cycles render of the same scene state with the water's volume
+densities at zero and its one sample at the pixel centre. Cycles takes data
+passes from the first camera sample only, and in the colour render a ray that
+scatters in the water records no hit; the separate render makes the masks
+exact, unfiltered, and the same for both engines.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import bpy
+import cv2
+import numpy as np
+
+from aquasim.contract.files import read_exr
+from aquasim.render.blender.build import BuiltScene, blender_frame
+from aquasim.render.blender.device import blender_output_to
+from aquasim.render.settings import RenderSettings
+
+PASS_CHANNELS = {
+    "depth": ["ViewLayer.Depth.Z"],
+    "vector": ["ViewLayer.Vector.X", "ViewLayer.Vector.Y", "ViewLayer.Vector.Z", "ViewLayer.Vector.W"],
+    "object_index": ["ViewLayer.Object Index.X"],
+}
+
+
+def blender_version() -> str:
+    return bpy.app.version_string
+
+
+def _configure_cycles(scene, settings: RenderSettings, samples: int, denoise: bool, max_bounces: int,
+                      device: str = "CPU") -> None:
+    """The settings of one render, all set before every render so no state carries over (the limits and
+    samples left alone, such as diffuse_bounces, keep Blender's factory values: `factory_settings` needs no more)."""
+    scene.render.engine = "CYCLES"
+    cycles = scene.cycles
+    cycles.device = "CPU" if device == "CPU" else "GPU"
+    cycles.samples = samples
+    cycles.use_adaptive_sampling = samples > 1 and settings.adaptive_threshold > 0
+    cycles.adaptive_threshold = settings.adaptive_threshold
+    cycles.use_denoising = denoise
+    cycles.max_bounces = max_bounces
+    cycles.glossy_bounces = min(settings.glossy_bounces, max_bounces)
+    cycles.transmission_bounces = min(settings.transmission_bounces, max_bounces)
+    cycles.volume_bounces = settings.volume_bounces
+    cycles.transparent_max_bounces = settings.transparent_bounces
+    cycles.caustics_reflective = settings.caustics_reflective
+    cycles.caustics_refractive = settings.caustics_refractive
+    scene.render.use_persistent_data = settings.persistent_data
+
+
+def factory_settings(settings: RenderSettings) -> RenderSettings:
+    """`settings` with every field that _configure_cycles sets replaced by Blender's factory default."""
+    cycles = bpy.types.Scene.bl_rna.properties["cycles"].fixed_type.properties
+    render = bpy.types.RenderSettings.bl_rna.properties
+    return replace(
+        settings, samples=cycles["samples"].default,
+        adaptive_threshold=cycles["adaptive_threshold"].default if cycles["use_adaptive_sampling"].default else 0.0,
+        denoise=cycles["use_denoising"].default, max_bounces=cycles["max_bounces"].default,
+        glossy_bounces=cycles["glossy_bounces"].default,
+        transmission_bounces=cycles["transmission_bounces"].default, volume_bounces=cycles["volume_bounces"].default,
+        transparent_bounces=cycles["transparent_max_bounces"].default,
+        caustics_reflective=cycles["caustics_reflective"].default,
+        caustics_refractive=cycles["caustics_refractive"].default,
+        persistent_data=render["use_persistent_data"].default)
+
+
+def _configure_common(built: BuiltScene, seed: int, region: tuple[int, int, int, int] | None) -> None:
+    scene = built.scene
+    scene.render.use_motion_blur = False  # the vector pass needs it off
+    scene.render.use_border = scene.render.use_crop_to_border = region is not None
+    if region is not None:
+        x0, y0, x1, y1 = region  # pixels from the top left; Blender's border is fractions from the bottom left
+        width, height = scene.render.resolution_x, scene.render.resolution_y
+        scene.render.border_min_x, scene.render.border_max_x = x0 / width, x1 / width
+        scene.render.border_min_y, scene.render.border_max_y = 1 - y1 / height, 1 - y0 / height
+    scene.cycles.seed = seed % (2**31)
+    scene.cycles.use_animated_seed = True
+
+
+def _set_volume_scale(built: BuiltScene, scale: float) -> None:
+    for node in built.volume_scales:
+        node.outputs["Value"].default_value = scale
+
+
+def _enable_ground_truth_passes(layer, enabled: bool) -> None:
+    layer.use_pass_z = enabled
+    layer.use_pass_vector = enabled
+    layer.use_pass_object_index = enabled
+
+
+def _render_to_files(scene, exr_path: Path | None, png_path: Path | None) -> None:
+    bpy.ops.render.render(write_still=False)
+    result = bpy.data.images["Render Result"]
+    settings = scene.render.image_settings
+    if exr_path is not None:
+        settings.media_type = "MULTI_LAYER_IMAGE"
+        settings.file_format = "OPEN_EXR_MULTILAYER"
+        settings.color_depth = "32"
+        settings.exr_codec = "ZIP"
+        result.save_render(str(exr_path), scene=scene)
+    if png_path is not None:
+        settings.media_type = "IMAGE"
+        settings.file_format = "PNG"
+        settings.color_mode = "RGB"
+        settings.color_depth = "8"
+        result.save_render(str(png_path), scene=scene)
+
+
+def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path: Path,
+                ground_truth: bool = True, virtual_source: bool = False,
+                region: tuple[int, int, int, int] | None = None) -> dict[str, np.ndarray]:
+    """{'rgb': uint8 (H,W,3), 'depth': (H,W), 'vector': (H,W,4), 'object_index': (H,W)} of one view,
+    plus 'virtual_source' (H,W): the id each pixel's reflected or refracted ray reaches, when asked for.
+
+    ground_truth=False renders the colour image alone (bench/render.py measures what the passes cost);
+    region=(x0, y0, x1, y1) renders and returns only those pixels (bench/render_quality.py's costly reference).
+    """
+    scene, settings = built.scene, built.settings
+    _configure_common(built, seed, region)
+    scene.camera = built.cameras[camera]
+    scene.frame_set(blender_frame(frame))
+    with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, blender_output_to(log_path):
+        exr, png = Path(scratch) / "passes.exr", Path(scratch) / "rgb.png"
+        layer = scene.view_layers[0]
+        _enable_ground_truth_passes(layer, False)
+        if settings.engine == "cycles":
+            _configure_cycles(scene, settings, settings.samples, settings.denoise, settings.max_bounces,
+                              built.compute_device)
+        else:
+            scene.render.engine = "BLENDER_EEVEE"
+            scene.eevee.taa_render_samples = settings.samples
+        scene.cycles.filter_width = 1.5  # Blender's default pixel filter for the colour image
+        _render_to_files(scene, None, png)
+        rgb = cv2.imread(str(png), cv2.IMREAD_COLOR)[..., ::-1].copy()
+        if not ground_truth:
+            return {"rgb": rgb}
+        _configure_cycles(scene, settings, samples=1, denoise=False, max_bounces=0, device=built.compute_device)
+        scene.cycles.filter_width = 0.01  # the one ground-truth sample sits at the pixel centre
+        _enable_ground_truth_passes(layer, True)
+        _set_volume_scale(built, 0.0)
+        try:
+            _render_to_files(scene, exr, None)
+        finally:
+            _set_volume_scale(built, 1.0)
+        channels = read_exr(exr)
+        if virtual_source:
+            source = _render_virtual_source(built, Path(scratch) / "source.exr")
+    passes = {name: np.stack([channels[c] for c in names], axis=-1) for name, names in PASS_CHANNELS.items()}
+    out = {
+        "rgb": rgb,
+        "depth": passes["depth"][..., 0],
+        "vector": passes["vector"],
+        "object_index": passes["object_index"][..., 0],
+    }
+    if virtual_source:
+        out["virtual_source"] = source
+    return out
+
+
+def _render_virtual_source(built: BuiltScene, exr: Path) -> np.ndarray:
+    """One sample at the pixel centre with the virtual-source override, no sky, no sun, no volumes:
+    the red channel is the instance id the camera ray reaches after the interface (0 for nothing)."""
+    scene = built.scene
+    layer = scene.view_layers[0]
+    world = scene.world
+    _enable_ground_truth_passes(layer, False)
+    _configure_cycles(scene, built.settings, samples=1, denoise=False, max_bounces=8, device=built.compute_device)
+    scene.cycles.transmission_bounces = 8
+    scene.cycles.filter_width = 0.01
+    layer.material_override = built.virtual_source_material
+    scene.world = None
+    built.sun.hide_render = True
+    _set_volume_scale(built, 0.0)
+    try:
+        _render_to_files(scene, exr, None)
+    finally:
+        layer.material_override = None
+        scene.world = world
+        built.sun.hide_render = False
+        _set_volume_scale(built, 1.0)
+    return read_exr(exr)["ViewLayer.Combined.R"]

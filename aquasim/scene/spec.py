@@ -1,0 +1,325 @@
+"""Scene files (scenes/*.toml): load, validate, and sample one sequence's SceneDescription from a seed.
+
+A scene file holds fixed values and [low, high] ranges; every sequence draws
+its own values from its seed (domain randomisation), and scene.json records
+what was drawn.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from aquasim.errors import AquaSimError
+from aquasim.scene.camera import Intrinsics, StereoRig
+from aquasim.scene.description import (
+    FIRST_OBJECT_ID,
+    MEDIA,
+    Floor,
+    ImageNoise,
+    Light,
+    SceneDescription,
+    SurfaceTexture,
+    Water,
+    Waves,
+)
+from aquasim.scene.objects import CATEGORIES, load_mesh_object, make_object
+from aquasim.sensors.imu import GRADES, imu_grade
+from aquasim.sensors.streams import frame_timestamps_ns
+from aquasim.sensors.trajectory import camera_poses, default_T_cam0_imu, make_trajectory
+
+SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
+CAMERA_PLACEMENTS = ("above", "below")
+SCENE_CAMERA_CHOICES = (*CAMERA_PLACEMENTS, "either")  # either: each sequence draws one from its seed
+SPECTRA = ("PHILLIPS", "PIERSON_MOSKOWITZ", "JONSWAP", "TEXEL_MARSEN_ARSLOE")
+
+# key -> kind: "range" (number or [low, high]), "int", "colour" (3 ranges), or a tuple of allowed strings.
+SCHEMA: dict[str, dict[str, object]] = {
+    "water": {"size_m": "range", "grid_step_m": "range", "floor_depth_m": "range", "colour": "colour",
+              "absorption_per_m": "range", "turbidity_per_m": "range", "roughness": "range", "ior": "range"},
+    "waves": {"height_m": "range", "direction_deg": "range", "choppiness": "range", "alignment": "range",
+              "spectrum": SPECTRA, "spatial_size_m": "int", "time_scale": "range"},
+    "texture": {"scale": "range", "detail": "range", "dimension": "range", "lacunarity": "range",
+                "strength": "range", "metallic": "range"},
+    "light": {"sun_elevation_deg": "range", "sun_azimuth_deg": "range", "sun_strength": "range",
+              "sun_colour": "colour", "sky_strength": "range"},
+    "noise": {"gaussian_sigma": "range", "uniform_amplitude": "range"},
+    "imu": {"grade": tuple(GRADES), "rate_hz": "int"},
+    "rig": {"camera": SCENE_CAMERA_CHOICES, "fov_deg": "range", "baseline_m": "range", "fps": "range",
+            "above_height_m": "range", "above_pitch_deg": "range", "below_depth_m": "range",
+            "below_pitch_deg": "range", "speed_m_s": "range", "camera_offset_m": "vector"},
+}
+OBJECT_SCHEMA = {"category": CATEGORIES, "count": "count", "medium": MEDIA, "distance_m": "range", "mesh": "mesh"}
+TOP_LEVEL = {"name", "description", "extends", "objects", *SCHEMA}
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """A validated scene file: sections of fixed values and ranges, plus the object groups."""
+
+    name: str
+    description: str
+    path: Path
+    sections: dict
+    objects: tuple[dict, ...]
+
+
+def available_scenes(directory: Path = SCENES_DIR) -> list[str]:
+    return sorted(p.stem for p in directory.glob("*.toml"))
+
+
+def load_scene(name: str, directory: Path = SCENES_DIR) -> SceneSpec:
+    """The validated scene, with what it `extends` merged in (its own tables override key by key)."""
+    raw, path = _load_raw(name, directory, chain=())
+    return SceneSpec(name=raw.get("name", name), description=raw.get("description", ""), path=path,
+                     sections={s: dict(raw.get(s, {})) for s in SCHEMA}, objects=tuple(raw.get("objects", [])))
+
+
+def _load_raw(name: str, directory: Path, chain: tuple[str, ...]) -> tuple[dict, Path]:
+    path = directory / f"{name}.toml"
+    if not path.is_file():
+        where = f"{directory / (chain[-1] + '.toml')}: extends" if chain else "--scene"
+        raise AquaSimError(f"{where} {name!r}: unknown scene; known scenes: {', '.join(available_scenes(directory))}")
+    if name in chain:
+        raise AquaSimError(f"{path}: extends forms a cycle ({' -> '.join((*chain, name))})")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise AquaSimError(f"{path}: not valid TOML ({exc})") from None
+    _validate(path, raw)
+    if "extends" not in raw:
+        return raw, path
+    parent, _ = _load_raw(raw["extends"], directory, (*chain, name))
+    merged = {key: value for key, value in parent.items() if key not in ("extends", "name", "description")}
+    for key, value in raw.items():
+        merged[key] = {**parent.get(key, {}), **value} if key in SCHEMA else value
+    return merged, path
+
+
+def with_rig_overrides(spec: SceneSpec, overrides: dict) -> SceneSpec:
+    """The scene with some [rig] values fixed from the command line (e.g. --baseline), checked like the file's."""
+    limits = {"baseline_m": (0.0, 10.0), "fov_deg": (0.0, 180.0), "fps": (0.0, 1000.0)}
+    for key, value in overrides.items():
+        if key == "camera_offset_m":
+            if not (isinstance(value, list) and len(value) == 3 and all(_is_number(v) and abs(v) < 100 for v in value)):
+                raise AquaSimError(f"--camera-offset {value}: expected X,Y,Z in metres (IMU frame: x forward, y left)")
+            continue
+        low, high = limits[key]
+        if not (_is_number(value) and low < value < high):
+            raise AquaSimError(f"--{key.split('_')[0]} {value}: allowed is between {low:g} and {high:g} (exclusive)")
+    return replace(spec, sections={**spec.sections, "rig": {**spec.sections["rig"], **overrides}})
+
+
+def _validate(path: Path, raw: dict) -> None:
+    check_keys(path, "", raw, TOP_LEVEL)
+    if "extends" in raw and not isinstance(raw["extends"], str):
+        raise AquaSimError(f"{path}: extends = {raw['extends']!r} is not allowed; expected a scene name")
+    for section, schema in SCHEMA.items():
+        table = raw.get(section, {})
+        check_keys(path, section + ".", table, schema)
+        for key, value in table.items():
+            _check_value(path, f"{section}.{key}", value, schema[key])
+    for i, group in enumerate(raw.get("objects", [])):
+        where = f"objects[{i}]."
+        check_keys(path, where, group, OBJECT_SCHEMA)
+        for key in ("category", "medium"):
+            if key not in group:
+                raise AquaSimError(f"{path}: {where}{key} is missing; allowed: {', '.join(OBJECT_SCHEMA[key])}")
+        for key, value in group.items():
+            if key == "category" and "mesh" in group:
+                if not (isinstance(value, str) and value):
+                    raise AquaSimError(f"{path}: {where}category = {value!r} is not allowed; expected a name")
+                continue  # a user's mesh names its own category
+            _check_value(path, where + key, value, OBJECT_SCHEMA[key])
+
+
+def check_keys(path, prefix: str, table: dict, allowed) -> None:
+    """Unknown keys of a table are errors naming the file and key, with a did-you-mean when close."""
+    if not isinstance(table, dict):
+        raise AquaSimError(f"{path}: {prefix.rstrip('.')} must be a table")
+    for key in table:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, list(allowed), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise AquaSimError(f"{path}: unknown key {prefix}{key}{hint}; allowed: {', '.join(sorted(allowed))}")
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_value(path: Path, key: str, value, kind) -> None:
+    def bad(allowed: str):
+        raise AquaSimError(f"{path}: {key} = {value!r} is not allowed; expected {allowed}")
+
+    if isinstance(kind, tuple):
+        if value not in kind:
+            bad("one of " + ", ".join(kind))
+    elif kind == "int":
+        if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
+            bad("a positive integer")
+    elif kind == "mesh":
+        if not isinstance(value, str) or not (path.parent / value).is_file():
+            bad(f"a mesh file (GLB/GLTF/OBJ/PLY/STL) relative to {path.parent}")
+    elif kind == "count":
+        ok = (isinstance(value, int) and not isinstance(value, bool) and value >= 0) or (
+            isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) for v in value)
+            and 0 <= value[0] <= value[1])
+        if not ok:
+            bad("a count >= 0 or a range [low, high] of counts")
+    elif kind == "range":
+        ok = _is_number(value) or (
+            isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value) and value[0] <= value[1])
+        if not ok:
+            bad("a number or a range [low, high] with low <= high")
+    elif kind == "vector":
+        if not (isinstance(value, list) and len(value) == 3):
+            bad("three components (x forward, y left, z up), each a number or [low, high]")
+        for component in value:
+            _check_value(path, key, component, "range")
+    elif kind == "colour":
+        if not (isinstance(value, list) and len(value) == 3):
+            bad("three channels (red, green, blue), each a number or [low, high] in 0..1")
+        for channel in value:
+            _check_value(path, key, channel, "range")
+            if not all(0.0 <= v <= 1.0 for v in np.atleast_1d(channel)):
+                bad("channel values in 0..1")
+
+
+class _Sampler:
+    """Draws every value from one Generator, recording what it drew for scene.json."""
+
+    def __init__(self, spec: SceneSpec, rng: np.random.Generator):
+        self.spec, self.rng, self.drawn = spec, rng, {s: {} for s in SCHEMA}
+
+    def __call__(self, section: str, key: str, default):
+        value = self.spec.sections[section].get(key, default)
+        if SCHEMA[section][key] in ("colour", "vector"):
+            drawn = [self._range(channel) for channel in value]
+        elif SCHEMA[section][key] in ("range", "int"):
+            drawn = self._range(value)
+        else:
+            drawn = value
+        self.drawn[section][key] = drawn
+        return drawn
+
+    def _range(self, value):
+        return float(self.rng.uniform(value[0], value[1])) if isinstance(value, list) else value
+
+
+def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: int,
+                 camera: str | None = None) -> SceneDescription:
+    """The SceneDescription of one sequence; the same (spec, seed, ...) always gives the same one."""
+    rng = np.random.default_rng(seed)
+    draw = _Sampler(spec, rng)
+    if camera is not None and camera not in CAMERA_PLACEMENTS:
+        raise AquaSimError(f"--camera {camera!r}: allowed are {', '.join(CAMERA_PLACEMENTS)}")
+    placement = camera or draw("rig", "camera", "above")
+    if placement == "either":
+        placement = CAMERA_PLACEMENTS[int(rng.integers(0, 2))]
+    draw.drawn["rig"]["camera"] = placement
+    floor_depth = draw("water", "floor_depth_m", 6.0)
+    water = Water(
+        size_m=draw("water", "size_m", 60.0),
+        bottom_m=-floor_depth - 1.0,
+        grid_step_m=draw("water", "grid_step_m", 0.2),
+        colour=tuple(draw("water", "colour", [0.2, 0.5, 0.45])),
+        absorption_per_m=draw("water", "absorption_per_m", 0.08),
+        turbidity_per_m=draw("water", "turbidity_per_m", 0.03),
+        ior=draw("water", "ior", 1.333),
+        roughness=draw("water", "roughness", 0.03),
+        texture=SurfaceTexture(**{k: draw("texture", k, getattr(SurfaceTexture(), k))
+                                  for k in ("scale", "detail", "dimension", "lacunarity", "strength", "metallic")}),
+        waves=Waves(
+            height_m=draw("waves", "height_m", 0.1),
+            direction_rad=math.radians(draw("waves", "direction_deg", 0.0)),
+            choppiness=draw("waves", "choppiness", 1.0),
+            alignment=draw("waves", "alignment", 0.0),
+            spectrum=draw("waves", "spectrum", "PHILLIPS"),
+            spatial_size_m=int(draw("waves", "spatial_size_m", 20)),
+            time_scale=draw("waves", "time_scale", 1.0),
+            seed=int(rng.integers(0, 2**31 - 1)),
+        ),
+    )
+    light = Light(
+        sun_elevation_rad=math.radians(draw("light", "sun_elevation_deg", 45.0)),
+        sun_azimuth_rad=math.radians(draw("light", "sun_azimuth_deg", 0.0)),
+        sun_strength=draw("light", "sun_strength", 3.0),
+        sun_colour=tuple(draw("light", "sun_colour", [1.0, 1.0, 1.0])),
+        sky_strength=draw("light", "sky_strength", 0.8),
+    )
+    noise = ImageNoise(gaussian_sigma=draw("noise", "gaussian_sigma", 0.0),
+                       uniform_amplitude=draw("noise", "uniform_amplitude", 0.0))
+    fps = draw("rig", "fps", 30.0)
+    intrinsics = Intrinsics(width, height, math.radians(draw("rig", "fov_deg", 75.0)))
+    baseline = draw("rig", "baseline_m", 0.12)
+    heading = float(rng.uniform(0.0, 2.0 * math.pi))
+    speed = draw("rig", "speed_m_s", 0.2)
+    if placement == "above":
+        params = {"height_m": draw("rig", "above_height_m", 1.0), "speed_m_s": speed, "heading_rad": heading,
+                  "pitch_rad": math.radians(draw("rig", "above_pitch_deg", 10.0))}
+        trajectory = make_trajectory("vessel", params, rng)
+    else:
+        params = {"depth_m": draw("rig", "below_depth_m", 1.5), "speed_m_s": speed, "heading_rad": heading,
+                  "pitch_rad": math.radians(draw("rig", "below_pitch_deg", -15.0))}
+        trajectory = make_trajectory("rov", params, rng)
+    times = frame_timestamps_ns(n_frames + 1, fps) / 1e9
+    T_cam0_imu = default_T_cam0_imu(baseline, draw("rig", "camera_offset_m", [0.05, 0.0, 0.0]))
+    T_cam1_imu = StereoRig(intrinsics, baseline).T_cam1_cam0 @ T_cam0_imu
+    cam_poses = np.stack([camera_poses(trajectory, T_cam0_imu, times), camera_poses(trajectory, T_cam1_imu, times)])
+    objects = _place_objects(spec, rng, cam_poses[0, 0], heading, intrinsics, floor_depth)
+    return SceneDescription(
+        name=spec.name, seed=seed, fps=fps, intrinsics=intrinsics, cam_poses=cam_poses, light=light,
+        water=water, floor=Floor(depth_m=floor_depth), objects=objects, noise=noise,
+        parameters={"drawn": draw.drawn, "T_cam0_imu": T_cam0_imu.tolist(), "T_cam1_imu": T_cam1_imu.tolist()},
+        trajectory=trajectory,
+        imu=imu_grade(draw("imu", "grade", "mid"), int(draw("imu", "rate_hz", default_imu_rate(fps)))),
+    )
+
+
+def default_imu_rate(fps: float) -> int:
+    """The smallest whole multiple of the frame rate from 200 Hz up, so every frame has an IMU sample."""
+    return int(math.ceil(200.0 / fps) * fps)
+
+
+def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsics: Intrinsics,
+                   floor_depth: float):
+    """Objects ahead of the rig, inside its field of view, with non-overlapping footprints."""
+    placed, footprints = [], []
+    half_fov = intrinsics.horizontal_fov_rad / 2 * 0.8
+    origin = T_world_cam0[:2, 3]
+    for group in spec.objects:
+        count = group.get("count", 1)
+        count = int(rng.integers(count[0], count[1] + 1)) if isinstance(count, list) else int(count)
+        distance_range = group.get("distance_m", [3.0, 12.0])
+        lo, hi = distance_range if isinstance(distance_range, list) else (distance_range, distance_range)
+        for _ in range(count):
+            object_rng = np.random.default_rng(int(rng.integers(0, 2**63 - 1)))
+            yaw = float(rng.uniform(0, 2 * math.pi))
+            if "mesh" in group:
+                shape = load_mesh_object(spec.path.parent / group["mesh"], FIRST_OBJECT_ID, group["category"],
+                                         group["medium"], np.eye(4)[None], object_rng)
+            else:
+                shape = make_object(group["category"], FIRST_OBJECT_ID, group["medium"], np.eye(4)[None], object_rng)
+            radius = 0.5 * float(np.hypot(*np.ptp(shape.vertices[:, :2], axis=0)))
+            for _attempt in range(100):
+                distance = float(rng.uniform(lo, hi))
+                bearing = heading + float(rng.uniform(-half_fov, half_fov))
+                xy = origin + distance * np.array([math.cos(bearing), math.sin(bearing)])
+                if all(np.linalg.norm(xy - c) > radius + r + 0.3 for c, r in footprints):
+                    break
+            else:
+                continue  # no free spot: leave this instance out rather than let objects interpenetrate
+            z = {"floating": 0.0, "above": 0.0, "below": -floor_depth / 2, "floor": -floor_depth,
+                 "flying": 3.0}[group["medium"]]
+            pose = np.eye(4)
+            pose[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
+            pose[:3, 3] = [xy[0], xy[1], z]
+            footprints.append((xy, radius))
+            placed.append(replace(shape, instance_id=FIRST_OBJECT_ID + len(placed), poses=pose[None]))
+    return tuple(placed)

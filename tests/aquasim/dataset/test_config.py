@@ -1,0 +1,196 @@
+"""Dataset configs and plans, without rendering: validation, the repository's configs, splits, lengths, shards."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+
+import pytest
+
+from aquasim.dataset.build import Shard, build_record, frame_counts, plan_dataset, scene_digests
+from aquasim.dataset.config import CONFIGS_DIR, config_from_dict, config_from_record, load_dataset_config
+from aquasim.dataset.workers import frame_chunks
+from aquasim.errors import AquaSimError
+from aquasim.render.jobs import prepare_output
+from tests.aquasim.dataset_helpers import TINY_CONFIG, aquasim, one_line_error
+
+BASE = {"scenes": ["harbor"], "sequences_per_scene": 3, "frames_per_sequence": 2}
+
+
+def test_paper_config_has_the_papers_size_split_and_resolution():
+    config = load_dataset_config(CONFIGS_DIR / "paper.toml")
+    plans = plan_dataset(config)
+    assert config.resolution == (960, 540)
+    assert sum(p.n_frames for p in plans) == 3012  # the paper's stereo pairs
+    assert all(60 <= p.n_frames <= 120 for p in plans)
+    splits = Counter(p.split for p in plans)
+    assert (splits["train"], splits["val"], splits["test"]) == (32, 2, 6)  # 80:5:15 of 40 sequences
+    for scene in config.scenes:
+        assert Counter(p.camera for p in plans if p.scene == scene) == {"above": 4, "below": 4}
+
+
+def test_default_config_covers_every_scene_above_and_below_and_every_split():
+    config = load_dataset_config(CONFIGS_DIR / "default.toml")
+    plans = plan_dataset(config)
+    assert set(config.scenes) == {"harbor", "open_sea", "pond", "reef", "lake_dusk"}
+    for scene in config.scenes:
+        assert {p.camera for p in plans if p.scene == scene} == {"above", "below"}
+    assert Counter(p.split for p in plans) == {"train": 16, "val": 1, "test": 3}
+    assert all(p.n_frames >= 2 for p in plans)  # MARVIS trains on (t-1, t) pairs
+
+
+def test_plans_are_deterministic_with_distinct_seeds_that_follow_the_config_seed():
+    config = config_from_dict(BASE | {"seed": 7, "sequences_per_scene": 6}, "test")
+    plans = plan_dataset(config)
+    assert plans == plan_dataset(config_from_dict(BASE | {"seed": 7, "sequences_per_scene": 6}, "test"))
+    assert len({p.seed for p in plans}) == len(plans)
+    other = plan_dataset(config_from_dict(BASE | {"seed": 8, "sequences_per_scene": 6}, "test"))
+    assert {p.seed for p in plans}.isdisjoint(p.seed for p in other)
+    assert [p.seq_id for p in plans] == [f"harbor/seq_{k:04d}" for k in range(6)]
+
+
+@pytest.mark.parametrize("per_scene", [1, 2, 3, 5])
+def test_every_split_is_non_empty_from_three_sequences_on(per_scene):
+    config = config_from_dict(BASE | {"scenes": ["harbor", "pond", "reef"], "sequences_per_scene": per_scene},
+                              "test")
+    assert set(Counter(p.split for p in plan_dataset(config))) == {"train", "val", "test"}
+
+
+def test_camera_modes():
+    def cameras(mode):
+        plans = plan_dataset(config_from_dict(BASE | {"scenes": ["harbor", "pond"], "camera": mode}, "test"))
+        return [(p.scene, p.camera) for p in plans]
+
+    assert cameras("alternate") == [("harbor", "above"), ("harbor", "below"), ("harbor", "above"),
+                                    ("pond", "above"), ("pond", "below"), ("pond", "above")]
+    assert {c for _, c in cameras("below")} == {"below"}
+    assert {c for _, c in cameras("scene")} == {None}  # sample_scene then uses the scene file's rig.camera
+
+
+@pytest.mark.parametrize("low,high,count,total", [(60, 120, 40, 3012), (60, 120, 40, 2400), (60, 120, 40, 4800),
+                                                  (5, 9, 7, 50), (3, 3, 4, 12)])
+def test_frame_counts_stay_in_range_and_add_up_to_the_total(low, high, count, total):
+    for seed in range(5):
+        lengths = frame_counts(low, high, count, total, seed)
+        assert sum(lengths) == total and all(low <= n <= high for n in lengths)
+        assert lengths == frame_counts(low, high, count, total, seed)
+
+
+def test_frame_counts_without_total_are_drawn_per_seed_inside_the_range():
+    a, b = frame_counts(10, 20, 50, None, 1), frame_counts(10, 20, 50, None, 2)
+    assert a != b and all(10 <= n <= 20 for n in a + b) and len(set(a)) > 3
+
+
+@pytest.mark.parametrize("count", [1, 2, 3, 4, 7])
+def test_shards_partition_the_plan_evenly(count):
+    plans = plan_dataset(config_from_dict(BASE | {"scenes": ["harbor", "pond"], "sequences_per_scene": 7}, "test"))
+    shares = [Shard(i, count).select(plans) for i in range(count)]
+    assert sorted(p.index for share in shares for p in share) == list(range(len(plans)))
+    assert max(map(len, shares)) - min(map(len, shares)) <= 1
+
+
+@pytest.mark.parametrize("text", ["4/4", "-1/4", "a/b", "1", "1/0", "1/2/3", ""])
+def test_bad_shards_are_refused(text):
+    with pytest.raises(AquaSimError, match="--shard"):
+        Shard.parse(text)
+
+
+def test_more_shards_than_sequences_is_refused():
+    plans = plan_dataset(config_from_dict(BASE, "test"))
+    with pytest.raises(AquaSimError, match="at most 3 shards"):
+        Shard(0, 4).select(plans)
+
+
+def test_a_config_survives_its_job_record():
+    config = load_dataset_config(CONFIGS_DIR / "paper.toml")
+    rebuilt = config_from_record(config.record(), "job.json")
+    assert plan_dataset(rebuilt) == plan_dataset(config) and rebuilt.settings == config.settings
+
+
+def test_worker_chunks_cover_exactly_the_missing_frames():
+    assert frame_chunks(list(range(10)), 4) == [range(0, 4), range(4, 8), range(8, 10)]
+    assert frame_chunks([0, 1, 4, 5, 6], 2) == [range(0, 2), range(4, 6), range(6, 7)]
+    assert frame_chunks([3], 50) == [range(3, 4)] and frame_chunks([], 5) == []
+
+
+@pytest.mark.parametrize("change,needles", [
+    ({"sequences": 3}, ["unknown key sequences", "did you mean 'sequences_per_scene'"]),
+    ({"scenes": []}, ["scenes = []", "non-empty list"]),
+    ({"scenes": ["Harbor Bay"]}, ["scenes", "lower case"]),
+    ({"scenes": ["harbor", "harbor"]}, ["scenes", "each scene once"]),
+    ({"sequences_per_scene": 0}, ["sequences_per_scene = 0", ">= 1"]),
+    ({"frames_per_sequence": [10, 5]}, ["frames_per_sequence = [10, 5]", "low <= high"]),
+    ({"frames_per_sequence": [5, 10], "total_frames": 100}, ["total_frames = 100", "15 to 30"]),
+    ({"camera": "sideways"}, ["camera = 'sideways'", "alternate, above, below, scene"]),
+    ({"render": {"preset": "ultra"}}, ["render.preset = 'ultra'", "tiny, preview, final"]),
+    ({"render": {"resolution": "100"}}, ["render.resolution = '100'", "WIDTHxHEIGHT"]),
+    ({"render": {"samples": 0}}, ["render.samples = 0", ">= 1"]),
+    ({"render": {"engine": "povray"}}, ["render.engine = 'povray'", "cycles, eevee"]),
+    ({"render": {"sample": 4}}, ["unknown key render.sample", "did you mean 'samples'"]),
+    ({"render": {"virtual_labels": "yes"}}, ["render.virtual_labels", "true or false"]),
+    ({"render": {"device": "tpu"}}, ["render.device = 'tpu'", "auto, cpu, gpu"]),
+    ({"seed": -1}, ["seed = -1", ">= 0"]),
+])
+def test_bad_configs_name_the_file_the_key_and_what_is_allowed(change, needles):
+    with pytest.raises(AquaSimError) as caught:
+        config_from_dict(BASE | change, "configs/dataset/x.toml")
+    message = str(caught.value)
+    assert message.startswith("configs/dataset/x.toml: ") and "\n" not in message
+    for needle in needles:
+        assert needle in message, message
+
+
+def test_a_missing_required_key_is_named():
+    with pytest.raises(AquaSimError, match="frames_per_sequence is missing"):
+        config_from_dict({"scenes": ["harbor"], "sequences_per_scene": 1}, "x.toml")
+
+
+def test_cli_refuses_bad_configs_in_one_line(tmp_path):
+    broken = tmp_path / "broken.toml"
+    broken.write_text(TINY_CONFIG.format(seed=1).replace('camera = "alternate"', 'camera = "sideways"'))
+    one_line_error(aquasim("dataset", "plan", "--config", broken, check=False), str(broken), "camera")
+    syntax = tmp_path / "syntax.toml"
+    syntax.write_text("scenes = [harbor\n")
+    one_line_error(aquasim("dataset", "plan", "--config", syntax, check=False), str(syntax), "not valid TOML")
+    one_line_error(aquasim("dataset", "plan", "--config", tmp_path / "nope.toml", check=False),
+                   "no such file", "default.toml", "paper.toml")
+    one_line_error(aquasim("dataset", "build", "--config", CONFIGS_DIR / "default.toml", "--out", tmp_path / "o",
+                           "--shard", "2/2", check=False), "--shard '2/2'")
+    one_line_error(aquasim("dataset", "build", "--config", CONFIGS_DIR / "default.toml", "--out", tmp_path / "o",
+                           "--workers", "3", check=False), "--workers", "--backend ray")
+    assert not (tmp_path / "o").exists()
+
+
+def test_missing_scenes_are_named_before_anything_is_written(tmp_path):
+    config = tmp_path / "atlantis.toml"
+    config.write_text(TINY_CONFIG.format(seed=1).replace('scenes = ["harbor"]', 'scenes = ["harbor", "atlantis"]'))
+    out = tmp_path / "out"
+    one_line_error(aquasim("dataset", "build", "--config", config, "--out", out, check=False),
+                   "atlantis", "known: ", "harbor")
+    assert not out.exists()
+
+
+def test_plan_command_prints_every_sequence_of_a_shard(tmp_path):
+    config = tmp_path / "tiny.toml"
+    config.write_text(TINY_CONFIG.format(seed=3))
+    printed = aquasim("dataset", "plan", "--config", config, "--shard", "1/2").stdout
+    assert "1 of 3 sequences" in printed and "harbor/seq_0001" in printed and "harbor/seq_0000" not in printed
+
+
+def test_a_job_recorded_before_a_render_setting_existed_still_resumes(tmp_path):
+    # job.json of an aquasim without glossy_bounces, transparent_bounces, caustics and persistent_data:
+    # their defaults render what that version hard-coded, so the same config resumes there.
+    config = load_dataset_config(CONFIGS_DIR / "default.toml")
+    record = build_record(config, scene_digests(config.scenes), None)
+    older = json.loads(json.dumps(record))
+    for name in ("glossy_bounces", "transparent_bounces", "caustics_reflective", "caustics_refractive",
+                 "persistent_data"):
+        del older["config"]["render_settings"][name]
+    (tmp_path / "job.json").write_text(json.dumps(older))
+    prepare_output(tmp_path, record, overwrite=False)  # no error: the same job
+    assert config_from_record(older["config"], "job.json").settings == config.settings
+    # A recorded value that differs from the default is still a different job.
+    older["config"]["render_settings"]["max_bounces"] = 12
+    (tmp_path / "job.json").write_text(json.dumps(older))
+    with pytest.raises(AquaSimError, match="differs in: config"):
+        prepare_output(tmp_path, record, overwrite=False)
