@@ -80,6 +80,31 @@ class Light:
     sky_strength: float = 0.8
 
 
+#: The photographed environments that ship inside the bpy wheel (CC0, Poly Haven, 1K equirectangular EXR).
+BUNDLED_HDRIS = ("city", "courtyard", "forest", "interior", "night", "studio", "sunrise", "sunset")
+
+
+@dataclass(frozen=True)
+class Environment:
+    """What surrounds the scene at infinity: the procedural sky, or a photographed HDRI that lights everything.
+
+    An HDRI holds its own sun, so with one the scene's sun lamp is off (its strength is 0): a lamp on top
+    would light the scene twice and cast a second set of shadows.
+    """
+
+    source: str = "sky"  # "sky", one of BUNDLED_HDRIS, or the path of an .exr/.hdr equirectangular map
+    rotation_rad: float = 0.0  # about z: a feature at azimuth a (from +x towards +y) moves to a + rotation
+    exposure_ev: float = 0.0  # the map's brightness is scaled by 2**exposure_ev
+    saturation: float = 1.0  # 0 grey, 1 as photographed
+    cloud_coverage: float = 0.0  # sky only: the fraction of the sky that clouds cover
+    cloud_height_m: float = 1500.0  # sky only: the cloud layer's height above the water
+    cloud_scale_m: float = 600.0  # sky only: the size of a cloud
+
+    @property
+    def is_hdri(self) -> bool:
+        return self.source != "sky"
+
+
 @dataclass(frozen=True)
 class ImageNoise:
     """Sensor noise added to the 8-bit colour image: Gaussian (sigma) and uniform (+-amplitude), in levels."""
@@ -137,6 +162,7 @@ class SceneDescription:
     intrinsics: Intrinsics
     cam_poses: np.ndarray  # (2, n_frames + 1, 4, 4)
     light: Light = field(default_factory=Light)
+    environment: Environment = field(default_factory=Environment)
     water: Water | None = field(default_factory=Water)
     floor: Floor | None = field(default_factory=Floor)
     objects: tuple[SceneObject, ...] = ()
@@ -167,6 +193,7 @@ class SceneDescription:
             "water": None if self.water is None else asdict(self.water),
             "floor": None if self.floor is None else asdict(self.floor),
             "light": asdict(self.light),
+            "environment": asdict(self.environment),
             "noise": asdict(self.noise),
             "intrinsics": asdict(self.intrinsics),
             "camera_poses_T_world_cam": {

@@ -18,8 +18,10 @@ import numpy as np
 from aquasim.errors import AquaSimError
 from aquasim.scene.camera import Intrinsics, StereoRig
 from aquasim.scene.description import (
+    BUNDLED_HDRIS,
     FIRST_OBJECT_ID,
     MEDIA,
+    Environment,
     Floor,
     ImageNoise,
     Light,
@@ -36,9 +38,11 @@ from aquasim.sensors.trajectory import camera_poses, default_T_cam0_imu, make_tr
 SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
 CAMERA_PLACEMENTS = ("above", "below")
 SCENE_CAMERA_CHOICES = (*CAMERA_PLACEMENTS, "either")  # either: each sequence draws one from its seed
+ENVIRONMENT_NAMES = ("sky", *BUNDLED_HDRIS)
 SPECTRA = ("PHILLIPS", "PIERSON_MOSKOWITZ", "JONSWAP", "TEXEL_MARSEN_ARSLOE")
 
-# key -> kind: "range" (number or [low, high]), "int", "colour" (3 ranges), or a tuple of allowed strings.
+# key -> kind: "range" (number or [low, high]), "int", "colour" (3 ranges), "environment" (a source or a list of
+# sources to draw from), or a tuple of allowed strings.
 SCHEMA: dict[str, dict[str, object]] = {
     "water": {"size_m": "range", "grid_step_m": "range", "floor_depth_m": "range", "colour": "colour",
               "absorption_per_m": "range", "turbidity_per_m": "range", "roughness": "range", "ior": "range"},
@@ -48,12 +52,18 @@ SCHEMA: dict[str, dict[str, object]] = {
                 "strength": "range", "metallic": "range"},
     "light": {"sun_elevation_deg": "range", "sun_azimuth_deg": "range", "sun_strength": "range",
               "sun_colour": "colour", "sky_strength": "range"},
+    "environment": {"source": "environment", "rotation_deg": "range", "exposure_ev": "range", "saturation": "range",
+                    "cloud_coverage": "range", "cloud_height_m": "range", "cloud_scale_m": "range"},
     "noise": {"gaussian_sigma": "range", "uniform_amplitude": "range"},
     "imu": {"grade": tuple(GRADES), "rate_hz": "int"},
     "rig": {"camera": SCENE_CAMERA_CHOICES, "fov_deg": "range", "baseline_m": "range", "fps": "range",
             "above_height_m": "range", "above_pitch_deg": "range", "below_depth_m": "range",
             "below_pitch_deg": "range", "speed_m_s": "range", "camera_offset_m": "vector"},
 }
+# Keys whose values (every end of a range) must lie in [low, high].
+BOUNDS = {("environment", "exposure_ev"): (-10.0, 10.0), ("environment", "saturation"): (0.0, 4.0),
+          ("environment", "cloud_coverage"): (0.0, 1.0), ("environment", "cloud_height_m"): (10.0, 20000.0),
+          ("environment", "cloud_scale_m"): (1.0, 20000.0)}
 OBJECT_SCHEMA = {"category": CATEGORIES, "count": "count", "medium": MEDIA, "distance_m": "range", "mesh": "mesh"}
 TOP_LEVEL = {"name", "description", "extends", "objects", *SCHEMA}
 
@@ -124,6 +134,11 @@ def _validate(path: Path, raw: dict) -> None:
         check_keys(path, section + ".", table, schema)
         for key, value in table.items():
             _check_value(path, f"{section}.{key}", value, schema[key])
+            if (section, key) in BOUNDS:
+                low, high = BOUNDS[section, key]
+                if not all(low <= v <= high for v in np.atleast_1d(value)):
+                    raise AquaSimError(f"{path}: {section}.{key} = {value!r} is not allowed; expected values in "
+                                       f"{low:g}..{high:g}")
     for i, group in enumerate(raw.get("objects", [])):
         where = f"objects[{i}]."
         check_keys(path, where, group, OBJECT_SCHEMA)
@@ -149,6 +164,10 @@ def check_keys(path, prefix: str, table: dict, allowed) -> None:
             raise AquaSimError(f"{path}: unknown key {prefix}{key}{hint}; allowed: {', '.join(sorted(allowed))}")
 
 
+def _is_map_file(path: Path) -> bool:
+    return path.suffix.lower() in (".exr", ".hdr") and path.is_file()
+
+
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -166,6 +185,14 @@ def _check_value(path: Path, key: str, value, kind) -> None:
     elif kind == "mesh":
         if not isinstance(value, str) or not (path.parent / value).is_file():
             bad(f"a mesh file (GLB/GLTF/OBJ/PLY/STL) relative to {path.parent}")
+    elif kind == "environment":
+        sources = value if isinstance(value, list) else [value]
+        if not sources:
+            bad("a source or a non-empty list of sources")
+        for source in sources:
+            if not isinstance(source, str) or not (source in ENVIRONMENT_NAMES or _is_map_file(path.parent / source)):
+                raise AquaSimError(f"{path}: {key} = {source!r} is not allowed; expected one of "
+                                   f"{', '.join(ENVIRONMENT_NAMES)}, or an .exr/.hdr file relative to {path.parent}")
     elif kind == "count":
         ok = (isinstance(value, int) and not isinstance(value, bool) and value >= 0) or (
             isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) for v in value)
@@ -199,7 +226,9 @@ class _Sampler:
 
     def __call__(self, section: str, key: str, default):
         value = self.spec.sections[section].get(key, default)
-        if SCHEMA[section][key] in ("colour", "vector"):
+        if SCHEMA[section][key] == "environment":
+            drawn = value[int(self.rng.integers(0, len(value)))] if isinstance(value, list) else value
+        elif SCHEMA[section][key] in ("colour", "vector"):
             drawn = [self._range(channel) for channel in value]
         elif SCHEMA[section][key] in ("range", "int"):
             drawn = self._range(value)
@@ -273,12 +302,33 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
     T_cam1_imu = StereoRig(intrinsics, baseline).T_cam1_cam0 @ T_cam0_imu
     cam_poses = np.stack([camera_poses(trajectory, T_cam0_imu, times), camera_poses(trajectory, T_cam1_imu, times)])
     objects = _place_objects(spec, rng, cam_poses[0, 0], heading, intrinsics, floor_depth)
+    imu = imu_grade(draw("imu", "grade", "mid"), int(draw("imu", "rate_hz", default_imu_rate(fps))))
+    environment = _environment(spec, draw)  # drawn last: scenes without one sample what they sampled before
+    if environment.is_hdri:
+        light = replace(light, sun_strength=0.0)  # the map holds its own sun
     return SceneDescription(
         name=spec.name, seed=seed, fps=fps, intrinsics=intrinsics, cam_poses=cam_poses, light=light,
-        water=water, floor=Floor(depth_m=floor_depth), objects=objects, noise=noise,
+        environment=environment, water=water, floor=Floor(depth_m=floor_depth), objects=objects, noise=noise,
         parameters={"drawn": draw.drawn, "T_cam0_imu": T_cam0_imu.tolist(), "T_cam1_imu": T_cam1_imu.tolist()},
         trajectory=trajectory,
-        imu=imu_grade(draw("imu", "grade", "mid"), int(draw("imu", "rate_hz", default_imu_rate(fps)))),
+        imu=imu,
+    )
+
+
+def _environment(spec: SceneSpec, draw) -> Environment:
+    """The sequence's surroundings; a user's map file is named relative to the scene file."""
+    source = draw("environment", "source", "sky")
+    if source not in ENVIRONMENT_NAMES:
+        source = str((spec.path.parent / source).resolve())
+    defaults = Environment()
+    return Environment(
+        source=source,
+        rotation_rad=math.radians(draw("environment", "rotation_deg", 0.0)),
+        exposure_ev=draw("environment", "exposure_ev", defaults.exposure_ev),
+        saturation=draw("environment", "saturation", defaults.saturation),
+        cloud_coverage=draw("environment", "cloud_coverage", defaults.cloud_coverage),
+        cloud_height_m=draw("environment", "cloud_height_m", defaults.cloud_height_m),
+        cloud_scale_m=draw("environment", "cloud_scale_m", defaults.cloud_scale_m),
     )
 
 

@@ -11,15 +11,26 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import bpy
 import numpy as np
 from mathutils import Matrix, Vector
 
+from aquasim.errors import AquaSimError
 from aquasim.render.blender.device import select_device
 from aquasim.render.settings import RenderSettings
 from aquasim.scene.camera import CV_TO_BLENDER_CAMERA
-from aquasim.scene.description import INTERFACE_ID, Light, Material, SceneDescription, SceneObject, Water
+from aquasim.scene.description import (
+    BUNDLED_HDRIS,
+    INTERFACE_ID,
+    Environment,
+    Light,
+    Material,
+    SceneDescription,
+    SceneObject,
+    Water,
+)
 from aquasim.scene.floating import float_on_surface, footprint
 from aquasim.scene.water import water_body_mesh
 
@@ -51,7 +62,7 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     scene.render.resolution_x, scene.render.resolution_y = settings.width, settings.height
     scene.render.resolution_percentage = 100
     scene.frame_start, scene.frame_end = blender_frame(0), blender_frame(desc.n_frames - 1)
-    _add_world(scene, desc.light)
+    _add_world(scene, desc.light, desc.environment)
     sun = _add_sun(scene, desc.light)
     water = None
     if desc.water is not None:
@@ -83,24 +94,113 @@ def _node_tree(owner):
     return tree
 
 
-def _add_world(scene, light: Light) -> None:
+def _add_world(scene, light: Light, environment: Environment) -> None:
     world = bpy.data.worlds.new("sky")
     scene.world = world
-    # Cycles rebuilds the sky's importance map at every sync; at its automatic size (1024) that
-    # costs seconds per render, at 256 a few milliseconds, and the sun is a lamp of its own anyway.
+    # Cycles rebuilds the world's importance map at every sync; at its automatic size (1024) that
+    # costs seconds per render, at 256 a few milliseconds, and the sky's sun is a lamp of its own anyway.
     world.cycles.sampling_method = "MANUAL"
     world.cycles.sample_map_resolution = 256
     tree = _node_tree(world)
+    background = tree.nodes.new("ShaderNodeBackground")
+    if environment.is_hdri:
+        colour = _photographed_environment(tree, environment)
+        background.inputs["Strength"].default_value = 2.0 ** environment.exposure_ev
+    else:
+        colour = _procedural_sky(tree, light, environment)
+        background.inputs["Strength"].default_value = light.sky_strength
+    output = tree.nodes.new("ShaderNodeOutputWorld")
+    tree.links.new(colour, background.inputs["Color"])
+    tree.links.new(background.outputs["Background"], output.inputs["Surface"])
+
+
+def _procedural_sky(tree, light: Light, environment: Environment):
     sky = tree.nodes.new("ShaderNodeTexSky")
     sky.sky_type = "SINGLE_SCATTERING"
     sky.sun_disc = False
     sky.sun_elevation = light.sun_elevation_rad
     sky.sun_rotation = light.sun_azimuth_rad
-    background = tree.nodes.new("ShaderNodeBackground")
-    background.inputs["Strength"].default_value = light.sky_strength
-    output = tree.nodes.new("ShaderNodeOutputWorld")
-    tree.links.new(sky.outputs["Color"], background.inputs["Color"])
-    tree.links.new(background.outputs["Background"], output.inputs["Surface"])
+    if environment.cloud_coverage <= 0.0:
+        return sky.outputs["Color"]
+    return _cloud_layer(tree, sky.outputs["Color"], light, environment)
+
+
+def _cloud_layer(tree, sky_colour, light: Light, environment: Environment):
+    """Noise clouds on a plane at cloud height, seen along the view direction and faded towards the horizon."""
+    direction = tree.nodes.new("ShaderNodeTexCoord").outputs["Generated"]  # a world's Generated is the view direction
+    up = tree.nodes.new("ShaderNodeSeparateXYZ")
+    tree.links.new(direction, up.inputs["Vector"])
+    above = _math(tree, "MAXIMUM", up.outputs["Z"], 0.02)  # the plane is met at distance height / z
+    reach = _math(tree, "DIVIDE", environment.cloud_height_m / environment.cloud_scale_m, above)
+    on_plane = tree.nodes.new("ShaderNodeVectorMath")
+    on_plane.operation = "SCALE"
+    tree.links.new(direction, on_plane.inputs[0])
+    tree.links.new(reach, on_plane.inputs["Scale"])
+    noise = tree.nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = 1.0
+    noise.inputs["Detail"].default_value = 6.0
+    noise.inputs["Roughness"].default_value = 0.55
+    tree.links.new(on_plane.outputs["Vector"], noise.inputs["Vector"])
+    # The noise's values cluster around 0.5: a threshold that falls as coverage rises turns it into cloud.
+    threshold = 0.68 - 0.36 * environment.cloud_coverage
+    cloud = tree.nodes.new("ShaderNodeMapRange")
+    cloud.inputs["From Min"].default_value = threshold - 0.05
+    cloud.inputs["From Max"].default_value = threshold + 0.05
+    tree.links.new(noise.outputs["Fac"], cloud.inputs["Value"])
+    horizon = tree.nodes.new("ShaderNodeMapRange")
+    horizon.inputs["From Min"].default_value = 0.0
+    horizon.inputs["From Max"].default_value = 0.2  # low clouds shrink below a pixel: fade them out
+    tree.links.new(up.outputs["Z"], horizon.inputs["Value"])
+    amount = _math(tree, "MULTIPLY", cloud.outputs["Result"], horizon.outputs["Result"])
+    # Clouds are white: brighter than the sky around them (by more under a high sun) and without its blue.
+    grey = tree.nodes.new("ShaderNodeRGBToBW")
+    tree.links.new(sky_colour, grey.inputs["Color"])
+    white = _math(tree, "MULTIPLY", grey.outputs["Val"], 1.3 + 0.7 * math.sin(max(light.sun_elevation_rad, 0.0)))
+    mix = tree.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    tree.links.new(amount, mix.inputs["Factor"])
+    tree.links.new(sky_colour, mix.inputs["A"])
+    tree.links.new(white, mix.inputs["B"])
+    return mix.outputs["Result"]
+
+
+def _math(tree, operation: str, first, second):
+    node = tree.nodes.new("ShaderNodeMath")
+    node.operation = operation
+    for socket, value in zip(node.inputs, (first, second)):
+        if isinstance(value, float):
+            socket.default_value = value
+        else:
+            tree.links.new(value, socket)
+    return node.outputs["Value"]
+
+
+def _photographed_environment(tree, environment: Environment):
+    """An equirectangular map turned about z by the rotation, its colour scaled towards grey by the saturation."""
+    direction = tree.nodes.new("ShaderNodeTexCoord").outputs["Generated"]
+    turn = tree.nodes.new("ShaderNodeMapping")
+    turn.vector_type = "VECTOR"
+    turn.inputs["Rotation"].default_value = (0.0, 0.0, -environment.rotation_rad)  # look up where it came from
+    tree.links.new(direction, turn.inputs["Vector"])
+    texture = tree.nodes.new("ShaderNodeTexEnvironment")
+    texture.projection = "EQUIRECTANGULAR"
+    texture.image = bpy.data.images.load(str(environment_map_path(environment.source)), check_existing=True)
+    tree.links.new(turn.outputs["Vector"], texture.inputs["Vector"])
+    saturation = tree.nodes.new("ShaderNodeHueSaturation")
+    saturation.inputs["Saturation"].default_value = environment.saturation
+    tree.links.new(texture.outputs["Color"], saturation.inputs["Color"])
+    return saturation.outputs["Color"]
+
+
+def environment_map_path(source: str) -> Path:
+    """A bundled HDRI's file inside the bpy wheel (found through Blender's own data path), or a user's map file."""
+    if source in BUNDLED_HDRIS:
+        path = Path(bpy.utils.system_resource("DATAFILES", path="studiolights/world")) / f"{source}.exr"
+    else:
+        path = Path(source)
+    if not path.is_file():
+        raise AquaSimError(f"environment {source!r}: no map file at {path}")
+    return path
 
 
 def _add_sun(scene, light: Light):
