@@ -12,7 +12,7 @@ import trimesh
 from aquasim.errors import AquaSimError
 from aquasim.scene.camera import Intrinsics, StereoRig, look_at, parse_resolution, project
 from aquasim.scene.objects import CATEGORIES, make_object
-from aquasim.scene.spec import available_scenes, load_scene, sample_scene
+from aquasim.scene.spec import SCENES_DIR, available_scenes, load_scene, sample_scene
 from aquasim.scene.water import water_body_mesh
 
 
@@ -92,6 +92,11 @@ def test_sampled_objects_do_not_overlap():
     ("[water]\ncolour = [[0.1, 1.5], 0.2, 0.3]\n", ["water.colour", "0..1"]),
     ("[rig]\ncamera = 'sideways'\n", ["rig.camera", "above"]),
     ("name = \"x\"\nwaves = [\n", ["not valid TOML"]),
+    ("[environment]\nsource = 'mars'\n", ["environment.source", "'mars'", "forest", ".exr/.hdr"]),
+    ("[environment]\nsource = []\n", ["environment.source", "non-empty list"]),
+    ("[environment]\nsource = ['sky', 'missing.hdr']\n", ["environment.source", "'missing.hdr'"]),
+    ("[environment]\ncloud_coverage = [0.2, 1.5]\n", ["environment.cloud_coverage", "0..1"]),
+    ("[environment]\nsaturation = -1\n", ["environment.saturation", "0..4"]),
 ])
 def test_bad_scene_files_name_the_file_key_and_what_is_allowed(tmp_path, body, needles):
     (tmp_path / "bad.toml").write_text(body)
@@ -128,3 +133,25 @@ def test_a_scene_can_extend_another_and_name_a_users_mesh(tmp_path):
     (tmp_path / "missing.toml").write_text('[[objects]]\ncategory = "x"\nmesh = "nope.glb"\nmedium = "floating"\n')
     with pytest.raises(AquaSimError, match="objects\\[0\\].mesh"):
         load_scene("missing", tmp_path)
+
+
+def test_an_environment_is_drawn_last_and_an_hdri_turns_the_sun_lamp_off(tmp_path):
+    """Adding an [environment] to a scene changes nothing else it samples; a map of the user's is found beside it."""
+    (tmp_path / "own.hdr").write_bytes(b"#?RADIANCE\n")
+    (tmp_path / "plain.toml").write_text('extends = "harbor"\n')
+    (tmp_path / "dressed.toml").write_text(
+        'extends = "harbor"\n[environment]\nsource = ["sky", "forest", "own.hdr"]\nrotation_deg = [0.0, 90.0]\n')
+    (tmp_path / "harbor.toml").write_text((SCENES_DIR / "harbor.toml").read_text().split("[environment]")[0])
+    sources = set()
+    for seed in range(12):
+        plain = sample_scene(load_scene("plain", tmp_path), seed, 3, 32, 18)
+        dressed = sample_scene(load_scene("dressed", tmp_path), seed, 3, 32, 18)
+        np.testing.assert_array_equal(plain.cam_poses, dressed.cam_poses)
+        assert [o.summary() for o in plain.objects] == [o.summary() for o in dressed.objects]
+        env = dressed.environment
+        sources.add(env.source)
+        assert 0.0 <= env.rotation_rad <= math.radians(90.0)
+        assert (dressed.light.sun_strength == 0.0) == env.is_hdri
+        assert dressed.light.sun_strength in (0.0, plain.light.sun_strength)
+        assert json.loads(json.dumps(dressed.summary()))["environment"]["source"] == env.source
+    assert sources == {"sky", "forest", str((tmp_path / "own.hdr").resolve())}
