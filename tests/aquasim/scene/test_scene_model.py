@@ -141,13 +141,15 @@ def test_an_environment_is_drawn_last_and_an_hdri_turns_the_sun_lamp_off(tmp_pat
     (tmp_path / "plain.toml").write_text('extends = "harbor"\n')
     (tmp_path / "dressed.toml").write_text(
         'extends = "harbor"\n[environment]\nsource = ["sky", "forest", "own.hdr"]\nrotation_deg = [0.0, 90.0]\n')
-    (tmp_path / "harbor.toml").write_text((SCENES_DIR / "harbor.toml").read_text().split("[environment]")[0])
+    harbor = (SCENES_DIR / "harbor.toml").read_text()
+    start = harbor.index("[environment]")
+    (tmp_path / "harbor.toml").write_text(harbor[:start] + harbor[harbor.index("\n[", start) + 1:])  # without its own
     sources = set()
     for seed in range(12):
         plain = sample_scene(load_scene("plain", tmp_path), seed, 3, 32, 18)
         dressed = sample_scene(load_scene("dressed", tmp_path), seed, 3, 32, 18)
         np.testing.assert_array_equal(plain.cam_poses, dressed.cam_poses)
-        assert [o.summary() for o in plain.objects] == [o.summary() for o in dressed.objects]
+        assert plain.objects and [o.summary() for o in plain.objects] == [o.summary() for o in dressed.objects]
         env = dressed.environment
         sources.add(env.source)
         assert 0.0 <= env.rotation_rad <= math.radians(90.0)
