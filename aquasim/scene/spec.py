@@ -31,6 +31,8 @@ from aquasim.scene.description import (
     Waves,
 )
 from aquasim.scene.objects import CATEGORIES, load_mesh_object, make_object
+from aquasim.scene.shore import GROUNDS, Shore, shore_objects
+from aquasim.scene.shore import KINDS as SHORE_KINDS
 from aquasim.sensors.imu import GRADES, imu_grade
 from aquasim.sensors.streams import frame_timestamps_ns
 from aquasim.sensors.trajectory import camera_poses, default_T_cam0_imu, make_trajectory
@@ -41,8 +43,9 @@ SCENE_CAMERA_CHOICES = (*CAMERA_PLACEMENTS, "either")  # either: each sequence d
 ENVIRONMENT_NAMES = ("sky", *BUNDLED_HDRIS)
 SPECTRA = ("PHILLIPS", "PIERSON_MOSKOWITZ", "JONSWAP", "TEXEL_MARSEN_ARSLOE")
 
-# key -> kind: "range" (number or [low, high]), "int", "colour" (3 ranges), "environment" (a source or a list of
-# sources to draw from), or a tuple of allowed strings.
+# key -> kind: "range" (number or [low, high]), "int", "count" (a count or [low, high]), "colour" (3 ranges),
+# "environment" (a source or a list of sources to draw from), or a tuple of allowed strings (one of them, or a
+# list of them to draw from).
 SCHEMA: dict[str, dict[str, object]] = {
     "water": {"size_m": "range", "grid_step_m": "range", "floor_depth_m": "range", "colour": "colour",
               "absorption_per_m": "range", "turbidity_per_m": "range", "roughness": "range", "ior": "range"},
@@ -54,6 +57,9 @@ SCHEMA: dict[str, dict[str, object]] = {
               "sun_colour": "colour", "sky_strength": "range"},
     "environment": {"source": "environment", "rotation_deg": "range", "exposure_ev": "range", "saturation": "range",
                     "cloud_coverage": "range", "cloud_height_m": "range", "cloud_scale_m": "range"},
+    "shore": {"kind": SHORE_KINDS, "distance_m": "range", "span_deg": "range", "bearing_deg": "range",
+              "height_m": "range", "slope": "range", "width_m": "range", "ground": tuple(GROUNDS), "trees": "count",
+              "buildings": "count"},
     "noise": {"gaussian_sigma": "range", "uniform_amplitude": "range"},
     "imu": {"grade": tuple(GRADES), "rate_hz": "int"},
     "rig": {"camera": SCENE_CAMERA_CHOICES, "fov_deg": "range", "baseline_m": "range", "fps": "range",
@@ -63,7 +69,9 @@ SCHEMA: dict[str, dict[str, object]] = {
 # Keys whose values (every end of a range) must lie in [low, high].
 BOUNDS = {("environment", "exposure_ev"): (-10.0, 10.0), ("environment", "saturation"): (0.0, 4.0),
           ("environment", "cloud_coverage"): (0.0, 1.0), ("environment", "cloud_height_m"): (10.0, 20000.0),
-          ("environment", "cloud_scale_m"): (1.0, 20000.0)}
+          ("environment", "cloud_scale_m"): (1.0, 20000.0), ("shore", "distance_m"): (1.0, 10000.0),
+    ("shore", "span_deg"): (1.0, 360.0), ("shore", "bearing_deg"): (-360.0, 360.0), ("shore", "height_m"): (0.1, 100.0),
+    ("shore", "slope"): (0.02, 5.0), ("shore", "width_m"): (1.0, 1000.0)}
 OBJECT_SCHEMA = {"category": CATEGORIES, "count": "count", "medium": MEDIA, "distance_m": "range", "mesh": "mesh"}
 TOP_LEVEL = {"name", "description", "extends", "objects", *SCHEMA}
 
@@ -177,8 +185,8 @@ def _check_value(path: Path, key: str, value, kind) -> None:
         raise AquaSimError(f"{path}: {key} = {value!r} is not allowed; expected {allowed}")
 
     if isinstance(kind, tuple):
-        if value not in kind:
-            bad("one of " + ", ".join(kind))
+        if not (value in kind or (isinstance(value, list) and value and all(v in kind for v in value))):
+            bad("one of " + ", ".join(kind) + ", or a list of them to draw from")
     elif kind == "int":
         if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
             bad("a positive integer")
@@ -226,11 +234,14 @@ class _Sampler:
 
     def __call__(self, section: str, key: str, default):
         value = self.spec.sections[section].get(key, default)
-        if SCHEMA[section][key] == "environment":
+        kind = SCHEMA[section][key]
+        if kind == "environment" or isinstance(kind, tuple):
             drawn = value[int(self.rng.integers(0, len(value)))] if isinstance(value, list) else value
-        elif SCHEMA[section][key] in ("colour", "vector"):
+        elif kind == "count":
+            drawn = int(self.rng.integers(value[0], value[1] + 1)) if isinstance(value, list) else int(value)
+        elif kind in ("colour", "vector"):
             drawn = [self._range(channel) for channel in value]
-        elif SCHEMA[section][key] in ("range", "int"):
+        elif kind in ("range", "int"):
             drawn = self._range(value)
         else:
             drawn = value
@@ -303,9 +314,12 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
     cam_poses = np.stack([camera_poses(trajectory, T_cam0_imu, times), camera_poses(trajectory, T_cam1_imu, times)])
     objects = _place_objects(spec, rng, cam_poses[0, 0], heading, intrinsics, floor_depth)
     imu = imu_grade(draw("imu", "grade", "mid"), int(draw("imu", "rate_hz", default_imu_rate(fps))))
-    environment = _environment(spec, draw)  # drawn last: scenes without one sample what they sampled before
+    # Drawn last, so that a scene without an environment or a shore samples what it sampled before they existed.
+    environment = _environment(spec, draw)
     if environment.is_hdri:
         light = replace(light, sun_strength=0.0)  # the map holds its own sun
+    shore = _shore(draw, rng, heading)
+    objects += shore_objects(shore, FIRST_OBJECT_ID + len(objects), floor_depth)
     return SceneDescription(
         name=spec.name, seed=seed, fps=fps, intrinsics=intrinsics, cam_poses=cam_poses, light=light,
         environment=environment, water=water, floor=Floor(depth_m=floor_depth), objects=objects, noise=noise,
@@ -329,6 +343,25 @@ def _environment(spec: SceneSpec, draw) -> Environment:
         cloud_coverage=draw("environment", "cloud_coverage", defaults.cloud_coverage),
         cloud_height_m=draw("environment", "cloud_height_m", defaults.cloud_height_m),
         cloud_scale_m=draw("environment", "cloud_scale_m", defaults.cloud_scale_m),
+    )
+
+
+def _shore(draw, rng, heading: float) -> Shore:
+    """The land around the water; its bearing is relative to the rig's heading (0: straight ahead)."""
+    defaults = Shore()
+    kind = draw("shore", "kind", "none")
+    return Shore(
+        kind=kind,
+        distance_m=draw("shore", "distance_m", defaults.distance_m),
+        span_rad=math.radians(draw("shore", "span_deg", 360.0)),
+        bearing_rad=heading + math.radians(draw("shore", "bearing_deg", 0.0)),
+        height_m=draw("shore", "height_m", defaults.height_m),
+        slope=draw("shore", "slope", defaults.slope),
+        width_m=draw("shore", "width_m", defaults.width_m),
+        ground=draw("shore", "ground", defaults.ground),
+        trees=draw("shore", "trees", 0),
+        buildings=draw("shore", "buildings", 0),
+        seed=int(rng.integers(0, 2**31 - 1)) if kind != "none" else 0,
     )
 
 

@@ -70,7 +70,8 @@ def test_the_bright_spot_of_a_map_reflects_where_the_mirror_direction_projects(r
     brightness = np.where(water, frame["rgb"].astype(float).sum(-1), -1.0)
     assert brightness.max() > 600  # a saturated highlight, not the dim rest of the map
     rows, cols = np.nonzero(brightness >= 0.9 * brightness.max())  # the spot's image is a few pixels wide
-    assert math.hypot(cols.mean() - expected[0, 0], rows.mean() - expected[0, 1]) <= 1.5, (cols, rows, expected)  # 0.7 and 0.3 px measured
+    miss = math.hypot(cols.mean() - expected[0, 0], rows.mean() - expected[0, 1])
+    assert miss <= 1.5, (cols, rows, expected)  # 0.7 and 0.3 px measured
 
 
 def _mean_abs(a, b) -> float:

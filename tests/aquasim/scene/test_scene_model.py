@@ -142,8 +142,10 @@ def test_an_environment_is_drawn_last_and_an_hdri_turns_the_sun_lamp_off(tmp_pat
     (tmp_path / "dressed.toml").write_text(
         'extends = "harbor"\n[environment]\nsource = ["sky", "forest", "own.hdr"]\nrotation_deg = [0.0, 90.0]\n')
     harbor = (SCENES_DIR / "harbor.toml").read_text()
-    start = harbor.index("[environment]")
-    (tmp_path / "harbor.toml").write_text(harbor[:start] + harbor[harbor.index("\n[", start) + 1:])  # without its own
+    for section in ("[environment]", "[shore]"):  # harbor without its own (the shore is drawn after the environment)
+        start = harbor.index(section)
+        harbor = harbor[:start] + harbor[harbor.index("\n[", start) + 1:]
+    (tmp_path / "harbor.toml").write_text(harbor)
     sources = set()
     for seed in range(12):
         plain = sample_scene(load_scene("plain", tmp_path), seed, 3, 32, 18)
