@@ -1,4 +1,4 @@
-"""`aquasim` command line: render, scenes, show, preview, export, dataset build/plan, validate, merge."""
+"""`aquasim` command line: render, scenes, show, preview, view, export, dataset build/plan, validate, merge."""
 
 from __future__ import annotations
 
@@ -22,6 +22,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
+def _add_sequence_options(parser: argparse.ArgumentParser) -> None:
+    """The options that fix how a sequence looks, shared by `render` and `export blend` so both draw the same one."""
+    parser.add_argument("--preset", default="preview", choices=list(PRESETS), help="quality preset (default preview)")
+    parser.add_argument("--engine", choices=ENGINES, help="render engine (default cycles)")
+    parser.add_argument("--device", choices=DEVICES, help="cpu, gpu (CUDA/OptiX/HIP/oneAPI/Metal) or auto (default)")
+    parser.add_argument("--samples", type=int, help="samples per pixel (overrides the preset)")
+    parser.add_argument("--resolution", help="WIDTHxHEIGHT (overrides the preset), e.g. 960x540")
+    parser.add_argument("--camera", choices=CAMERA_PLACEMENTS, help="rig above or below the water (default: scene's)")
+    parser.add_argument("--baseline", type=float, help="stereo baseline in metres (default: scene's, 0.12)")
+    parser.add_argument("--fov", type=float, help="horizontal field of view in degrees (default: scene's)")
+    parser.add_argument("--fps", type=float, help="frame rate (default: scene's, 30)")
+    parser.add_argument("--camera-offset", help="X,Y,Z: the stereo rig's centre in the IMU frame, metres "
+                                                "(x forward, y left, z up; default 0.05,0,0)")
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="aquasim", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -32,17 +47,7 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("--out", type=Path, required=True, help="dataset root directory")
     render.add_argument("--seed", type=int, default=0, help="job seed; each sequence derives its own (default 0)")
     render.add_argument("--sequences", type=int, default=1, help="number of sequences (default 1)")
-    render.add_argument("--preset", default="preview", choices=list(PRESETS), help="quality preset (default preview)")
-    render.add_argument("--engine", choices=ENGINES, help="render engine (default cycles)")
-    render.add_argument("--device", choices=DEVICES, help="cpu, gpu (CUDA/OptiX/HIP/oneAPI/Metal) or auto (default)")
-    render.add_argument("--samples", type=int, help="samples per pixel (overrides the preset)")
-    render.add_argument("--resolution", help="WIDTHxHEIGHT (overrides the preset), e.g. 960x540")
-    render.add_argument("--camera", choices=CAMERA_PLACEMENTS, help="rig above or below the water (default: scene's)")
-    render.add_argument("--baseline", type=float, help="stereo baseline in metres (default: scene's, 0.12)")
-    render.add_argument("--fov", type=float, help="horizontal field of view in degrees (default: scene's)")
-    render.add_argument("--fps", type=float, help="frame rate (default: scene's, 30)")
-    render.add_argument("--camera-offset", help="X,Y,Z: the stereo rig's centre in the IMU frame, metres "
-                                                "(x forward, y left, z up; default 0.05,0,0)")
+    _add_sequence_options(render)
     render.add_argument("--virtual-labels", action="store_true",
                         help="also write virtual_labels: the object each virtual pixel's reflection/refraction shows")
     render.add_argument("--overwrite", action="store_true", help="replace an output made with other parameters")
@@ -58,11 +63,30 @@ def _build_parser() -> argparse.ArgumentParser:
     preview.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
     preview.add_argument("--out", type=Path, help="output directory (default: DATASET/preview)")
 
-    export = commands.add_parser("export", help="export a sequence for other tools")
-    export.add_argument("format", choices=["euroc"], help="euroc: the EuRoC ASL layout (mav0/...)")
-    export.add_argument("sequence", type=Path, help="a sequence directory, e.g. DATASET/harbor/seq_0000")
-    export.add_argument("out", type=Path, help="output directory (mav0/ is written inside)")
-    export.add_argument("--colour", action="store_true", help="keep sRGB colour images (EuRoC's are grayscale)")
+    view = commands.add_parser("view", help="look at a sequence of a dataset in Rerun (or write a .rrd recording)")
+    view.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
+    view.add_argument("--sequence", help="sequence id, e.g. harbor/seq_0000 (default: the first)")
+    view.add_argument("--out", type=Path, help="write a Rerun recording FILE.rrd instead of opening the viewer")
+    view.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+
+    export = commands.add_parser("export", help="export for other tools: euroc, rosbag (ROS 2), blend (Blender)")
+    formats = export.add_subparsers(dest="format", required=True, parser_class=_Parser)
+    euroc = formats.add_parser("euroc", help="the EuRoC ASL layout (mav0/...)")
+    euroc.add_argument("sequence", type=Path, help="a sequence directory, e.g. DATASET/harbor/seq_0000")
+    euroc.add_argument("out", type=Path, help="output directory (mav0/ is written inside)")
+    euroc.add_argument("--colour", action="store_true", help="keep sRGB colour images (EuRoC's are grayscale)")
+    rosbag = formats.add_parser("rosbag", help="a ROS 2 bag (MCAP) of the images, camera info, IMU and ground truth")
+    rosbag.add_argument("sequence", type=Path, help="a sequence directory, e.g. DATASET/harbor/seq_0000")
+    rosbag.add_argument("out", type=Path, help="the bag: a directory holding metadata.yaml and one .mcap file")
+    rosbag.add_argument("--mask", action="store_true", help="also write /cam0/mask (mono8, 255 = virtual)")
+    rosbag.add_argument("--overwrite", action="store_true", help="replace an existing bag at OUT")
+    blend = formats.add_parser("blend", help="the sequence `aquasim render` draws, as a .blend to open in Blender")
+    blend.add_argument("--scene", required=True, help="scene name (see `aquasim scenes`)")
+    blend.add_argument("--n", type=int, default=120, help="frames (default 120)")
+    blend.add_argument("--seed", type=int, default=0, help="job seed, as for `aquasim render`: its seq_0000 (default 0)")
+    blend.add_argument("--out", type=Path, required=True, help="the .blend file to write")
+    _add_sequence_options(blend)
+    blend.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
 
     dataset = commands.add_parser("dataset", help="multi-scene datasets from a config (configs/dataset/*.toml)")
     dataset_commands = dataset.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)
@@ -92,8 +116,9 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _render(args) -> int:
-    from aquasim.render.jobs import RenderJob, render_job
+def _render_job(args, sequences: int, virtual_labels: bool = False):
+    """The RenderJob the sequence options describe (render's, and export blend's with one sequence)."""
+    from aquasim.render.jobs import RenderJob
 
     width, height = parse_resolution(args.resolution) if args.resolution else (None, None)
     offset = None
@@ -105,11 +130,18 @@ def _render(args) -> int:
                                "e.g. 0.05,0,0.1") from None
     settings = preset(args.preset, engine=args.engine, samples=args.samples, width=width, height=height,
                       device=args.device)
-    job = RenderJob(scene=args.scene, n_frames=args.n, sequences=args.sequences, seed=args.seed,
-                    preset=args.preset, settings=settings, camera=args.camera, virtual_labels=args.virtual_labels,
-                    rig={key: value for key, value in (("baseline_m", args.baseline), ("fov_deg", args.fov),
-                                                       ("fps", args.fps), ("camera_offset_m", offset))
-                         if value is not None})
+    return RenderJob(scene=args.scene, n_frames=args.n, sequences=sequences, seed=args.seed,
+                     preset=args.preset, settings=settings, camera=args.camera,
+                     virtual_labels=virtual_labels,
+                     rig={key: value for key, value in (("baseline_m", args.baseline), ("fov_deg", args.fov),
+                                                        ("fps", args.fps), ("camera_offset_m", offset))
+                          if value is not None})
+
+
+def _render(args) -> int:
+    from aquasim.render.jobs import render_job
+
+    job = _render_job(args, args.sequences, args.virtual_labels)
     command = "aquasim " + shlex.join(sys.argv[1:])
     manifest = render_job(job, args.out, overwrite=args.overwrite, command=command)
     print(f"wrote {manifest}")
@@ -154,9 +186,28 @@ def _preview(args) -> int:
 
 
 def _export(args) -> int:
-    from aquasim.sensors.euroc import export_euroc
+    if args.format == "euroc":
+        from aquasim.sensors.euroc import export_euroc
 
-    print(f"wrote {export_euroc(args.sequence, args.out, grayscale=not args.colour)}")
+        print(f"wrote {export_euroc(args.sequence, args.out, grayscale=not args.colour)}")
+    elif args.format == "rosbag":
+        from aquasim.sensors.rosbag import export_rosbag
+
+        bag = export_rosbag(args.sequence, args.out, mask=args.mask, overwrite=args.overwrite)
+        print(f"wrote {bag}; play it: ros2 bag play {bag}")
+    else:
+        from aquasim.render.blend_export import export_blend
+
+        blend = export_blend(_render_job(args, sequences=1), args.out, overwrite=args.overwrite)
+        print(f"wrote {blend}; open it: blender {blend} (dataset frame i is Blender frame i + 1)")
+    return 0
+
+
+def _view(args) -> int:
+    from aquasim.dataset.rerun_view import view_sequence
+
+    written = view_sequence(args.dataset, args.sequence, args.out, overwrite=args.overwrite)
+    print(f"wrote {written}; open it: rerun {written}" if written else "sent the sequence to the Rerun viewer")
     return 0
 
 
@@ -217,7 +268,7 @@ def _merge(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     try:
-        handlers = {"render": _render, "scenes": _scenes, "show": _show, "preview": _preview, "export": _export,
+        handlers = {"render": _render, "scenes": _scenes, "show": _show, "preview": _preview, "view": _view, "export": _export,
                     "dataset": _dataset, "validate": _validate, "merge": _merge}
         return handlers[args.command](args)
     except AquaSimError as exc:

@@ -114,6 +114,20 @@ def _render_to_files(scene, exr_path: Path | None, png_path: Path | None) -> Non
         result.save_render(str(png_path), scene=scene)
 
 
+def configure_colour_render(built: BuiltScene, seed: int, region: tuple[int, int, int, int] | None = None) -> None:
+    """Every render setting of the colour image, so a saved .blend renders what render_view does."""
+    scene, settings = built.scene, built.settings
+    _configure_common(built, seed, region)
+    _enable_ground_truth_passes(scene.view_layers[0], False)
+    if settings.engine == "cycles":
+        _configure_cycles(scene, settings, settings.samples, settings.denoise, settings.max_bounces,
+                          built.compute_device)
+    else:
+        scene.render.engine = "BLENDER_EEVEE"
+        scene.eevee.taa_render_samples = settings.samples
+    scene.cycles.filter_width = 1.5  # Blender's default pixel filter for the colour image
+
+
 def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path: Path,
                 ground_truth: bool = True, virtual_source: bool = False,
                 region: tuple[int, int, int, int] | None = None) -> dict[str, np.ndarray]:
@@ -124,20 +138,12 @@ def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path:
     region=(x0, y0, x1, y1) renders and returns only those pixels (bench/render_quality.py's costly reference).
     """
     scene, settings = built.scene, built.settings
-    _configure_common(built, seed, region)
     scene.camera = built.cameras[camera]
     scene.frame_set(blender_frame(frame))
     with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, blender_output_to(log_path):
         exr, png = Path(scratch) / "passes.exr", Path(scratch) / "rgb.png"
         layer = scene.view_layers[0]
-        _enable_ground_truth_passes(layer, False)
-        if settings.engine == "cycles":
-            _configure_cycles(scene, settings, settings.samples, settings.denoise, settings.max_bounces,
-                              built.compute_device)
-        else:
-            scene.render.engine = "BLENDER_EEVEE"
-            scene.eevee.taa_render_samples = settings.samples
-        scene.cycles.filter_width = 1.5  # Blender's default pixel filter for the colour image
+        configure_colour_render(built, seed, region)
         _render_to_files(scene, None, png)
         rgb = cv2.imread(str(png), cv2.IMREAD_COLOR)[..., ::-1].copy()
         if not ground_truth:
