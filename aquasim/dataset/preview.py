@@ -46,9 +46,16 @@ def _margin_text(scene: dict, height: int) -> np.ndarray:
                   f"turbidity {water.get('turbidity_per_m', 0):.3f}/m", f"floor {water.get('floor_depth_m', 0):.1f} m"]
     if waves:
         lines += [f"waves {waves.get('height_m', 0):.2f} m", f"spectrum {waves.get('spectrum', '')}"]
-    if light:
+    environment = scene.get("environment") or {}
+    if environment.get("source", "sky") != "sky":
+        lines.append(f"environment {Path(environment['source']).stem}")
+    elif light:
         lines += [f"sun elevation {light.get('sun_elevation_deg', 0):.0f} deg",
-                  f"sun {light.get('sun_strength', 0):.1f} W/m2"]
+                  f"sun {light.get('sun_strength', 0):.1f} W/m2",
+                  f"clouds {environment.get('cloud_coverage', 0):.0%}"]
+    shore = drawn.get("shore", {})
+    if shore.get("kind", "none") != "none":
+        lines.append(f"shore {shore['kind']} at {shore.get('distance_m', 0):.0f} m")
     lines.append(f"{len(scene.get('objects', []))} objects")
     panel = np.full((height, MARGIN, 3), 255, np.uint8)
     for i, line in enumerate(lines):

@@ -113,12 +113,19 @@ class ImageNoise:
     uniform_amplitude: float = 0.0
 
 
+#: Procedural surface patterns: none, mottled noise, paint worn through to primer, wood grain, rust patches.
+PATTERNS = ("none", "noise", "wear", "grain", "rust")
+
+
 @dataclass(frozen=True)
 class Material:
     name: str
     base_color: tuple[float, float, float]
     roughness: float = 0.5
     metallic: float = 0.0
+    pattern: str = "none"  # one of PATTERNS
+    pattern_strength: float = 0.0  # 0 plain .. 1 the pattern at full contrast
+    pattern_scale_m: float = 0.5  # the pattern's feature size on the object
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,6 +152,7 @@ class SceneObject:
             "medium": self.medium,
             "poses": [np.round(p, 6).tolist() for p in self.poses],
             "extent_m": np.round(np.ptp(self.vertices, axis=0), 4).tolist(),
+            "materials": [asdict(m) for m in self.materials],
         }
 
 

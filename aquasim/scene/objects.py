@@ -202,6 +202,35 @@ def repaint(material: Material, rng: np.random.Generator) -> Material:
     return replace(material, base_color=tuple(round(float(c), 4) for c in colour))
 
 
+#: A material's default pattern, by a word in its name: wood shows grain, steel rusts, paint wears.
+PATTERN_WORDS = (("grain", ("wood", "teak", "plank", "oar", "deck", "bench")),
+                 ("rust", ("steel", "iron", "chain", "anchor", "wire", "metal", "rail")),
+                 ("wear", ("paint", "hull", "cabin", "stripe", "board", "body", "accent", "drums", "pontoon")))
+
+
+def default_pattern(material: Material) -> str:
+    """The pattern that looks like the thing: by the material's name, mottled noise when nothing matches."""
+    name = material.name.lower()
+    return next((pattern for pattern, words in PATTERN_WORDS if any(w in name for w in words)), "noise")
+
+
+def vary_material(material: Material, rng: np.random.Generator, ranges: dict) -> Material:
+    """The material as one sequence shows it: brightness and roughness jittered, its pattern at a drawn strength.
+
+    ranges holds [materials] values of a scene file (a number or [low, high] each); absent keys change nothing.
+    """
+    def draw(key, default):
+        value = ranges.get(key, default)
+        return float(rng.uniform(*value)) if isinstance(value, list) else float(value)
+
+    value = draw("value_jitter", 1.0)
+    colour = tuple(round(float(np.clip(c * value, 0.0, 1.0)), 4) for c in material.base_color)
+    roughness = round(float(np.clip(material.roughness + draw("roughness_jitter", 0.0), 0.02, 1.0)), 4)
+    return replace(material, base_color=colour, roughness=roughness, pattern=default_pattern(material),
+                   pattern_strength=round(draw("pattern_strength", 0.0), 4),
+                   pattern_scale_m=round(draw("pattern_scale_m", 0.5), 4))
+
+
 def load_mesh_object(path: Path | str, instance_id: int, category: str, medium: str, poses: np.ndarray,
                      rng: np.random.Generator, scale=(1.0, 1.0, 1.0), paint: tuple[str, ...] = (),
                      smooth: bool = False, up: str | None = None) -> SceneObject:

@@ -30,7 +30,7 @@ from aquasim.scene.description import (
     Water,
     Waves,
 )
-from aquasim.scene.objects import CATEGORIES, load_mesh_object, make_object
+from aquasim.scene.objects import CATEGORIES, load_mesh_object, make_object, vary_material
 from aquasim.scene.shore import GROUNDS, Shore, shore_objects
 from aquasim.scene.shore import KINDS as SHORE_KINDS
 from aquasim.sensors.imu import GRADES, imu_grade
@@ -60,6 +60,8 @@ SCHEMA: dict[str, dict[str, object]] = {
     "shore": {"kind": SHORE_KINDS, "distance_m": "range", "span_deg": "range", "bearing_deg": "range",
               "height_m": "range", "slope": "range", "width_m": "range", "ground": tuple(GROUNDS), "trees": "count",
               "buildings": "count"},
+    "materials": {"value_jitter": "range", "roughness_jitter": "range", "pattern_strength": "range",
+                  "pattern_scale_m": "range"},
     "noise": {"gaussian_sigma": "range", "uniform_amplitude": "range"},
     "imu": {"grade": tuple(GRADES), "rate_hz": "int"},
     "rig": {"camera": SCENE_CAMERA_CHOICES, "fov_deg": "range", "baseline_m": "range", "fps": "range",
@@ -71,7 +73,9 @@ BOUNDS = {("environment", "exposure_ev"): (-10.0, 10.0), ("environment", "satura
           ("environment", "cloud_coverage"): (0.0, 1.0), ("environment", "cloud_height_m"): (10.0, 20000.0),
           ("environment", "cloud_scale_m"): (1.0, 20000.0), ("shore", "distance_m"): (1.0, 10000.0),
     ("shore", "span_deg"): (1.0, 360.0), ("shore", "bearing_deg"): (-360.0, 360.0), ("shore", "height_m"): (0.1, 100.0),
-    ("shore", "slope"): (0.02, 5.0), ("shore", "width_m"): (1.0, 1000.0)}
+    ("shore", "slope"): (0.02, 5.0), ("shore", "width_m"): (1.0, 1000.0),
+    ("materials", "value_jitter"): (0.0, 4.0), ("materials", "roughness_jitter"): (-1.0, 1.0),
+    ("materials", "pattern_strength"): (0.0, 1.0), ("materials", "pattern_scale_m"): (0.001, 100.0)}
 OBJECT_SCHEMA = {"category": CATEGORIES, "count": "count", "medium": MEDIA, "distance_m": "range", "mesh": "mesh"}
 TOP_LEVEL = {"name", "description", "extends", "objects", *SCHEMA}
 
@@ -389,6 +393,9 @@ def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsic
                                          group["medium"], np.eye(4)[None], object_rng)
             else:
                 shape = make_object(group["category"], FIRST_OBJECT_ID, group["medium"], np.eye(4)[None], object_rng)
+            if spec.sections["materials"]:  # drawn from the object's own generator: the rest is unchanged
+                shape = replace(shape, materials=tuple(vary_material(m, object_rng, spec.sections["materials"])
+                                                       for m in shape.materials))
             radius = 0.5 * float(np.hypot(*np.ptp(shape.vertices[:, :2], axis=0)))
             for _attempt in range(100):
                 distance = float(rng.uniform(lo, hi))

@@ -249,8 +249,52 @@ def _surface_material(material: Material) -> bpy.types.Material:
     mat = bpy.data.materials.new(material.name)
     tree = _node_tree(mat)
     output = tree.nodes.new("ShaderNodeOutputMaterial")
-    tree.links.new(_principled(tree, material).outputs["BSDF"], output.inputs["Surface"])
+    bsdf = _principled(tree, material)
+    if material.pattern != "none" and material.pattern_strength > 0.0:
+        _add_pattern(tree, bsdf, material)
+    tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
     return mat
+
+
+#: What a pattern blends in where it shows: (colour, or None for the base colour darkened; roughness added).
+PATTERN_LOOKS = {"noise": (None, 0.1), "wear": ((0.30, 0.30, 0.29), 0.3), "grain": (None, 0.05),
+                 "rust": ((0.23, 0.08, 0.03), 0.45)}
+
+
+def _add_pattern(tree, bsdf, material: Material) -> None:
+    """A procedural pattern in object space (it moves with the object): where it shows, the colour blends
+    towards the pattern's colour and the surface roughens, both by the material's pattern strength."""
+    coordinates = tree.nodes.new("ShaderNodeTexCoord")
+    scaled = tree.nodes.new("ShaderNodeMapping")
+    scaled.inputs["Scale"].default_value = (1.0 / material.pattern_scale_m,) * 3
+    tree.links.new(coordinates.outputs["Object"], scaled.inputs["Vector"])
+    if material.pattern == "grain":
+        texture = tree.nodes.new("ShaderNodeTexWave")
+        texture.wave_type, texture.bands_direction = "BANDS", "X"
+        texture.inputs["Distortion"].default_value = 6.0
+        texture.inputs["Detail"].default_value = 2.0
+        edges = (0.2, 0.8)
+    else:
+        texture = tree.nodes.new("ShaderNodeTexNoise")
+        texture.inputs["Detail"].default_value = 6.0 if material.pattern == "noise" else 8.0
+        edges = {"noise": (0.3, 0.7), "wear": (0.52, 0.56), "rust": (0.5, 0.62)}[material.pattern]  # noise ~ 0.5
+    tree.links.new(scaled.outputs["Vector"], texture.inputs["Vector"])
+    where = tree.nodes.new("ShaderNodeMapRange")
+    where.inputs["From Min"].default_value, where.inputs["From Max"].default_value = edges
+    where.inputs["To Max"].default_value = material.pattern_strength
+    tree.links.new(texture.outputs["Fac"], where.inputs["Value"])
+    colour, roughen = PATTERN_LOOKS[material.pattern]
+    mix = tree.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    mix.inputs["A"].default_value = (*material.base_color, 1.0)
+    mix.inputs["B"].default_value = (*(colour or tuple(0.45 * c for c in material.base_color)), 1.0)
+    tree.links.new(where.outputs["Result"], mix.inputs["Factor"])
+    tree.links.new(mix.outputs["Result"], bsdf.inputs["Base Color"])
+    rough = tree.nodes.new("ShaderNodeMapRange")
+    rough.inputs["To Min"].default_value = material.roughness
+    rough.inputs["To Max"].default_value = min(1.0, material.roughness + roughen)
+    tree.links.new(where.outputs["Result"], rough.inputs["Value"])
+    tree.links.new(rough.outputs["Result"], bsdf.inputs["Roughness"])
 
 
 #: Name of the Value node in each water material that multiplies its volume densities.
