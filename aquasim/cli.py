@@ -268,7 +268,8 @@ def _merge(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     try:
-        handlers = {"render": _render, "scenes": _scenes, "show": _show, "preview": _preview, "view": _view, "export": _export,
+        handlers = {"render": _render, "scenes": _scenes, "show": _show, "preview": _preview, "view": _view,
+                    "export": _export,
                     "dataset": _dataset, "validate": _validate, "merge": _merge}
         return handlers[args.command](args)
     except AquaSimError as exc:

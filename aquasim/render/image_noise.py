@@ -1,19 +1,57 @@
-"""Sensor noise on the rendered 8-bit colour image (the paper's white and Gaussian noise)."""
+"""What the camera does to the rendered 8-bit colour image: exposure, white balance, a physical sensor's noise
+(photon shot noise, read noise, row noise), the paper's Gaussian and uniform noise, and JPEG compression."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from aquasim.scene.description import ImageNoise
 
+IDENTITY = ImageNoise()
+
+
+def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
+    return np.where(encoded <= 0.04045, encoded / 12.92, ((encoded + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(linear: np.ndarray) -> np.ndarray:
+    return np.where(linear <= 0.0031308, linear * 12.92, 1.055 * np.power(linear, 1 / 2.4) - 0.055)
+
+
+def recorded_image(rgb: np.ndarray, noise: ImageNoise, sequence_seed: int, frame: int, camera: int) -> np.ndarray:
+    """The image a sequence's camera writes for one rendered view: its noise drawn from its own seed, so a frame
+    renders the same bytes whichever worker renders it, in whatever order."""
+    return add_image_noise(rgb, noise, np.random.default_rng(np.random.SeedSequence([sequence_seed, 2, frame, camera])))
+
 
 def add_image_noise(rgb: np.ndarray, noise: ImageNoise, rng: np.random.Generator) -> np.ndarray:
-    """rgb plus i.i.d. Gaussian (sigma) and uniform (+-amplitude) noise per pixel and channel, clipped to 8 bits."""
-    if noise.gaussian_sigma <= 0 and noise.uniform_amplitude <= 0:
+    """The image as the camera records it; with the default ImageNoise, rgb itself.
+
+    The sensor works on linear light: the 8-bit sRGB image is decoded, scaled by exposure and white balance,
+    turned into electrons (full_well_e at white), given Poisson shot noise and Gaussian read and row noise,
+    and encoded again; Gaussian (sigma) and uniform (+-amplitude) noise are then added in 8-bit levels.
+    """
+    if noise == IDENTITY:
         return rgb
-    noisy = rgb.astype(np.float64)
+    image = rgb.astype(np.float64)
+    gains = 2.0 ** noise.exposure_ev * np.asarray(noise.white_balance, float)
+    if noise.full_well_e > 0 or np.any(gains != 1.0):
+        linear = srgb_to_linear(image / 255.0) * gains
+        if noise.full_well_e > 0:
+            electrons = rng.poisson(np.clip(linear, 0.0, 1.0) * noise.full_well_e).astype(np.float64)
+            electrons += rng.normal(0.0, noise.read_noise_e, size=rgb.shape) if noise.read_noise_e > 0 else 0.0
+            if noise.row_noise_e > 0:
+                electrons += rng.normal(0.0, noise.row_noise_e, size=(rgb.shape[0], 1, rgb.shape[2]))
+            linear = electrons / noise.full_well_e
+        image = 255.0 * linear_to_srgb(np.clip(linear, 0.0, 1.0))
     if noise.gaussian_sigma > 0:
-        noisy += rng.normal(0.0, noise.gaussian_sigma, size=rgb.shape)
+        image += rng.normal(0.0, noise.gaussian_sigma, size=rgb.shape)
     if noise.uniform_amplitude > 0:
-        noisy += rng.uniform(-noise.uniform_amplitude, noise.uniform_amplitude, size=rgb.shape)
-    return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+        image += rng.uniform(-noise.uniform_amplitude, noise.uniform_amplitude, size=rgb.shape)
+    out = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    if noise.jpeg_quality > 0:
+        ok, encoded = cv2.imencode(".jpg", np.ascontiguousarray(out[..., ::-1]),
+                                   [cv2.IMWRITE_JPEG_QUALITY, int(noise.jpeg_quality)])
+        out = cv2.imdecode(encoded, cv2.IMREAD_COLOR)[..., ::-1].copy()
+    return out

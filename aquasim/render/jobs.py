@@ -22,7 +22,7 @@ from aquasim.contract.layout import CAMERAS, assign_splits, frame_files, sequenc
 from aquasim.errors import AquaSimError
 from aquasim.progress import Progress
 from aquasim.render import passes
-from aquasim.render.image_noise import add_image_noise
+from aquasim.render.image_noise import recorded_image
 from aquasim.render.settings import RenderSettings, with_added_fields
 from aquasim.scene.camera import StereoRig
 from aquasim.scene.description import SceneDescription
@@ -192,8 +192,7 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
             for c, cam in enumerate(CAMERAS):
                 out = render_view(built, c, i, seed=desc.seed, log_path=seq_dir / "blender.log",
                                   virtual_source=virtual_labels)
-                noise_rng = np.random.default_rng(np.random.SeedSequence([desc.seed, 2, i, c]))
-                out["rgb"] = add_image_noise(out["rgb"], desc.noise, noise_rng)
+                out["rgb"] = recorded_image(out["rgb"], desc.noise, desc.seed, i, c)
                 write_frame(root, files[cam], out)
             if progress:
                 progress.advance(note=f"{seq_id} ")

@@ -107,10 +107,18 @@ class Environment:
 
 @dataclass(frozen=True)
 class ImageNoise:
-    """Sensor noise added to the 8-bit colour image: Gaussian (sigma) and uniform (+-amplitude), in levels."""
+    """What the camera does to the rendered image: exposure and white balance, photon shot noise, read and row
+    noise (in electrons, for a sensor whose full well is full_well_e), Gaussian and uniform noise (in 8-bit
+    levels) and a JPEG round trip. The defaults change nothing."""
 
     gaussian_sigma: float = 0.0
     uniform_amplitude: float = 0.0
+    full_well_e: float = 0.0  # electrons at white; 0 turns the shot, read and row noise off
+    read_noise_e: float = 0.0  # per pixel and channel
+    row_noise_e: float = 0.0  # one offset per row and channel (a rolling readout's banding)
+    exposure_ev: float = 0.0  # the image's linear values x 2**exposure_ev before the sensor
+    white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0)  # per-channel gain on the linear values
+    jpeg_quality: int = 0  # 1..100 compresses and decodes the colour image (the files stay PNG); 0 does not
 
 
 #: Procedural surface patterns: none, mottled noise, paint worn through to primer, wood grain, rust patches.
@@ -176,6 +184,7 @@ class SceneDescription:
     objects: tuple[SceneObject, ...] = ()
     parameters: dict = field(default_factory=dict)  # the sampled scene-file values, for scene.json
     noise: ImageNoise = field(default_factory=ImageNoise)
+    shutter: float = 0.0  # the fraction of a frame interval the shutter is open, centred on the frame; 0: no blur
     trajectory: WaveTrajectory | None = None  # the rig's motion; with imu, the sensor streams are written
     imu: ImuConfig | None = None
 
@@ -203,6 +212,7 @@ class SceneDescription:
             "light": asdict(self.light),
             "environment": asdict(self.environment),
             "noise": asdict(self.noise),
+            "shutter": self.shutter,
             "intrinsics": asdict(self.intrinsics),
             "camera_poses_T_world_cam": {
                 f"cam{c}": [np.round(p, 9).tolist() for p in self.cam_poses[c]] for c in range(2)

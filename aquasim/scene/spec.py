@@ -62,11 +62,12 @@ SCHEMA: dict[str, dict[str, object]] = {
               "buildings": "count"},
     "materials": {"value_jitter": "range", "roughness_jitter": "range", "pattern_strength": "range",
                   "pattern_scale_m": "range"},
-    "noise": {"gaussian_sigma": "range", "uniform_amplitude": "range"},
+    "noise": {"gaussian_sigma": "range", "uniform_amplitude": "range", "full_well_e": "range", "read_noise_e": "range",
+              "row_noise_e": "range", "exposure_ev": "range", "white_balance": "gains", "jpeg_quality": "count"},
     "imu": {"grade": tuple(GRADES), "rate_hz": "int"},
     "rig": {"camera": SCENE_CAMERA_CHOICES, "fov_deg": "range", "baseline_m": "range", "fps": "range",
             "above_height_m": "range", "above_pitch_deg": "range", "below_depth_m": "range",
-            "below_pitch_deg": "range", "speed_m_s": "range", "camera_offset_m": "vector"},
+            "below_pitch_deg": "range", "speed_m_s": "range", "camera_offset_m": "vector", "shutter": "range"},
 }
 # Keys whose values (every end of a range) must lie in [low, high].
 BOUNDS = {("environment", "exposure_ev"): (-10.0, 10.0), ("environment", "saturation"): (0.0, 4.0),
@@ -75,7 +76,9 @@ BOUNDS = {("environment", "exposure_ev"): (-10.0, 10.0), ("environment", "satura
     ("shore", "span_deg"): (1.0, 360.0), ("shore", "bearing_deg"): (-360.0, 360.0), ("shore", "height_m"): (0.1, 100.0),
     ("shore", "slope"): (0.02, 5.0), ("shore", "width_m"): (1.0, 1000.0),
     ("materials", "value_jitter"): (0.0, 4.0), ("materials", "roughness_jitter"): (-1.0, 1.0),
-    ("materials", "pattern_strength"): (0.0, 1.0), ("materials", "pattern_scale_m"): (0.001, 100.0)}
+    ("materials", "pattern_strength"): (0.0, 1.0), ("materials", "pattern_scale_m"): (0.001, 100.0),
+    ("noise", "full_well_e"): (0.0, 1e7), ("noise", "read_noise_e"): (0.0, 1e4), ("noise", "row_noise_e"): (0.0, 1e4),
+    ("noise", "exposure_ev"): (-10.0, 10.0), ("noise", "jpeg_quality"): (0, 100), ("rig", "shutter"): (0.0, 1.0)}
 OBJECT_SCHEMA = {"category": CATEGORIES, "count": "count", "medium": MEDIA, "distance_m": "range", "mesh": "mesh"}
 TOP_LEVEL = {"name", "description", "extends", "objects", *SCHEMA}
 
@@ -221,6 +224,13 @@ def _check_value(path: Path, key: str, value, kind) -> None:
             bad("three components (x forward, y left, z up), each a number or [low, high]")
         for component in value:
             _check_value(path, key, component, "range")
+    elif kind == "gains":
+        if not (isinstance(value, list) and len(value) == 3):
+            bad("three channel gains (red, green, blue), each a number or [low, high] in 0.25..4")
+        for channel in value:
+            _check_value(path, key, channel, "range")
+            if not all(0.25 <= v <= 4.0 for v in np.atleast_1d(channel)):
+                bad("channel gains in 0.25..4")
     elif kind == "colour":
         if not (isinstance(value, list) and len(value) == 3):
             bad("three channels (red, green, blue), each a number or [low, high] in 0..1")
@@ -243,7 +253,7 @@ class _Sampler:
             drawn = value[int(self.rng.integers(0, len(value)))] if isinstance(value, list) else value
         elif kind == "count":
             drawn = int(self.rng.integers(value[0], value[1] + 1)) if isinstance(value, list) else int(value)
-        elif kind in ("colour", "vector"):
+        elif kind in ("colour", "vector", "gains"):
             drawn = [self._range(channel) for channel in value]
         elif kind in ("range", "int"):
             drawn = self._range(value)
@@ -324,9 +334,12 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
         light = replace(light, sun_strength=0.0)  # the map holds its own sun
     shore = _shore(draw, rng, heading)
     objects += shore_objects(shore, FIRST_OBJECT_ID + len(objects), floor_depth)
+    noise = _sensor(draw, noise)
+    shutter = draw("rig", "shutter", 0.0)
     return SceneDescription(
         name=spec.name, seed=seed, fps=fps, intrinsics=intrinsics, cam_poses=cam_poses, light=light,
-        environment=environment, water=water, floor=Floor(depth_m=floor_depth), objects=objects, noise=noise,
+        environment=environment, water=water, shutter=shutter, floor=Floor(depth_m=floor_depth), objects=objects,
+        noise=noise,
         parameters={"drawn": draw.drawn, "T_cam0_imu": T_cam0_imu.tolist(), "T_cam1_imu": T_cam1_imu.tolist()},
         trajectory=trajectory,
         imu=imu,
@@ -347,6 +360,19 @@ def _environment(spec: SceneSpec, draw) -> Environment:
         cloud_coverage=draw("environment", "cloud_coverage", defaults.cloud_coverage),
         cloud_height_m=draw("environment", "cloud_height_m", defaults.cloud_height_m),
         cloud_scale_m=draw("environment", "cloud_scale_m", defaults.cloud_scale_m),
+    )
+
+
+def _sensor(draw, noise: ImageNoise) -> ImageNoise:
+    """The camera's exposure, white balance, sensor noise and compression on top of the paper's noise."""
+    defaults = ImageNoise()
+    return replace(
+        noise, full_well_e=draw("noise", "full_well_e", defaults.full_well_e),
+        read_noise_e=draw("noise", "read_noise_e", defaults.read_noise_e),
+        row_noise_e=draw("noise", "row_noise_e", defaults.row_noise_e),
+        exposure_ev=draw("noise", "exposure_ev", defaults.exposure_ev),
+        white_balance=tuple(draw("noise", "white_balance", list(defaults.white_balance))),
+        jpeg_quality=draw("noise", "jpeg_quality", defaults.jpeg_quality),
     )
 
 

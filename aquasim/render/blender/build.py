@@ -47,6 +47,7 @@ class BuiltScene:
     virtual_source_material: bpy.types.Material
     sun: bpy.types.Object
     compute_device: str  # 'CPU' or the Cycles GPU backend in use
+    shutter: float = 0.0  # the colour image's motion blur: the fraction of a frame the shutter is open
 
 
 def blender_frame(index: int) -> int:
@@ -82,7 +83,7 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     ior = desc.water.ior if desc.water is not None else 1.333
     return BuiltScene(scene=scene, cameras=cameras, settings=settings, volume_scales=volume_scales,
                       object_poses=object_poses, virtual_source_material=_virtual_source_material(ior), sun=sun,
-                      compute_device=select_device(settings.device))
+                      compute_device=select_device(settings.device), shutter=desc.shutter)
 
 
 def _node_tree(owner):

@@ -126,6 +126,10 @@ def configure_colour_render(built: BuiltScene, seed: int, region: tuple[int, int
         scene.render.engine = "BLENDER_EEVEE"
         scene.eevee.taa_render_samples = settings.samples
     scene.cycles.filter_width = 1.5  # Blender's default pixel filter for the colour image
+    if built.shutter > 0:  # the rig's motion during the exposure, centred on the frame's time (the ground truth's)
+        scene.render.use_motion_blur = True
+        scene.render.motion_blur_position = "CENTER"
+        scene.render.motion_blur_shutter = built.shutter
 
 
 def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path: Path,
@@ -150,6 +154,7 @@ def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path:
             return {"rgb": rgb}
         _configure_cycles(scene, settings, samples=1, denoise=False, max_bounces=0, device=built.compute_device)
         scene.cycles.filter_width = 0.01  # the one ground-truth sample sits at the pixel centre
+        scene.render.use_motion_blur = False  # and at the frame's time: the vector pass needs it off
         _enable_ground_truth_passes(layer, True)
         _set_volume_scale(built, 0.0)
         try:

@@ -1,4 +1,5 @@
-"""`aquasim export blend` reopened by bpy in a fresh process: frames, objects, cameras and a render, against `aquasim render`."""
+"""`aquasim export blend` reopened by bpy in a fresh process: frames, objects, cameras and a render, against
+`aquasim render`."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ import pytest
 import yaml
 
 from aquasim.contract.files import read_png
+from aquasim.render.image_noise import recorded_image
+from aquasim.scene.description import ImageNoise
 from aquasim.sensors.streams import read_groundtruth_csv
 from tests.aquasim.dataset_helpers import aquasim, one_line_error
 
@@ -126,10 +129,14 @@ def test_objects_ride_where_the_render_put_them(exported):
 
 def test_rendering_the_file_gives_the_bytes_of_aquasim_render(exported):
     seq, _, renders = exported
-    noise = json.loads((seq / "scene.json").read_text())["noise"]
-    assert not any(noise.values())  # harbor adds no sensor noise, which aquasim applies after Blender renders
-    for cam in ("cam0", "cam1"):
-        assert np.array_equal(read_png(renders / f"{cam}.png"), read_png(seq / cam / "rgb" / "000001.png")), cam
+    scene = json.loads((seq / "scene.json").read_text())
+    # aquasim applies the camera (exposure, white balance, sensor noise) after Blender renders: the saved file
+    # renders the clean image, and the same camera model on it must give the written frame byte for byte.
+    camera = ImageNoise(**{k: tuple(v) if isinstance(v, list) else v for k, v in scene["noise"].items()})
+    assert camera.full_well_e > 0  # harbor's sensor adds noise: the comparison checks the camera model too
+    for c, cam in enumerate(("cam0", "cam1")):
+        recorded = recorded_image(read_png(renders / f"{cam}.png"), camera, scene["seed"], 1, c)
+        assert np.array_equal(recorded, read_png(seq / cam / "rgb" / "000001.png")), cam
 
 
 def test_bad_input_is_one_line_and_exit_2(exported, tmp_path):

@@ -97,6 +97,11 @@ def test_sampled_objects_do_not_overlap():
     ("[environment]\nsource = ['sky', 'missing.hdr']\n", ["environment.source", "'missing.hdr'"]),
     ("[environment]\ncloud_coverage = [0.2, 1.5]\n", ["environment.cloud_coverage", "0..1"]),
     ("[environment]\nsaturation = -1\n", ["environment.saturation", "0..4"]),
+    ("[noise]\nwhite_balance = [1.0, 9.0, 1.0]\n", ["noise.white_balance", "0.25..4"]),
+    ("[noise]\njpeg_quality = 120\n", ["noise.jpeg_quality", "0..100"]),
+    ("[rig]\nshutter = [0.0, 2.0]\n", ["rig.shutter", "0..1"]),
+    ("[shore]\nkind = ['beach', 'bank']\n", ["shore.kind", "quay", "a list of them"]),
+    ("[materials]\npattern_strength = 3\n", ["materials.pattern_strength", "0..1"]),
 ])
 def test_bad_scene_files_name_the_file_key_and_what_is_allowed(tmp_path, body, needles):
     (tmp_path / "bad.toml").write_text(body)
