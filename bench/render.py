@@ -29,7 +29,8 @@ def seconds_per_stereo_frame(built, frames: int, log: Path, **layers) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--presets", nargs="+", default=list(PRESETS), choices=list(PRESETS))
+    parser.add_argument("--presets", nargs="+", default=["tiny", "preview", "final"], choices=list(PRESETS),
+                        help="default: tiny preview final (high takes minutes a view)")
     parser.add_argument("--frames", type=int, default=2)
     args = parser.parse_args()
     spec = load_scene("harbor")

@@ -49,6 +49,10 @@ PRESETS = {
     # nothing), which darkened the image and cost 5 dB PSNR against a converged one (bench/render_quality.py).
     "final": RenderSettings(width=960, height=540, samples=64, adaptive_threshold=0.02, caustics_reflective=True,
                             caustics_refractive=True),
+    # The knee of the measured sample sweep (README): 1024 samples gain 6.9 dB over final (unbiased PSNR) for
+    # 8x its time; 2048 add 0.5 dB more, and the defaults' 4096 another 3.8 dB for 3.7x the time again.
+    "high": RenderSettings(width=960, height=540, samples=1024, adaptive_threshold=0.02, caustics_reflective=True,
+                           caustics_refractive=True),
 }
 
 
