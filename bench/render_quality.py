@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import io
 import json
 import pickle
 import statistics
@@ -43,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aquasim.contract.files import write_bytes
 from aquasim.render.blender import build_scene
 from aquasim.render.blender.render import factory_settings, render_view
 from aquasim.render.settings import PRESETS, RenderSettings
@@ -128,9 +130,10 @@ class Bench:
                 stored = np.load(path)
                 return float(stored["seconds"]), list(stored["images"]), True
         seconds, images = self.pair(settings, crop=True, seed=seed)
-        if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            np.savez(path, seconds=seconds, images=np.stack(images))
+        if path is not None:  # atomically: a run killed mid-write must not leave a cache the next run trusts
+            buffer = io.BytesIO()
+            np.savez(buffer, seconds=seconds, images=np.stack(images))
+            write_bytes(path, buffer.getvalue())
         return seconds, images, False
 
     def reference(self, settings: RenderSettings, seed: int = REFERENCE_SEED) -> list[np.ndarray]:

@@ -4,8 +4,6 @@ A checkpoint is a plain dict of tensors, numbers, strings, lists and dicts, so t
 torch.load(..., weights_only=True) can read it without running any pickled code.
 """
 
-import os
-import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
@@ -15,6 +13,7 @@ from torch import nn
 from marvis import __version__
 from marvis.data import FeatureSettings
 from marvis.errors import MarvisError
+from marvis.files import atomic_path
 from marvis.networks import architecture_of, known_architectures, rebuild_network
 
 CHECKPOINT_FORMAT = "marvis.checkpoint"
@@ -41,16 +40,9 @@ def checkpoint_payload(
 
 
 def save_checkpoint(payload: dict, path: Path) -> None:
-    """Write to a temporary file beside `path`, then rename: a crash never leaves a half-written checkpoint."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as file:
-            torch.save(payload, file)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    """Written through atomic_path: a crash never leaves a half-written checkpoint under its name."""
+    with atomic_path(path) as temporary, open(temporary, "wb") as file:
+        torch.save(payload, file)
 
 
 def read_checkpoint(path: str | Path) -> dict:

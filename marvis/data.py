@@ -11,17 +11,17 @@ RGB instead of gray, or with no LME maps at all (then no flow is computed).
 
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 import cv2
+import jsonschema
 import numpy as np
 import torch
 
 from marvis.egc import LOWE_RATIO, SATURATION_PX, epipolar_error_map
 from marvis.errors import MarvisError
+from marvis.files import atomic_path, write_text
 from marvis.flow import DISFlow, FarnebackFlow, read_flow_exr
 from marvis.lme import LocalMotionEntropy
 
@@ -31,6 +31,9 @@ SPLITS = ("train", "val", "test")
 IMAGE_KINDS = ("gray", "rgb")
 FEATURE_CODE_VERSION = 2  # bump when compute_features changes what it writes, so old caches are not reused
 FLOW_FRONT_ENDS = ("dis", "farneback", "ground_truth")
+#: The manifest's structure. marvis keeps its own copy of aquasim/contract/manifest.schema.json (a test holds the
+#: two equal) rather than finding aquasim's: marvis never imports aquasim and needs only the dataset on disk.
+MANIFEST_SCHEMA = Path(__file__).with_name("manifest.schema.json")
 
 
 @dataclass(frozen=True)
@@ -54,19 +57,25 @@ class DatasetIndex:
         return self.root / relative
 
 
-def _check_relative(path: object, manifest: Path) -> None:
-    if not isinstance(path, str) or not path:
-        raise MarvisError(f"{manifest}: a file path must be a non-empty string, got {path!r}")
-    pure = PurePosixPath(path)
-    if pure.is_absolute() or ".." in pure.parts or "\\" in path:
-        raise MarvisError(
-            f"{manifest}: path {path!r} leaves the dataset root (absolute or '..'); refusing the manifest"
-        )
+def schema_problems(manifest: object) -> list[str]:
+    """Every way the manifest breaks MANIFEST_SCHEMA, one line each, located like sequences[0].frames[1].cam0.rgb."""
+    validator = jsonschema.Draft202012Validator(json.loads(MANIFEST_SCHEMA.read_text()))
+    problems = []
+    for error in validator.iter_errors(manifest):
+        location = "".join(f"[{step}]" if isinstance(step, int) else f".{step}" for step in error.absolute_path)
+        if error.context:  # a path or null: say what was wrong with it as a path
+            error = min(error.context, key=lambda e: (e.validator == "type", len(e.schema_path)))
+        if error.validator == "pattern" and "description" in error.schema:
+            message = f"{error.instance!r} is not {error.schema['description']}"
+        else:
+            message = error.message if len(error.message) <= 160 else error.message[:157] + "..."
+        problems.append(f"{location.removeprefix('.') or 'manifest'}: {message}")
+    return problems
 
 
-def _camera_placement(root: Path, scene_file: str | None) -> str:
+def _camera_placement(root: Path, scene_file: str) -> str:
     """Above or below the water, from scene.json's drawn rig parameters (the writer's record of it)."""
-    if scene_file is None or not (root / scene_file).is_file():
+    if not (root / scene_file).is_file():
         return "unknown"
     scene = json.loads((root / scene_file).read_text())
     camera = scene.get("parameters", {}).get("drawn", {}).get("rig", {}).get("camera")
@@ -74,7 +83,8 @@ def _camera_placement(root: Path, scene_file: str | None) -> str:
 
 
 def read_manifest(root: str | Path) -> DatasetIndex:
-    """The dataset's manifest, checked: known format and version, splits, paths inside the root."""
+    """The dataset's manifest, checked: known format and version, then manifest.schema.json (splits, every
+    field a reader uses, paths inside the root), so a malformed manifest is one line, never a KeyError."""
     root = Path(root)
     manifest_path = root / "manifest.json"
     if not manifest_path.is_file():
@@ -92,25 +102,18 @@ def read_manifest(root: str | Path) -> DatasetIndex:
             f"{manifest_path} has dataset version {manifest.get('version')!r}; "
             f"this marvis reads version {', '.join(map(str, KNOWN_MANIFEST_VERSIONS))}"
         )
+    problems = schema_problems(manifest)
+    if problems:
+        more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
+        raise MarvisError(f"{manifest_path}: {problems[0]}{more}; see DATA_CONTRACT.md")
     sequences = []
-    for entry in manifest.get("sequences", []):
-        if entry.get("split") not in SPLITS:
-            raise MarvisError(
-                f"{manifest_path}: sequence {entry.get('id')!r} has split {entry.get('split')!r}, not one of {SPLITS}"
-            )
-        for path in (entry.get("files") or {}).values():
-            _check_relative(path, manifest_path)
-        for frame in entry["frames"]:
-            for camera in ("cam0", "cam1"):
-                for path in (frame.get(camera) or {}).values():
-                    if path is not None:
-                        _check_relative(path, manifest_path)
+    for entry in manifest["sequences"]:
         sequences.append(
             SequenceEntry(
                 id=entry["id"],
                 scene=entry["scene"],
                 split=entry["split"],
-                camera=_camera_placement(root, (entry.get("files") or {}).get("scene")),
+                camera=_camera_placement(root, entry["files"]["scene"]),
                 resolution=tuple(entry["resolution"]),
                 calibration=entry["calibration"],
                 frames=tuple(entry["frames"]),
@@ -316,11 +319,9 @@ class Augmentation:
 
 
 def _write_npz_atomically(path: Path, arrays: dict) -> None:
-    # Unique temporary names: DataLoader workers and DDP ranks may build the same sample at once.
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp")
-    with os.fdopen(handle, "wb") as file:
+    # atomic_path's names are unique: DataLoader workers and DDP ranks may build the same sample at once.
+    with atomic_path(path) as temporary, open(temporary, "wb") as file:
         np.savez(file, **arrays)
-    os.replace(temporary, path)
 
 
 @dataclass
@@ -401,7 +402,7 @@ class MarvisSamples(torch.utils.data.Dataset):
         path.parent.mkdir(parents=True, exist_ok=True)
         settings_file = path.parent.parent / "settings.json"
         if not settings_file.is_file():
-            settings_file.write_text(json.dumps(asdict(self.settings), indent=2))
+            write_text(settings_file, json.dumps(asdict(self.settings), indent=2))
         _write_npz_atomically(path, arrays)
         return arrays
 

@@ -10,7 +10,6 @@ With `sheet`, the middle frame of every sequence is drawn with its truth and pre
 
 import json
 import math
-import os
 from pathlib import Path
 
 import cv2
@@ -20,7 +19,15 @@ from torch.utils.data import DataLoader
 
 from marvis.checkpoint import load_model
 from marvis.data import MarvisSamples, read_manifest
-from marvis.device import autocast, prepare_network, resolve_device, to_device, uses_pinned_memory
+from marvis.device import (
+    autocast,
+    prepare_network,
+    resolve_device,
+    to_device,
+    uses_pinned_memory,
+)
+from marvis.errors import MarvisError
+from marvis.files import write_bytes
 from marvis.metrics import PixelCounts
 
 
@@ -89,11 +96,10 @@ def write_sheet(rows: list, path: Path) -> None:
         label = np.full((18, row.shape[1], 3), 255, dtype=np.uint8)
         cv2.putText(label, f"{name}: frame | truth | prediction", (4, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
         lines += [label, row]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(path.stem + ".tmp" + path.suffix)
-    if not cv2.imwrite(str(temporary), np.vstack(lines)):
-        raise OSError(f"cannot write {path}")
-    os.replace(temporary, path)
+    ok, encoded = cv2.imencode(path.suffix or ".png", np.vstack(lines))
+    if not ok:
+        raise MarvisError(f"{path}: cannot encode the sheet as {path.suffix or '.png'} (use .png or .jpg)")
+    write_bytes(path, encoded.tobytes())
 
 
 def format_table(report: dict) -> str:

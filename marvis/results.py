@@ -29,6 +29,7 @@ from marvis.checkpoint import load_model, read_checkpoint
 from marvis.data import parse_resolution, read_manifest
 from marvis.errors import MarvisError
 from marvis.evaluate import evaluate
+from marvis.files import atomic_path, write_text
 from marvis.flow import DISFlow
 from marvis.lme import LocalMotionEntropy
 from marvis.model import count_parameters
@@ -117,9 +118,7 @@ def cpu_fps(network, settings, width: int, height: int, frames: int) -> dict:
         sequence = synthetic_sequence(frames, width, height)
         timed = [
             # The first pass is a warm-up (oneDNN builds its kernels, buffers are allocated): not reported.
-            time_pipeline(
-                DISFlow(settings.dis_preset), lme, network, pairs, False, CPU, image_channels=settings.image_channels
-            )
+            time_pipeline(DISFlow(settings.dis_preset), lme, network, pairs, CPU, image_channels=settings.image_channels)
             for pairs in (sequence[:2], sequence)
         ]
         times = timed[-1]
@@ -130,9 +129,7 @@ def cpu_fps(network, settings, width: int, height: int, frames: int) -> dict:
 
 
 def _write_json(path: Path, value) -> None:
-    temporary = path.with_name(path.name + ".tmp")
-    temporary.write_text(json.dumps(value, indent=2) + "\n")
-    os.replace(temporary, path)
+    write_text(path, json.dumps(value, indent=2) + "\n")
 
 
 def _finite(report: dict) -> dict:
@@ -299,13 +296,14 @@ This is a small-scale reproduction (see the data and training lines above) with 
 (960x540, 3012 pairs, real-world unseen domain) reports MARVIS 94.08 / 78.56 IoU (synthetic / real)
 against 89.02 / 68.68 for DeepLabv3, the best baseline on real images.
 """
-    temporary = doc.with_name(doc.name + ".tmp")
-    temporary.write_text(text)
-    os.replace(temporary, doc)
+    write_text(doc, text)
 
 
 def _seed_spread(results: list[dict]) -> str:
-    """Sentences on runs that differ only in their seed: the yardstick for every other difference."""
+    """Sentences on runs that differ only in their seed: the yardstick for every other difference.
+
+    An undefined IoU (no virtual pixel predicted nor present) is said to be undefined, never counted as 0.
+    """
     groups = {}
     for r in results:
         key = json.dumps({k: v for k, v in r["train_config"].items() if k not in ("seed", "out")}, sort_keys=True)
@@ -314,16 +312,25 @@ def _seed_spread(results: list[dict]) -> str:
     for runs in groups.values():
         if len(runs) < 2:
             continue
-        unseen = [100 * (r["unseen"]["iou"] or 0) for r in runs]
-        in_domain = [100 * (r["in_domain"]["iou"] or 0) for r in runs]
         fps = [r["cpu"]["fps"] for r in runs]
         lines.append(
             f"Runs that differ only in their seed ({', '.join(r['name'] for r in runs)}) span "
-            f"{min(in_domain):.2f} to {max(in_domain):.2f} in-domain IoU, {min(unseen):.2f} to {max(unseen):.2f} "
-            f"unseen IoU (mean {np.mean(unseen):.2f}) and {min(fps):.2f} to {max(fps):.2f} FPS for the same network: "
-            f"differences smaller than that say nothing."
+            f"{_span([r['in_domain']['iou'] for r in runs], 'in-domain IoU', mean=False)}, "
+            f"{_span([r['unseen']['iou'] for r in runs], 'unseen IoU', mean=True)} and "
+            f"{min(fps):.2f} to {max(fps):.2f} FPS for the same network: differences smaller than that say nothing."
         )
     return "".join(line + "\n" for line in lines)
+
+
+def _span(values: list[float | None], what: str, mean: bool) -> str:
+    """'a to b WHAT' in percent over the defined values, saying how many runs left it undefined."""
+    defined = [100 * v for v in values if v is not None]
+    if not defined:
+        return f"an undefined {what} in every run"
+    text = f"{min(defined):.2f} to {max(defined):.2f} {what}"
+    notes = ([f"mean {np.mean(defined):.2f}"] if mean else []) + (
+        [f"undefined in {len(values) - len(defined)} of {len(values)} runs"] if len(defined) < len(values) else [])
+    return text + (f" ({', '.join(notes)})" if notes else "")
 
 
 def _plot(results: list[dict], path: Path) -> None:
@@ -337,14 +344,18 @@ def _plot(results: list[dict], path: Path) -> None:
     position = np.arange(len(results))
     figure, axes = plt.subplots(figsize=(max(6, 0.6 * len(results) + 2), 4))
     for offset, key, label in ((-0.2, "in_domain", "in-domain"), (0.2, "unseen", "unseen domain")):
-        values = [100 * (r[key]["iou"] or 0) for r in results]
-        axes.bar(position + offset, values, width=0.4, label=label)
+        values = [r[key]["iou"] for r in results]
+        # An undefined IoU gets no bar (NaN) and says so, rather than a bar at 0 that reads as a score.
+        bars = axes.bar(position + offset, [np.nan if v is None else 100 * v for v in values], width=0.4, label=label)
+        for bar, value in zip(bars, values, strict=True):
+            if value is None:
+                axes.text(bar.get_x() + bar.get_width() / 2, 2, "undefined", rotation=90, ha="center", va="bottom",
+                          fontsize=8)
     axes.set_xticks(position, names, rotation=45, ha="right")
     axes.set(ylabel="IoU of the virtual class (%)", ylim=(0, 100))
     axes.grid(axis="y", alpha=0.3)
     axes.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, frameon=False)
     figure.tight_layout()
-    temporary = path.with_name(path.stem + ".tmp.png")
-    figure.savefig(temporary, dpi=100)
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, dpi=100)
     plt.close(figure)
-    os.replace(temporary, path)

@@ -34,6 +34,7 @@ from marvis.device import (
     uses_pinned_memory,
 )
 from marvis.errors import MarvisError
+from marvis.files import atomic_path
 from marvis.losses import MarvisLoss
 from marvis.metrics import PixelCounts
 from marvis.networks import MODELS, build_network
@@ -356,13 +357,10 @@ def _validate(model, val_shard, loss_function, device, config: TrainConfig, worl
 
 
 def _write_metrics(out: Path, history: list[dict]) -> None:
-    path = out / "metrics.csv"
-    temporary = path.with_suffix(".csv.tmp")
-    with temporary.open("w", newline="") as file:
+    with atomic_path(out / "metrics.csv") as temporary, temporary.open("w", newline="") as file:
         writer = csv.DictWriter(file, METRIC_COLUMNS)
         writer.writeheader()
         writer.writerows(history)
-    os.replace(temporary, path)
 
 
 def _plot_curves(path: Path, history: list[dict]) -> None:
@@ -382,10 +380,9 @@ def _plot_curves(path: Path, history: list[dict]) -> None:
         axes.grid(alpha=0.3)
         axes.legend()
     figure.tight_layout()
-    temporary = path.with_name(path.stem + ".tmp.png")
-    figure.savefig(temporary, dpi=100)
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, dpi=100)
     plt.close(figure)
-    os.replace(temporary, path)
 
 
 def _tensorboard_writer(out: Path):

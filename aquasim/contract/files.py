@@ -6,8 +6,11 @@ only complete frames behind and a rerun can trust what exists.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
@@ -17,15 +20,35 @@ import OpenEXR
 from aquasim.errors import AquaSimError
 
 
-def _temporary_name(path: Path) -> Path:
-    # Same directory (so os.replace is atomic), same suffix (so encoders pick the right format).
-    return path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+def _new_temporary(path: Path) -> Path:
+    """Create a new, empty, hidden file beside path: O_EXCL makes it this writer's alone, and mode 0o666 lets
+    the umask decide permissions as for any other file (mkstemp's 0o600 would hide datasets from other users)."""
+    while True:
+        temporary = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}")
+        try:
+            os.close(os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            return temporary
+        except FileExistsError:
+            continue
 
 
-def _commit(tmp: Path, path: Path) -> None:
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+@contextlib.contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """A unique temporary path beside `path` to write to; fsynced and renamed over `path` on a clean exit.
+
+    Same directory, so os.replace is atomic; same suffix, so encoders pick the format by name; a unique
+    name, so two writers of one file never share a temporary; removed on any failure.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = _new_temporary(path)
+    try:
+        yield temporary
+        with open(temporary, "rb") as written:
+            os.fsync(written.fileno())
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
 
 
 def write_png(path: Path, image: np.ndarray) -> None:
@@ -51,18 +74,13 @@ def read_png(path: Path) -> np.ndarray:
 
 def write_exr(path: Path, channels: dict[str, np.ndarray]) -> None:
     """A single-part float32 EXR with the named channels (all H x W), ZIP-compressed."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary_name(path)
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     data = {name: np.ascontiguousarray(array, dtype=np.float32) for name, array in channels.items()}
     try:
-        with OpenEXR.File(header, data) as exr:
+        with atomic_path(path) as tmp, OpenEXR.File(header, data) as exr:
             exr.write(str(tmp))
     except Exception as exc:  # OpenEXR raises plain RuntimeError/OSError with no file name
-        tmp.unlink(missing_ok=True)
         raise AquaSimError(f"{path}: could not write EXR ({exc})") from None
-    _commit(tmp, path)
 
 
 def read_exr(path: Path) -> dict[str, np.ndarray]:
@@ -95,12 +113,8 @@ def write_text(path: Path, text: str) -> None:
 
 
 def write_bytes(path: Path, data: bytes) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary_name(path)
     try:
-        tmp.write_bytes(data)
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(data)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise AquaSimError(f"{path}: could not write ({exc.strerror})") from None
-    _commit(tmp, path)

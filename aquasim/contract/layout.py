@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path, PurePosixPath
 
+import jsonschema
 import numpy as np
 
 from aquasim.contract.files import write_json
@@ -16,6 +17,8 @@ CAMERAS = ("cam0", "cam1")
 LAYERS = {"rgb": "png", "mask": "png", "labels": "png", "depth": "exr", "flow": "exr"}
 OPTIONAL_LAYERS = {"virtual_labels": "png"}  # listed per frame, null when not written
 SPLITS = ("train", "val", "test")
+#: The manifest's structure as JSON Schema (draft 2020-12), shipped for readers in any language.
+MANIFEST_SCHEMA = Path(__file__).with_name("manifest.schema.json")
 
 
 def sequence_id(scene: str, index: int) -> str:
@@ -75,8 +78,8 @@ def _safe_relative(root: Path, rel: str, where: str) -> Path:
     return root / pure
 
 
-def read_manifest(root: Path) -> dict:
-    """The manifest, with its format and version checked and every path proven to stay inside root."""
+def load_manifest(root: Path) -> dict:
+    """manifest.json as a JSON object of the known format and version; its structure is not checked yet."""
     path = Path(root) / "manifest.json"
     try:
         manifest = json.loads(path.read_text())
@@ -90,6 +93,13 @@ def read_manifest(root: Path) -> dict:
         raise AquaSimError(f"{path}: format {manifest.get('format')!r} is not {FORMAT!r}")
     if manifest.get("version") != VERSION:
         raise AquaSimError(f"{path}: version {manifest.get('version')!r} is unknown; this reader knows {VERSION}")
+    return manifest
+
+
+def read_manifest(root: Path) -> dict:
+    """The manifest, with its format and version checked and every path proven to stay inside root."""
+    path = Path(root) / "manifest.json"
+    manifest = load_manifest(root)
     try:
         for seq in manifest["sequences"]:
             for key, rel in seq.get("files", {}).items():
@@ -103,3 +113,37 @@ def read_manifest(root: Path) -> dict:
     except (KeyError, TypeError, AttributeError) as exc:  # a hand-edited or foreign manifest: say so, no traceback
         raise AquaSimError(f"{path}: malformed, {type(exc).__name__} {exc} (see DATA_CONTRACT.md)") from None
     return manifest
+
+
+def manifest_schema_problems(manifest: object) -> list[tuple[int | None, str]]:
+    """Every way the manifest breaks MANIFEST_SCHEMA, as (sequence position or None, one-line message)."""
+    validator = jsonschema.Draft202012Validator(json.loads(MANIFEST_SCHEMA.read_text()))
+    problems = []
+    for error in sorted(validator.iter_errors(manifest), key=_json_path_order):
+        where = list(error.absolute_path)
+        position = where[1] if len(where) > 1 and where[0] == "sequences" and isinstance(where[1], int) else None
+        problems.append((position, f"{_location(manifest, where)}: {_message(error)}"))
+    return problems
+
+
+def _json_path_order(error: jsonschema.ValidationError) -> list[tuple]:
+    return [(0, step, "") if isinstance(step, int) else (1, 0, step) for step in error.absolute_path]
+
+
+def _location(manifest, where: list) -> str:
+    """sequences[0] (harbor/seq_0000).frames[1].cam0.rgb, from a JSON path."""
+    text, node = "manifest", manifest
+    for step in where:
+        text += f"[{step}]" if isinstance(step, int) else f".{step}"
+        node = node[step]
+        if isinstance(step, int) and isinstance(node, dict) and isinstance(node.get("id"), str):
+            text += f" ({node['id']})"
+    return text.removeprefix("manifest.")
+
+
+def _message(error: jsonschema.ValidationError) -> str:
+    if error.context:  # anyOf: a path or null; say what was wrong with it as a path
+        error = min(error.context, key=lambda e: (e.validator == "type", len(e.schema_path)))
+    if error.validator == "pattern" and "description" in error.schema:
+        return f"{error.instance!r} is not {error.schema['description']}"
+    return error.message if len(error.message) <= 160 else error.message[:157] + "..."

@@ -1,12 +1,15 @@
 """`aquasim validate DATASET`: check a dataset against DATA_CONTRACT.md, file by file, and list every problem.
 
-Built on dataset.read_manifest, which already refuses unknown formats and
-versions and paths that leave the root; everything past that is checked here
-and collected, not raised, so one run names every broken file.
+Built on contract.load_manifest, which refuses unknown formats and versions, and on
+manifest.schema.json, which fixes the manifest's structure and keeps every path inside the root; a
+sequence that breaks the schema is named and its files are skipped. Everything past that (each file the manifest
+names: decodable, the right size and type, finite, consistent with the manifest and with each other)
+is checked here and collected, not raised, so one run names every broken file.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -16,17 +19,18 @@ import numpy as np
 import yaml
 
 from aquasim.contract.files import read_exr_stored, read_png
-from aquasim.contract.layout import CAMERAS, LAYERS, SPLITS, read_manifest
+from aquasim.contract.layout import CAMERAS, load_manifest, manifest_schema_problems
 from aquasim.errors import AquaSimError
 from aquasim.progress import Progress
 from aquasim.scene.description import INTERFACE_ID
 
-SEQUENCE_KEYS = ("id", "scene", "split", "seed", "fps", "resolution", "calibration", "files", "frames")
 REQUIRED_FILES = ("scene", "calib")
 CSV_COLUMNS = {"imu": 7, "imu_gt": 7, "groundtruth": 17}  # EuRoC imu0 and state_groundtruth_estimate0
 IMU_YAML_KEYS = ("accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
                  "gyroscope_random_walk", "update_rate")
 EXR_CHANNELS = {"depth": ("Z",), "flow": ("u", "v")}
+CALIBRATION_TOLERANCE = 1e-9  # calib.yaml and the manifest are written from the same floats
+QUATERNION_NORM_TOLERANCE = 1e-6  # groundtruth.csv keeps 12 significant digits
 
 
 @dataclass(frozen=True)
@@ -59,26 +63,22 @@ def validate_dataset(root: Path, stream=None) -> ValidationReport:
     report = ValidationReport(root)
     manifest_path = root / "manifest.json"
     try:
-        manifest = read_manifest(root)
+        manifest = load_manifest(root)
     except AquaSimError as exc:
         report.problems.append(Problem(manifest_path, str(exc).removeprefix(f"{manifest_path}: ")))
         return report
-    if manifest.get("classes") != {"0": "real", "1": "virtual"}:
-        report.problems.append(Problem(manifest_path, f"classes is {manifest.get('classes')!r}, "
-                                                      f"not {{'0': 'real', '1': 'virtual'}}"))
-    sequences = manifest["sequences"]
-    if not isinstance(sequences, list):
-        report.problems.append(Problem(manifest_path, "sequences is not a list"))
+    broken = set()
+    for position, message in manifest_schema_problems(manifest):
+        report.problems.append(Problem(manifest_path, message))
+        broken.add(position)
+    if None in broken:  # the manifest as a whole is malformed: no sequence can be trusted
         return report
-    progress = Progress(total=sum(len(s.get("frames", [])) for s in sequences), label="frames",
+    sequences = [seq for position, seq in enumerate(manifest["sequences"]) if position not in broken]
+    progress = Progress(total=sum(len(s["frames"]) for s in sequences), label="frames",
                         stream=stream) if stream else None
     checker = _Checker(root, report)
-    for position, seq in enumerate(sequences):
-        try:
-            checker.sequence(seq, progress)
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            where = seq.get("id", f"sequences[{position}]") if isinstance(seq, dict) else f"sequences[{position}]"
-            report.problems.append(Problem(manifest_path, f"{where}: malformed entry ({type(exc).__name__} {exc})"))
+    for seq in sequences:
+        checker.sequence(seq, progress)
     return report
 
 
@@ -96,26 +96,15 @@ class _Checker:
         self.report.problems.append(Problem(path, message))
 
     def sequence(self, seq: dict, progress: Progress | None) -> None:
-        missing = [k for k in SEQUENCE_KEYS if k not in seq]
-        seq_id = seq.get("id", "?")
-        if missing:
-            self.problem(self.manifest, f"sequence {seq_id}: missing {', '.join(missing)}")
-            return
+        """One sequence whose manifest entry follows the schema."""
+        seq_id = seq["id"]
         self.report.sequences += 1
         if seq_id in self.ids:
             self.problem(self.manifest, f"sequence {seq_id} is listed twice (a sequence belongs to one split)")
         self.ids.add(seq_id)
-        if not str(seq_id).startswith(f"{seq['scene']}/"):
+        if not seq_id.startswith(f"{seq['scene']}/"):
             self.problem(self.manifest, f"sequence {seq_id}: id does not start with its scene {seq['scene']!r}/")
-        if seq["split"] not in SPLITS:
-            self.problem(self.manifest, f"sequence {seq_id}: split {seq['split']!r} is not one of "
-                                        f"{', '.join(SPLITS)}")
-        resolution = seq["resolution"]
-        if not (isinstance(resolution, list) and len(resolution) == 2
-                and all(isinstance(v, int) and v > 0 for v in resolution)):
-            self.problem(self.manifest, f"sequence {seq_id}: resolution {resolution!r} is not [width, height]")
-            return
-        shape = (resolution[1], resolution[0])
+        shape = (seq["resolution"][1], seq["resolution"][0])
         scene = self.sequence_files(seq)
         object_ids = {o["id"] for o in scene.get("objects", [])} if scene else None
         self.frames_in_order(seq)
@@ -148,72 +137,131 @@ class _Checker:
         for key in REQUIRED_FILES:
             if not files.get(key):
                 self.problem(self.manifest, f"sequence {seq_id}: files.{key} is missing")
-        scene = None
-        for key, rel in files.items():
-            if rel is None or (path := self.existing(rel, f"{seq_id} files.{key}")) is None:
-                continue
+        paths = {key: path for key, rel in files.items()
+                 if rel is not None and (path := self.existing(rel, f"{seq_id} files.{key}")) is not None}
+        scene, imu_rate, stamps = None, None, {}
+        for key, path in paths.items():
             try:
                 if key == "scene":
                     scene = self.scene_json(path, seq)
-                elif path.suffix == ".yaml":
-                    self.yaml_file(path, key, seq)
-                elif key in CSV_COLUMNS:
-                    self.csv_file(path, CSV_COLUMNS[key])
+                elif key == "calib":
+                    self.calib_yaml(path, seq)
+                elif key == "imu_calib":
+                    imu_rate = self.imu_yaml(path)
+                elif key in CSV_COLUMNS and (times := self.csv_file(path, key)) is not None:
+                    stamps[key] = times
             except (ValueError, yaml.YAMLError, UnicodeDecodeError) as exc:
                 self.problem(path, f"cannot be parsed ({str(exc).splitlines()[0]})")
+        self.sensor_timestamps(paths, stamps, imu_rate)
         return scene
 
     def scene_json(self, path: Path, seq: dict) -> dict | None:
         scene = json.loads(path.read_text())
-        if scene.get("seed") != seq["seed"]:
-            self.problem(path, f"seed {scene.get('seed')!r} differs from the manifest's {seq['seed']!r}")
-        if "n_frames" in scene and scene["n_frames"] != len(seq["frames"]):
-            self.problem(path, f"n_frames {scene['n_frames']} but the manifest lists {len(seq['frames'])} frames")
+        if not isinstance(scene, dict):
+            self.problem(path, f"holds a JSON {type(scene).__name__}, not an object")
+            return None
+        for key, expected in (("seed", seq["seed"]), ("fps", seq["fps"]), ("n_frames", len(seq["frames"]))):
+            if key in scene and scene[key] != expected:
+                self.problem(path, f"{key} {scene[key]!r} differs from the manifest's {expected!r}")
+        objects = scene.get("objects", [])
+        if not (isinstance(objects, list) and all(isinstance(o, dict) and isinstance(o.get("id"), int)
+                                                  and o["id"] > INTERFACE_ID for o in objects)):
+            self.problem(path, f"objects is not a list of objects with integer ids > {INTERFACE_ID}")
+            return None
         return scene
 
-    def yaml_file(self, path: Path, key: str, seq: dict) -> None:
+    def calib_yaml(self, path: Path, seq: dict) -> None:
+        """Kalibr camchain: the manifest's intrinsics, distortion, resolution and stereo extrinsics, finite."""
         content = yaml.safe_load(path.read_text())
-        if key == "calib":
-            for cam in CAMERAS:
-                entry = (content or {}).get(cam)
-                if not isinstance(entry, dict):
-                    self.problem(path, f"no {cam} camera")
-                elif entry.get("resolution") != seq["resolution"]:
-                    self.problem(path, f"{cam} resolution {entry.get('resolution')} differs from the manifest's "
-                                       f"{seq['resolution']}")
-                elif not (isinstance(entry.get("intrinsics"), list) and len(entry["intrinsics"]) == 4):
-                    self.problem(path, f"{cam} intrinsics are not [fx, fy, cx, cy]")
-        elif key == "imu_calib":
-            absent = [k for k in IMU_YAML_KEYS if k not in (content or {})]
-            if absent:
-                self.problem(path, f"missing {', '.join(absent)}")
+        calibration = seq["calibration"]
+        for number, cam in enumerate(CAMERAS):
+            entry = content.get(cam) if isinstance(content, dict) else None
+            if not isinstance(entry, dict):
+                self.problem(path, f"no {cam} camera")
+                continue
+            K = np.asarray(calibration[f"K{number}"], dtype=float)
+            expected = {"intrinsics": [K[0, 0], K[1, 1], K[0, 2], K[1, 2]],
+                        "distortion_coeffs": calibration.get(f"D{number}", [0.0, 0.0, 0.0, 0.0]),
+                        "resolution": seq["resolution"]}
+            if entry.get("camera_model") != "pinhole" or entry.get("distortion_model") != "radtan":
+                self.problem(path, f"{cam} is {entry.get('camera_model')!r}/{entry.get('distortion_model')!r}, "
+                                   f"expected 'pinhole'/'radtan'")
+            for key, value in expected.items():
+                if not _close(entry.get(key), value):
+                    self.problem(path, f"{cam} {key} {entry.get(key)!r} differs from the manifest's "
+                                       f"{np.asarray(value).tolist()!r}")
+            if not _is_rigid(entry.get("T_cam_imu")):
+                self.problem(path, f"{cam} T_cam_imu is not a finite 4x4 rigid transform")
+        cam0, cam1 = (content.get(cam) if isinstance(content, dict) else None for cam in CAMERAS)
+        if isinstance(cam1, dict):
+            if not _close(cam1.get("T_cn_cnm1"), calibration["T_cam1_cam0"]):
+                self.problem(path, "cam1 T_cn_cnm1 differs from the manifest's T_cam1_cam0")
+            elif isinstance(cam0, dict) and _is_rigid(cam0.get("T_cam_imu")) and _is_rigid(cam1.get("T_cam_imu")) \
+                    and not _close(cam1["T_cam_imu"], np.asarray(cam1["T_cn_cnm1"]) @ np.asarray(cam0["T_cam_imu"])):
+                self.problem(path, "cam1 T_cam_imu is not T_cn_cnm1 times cam0 T_cam_imu")
 
-    def csv_file(self, path: Path, columns: int) -> None:
+    def imu_yaml(self, path: Path) -> float | None:
+        """Kalibr IMU noise file: every key, finite non-negative densities and walks; returns update_rate."""
+        content = yaml.safe_load(path.read_text())
+        content = content if isinstance(content, dict) else {}
+        absent = [k for k in IMU_YAML_KEYS if k not in content]
+        if absent:
+            self.problem(path, f"missing {', '.join(absent)}")
+            return None
+        wrong = [k for k in IMU_YAML_KEYS if not (isinstance(content[k], int | float) and np.isfinite(content[k])
+                                                  and content[k] >= 0)]
+        if wrong or content["update_rate"] <= 0:
+            self.problem(path, f"{', '.join(wrong or ['update_rate'])} must be finite and non-negative "
+                               f"(update_rate positive)")
+            return None
+        return float(content["update_rate"])
+
+    def csv_file(self, path: Path, key: str) -> np.ndarray | None:
+        """A EuRoC CSV: its column count, finite values, strictly increasing timestamps; returns the timestamps."""
         rows = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
-        if rows.shape[1] != columns:
-            self.problem(path, f"{rows.shape[1]} columns, expected {columns}")
-        elif len(rows) and np.any(np.diff(rows[:, 0]) <= 0):
-            self.problem(path, "timestamps do not increase strictly")
+        if rows.shape[1] != CSV_COLUMNS[key]:
+            self.problem(path, f"{rows.shape[1]} columns, expected {CSV_COLUMNS[key]}")
+            return None
+        if not np.isfinite(rows).all():
+            bad = np.argwhere(~np.isfinite(rows))[0]
+            self.problem(path, f"non-finite value at data row {bad[0] + 1}, column {bad[1] + 1}")
+            return None
+        if len(rows) == 0 or np.any(np.diff(rows[:, 0]) <= 0):
+            self.problem(path, "timestamps do not increase strictly" if len(rows) else "has no rows")
+            return None
+        if key == "groundtruth":
+            norm = np.linalg.norm(rows[:, 4:8], axis=1)
+            off = np.flatnonzero(np.abs(norm - 1) > QUATERNION_NORM_TOLERANCE)
+            if len(off):
+                self.problem(path, f"quaternion q_RS of data row {off[0] + 1} has norm {norm[off[0]]:.9g}, not 1")
+        return rows[:, 0]
+
+    def sensor_timestamps(self, paths: dict[str, Path], stamps: dict[str, np.ndarray], rate: float | None) -> None:
+        """imu0, imu0_gt and groundtruth sample the same instants, at imu.yaml's update_rate."""
+        if "imu" in stamps:
+            for key in ("imu_gt", "groundtruth"):
+                if key in stamps and not np.array_equal(stamps[key], stamps["imu"]):
+                    self.problem(paths[key], f"timestamps differ from {paths['imu'].name}'s")
+            if rate is not None and len(stamps["imu"]) > 1:
+                step = float(np.median(np.diff(stamps["imu"])))
+                if abs(step - 1e9 / rate) > 1 + 1e-6 * step:  # timestamps are rounded to whole nanoseconds
+                    self.problem(paths["imu"], f"samples every {step:.0f} ns, but imu.yaml's update_rate {rate:g} Hz "
+                                               f"means {1e9 / rate:.0f} ns")
 
     def frames_in_order(self, seq: dict) -> None:
         indices = [f["index"] for f in seq["frames"]]
-        if not indices:
-            self.problem(self.manifest, f"sequence {seq['id']}: has no frames")
-        elif indices != list(range(indices[0], indices[0] + len(indices))):
+        if indices != list(range(indices[0], indices[0] + len(indices))):
             self.problem(self.manifest, f"sequence {seq['id']}: frames are not consecutive (indices {indices[:8]}"
                                         f"{' ...' if len(indices) > 8 else ''})")
         stamps = [f["timestamp_ns"] for f in seq["frames"]]
-        if not all(isinstance(t, int) for t in stamps) or any(b <= a for a, b in zip(stamps, stamps[1:])):
-            self.problem(self.manifest, f"sequence {seq['id']}: timestamps are not increasing integer nanoseconds")
+        if any(b <= a for a, b in itertools.pairwise(stamps)):
+            self.problem(self.manifest, f"sequence {seq['id']}: timestamps are not increasing")
 
     def view(self, seq_id: str, index: int, cam: str, files: dict, shape: tuple[int, int],
              object_ids: set[int] | None) -> None:
         """The five layers of one camera at one frame: decode, size, dtype, values, and mask == (labels == 1)."""
         named_by = f"{seq_id} frame {index} {cam}"
         arrays = {}
-        for layer in LAYERS:
-            if not files.get(layer):
-                self.problem(self.manifest, f"{named_by}: no {layer} file")
         for layer, rel in files.items():
             if rel is None or (path := self.existing(rel, f"{named_by} {layer}")) is None:
                 continue
@@ -301,3 +349,23 @@ class _Checker:
 
 _LAYER_CHECKS = {"rgb": _Checker.rgb, "mask": _Checker.mask, "labels": _Checker.labels, "depth": _Checker.depth,
                  "flow": _Checker.flow, "virtual_labels": _Checker.virtual_labels}
+
+
+def _close(value, expected) -> bool:
+    """value (from YAML: anything) is numbers of expected's shape, equal to CALIBRATION_TOLERANCE."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    expected = np.asarray(expected, dtype=float)
+    return array.shape == expected.shape and bool(np.allclose(array, expected, rtol=CALIBRATION_TOLERANCE,
+                                                              atol=CALIBRATION_TOLERANCE))
+
+
+def _is_rigid(value) -> bool:
+    try:
+        T = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return (T.shape == (4, 4) and bool(np.isfinite(T).all()) and np.allclose(T[3], [0, 0, 0, 1])
+            and np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6))

@@ -1,7 +1,10 @@
 """The manifest reader, the per-sample features and their cache, and the augmentation."""
 
+import fnmatch
 import hashlib
 import json
+import tomllib
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -40,7 +43,12 @@ def test_manifest_is_read_with_splits_cameras_and_its_hash(synthetic_dataset):
         (lambda m: m.update(format="something.else"), "format 'something.else'"),
         (lambda m: m["sequences"][0]["frames"][1]["cam0"].update(rgb="../../etc/passwd"), "leaves the dataset root"),
         (lambda m: m["sequences"][0]["frames"][0]["cam1"].update(mask="/tmp/mask.png"), "leaves the dataset root"),
-        (lambda m: m["sequences"][1].update(split="holdout"), "split 'holdout'"),
+        (lambda m: m["sequences"][1].update(split="holdout"), r"sequences\[1\].split: 'holdout' is not one of"),
+        (lambda m: m["sequences"][0].pop("frames"), r"sequences\[0\]: 'frames' is a required property"),
+        (lambda m: m["sequences"][1].pop("id"), r"sequences\[1\]: 'id' is a required property"),
+        (lambda m: m["sequences"][0]["frames"][0].pop("cam1"), r"frames\[0\]: 'cam1' is a required property"),
+        (lambda m: m["sequences"][0].update(resolution="64x36"), r"resolution: '64x36' is not of type 'array'"),
+        (lambda m: m.pop("sequences"), "manifest: 'sequences' is a required property"),
     ],
 )
 def test_bad_manifests_are_refused_with_a_reason(tmp_path, change, message):
@@ -48,6 +56,27 @@ def test_bad_manifests_are_refused_with_a_reason(tmp_path, change, message):
     rewrite_manifest(root, change)
     with pytest.raises(MarvisError, match=message):
         read_manifest(root)
+
+
+def test_marvis_reads_the_same_schema_as_the_one_the_contract_ships():
+    # marvis keeps its own copy so that it never imports aquasim; the copy must not drift.
+    root = Path(__file__).resolve().parents[2]
+    assert (root / "marvis/manifest.schema.json").read_bytes() == \
+        (root / "aquasim/contract/manifest.schema.json").read_bytes()
+    # Both ship in the wheel (setuptools package data), where readers in other languages find them too.
+    package_data = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    for package, folder in (("aquasim.contract", "aquasim/contract"), ("marvis", "marvis")):
+        assert any(fnmatch.fnmatch("manifest.schema.json", pattern) for pattern in package_data[package])
+        assert (root / folder / "manifest.schema.json").is_file()
+
+
+def test_a_manifest_with_several_problems_names_the_first_and_counts_the_rest(tmp_path):
+    root = write_dataset(tmp_path / "d", splits=("train", "val"), n_frames=2)
+    rewrite_manifest(root, lambda m: [s.pop("frames") for s in m["sequences"]])
+    with pytest.raises(MarvisError) as raised:
+        read_manifest(root)
+    assert str(raised.value) == (f"{root / 'manifest.json'}: sequences[0]: 'frames' is a required property "
+                                 f"(and 1 more problems); see DATA_CONTRACT.md")
 
 
 def test_a_directory_without_manifest_says_so(tmp_path):

@@ -1,6 +1,7 @@
 """`marvis results` end to end on a synthetic dataset: train, score in-domain and unseen-domain, report, resume."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -8,7 +9,8 @@ import cv2
 import pytest
 
 from marvis.errors import MarvisError
-from marvis.results import read_plan
+from marvis.evaluate import evaluate
+from marvis.results import read_plan, slug, write_report
 from tests.marvis.synthetic_dataset import write_dataset
 
 PLAN = """
@@ -63,8 +65,15 @@ def test_results_train_score_and_report_every_run_and_a_rerun_skips_them(plan_fi
         # In-domain: harbor's one test sequence (3 samples); unseen: both pond sequences, whatever their split.
         assert result["in_domain_samples"] == 3 and result["unseen_samples"] == 6
         assert set(result["unseen_per_scene"]) == {"pond"}
-        assert 0 <= result["in_domain"]["iou"] <= 1 and 0 <= result["unseen"]["f1"] <= 1
         assert result["cpu"]["fps"] > 0 and result["parameters"] > 0
+        # The scores are those of the run's best checkpoint on the plan's scenes, as `marvis eval` gives them.
+        best = out / slug(result["name"]) / "best.pt"
+        in_domain = evaluate(best, [str(tmp_path / "data")], "test", cache_dir=str(tmp_path / "eval_cache"),
+                             workers=0, scenes=("harbor",))
+        unseen = evaluate(best, [str(tmp_path / "data")], "all", cache_dir=str(tmp_path / "eval_cache"), workers=0,
+                          scenes=("pond",))
+        assert result["in_domain"]["iou"] == pytest.approx(in_domain["overall"]["iou"], abs=1e-12, nan_ok=True)
+        assert result["unseen"]["f1"] == pytest.approx(unseen["overall"]["f1"], abs=1e-12, nan_ok=True)
     assert results[0]["input"] == "gray + LME 7x7" and results[1]["input"] == "gray"
     text = doc.read_text()
     rows = [line for line in text.splitlines() if line.startswith(("| MARVIS |", "| PSPNet gray |"))]
@@ -116,3 +125,26 @@ def test_a_bad_plan_is_refused_naming_what_is_wrong(plan_file, change, message):
         read_plan(plan_file)
     done = marvis("results", "--config", str(plan_file), cwd=plan_file.parent)
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+
+
+def _result(name, seed, in_domain_iou, unseen_iou):
+    scores = {"iou": in_domain_iou, "f1": in_domain_iou}
+    return {"name": name, "group": "MARVIS", "input": "gray + LME 7x7", "egc_weight": 0.1, "parameters": 1.5e6,
+            "cpu": {"fps": 10.0}, "in_domain": scores, "unseen": {"iou": unseen_iou, "f1": unseen_iou},
+            "unseen_per_scene": {"pond": {"iou": unseen_iou}}, "best_epoch": 1, "epochs": 1, "train_seconds": 60.0,
+            "in_domain_samples": 3, "unseen_samples": 6, "train_config": {"seed": seed, "out": name, "lr": 1e-3}}
+
+
+def test_an_undefined_iou_is_reported_as_undefined_not_as_zero(plan_file, tmp_path):
+    """Two seeds of one run, one with no virtual pixel predicted nor present on the unseen scenes."""
+    results = [_result("seed 0", 0, 0.8, 0.5), _result("seed 1", 1, 0.7, None)]
+    doc = tmp_path / "docs" / "results.md"
+    write_report(read_plan(plan_file), "0" * 64, results, doc)
+    text = doc.read_text()
+    assert ("span 70.00 to 80.00 in-domain IoU, 50.00 to 50.00 unseen IoU (mean 50.00, undefined in 1 of 2 runs) "
+            "and 10.00 to 10.00 FPS") in text, text
+    assert "| seed 1 | MARVIS | gray + LME 7x7 | yes | 1.50M | 10.00 | 70.00 | 70.00 | n/a | n/a |" in text
+    both_undefined = [_result("seed 0", 0, 0.8, None), _result("seed 1", 1, 0.7, None)]
+    write_report(read_plan(plan_file), "0" * 64, both_undefined, doc)
+    assert "an undefined unseen IoU in every run" in doc.read_text()
+    assert not re.search(r"(?<![\d.])0\.00 to", doc.read_text())  # no IoU counted as 0

@@ -4,13 +4,21 @@ import csv
 import hashlib
 import json
 import math
-from dataclasses import replace
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import asdict, replace
 
 import cv2
+import numpy as np
 import pytest
 import torch
+from sklearn.metrics import jaccard_score
 
 from marvis.checkpoint import read_checkpoint
+from marvis.data import read_manifest
 from marvis.errors import MarvisError
 from marvis.networks import MARVIS_ARCHITECTURE
 from marvis.train import METRIC_COLUMNS, TrainConfig, train
@@ -39,12 +47,28 @@ def test_a_run_writes_metrics_curves_and_checkpoints_that_carry_their_provenance
     assert best["best_val_iou"] == max(r["val_iou"] for r in result.history)
 
 
-def test_training_lowers_the_loss_and_the_model_beats_chance_on_val(trained_run):
+def test_training_lowers_the_loss(trained_run):
     _, result = trained_run
-    first, last = result.history[0], result.history[-1]
-    assert last["train_loss"] < first["train_loss"]
-    # Half of each synthetic frame is virtual: a model that learned something finds part of it.
-    assert last["val_iou"] > 0.1
+    assert result.history[-1]["train_loss"] < result.history[0]["train_loss"]
+
+
+def _trivial_val_ious(dataset) -> dict[str, float]:
+    """IoU of the virtual class of predictors that ignore the input, on the val targets read from disk (sklearn)."""
+    index = read_manifest(dataset)
+    masks = [cv2.imread(str(dataset / frame["cam0"]["mask"]), cv2.IMREAD_UNCHANGED).ravel() == 255
+             for sequence in index.sequences if sequence.split == "val" for frame in sequence.frames[1:]]
+    truth = np.concatenate(masks)
+    coin = np.random.default_rng(0).random(truth.shape) < truth.mean()
+    return {name: jaccard_score(truth, prediction, zero_division=0.0) for name, prediction in
+            (("always virtual", np.ones_like(truth)), ("always real", np.zeros_like(truth)), ("coin", coin))}
+
+
+def test_the_trained_model_beats_every_trivial_predictor_on_val(synthetic_dataset, tmp_path):
+    trivial = _trivial_val_ious(synthetic_dataset)
+    assert trivial["always virtual"] == pytest.approx(0.5)  # half of each synthetic frame is virtual
+    result = train(tiny_train_config(synthetic_dataset, tmp_path / "run", epochs=4))
+    # Measured: val IoU 0.0, 0.15, 0.71, 0.79 after epochs 1 to 4 (two epochs do not yet beat "always virtual").
+    assert result.history[-1]["val_iou"] > max(trivial.values()) + 0.15, (result.history[-1], trivial)
 
 
 def test_a_resumed_run_matches_an_uninterrupted_one(synthetic_dataset, tmp_path):
@@ -104,3 +128,43 @@ def test_metrics_rows_are_finite_where_defined(trained_run):
     _, result = trained_run
     for row in result.history:
         assert math.isfinite(row["train_loss"]) and math.isfinite(row["val_loss"])
+
+
+KILLABLE_RUN = """
+import json, sys
+import torch
+from marvis.train import TrainConfig, train
+torch.set_num_threads(1)
+train(TrainConfig(**json.loads(sys.argv[1])))
+"""
+
+
+def test_a_run_killed_mid_epoch_resumes_to_the_uninterrupted_result(tmp_path):
+    """kill -9 while epoch 2 trains (its checkpoint not yet written), then --resume: the same weights as one run."""
+    dataset = write_dataset(tmp_path / "data", splits=("train", "train", "val"), n_frames=20)
+    whole = train(tiny_train_config(dataset, tmp_path / "whole", epochs=3))  # also fills the feature cache
+    config = tiny_train_config(dataset, tmp_path / "killed", epochs=3)
+    settings = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config).items()}
+    child = subprocess.Popen([sys.executable, "-c", KILLABLE_RUN, json.dumps(settings)], stderr=subprocess.PIPE,
+                             text=True)
+    try:
+        line = child.stderr.readline()
+        while line and not line.startswith("epoch 1/3:"):
+            line = child.stderr.readline()
+        assert line, "the run ended before its first epoch"
+        (epoch_1,) = csv.DictReader((tmp_path / "killed" / "metrics.csv").open())
+        time.sleep(0.3 * float(epoch_1["epoch_s"]))  # well inside epoch 2, which takes as long as epoch 1
+    finally:
+        os.kill(child.pid, signal.SIGKILL)
+        child.wait(timeout=60)
+    assert child.returncode == -signal.SIGKILL
+    assert len(list(csv.DictReader((tmp_path / "killed" / "metrics.csv").open()))) == 1  # epoch 2 never finished
+    assert read_checkpoint(tmp_path / "killed" / "last.pt")["epoch"] == 1
+    resumed = train(replace(config, resume=True))
+    whole_state, resumed_state = whole.model.state_dict(), resumed.model.state_dict()
+    for name in whole_state:
+        assert torch.equal(whole_state[name], resumed_state[name]), name
+    timing = {"step_s", "data_wait_share", "epoch_s"}
+    for a, b in zip(whole.history, resumed.history, strict=True):
+        same = {k: v for k, v in a.items() if k not in timing}
+        assert {k: v for k, v in b.items() if k not in timing} == pytest.approx(same, rel=0, abs=0, nan_ok=True)

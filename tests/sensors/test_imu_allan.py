@@ -50,20 +50,25 @@ def test_allan_deviation_recovers_the_grade(grade):
         white_region = white / (white + drift) >= 0.98
         assert white_region.sum() >= 3, white_region
         density_hat = np.median(np.sqrt(avar[white_region] * TAUS_S[white_region]))
-        assert density_hat == pytest.approx(density, rel=0.10), (name, density_hat, density)
+        # Measured: within 0.31% at worst (high accel); 800 000 samples put its scatter near 0.3%.
+        assert density_hat == pytest.approx(density, rel=0.01), (name, density_hat, density)
 
         # Bias-instability region: the whole curve from Tc/2 to 5 Tc follows white + Gauss-Markov theory.
+        # Measured: within 7.2% at worst, at tau = 500 s, where 40 000 s hold only 80 independent spans (scatter
+        # ~8%); so the bound stays 10%, and the README claims the densities, not this curve, to 1%.
         drift_region = TAUS_S >= tc / 2
         np.testing.assert_allclose(np.sqrt(avar[drift_region]), np.sqrt(white + drift)[drift_region], rtol=0.10)
 
         # And a least-squares fit of the two linear coefficients gives back the configured bias instability.
         design = np.stack([1 / TAUS_S, gauss_markov_avar(TAUS_S, 1.0, tc)], axis=1) / avar[:, None]
         (n2, s2), *_ = np.linalg.lstsq(design, np.ones_like(avar), rcond=None)
+        # Measured: bias instability within 5.1% (low accel; it rests on the scattered long-tau end), density 0.43%.
         assert math.sqrt(s2) == pytest.approx(bias_std, rel=0.10), (name, math.sqrt(s2), bias_std)
-        assert math.sqrt(n2) == pytest.approx(density, rel=0.10)
+        assert math.sqrt(n2) == pytest.approx(density, rel=0.01)
 
     # The drift the readings carry is reported as the bias; its short-time random walk is imu.yaml's.
     for errors, bias in ((config.gyro, static.gyro_bias), (config.accel, static.accel_bias)):
         step = RATE_HZ  # increments over 1 s << Tc
         increments = bias[step::step] - bias[:-step:step]
-        assert math.sqrt(increments.var()) == pytest.approx(errors.kalibr_random_walk(), rel=0.03)
+        # Measured: within 0.34% (gyro) and 0.007% (accel) of imu.yaml's random walk.
+        assert math.sqrt(increments.var()) == pytest.approx(errors.kalibr_random_walk(), rel=0.01)

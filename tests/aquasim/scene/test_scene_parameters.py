@@ -1,5 +1,7 @@
 """Every water, wave, texture, light and noise parameter changes the render, in the expected direction where
-one is knowable. Each test renders the same tiny scene twice, changing one parameter and nothing else."""
+one is knowable. Each test renders the same tiny scene twice, changing one parameter and nothing else; where the
+colour is compared, against the difference another render seed alone makes, so a test proves a visible effect and
+not only that a value reaches Blender (any change to a shader reshuffles its samples)."""
 
 from __future__ import annotations
 
@@ -13,7 +15,15 @@ from aquasim.render.blender import build_scene, render_view
 from aquasim.render.image_noise import add_image_noise
 from aquasim.render.passes import labels_from_object_index, planar_depth
 from aquasim.render.settings import RenderSettings
-from aquasim.scene.description import Floor, ImageNoise, Light, SceneDescription, SurfaceTexture, Water, Waves
+from aquasim.scene.description import (
+    Floor,
+    ImageNoise,
+    Light,
+    SceneDescription,
+    SurfaceTexture,
+    Water,
+    Waves,
+)
 from aquasim.scene.objects import make_object
 from tests.aquasim.helpers import intrinsics, still
 
@@ -23,9 +33,16 @@ SETTINGS = RenderSettings(width=64, height=36, samples=8, max_bounces=4, transmi
 BASE_WATER = Water(size_m=30.0, bottom_m=-6.0, grid_step_m=0.25, texture=SurfaceTexture(strength=0.0))
 
 
-def _render(desc, settings=SETTINGS, tmp_log=None):
+#: A visible effect: the changed render differs from the base by this many times what another seed alone makes.
+#: Measured ratios (64x36, 8 samples): texture strength 10.9, scale 5.8, detail 7.1, dimension 5.7, lacunarity
+#: 4.9, metallic 11.5; material roughness 2.0, ior 4.9, absorption 6.8. Raising detail 4 -> 10 only adds octaves
+#: finer than a pixel here: 0.99, no visible effect, so the test lowers it instead.
+VISIBLE_OVER_SEED = 1.5
+
+
+def _render(desc, settings=SETTINGS, tmp_log=None, seed=None):
     built = build_scene(desc, settings)
-    out = render_view(built, 0, 0, seed=desc.seed, log_path=tmp_log)
+    out = render_view(built, 0, 0, seed=desc.seed if seed is None else seed, log_path=tmp_log)
     out["labels"] = labels_from_object_index(out["object_index"])
     out["depth"] = planar_depth(out["depth"])
     return out
@@ -104,7 +121,9 @@ def test_each_wave_parameter_moves_the_surface(log, change):
 
     a, b = depth(base), depth(dataclasses.replace(base, **change))
     finite = np.isfinite(a) & np.isfinite(b)
-    assert np.abs(a[finite] - b[finite]).mean() > 0.005
+    # The depth pass is noise-free: another render seed changes it by exactly 0. Measured mean changes: choppiness
+    # 0.049 m, time_scale 0.098, JONSWAP 0.134, alignment 0.185, seed 0.312, direction 0.383.
+    assert np.abs(a[finite] - b[finite]).mean() > 0.02
 
 
 def test_image_noise_raises_the_variance_of_a_flat_region():
@@ -151,25 +170,29 @@ def test_stronger_sun_lights_the_floor_under_water_more(log):
 
 
 @pytest.mark.parametrize("change", [
-    {"strength": 0.02}, {"scale": 12.0}, {"detail": 10.0}, {"dimension": 0.9}, {"lacunarity": 3.5},
+    {"strength": 0.02}, {"scale": 12.0}, {"detail": 0.0}, {"dimension": 0.9}, {"lacunarity": 3.5},
     {"metallic": 0.8},
 ])
 def test_each_water_texture_parameter_changes_the_surface_seen_from_below(log, change):
     base = SurfaceTexture(strength=0.1)
 
-    def surface_rgb(texture):
-        out = _render(looking_up(dataclasses.replace(BASE_WATER, texture=texture)), tmp_log=log)
-        return out["rgb"][out["labels"] == 1].astype(float)
+    def render(texture, seed):
+        out = _render(looking_up(dataclasses.replace(BASE_WATER, texture=texture)), tmp_log=log, seed=seed)
+        return out["rgb"].astype(float), out["labels"] == 1
 
-    a, b = surface_rgb(base), surface_rgb(dataclasses.replace(base, **change))
-    assert np.abs(a - b).mean() > 1.0
+    (a, surface), (a_reseeded, _) = render(base, 1), render(base, 2)
+    b, changed_surface = render(dataclasses.replace(base, **change), 2)
+    both = surface & changed_surface
+    seed_only, effect = np.abs(a - a_reseeded)[both].mean(), np.abs(a - b)[both].mean()
+    assert effect > VISIBLE_OVER_SEED * seed_only, (effect, seed_only)
 
 
 @pytest.mark.parametrize("change", [{"roughness": 0.3}, {"ior": 1.6}, {"absorption_per_m": 0.5}])
 def test_each_water_material_parameter_changes_the_view(log, change):
-    a = _render(above_view(), tmp_log=log)["rgb"].astype(float)
-    b = _render(above_view(dataclasses.replace(BASE_WATER, **change)), tmp_log=log)["rgb"].astype(float)
-    assert np.abs(a - b).mean() > 1.0
+    a, a_reseeded = (_render(above_view(), tmp_log=log, seed=seed)["rgb"].astype(float) for seed in (1, 2))
+    b = _render(above_view(dataclasses.replace(BASE_WATER, **change)), tmp_log=log, seed=2)["rgb"].astype(float)
+    seed_only, effect = np.abs(a - a_reseeded).mean(), np.abs(a - b).mean()
+    assert effect > VISIBLE_OVER_SEED * seed_only, (effect, seed_only)
 
 
 def test_water_shaders_fit_the_closure_limit_of_cycles(log):
