@@ -1,9 +1,12 @@
-"""End-to-end MARVIS frames per second at 960x540 on one CPU thread, split into flow, LME and network.
+"""End-to-end MARVIS frames per second at 960x540 on one CPU thread, per stage and per network runtime.
 
-Run: .venv/bin/python bench/marvis_speed.py  (about 1 minute on one core, half of it torch.compile;
-add --no-compile to time only the eager network). The paper reports 8.06 FPS on one i9 core and
-1.56M parameters (2.56M with RAFT-S). An untrained network times the same as a trained one; for a
-checkpoint use `marvis bench --checkpoint C`. The timing code is marvis/bench.py.
+Run: .venv/bin/python bench/marvis_speed.py  (about 3 minutes on one core, most of it torch.compile;
+--no-compile skips the compiled variants). Every installed runtime (torch eager and compiled,
+ONNX Runtime, OpenVINO) times the same synthetic frames in this one run, each line with its ratio
+to the eager float32 pipeline. The paper reports 8.06 FPS on one i9 core and 43.48 FPS on an
+RTX 4070, with 1.56M parameters (2.56M with RAFT-S). An untrained network times the same as a
+trained one; for a checkpoint use `marvis bench --checkpoint C`. "max |p - p_eager|" is each
+runtime's largest probability difference from eager float32 on the first frame pair. The timing code is marvis/bench.py.
 """
 
 import argparse
@@ -14,13 +17,12 @@ import warnings
 import torch
 from torchvision.models.optical_flow import raft_small
 
-from marvis.bench import bench, compile_frozen, synthetic_sequence
-from marvis.flow import DISFlow, FarnebackFlow, RAFTSmallFlow
-from marvis.lme import LocalMotionEntropy
+from marvis.bench import bench, synthetic_sequence
+from marvis.flow import FarnebackFlow, RAFTSmallFlow
 from marvis.model import Marvis, MarvisConfig, count_parameters
 
 HEIGHT, WIDTH = 540, 960
-PAPER_FPS_CPU = 8.06
+PAPER_FPS_CPU, PAPER_FPS_GPU = 8.06, 43.48
 
 
 def time_flow_only(name: str, front_end, frames) -> None:
@@ -40,29 +42,18 @@ def main() -> None:
     args = parser.parse_args()
 
     torch.manual_seed(0)
-    network = Marvis(MarvisConfig(in_channels=2)).eval().to(memory_format=torch.channels_last)
+    network = Marvis(MarvisConfig(in_channels=2)).eval()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         raft_parameters = count_parameters(raft_small(weights=None))
     parameters = count_parameters(network)
     print(
         f"MARVIS network: {parameters:,} parameters (paper 1.56M); "
-        f"with RAFT-small {parameters + raft_parameters:,} (paper 2.56M); paper: {PAPER_FPS_CPU} FPS on one i9 core"
+        f"with RAFT-small {parameters + raft_parameters:,} (paper 2.56M); "
+        f"paper: {PAPER_FPS_CPU} FPS on one i9 core, {PAPER_FPS_GPU} FPS on an RTX 4070"
     )
     for line in bench(network, (7,), WIDTH, HEIGHT, args.frames, threads=1, compile_network=not args.no_compile):
-        print(line)
-    if not args.no_compile:
-        frames = synthetic_sequence(2, WIDTH, HEIGHT)
-        lme, flow = LocalMotionEntropy(windows=(7,)), DISFlow()
-        compiled, _ = compile_frozen(network, flow, lme, frames, use_bf16=True)
-        x = torch.rand(1, 2, HEIGHT, WIDTH).contiguous(memory_format=torch.channels_last)
-        with torch.inference_mode():
-            reference = torch.sigmoid(network(x))
-            with torch.autocast("cpu", dtype=torch.bfloat16):
-                low_precision = torch.sigmoid(compiled(x).float())
-        print(
-            f"  bfloat16 vs float32 probabilities: max difference {(low_precision - reference).abs().max().item():.4f}"
-        )
+        print(line, flush=True)
     if args.flow_front_ends:
         frames = synthetic_sequence(3, WIDTH, HEIGHT)
         time_flow_only("Farneback", FarnebackFlow(), frames)

@@ -1,4 +1,4 @@
-"""`marvis` command line: train, eval, predict, bench, results."""
+"""`marvis` command line: train, eval, predict, bench, export, results."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from pathlib import Path
 from marvis.errors import MarvisError
 
 MODELS = ("marvis", "unet", "fpn", "pspnet", "deeplabv3", "pan")  # marvis.networks.MODELS, without importing torch
+RUNTIMES = ("torch", "onnxruntime", "openvino")  # marvis.runtimes.RUNTIMES, without importing torch
 
 DEVICE_HELP = "cpu, cuda, or auto: CUDA when torch sees a device, else the CPU (default cpu)"
 
@@ -68,22 +69,38 @@ def _build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--workers", type=int, default=2, help="DataLoader workers (default 2)")
     evaluate.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
 
-    predict = commands.add_parser("predict", help="masks and an overlay for a video or a frame directory")
+    predict = commands.add_parser("predict", help="a mask per frame of a video, a frame folder or a dataset")
     predict.add_argument("--checkpoint", type=Path, required=True)
-    predict.add_argument("--input", type=Path, required=True, help="video file or directory of frames (cam0)")
     predict.add_argument(
-        "--out", type=Path, required=True, help="writes OUT/masks/ and OUT/overlay.mp4 or OUT/overlay/"
+        "--input", type=Path, required=True, help="video file, folder of frames, or dataset root (its cam0 frames)"
+    )
+    predict.add_argument(
+        "--out", type=Path, required=True, help="writes OUT/masks/NNNNNN.png (a dataset: OUT/SEQUENCE/masks/)"
+    )
+    predict.add_argument("--overlay", type=Path, help="also write the frames with virtual regions tinted (.mp4/.avi)")
+    predict.add_argument("--runtime", choices=RUNTIMES, default="torch", help="network runtime (default torch)")
+    predict.add_argument("--threads", type=_positive, default=1, help="torch, OpenCV and runtime threads (default 1)")
+    predict.add_argument(
+        "--split", default="all", choices=["train", "val", "test", "all"], help="a dataset's sequences (default all)"
     )
     predict.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
 
-    bench = commands.add_parser("bench", help="parameters and frames per second per stage")
+    bench = commands.add_parser("bench", help="parameters and frames per second per stage and runtime")
     bench.add_argument("--checkpoint", type=Path, required=True)
     bench.add_argument("--resolution", default="960x540", help="WIDTHxHEIGHT (default 960x540)")
-    bench.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads (default 1)")
+    bench.add_argument("--threads", type=int, default=1, help="torch, OpenCV and runtime threads (default 1)")
     bench.add_argument("--frames", type=int, default=21, help="frames timed (pairs = frames - 1; default 21)")
-    bench.add_argument("--no-compile", action="store_true", help="time only the eager network")
+    bench.add_argument(
+        "--runtime", action="append", choices=RUNTIMES, help="time this runtime (repeat; default every installed one)"
+    )
+    bench.add_argument("--no-compile", action="store_true", help="skip the torch.compile variants")
     bench.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
     bench.add_argument("--batch", type=int, default=1, help="consecutive frame pairs per network call (default 1)")
+
+    export = commands.add_parser("export", help="the network as ONNX (dynamic size) and a JSON of its pipeline")
+    export.add_argument("--checkpoint", type=Path, required=True)
+    export.add_argument("--out", type=Path, required=True, help="the .onnx file; the sidecar is OUT with .json")
+    export.add_argument("--opset", type=int, default=17, help="ONNX opset, 17 or newer (default 17)")
 
     results = commands.add_parser("results", help="train and score MARVIS, ablations and baselines; write the table")
     results.add_argument("--config", type=Path, default=Path("configs/results.toml"), help="the plan")
@@ -101,6 +118,16 @@ def _windows(text: str) -> tuple[int, ...]:
         return tuple(int(part) for part in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected sizes like 3,7,11 or none, got {text!r}") from None
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
 
 
 def _names(text: str) -> tuple[str, ...]:
@@ -182,10 +209,29 @@ def _eval(args) -> int:
 
 
 def _predict(args) -> int:
+    import cv2
+    import torch
+
     from marvis.predict import predict
 
-    frames = predict(args.checkpoint, args.input, args.out, _chosen_device(args.device).type)
-    print(f"wrote {frames} masks to {args.out / 'masks'}")
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    device = _chosen_device(args.device).type
+    summary = predict(
+        args.checkpoint, args.input, args.out, device, args.runtime, args.threads, args.overlay, args.split
+    )
+    scored = "" if summary.iou is None else f"; IoU {summary.iou:.4f} against the dataset's masks"
+    print(f"wrote {summary.frames} masks under {args.out} ({args.runtime}, {summary.fps:.1f} FPS){scored}")
+    if args.overlay:
+        print(f"wrote {args.overlay}")
+    return 0
+
+
+def _export(args) -> int:
+    from marvis.export import export_onnx
+
+    model_path, sidecar_path = export_onnx(args.checkpoint, args.out, args.opset)
+    print(f"wrote {model_path} and {sidecar_path}")
     return 0
 
 
@@ -201,6 +247,8 @@ def _bench(args) -> int:
             f"got {args.threads}, {args.batch} and {args.frames}"
         )
     device = _chosen_device(args.device)
+    if device.type != "cpu" and set(args.runtime or ()) - {"torch"}:
+        raise MarvisError("--runtime onnxruntime and openvino run on the CPU only; use --device cpu for them")
     width, height = parse_resolution(args.resolution)
     model, settings, payload = load_model(args.checkpoint)
     print(f"{args.checkpoint}: {payload['architecture']}, {count_parameters(model):,} parameters")
@@ -216,6 +264,8 @@ def _bench(args) -> int:
         device=device,
         batch=args.batch,
         image_channels=settings.image_channels,
+        runtimes=args.runtime,
+        lme_bins=settings.lme_bins,
     ):
         print(line)
     return 0
@@ -232,7 +282,9 @@ def _results(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
-    handlers = {"train": _train, "eval": _eval, "predict": _predict, "bench": _bench, "results": _results}
+    handlers = {
+        "train": _train, "eval": _eval, "predict": _predict, "bench": _bench, "export": _export, "results": _results,
+    }  # fmt: skip
     try:
         return handlers[args.command](args)
     except MarvisError as exc:

@@ -19,9 +19,15 @@ per bin; 16 bins would leave 3 and a noisier, more biased entropy estimate (and 
 import math
 from collections.abc import Sequence
 
+import cv2
+import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
+
+# c log2 c for the counts 0 .. 255 of a window's bin (0 log 0 = 0), float32 as the sums are.
+_COUNTS = np.arange(256, dtype=np.float32)
+C_LOG2_C_BYTES = _COUNTS * np.log2(np.maximum(_COUNTS, 1))
+C_LOG2_C_BYTES.setflags(write=False)
 
 
 def flow_bins(flow: torch.Tensor, bins: int, max_magnitude: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -43,75 +49,52 @@ def _to_bin(scaled: torch.Tensor, bins: int) -> torch.Tensor:
 
 
 def _label_dtype(bins: int) -> torch.dtype:
-    # One byte per label whenever it fits, with room for the out-of-image label `bins`.
-    return torch.uint8 if bins < 256 else torch.int32
+    # One byte per label whenever it fits.
+    return torch.uint8 if bins <= 256 else torch.int32
 
 
 def window_entropy(labels: torch.Tensor, bins: int, windows: Sequence[int]) -> torch.Tensor:
     """Shannon entropy in bits of the labels (N x H x W, values in [0, bins)) in every k x k window.
 
-    Returns N x len(windows) x H x W. Per bin, an integer box sum counts the window's pixels in that
-    bin, and H = log2(n) - sum_b c_b log2(c_b) / n with n the window's in-image pixel count.
-    Looping over planes and bins (never pixels) keeps every intermediate a single H x W plane,
-    small enough to stay in a CPU core's cache, and the counting in 8-bit integers.
+    Returns N x len(windows) x H x W on the labels' device (computed on the CPU).
+    H = log2(n) - sum_b c_b log2(c_b) / n with c_b the window's pixels in bin b and n its in-image
+    pixel count. Per plane and bin, OpenCV's unnormalised box filter counts c_b: running sums down
+    the columns and along the rows, so the cost does not grow with the window, in 8-bit integers
+    while a window holds fewer than 256 pixels (k <= 15), and a 256-entry table gives c log2 c.
+    Every intermediate is one H x W plane, small enough to stay in a CPU core's cache.
     """
-    planes, height, width = labels.shape
-    entropy = torch.empty(planes, len(windows), height, width, device=labels.device)
+    planes = np.ascontiguousarray(labels.detach().cpu().numpy())
+    count, height, width = planes.shape
+    entropy = np.empty((count, len(windows), height, width), dtype=np.float32)
+    in_bin = np.empty((height, width), dtype=bool)
     for window_index, window in enumerate(windows):
-        half = window // 2
-        area = _in_image_area((height, width), window, labels.device)
-        log2_area, minus_inverse_area = area.log2(), area.reciprocal().neg_()
-        for plane_labels, plane_entropy in zip(labels, entropy[:, window_index], strict=True):
-            # Pixels outside the image get the label `bins`, which no bin counts.
-            padded = F.pad(plane_labels.to(_label_dtype(bins)), (half, half, half, half), value=bins)
-            sum_c_log_c = torch.zeros_like(area)
+        area = _in_image_area((height, width), window)
+        log2_area, inverse_area = np.log2(area), np.reciprocal(area)
+        byte_counts = window * window < 256
+        for plane, plane_entropy in zip(planes, entropy[:, window_index], strict=True):
+            sum_c_log2_c = np.zeros((height, width), dtype=np.float32)
             for bin_index in range(bins):
-                counts = _window_counts(padded, bin_index, window)
-                sum_c_log_c.addcmul_(counts.float(), counts.clamp_min(1).float().log2_())
-            torch.addcmul(log2_area, sum_c_log_c, minus_inverse_area, out=plane_entropy).clamp_min_(0)
-    return entropy
+                np.equal(plane, bin_index, out=in_bin)
+                counts = cv2.boxFilter(
+                    in_bin.view(np.uint8), -1 if byte_counts else cv2.CV_32F, (window, window),
+                    normalize=False, borderType=cv2.BORDER_CONSTANT,
+                )  # fmt: skip
+                if byte_counts:
+                    sum_c_log2_c += cv2.LUT(counts, C_LOG2_C_BYTES)
+                else:  # whole numbers below 2**24 are exact in float32
+                    sum_c_log2_c += counts * np.log2(np.maximum(counts, 1))
+            np.maximum(log2_area - sum_c_log2_c * inverse_area, 0, out=plane_entropy)
+    return torch.from_numpy(entropy).to(labels.device)
 
 
-def _window_counts(padded_labels: torch.Tensor, bin_index: int, window: int) -> torch.Tensor:
-    """Pixels labelled bin_index in each window of labels padded by window // 2 on every side."""
-    count_dtype = torch.uint8 if window * window < 256 else torch.int32
-    # xor is 0 exactly where the label equals bin_index; clamping maps every other value to 1.
-    not_in_bin = torch.bitwise_xor(padded_labels, bin_index).clamp_max_(1).to(count_dtype)
-    return window * window - _sliding_sum(_sliding_sum(not_in_bin, window, -1), window, -2)
-
-
-def _sliding_sum(x: torch.Tensor, window: int, dim: int) -> torch.Tensor:
-    """Sums of `window` consecutive entries along dim (length L becomes L - window + 1).
-
-    Built from sums of 1, 2, 4, ... entries (the binary digits of window), so a 7-wide sum takes
-    4 additions instead of 6.
-    """
-    length = x.shape[dim] - window + 1
-    parts, offset = [], 0
-    block, block_size, remaining = x, 1, window
-    while remaining:
-        if remaining & 1:
-            parts.append(block.narrow(dim, offset, length))
-            offset += block_size
-        remaining >>= 1
-        if remaining:
-            overlap = block.shape[dim] - block_size
-            block = block.narrow(dim, 0, overlap) + block.narrow(dim, block_size, overlap)
-            block_size *= 2
-    total = parts[0] + parts[1] if len(parts) > 1 else parts[0].clone()
-    for part in parts[2:]:
-        total += part
-    return total
-
-
-def _in_image_area(size: tuple[int, int], window: int, device: torch.device) -> torch.Tensor:
-    """Number of in-image pixels in the window centred on each pixel, H x W."""
+def _in_image_area(size: tuple[int, int], window: int) -> np.ndarray:
+    """Number of in-image pixels in the window centred on each pixel, H x W float32."""
     half = window // 2
     per_axis = []
     for length in size:
-        position = torch.arange(length, device=device)
-        per_axis.append((position + half).clamp_max(length - 1) - (position - half).clamp_min(0) + 1)
-    return (per_axis[0][:, None] * per_axis[1][None, :]).float()
+        position = np.arange(length)
+        per_axis.append(np.minimum(position + half, length - 1) - np.maximum(position - half, 0) + 1)
+    return np.outer(*per_axis).astype(np.float32)
 
 
 class LocalMotionEntropy(nn.Module):

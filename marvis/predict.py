@@ -1,17 +1,21 @@
-"""`marvis predict`: a mask per frame of a video or a frame directory, and an overlay, streamed.
+"""`marvis predict`: a mask per frame of a video, a frame folder or a dataset, and an optional overlay video.
 
 Frames are read one at a time and only the previous one is kept, so a long video never fills
 memory. Frame t's mask comes from frame t (gray or RGB, as the checkpoint was trained) and the LME
-of the gray flow t-1 -> t, as in training; frame
-0 has no predecessor and uses the flow 1 -> 0 instead (the LME does not depend on the flow's sign:
-magnitudes are kept and reversing every vector maps the angle sectors onto each other).
-Frames are resized to the checkpoint's training resolution for the network and the probabilities
-resized back, so any frame size works. On CUDA the network runs there under mixed
-precision (marvis/device.py); flow (OpenCV) and LME stay on the CPU, as in the feature cache.
+of the gray flow t-1 -> t, as in training; frame 0 has no predecessor and uses the flow 1 -> 0
+instead (the LME does not depend on the flow's sign: magnitudes are kept and reversing every
+vector maps the angle sectors onto each other). Frames are resized to the checkpoint's training
+resolution for the network and the logits resized back, so any frame size works. The network runs
+in the chosen runtime (marvis/runtimes.py); flow (OpenCV) and LME stay on the CPU, as in the
+feature cache. A dataset's cam0 frames are predicted sequence by sequence and scored against its masks.
 """
 
+import itertools
+import sys
+import time
 import warnings
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -20,28 +24,42 @@ import torch
 import torch.nn.functional as F
 
 from marvis.checkpoint import load_model
-from marvis.data import FeatureExtractor, network_input
-from marvis.device import autocast, prepare_network, resolve_device, to_device
+from marvis.data import FeatureExtractor, network_input, read_manifest
+from marvis.device import resolve_device
 from marvis.errors import MarvisError
+from marvis.files import atomic_path, write_bytes
+from marvis.metrics import PixelCounts
+from marvis.runtimes import make_runtime
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+OVERLAY_SUFFIXES = (".mp4", ".avi")
 OVERLAY_COLOUR_BGR = np.array([0, 0, 255], dtype=np.float32)  # virtual pixels tinted red
+FOLDER_FPS = 10.0  # overlay frame rate when the frames carry none
 
 
-def read_frames(source: Path) -> Iterator[np.ndarray]:
-    """BGR frames of a video file or of the images in a directory (sorted by name), one at a time."""
-    if source.is_dir():
-        paths = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        if not paths:
-            raise MarvisError(f"{source} holds no images ({', '.join(IMAGE_SUFFIXES)})")
-        for path in paths:
-            frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if frame is None:
-                raise MarvisError(f"cannot read image {path}")
-            yield frame
-        return
+@dataclass
+class FrameSource:
+    """One stream of frames: where its masks go, its frames in order, and (datasets) its true masks."""
+
+    name: str  # "" for a video or folder; the sequence id for a dataset
+    frame_count: int | None
+    fps: float
+    frames: Iterator[np.ndarray]
+    truth: list[Path] = field(default_factory=list)
+
+
+def _image_frames(paths: list[Path]) -> Iterator[np.ndarray]:
+    for path in paths:
+        frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if frame is None:
+            raise MarvisError(f"cannot read image {path}")
+        yield frame
+
+
+def _video_frames(source: Path) -> Iterator[np.ndarray]:
     capture = cv2.VideoCapture(str(source))
-    if not source.is_file() or not capture.isOpened():
+    if not capture.isOpened():
+        capture.release()
         raise MarvisError(f"cannot read video {source}: not a file OpenCV can open (or a directory of frames)")
     try:
         read_any = False
@@ -57,20 +75,47 @@ def read_frames(source: Path) -> Iterator[np.ndarray]:
         capture.release()
 
 
-def video_fps(source: Path) -> float:
+def _video_properties(source: Path) -> tuple[int | None, float]:
     capture = cv2.VideoCapture(str(source))
-    fps = capture.get(cv2.CAP_PROP_FPS)
+    count, fps = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)), capture.get(cv2.CAP_PROP_FPS)
     capture.release()
-    return fps if fps and fps > 0 else 30.0
+    return (count if count > 0 else None), (fps if fps and fps > 0 else 30.0)
+
+
+def frame_sources(source: Path, split: str = "all") -> list[FrameSource]:
+    """The streams of a video file, a folder of images (sorted by name) or a dataset (folder with manifest.json)."""
+    if not source.exists():
+        raise MarvisError(f"--input {source} does not exist (a video file, a folder of frames or a dataset)")
+    if source.is_dir() and (source / "manifest.json").is_file():
+        dataset = read_manifest(source)
+        sequences = [s for s in dataset.sequences if split == "all" or s.split == split]
+        if not sequences:
+            raise MarvisError(f"dataset {source} has no {split} sequences")
+        return [
+            FrameSource(
+                name=sequence.id,
+                frame_count=len(sequence.frames),
+                fps=FOLDER_FPS,
+                frames=_image_frames([dataset.path(frame["cam0"]["rgb"]) for frame in sequence.frames]),
+                truth=[dataset.path(frame["cam0"]["mask"]) for frame in sequence.frames],
+            )
+            for sequence in sequences
+        ]
+    if source.is_dir():
+        paths = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not paths:
+            raise MarvisError(f"{source} holds no images ({', '.join(IMAGE_SUFFIXES)}) and no manifest.json")
+        return [FrameSource("", len(paths), FOLDER_FPS, _image_frames(paths))]
+    count, fps = _video_properties(source)
+    return [FrameSource("", count, fps, _video_frames(source))]
 
 
 class MaskPredictor:
-    """Checkpoint -> virtual probability of frame t from BGR frames t-1 and t (any size)."""
+    """Checkpoint -> virtual logits of frame t from BGR frames t-1 and t (any size), in a chosen runtime."""
 
-    def __init__(self, checkpoint: str | Path, device: str = "cpu"):
-        self.device = resolve_device(device)
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", runtime: str = "torch", threads: int = 1):
         model, self.settings, _ = load_model(checkpoint)
-        self.model = prepare_network(model, self.device)
+        self.network = make_runtime(runtime, model, self.settings.in_channels, resolve_device(device), threads)
         if self.settings.flow == "ground_truth":
             warnings.warn(
                 f"{checkpoint} was trained on the renderer's ground-truth flow, which a video does not have; "
@@ -79,19 +124,24 @@ class MaskPredictor:
             )
         self.extractor = FeatureExtractor(self.settings)
 
-    @torch.no_grad()
-    def probability(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> np.ndarray:
-        """H x W float32 in [0, 1] at the frames' own size."""
+    def logits(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> torch.Tensor:
+        """H x W float32 logits (virtual where > 0) at the frames' own size."""
         height, width = bgr_curr.shape[:2]
         prev, curr = self.extractor.resize(bgr_prev), self.extractor.resize(bgr_curr)
         gray_prev, gray_curr = (cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) for frame in (prev, curr))
         lme = self.extractor.lme_of(gray_prev, gray_curr)
-        x = network_input(self.extractor.network_image(curr), lme)[None]
-        with autocast(self.device):
-            logits = self.model(to_device(x, self.device)).float()
+        logits = self.network(network_input(self.extractor.network_image(curr), lme)[None])
         if logits.shape[-2:] != (height, width):
             logits = F.interpolate(logits, size=(height, width), mode="bilinear", align_corners=False)
-        return torch.sigmoid(logits)[0, 0].cpu().numpy()
+        return logits[0, 0]
+
+    def probability(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> np.ndarray:
+        """H x W float32 in [0, 1] at the frames' own size."""
+        return torch.sigmoid(self.logits(bgr_prev, bgr_curr)).numpy()
+
+    def mask(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> np.ndarray:
+        """H x W bool, True = virtual (probability > 0.5, i.e. logit > 0)."""
+        return (self.logits(bgr_prev, bgr_curr) > 0).numpy()
 
 
 def overlay(frame: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -100,56 +150,129 @@ def overlay(frame: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return tinted.astype(np.uint8)
 
 
-class PredictionWriter:
-    """Writes each frame's mask and overlay as it comes: PNGs, and for a video input an overlay video."""
+class Progress:
+    """One self-overwriting stderr line, frames done (of how many) and frames per second; only on a terminal."""
 
-    def __init__(self, out: Path, overlay_fps: float | None):
-        self.out, self.overlay_fps, self.video = out, overlay_fps, None
-        (out / "masks").mkdir(parents=True, exist_ok=True)
-        if overlay_fps is None:
-            (out / "overlay").mkdir(exist_ok=True)
+    def __init__(self, total: int | None, enabled: bool):
+        self.total, self.enabled, self.done, self.start = total, enabled, 0, time.perf_counter()
 
-    def write(self, index: int, frame: np.ndarray, probability: np.ndarray) -> None:
-        mask = probability > 0.5
-        cv2.imwrite(str(self.out / "masks" / f"{index:06d}.png"), mask.astype(np.uint8) * 255)
-        tinted = overlay(frame, mask)
-        if self.overlay_fps is None:
-            cv2.imwrite(str(self.out / "overlay" / f"{index:06d}.png"), tinted)
+    def advance(self) -> None:
+        self.done += 1
+        if not self.enabled:
             return
-        if self.video is None:
-            height, width = frame.shape[:2]
-            fourcc = cv2.VideoWriter_fourcc(*"mp4v")
-            self.video = cv2.VideoWriter(str(self.out / "overlay.mp4"), fourcc, self.overlay_fps, (width, height))
-        self.video.write(tinted)
+        if self.total:
+            filled = round(20 * self.done / self.total)
+            line = f"[{'#' * filled}{'.' * (20 - filled)}] {self.done}/{self.total} frames"
+        else:
+            line = f"{self.done} frames"
+        print(f"\rmarvis predict {line}, {self.fps:.1f} FPS", end="", file=sys.stderr, flush=True)
 
     def close(self) -> None:
-        if self.video is not None:
-            self.video.release()
+        if self.enabled:
+            print(file=sys.stderr)
+
+    @property
+    def fps(self) -> float:
+        return self.done / max(time.perf_counter() - self.start, 1e-9)
 
 
-def predict(checkpoint: str | Path, source: str | Path, out: str | Path, device: str = "cpu") -> int:
-    """Write out/masks/NNNNNN.png (255 = virtual) and the overlay (overlay.mp4 for a video, else overlay/).
+@dataclass
+class PredictionSummary:
+    frames: int
+    fps: float
+    iou: float | None  # datasets only: over every predicted frame, against the dataset's masks
 
-    Returns the number of frames.
-    """
+
+class OverlayVideo:
+    """The tinted frames of every source, one after the other, in one video written to a temporary name."""
+
+    def __init__(self, path: Path, temporary: Path):
+        self.path, self.temporary, self.writer, self.size = path, temporary, None, None
+
+    def write(self, frame: np.ndarray, mask: np.ndarray, fps: float) -> None:
+        size = frame.shape[1::-1]
+        if self.writer is None:
+            fourcc = cv2.VideoWriter_fourcc(*("mp4v" if self.path.suffix.lower() == ".mp4" else "MJPG"))
+            self.writer, self.size = cv2.VideoWriter(str(self.temporary), fourcc, fps, size), size
+            if not self.writer.isOpened():
+                raise MarvisError(f"--overlay {self.path}: OpenCV cannot write this video")
+        if size != self.size:
+            raise MarvisError(
+                f"--overlay {self.path}: a frame is {size[0]}x{size[1]}, the video {self.size[0]}x{self.size[1]}"
+            )
+        self.writer.write(overlay(frame, mask))
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.release()
+
+
+def _pairs(source: FrameSource, label: str) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """(index, previous frame, frame) for every frame; frame 0 pairs with frame 1 (the flow 1 -> 0)."""
+    first, second = next(source.frames, None), next(source.frames, None)
+    if second is None:
+        raise MarvisError(f"{label} has fewer than two frames; MARVIS needs two consecutive frames for the flow")
+    yield 0, second, first
+    previous = first
+    for index, current in enumerate(itertools.chain([second], source.frames), start=1):
+        if current.shape != previous.shape:
+            raise MarvisError(
+                f"{label}: frame {index} is {current.shape[1]}x{current.shape[0]}, unlike the frames before it"
+            )
+        yield index, previous, current
+        previous = current
+
+
+def predict(
+    checkpoint: str | Path,
+    source: str | Path,
+    out: str | Path,
+    device: str = "cpu",
+    runtime: str = "torch",
+    threads: int = 1,
+    overlay_path: str | Path | None = None,
+    split: str = "all",
+    progress: bool = True,
+) -> PredictionSummary:
+    """Write OUT/masks/NNNNNN.png (a dataset: OUT/SEQUENCE_ID/masks/NNNNNN.png; 255 = virtual), and the overlay."""
     source, out = Path(source), Path(out)
-    predictor = MaskPredictor(checkpoint, device)
-    frames = read_frames(source)
-    first_frame = previous_frame = next(frames)
-    writer = PredictionWriter(out, None if source.is_dir() else video_fps(source))
-    count = 1
+    overlay_path = None if overlay_path is None else Path(overlay_path)
+    if overlay_path is not None and overlay_path.suffix.lower() not in OVERLAY_SUFFIXES:
+        raise MarvisError(f"--overlay {overlay_path}: the video must end in {' or '.join(OVERLAY_SUFFIXES)}")
+    sources = frame_sources(source, split)
+    predictor = MaskPredictor(checkpoint, device, runtime, threads)
+    total = None if any(s.frame_count is None for s in sources) else sum(s.frame_count for s in sources)
+    bar = Progress(total, progress and sys.stderr.isatty())
+    counts = PixelCounts()
     try:
-        for frame in frames:
-            if frame.shape != previous_frame.shape:
-                raise MarvisError(
-                    f"{source}: frame {count} is {frame.shape[1]}x{frame.shape[0]}, unlike the frames before it"
-                )
-            if count == 1:
-                writer.write(0, first_frame, predictor.probability(frame, first_frame))
-            writer.write(count, frame, predictor.probability(previous_frame, frame))
-            previous_frame, count = frame, count + 1
+        if overlay_path is None:
+            _predict_sources(sources, source, out, predictor, None, bar, counts)
+        else:
+            with atomic_path(overlay_path) as temporary:
+                video = OverlayVideo(overlay_path, temporary)
+                try:
+                    _predict_sources(sources, source, out, predictor, video, bar, counts)
+                finally:
+                    video.close()
     finally:
-        writer.close()
-    if count == 1:
-        raise MarvisError(f"{source} has a single frame; MARVIS needs two consecutive frames for the flow")
-    return count
+        bar.close()
+    scored = any(s.truth for s in sources)
+    return PredictionSummary(bar.done, bar.fps, counts.iou() if scored else None)
+
+
+def _predict_sources(sources, source, out, predictor, video, bar, counts) -> None:
+    for stream in sources:
+        label = f"{source}: sequence {stream.name}" if stream.name else str(source)
+        masks_dir = out / stream.name / "masks" if stream.name else out / "masks"
+        for index, previous, frame in _pairs(stream, label):
+            mask = predictor.mask(previous, frame)
+            _, png = cv2.imencode(".png", mask.astype(np.uint8) * 255)
+            write_bytes(masks_dir / f"{index:06d}.png", png.tobytes())
+            if video is not None:
+                video.write(frame, mask, stream.fps)
+            if stream.truth:
+                truth = cv2.imread(str(stream.truth[index]), cv2.IMREAD_GRAYSCALE)
+                if truth is None:
+                    raise MarvisError(f"cannot read mask {stream.truth[index]}")
+                counts.update(torch.from_numpy(mask), torch.from_numpy(truth > 127))
+            bar.advance()

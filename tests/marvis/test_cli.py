@@ -1,4 +1,5 @@
-"""The `marvis` command line on the synthetic dataset: eval against sklearn, predict, bench, one-line errors."""
+"""The `marvis` command line on the synthetic dataset: eval against sklearn, bench, one-line errors
+(predict has its own tests in test_predict.py)."""
 
 import json
 import subprocess
@@ -98,56 +99,6 @@ def test_eval_sheet_draws_each_sequences_middle_frame_truth_and_outcome(trained_
     np.testing.assert_array_equal(outcome, expected)
 
 
-def test_predict_streams_a_video_of_any_size_to_masks_and_an_overlay_video(trained_run, tmp_path):
-    _, result = trained_run
-    video = tmp_path / "clip.mp4"
-    width, height, frames = 70, 42, 5  # not the training size (mp4v needs even sizes)
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (width, height))
-    rng = np.random.default_rng(0)
-    for _ in range(frames):
-        writer.write((rng.random((height, width, 3)) * 255).astype(np.uint8))
-    writer.release()
-    completed = run_marvis(
-        "predict", "--checkpoint", result.last_checkpoint, "--input", video, "--out", tmp_path / "out"
-    )
-    assert completed.returncode == 0, completed.stderr
-    masks = sorted((tmp_path / "out" / "masks").glob("*.png"))
-    assert [m.name for m in masks] == [f"{i:06d}.png" for i in range(frames)]
-    for path in masks:
-        mask = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        assert mask.shape == (height, width) and set(np.unique(mask)) <= {0, 255}
-    overlay = cv2.VideoCapture(str(tmp_path / "out" / "overlay.mp4"))
-    assert int(overlay.get(cv2.CAP_PROP_FRAME_COUNT)) == frames
-    assert (int(overlay.get(cv2.CAP_PROP_FRAME_WIDTH)), int(overlay.get(cv2.CAP_PROP_FRAME_HEIGHT))) == (width, height)
-
-
-def test_predict_on_a_frame_directory_writes_png_masks_and_overlays_at_the_frames_size(trained_run, tmp_path):
-    _, result = trained_run
-    frames_dir = tmp_path / "frames"
-    frames_dir.mkdir()
-    rng = np.random.default_rng(1)
-    for index in range(3):
-        cv2.imwrite(str(frames_dir / f"f{index:03d}.png"), (rng.random((41, 71, 3)) * 255).astype(np.uint8))
-    assert (
-        main(
-            [
-                "predict",
-                "--checkpoint",
-                str(result.last_checkpoint),
-                "--input",
-                str(frames_dir),
-                "--out",
-                str(tmp_path / "out"),
-            ]
-        )
-        == 0
-    )
-    for kind in ("masks", "overlay"):
-        written = sorted((tmp_path / "out" / kind).glob("*.png"))
-        assert len(written) == 3
-        assert all(cv2.imread(str(p)).shape[:2] == (41, 71) for p in written)
-
-
 def test_bench_prints_parameters_and_fps_per_stage(trained_run):
     _, result = trained_run
     completed = run_marvis(
@@ -155,7 +106,7 @@ def test_bench_prints_parameters_and_fps_per_stage(trained_run):
     )
     assert completed.returncode == 0, completed.stderr
     assert "1,492,074 parameters" in completed.stdout
-    line = next(line for line in completed.stdout.splitlines() if line.startswith("eager"))
+    line = next(line for line in completed.stdout.splitlines() if line.startswith("torch eager"))
     for stage in ("flow", "LME", "network", "total"):
         assert stage in line
     assert float(line.split("FPS")[0].split("=")[-1]) > 0

@@ -1,10 +1,11 @@
-"""The LME layer against a numpy double loop, scikit-image's rank entropy, and closed-form cases."""
+"""The LME layer against a numpy double loop, scikit-image's rank entropy, its previous implementation, and closed-form cases."""
 
 import math
 
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 from skimage.filters.rank import entropy as rank_entropy
 
 from marvis.lme import LocalMotionEntropy, flow_bins, window_entropy
@@ -53,6 +54,47 @@ def test_each_term_matches_skimage_rank_entropy(window):
         ours = window_entropy(labels, 16, (window,))[0, 0].numpy()
         theirs = rank_entropy(labels[0].numpy().astype(np.uint8), np.ones((window, window), dtype=np.uint8))
         np.testing.assert_allclose(ours, theirs, atol=1e-5, rtol=0)
+
+
+def previous_window_entropy(labels: torch.Tensor, bins: int, windows) -> torch.Tensor:
+    """The layer's entropy as computed before the packed running sums (commit 9aea93f), condensed.
+
+    Per plane and bin: a 0/1 map of the labels in that bin, box-summed by two separable torch
+    sliding sums over labels padded with the never-counted label `bins`.
+    """
+    planes, height, width = labels.shape
+    entropy = torch.empty(planes, len(windows), height, width)
+    for window_index, window in enumerate(windows):
+        half = window // 2
+        per_axis = [
+            (torch.arange(n) + half).clamp_max(n - 1) - (torch.arange(n) - half).clamp_min(0) + 1
+            for n in (height, width)
+        ]
+        area = (per_axis[0][:, None] * per_axis[1][None, :]).float()
+        for plane in range(planes):
+            padded = F.pad(labels[plane].to(torch.int32), (half, half, half, half), value=bins)
+            sum_c_log_c = torch.zeros_like(area)
+            for bin_index in range(bins):
+                in_bin = (padded == bin_index).float()
+                counts = in_bin.unfold(0, window, 1).unfold(1, window, 1).sum(dim=(-1, -2))
+                sum_c_log_c.addcmul_(counts, counts.clamp_min(1).log2())
+            entropy[plane, window_index] = torch.addcmul(area.log2(), sum_c_log_c, area.reciprocal().neg()).clamp_min(0)
+    return entropy
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_packed_running_sums_equal_the_previous_implementation_on_random_flows(seed):
+    # Sizes, bin counts and windows span one-byte lanes (k <= 15), 16-bit lanes (k >= 17) and
+    # several words of lanes (bins > 8), with windows wider than the image.
+    rng = np.random.default_rng(seed)
+    height, width = (int(n) for n in rng.integers(3, 70, 2))
+    bins = int(rng.choice([2, 5, 8, 9, 16, 49, 256]))
+    windows = tuple(int(k) for k in rng.choice([3, 5, 7, 11, 15, 17, 21], size=2, replace=False))
+    flow = torch.from_numpy(rng.normal(0, 3, (2, 2, height, width)).astype(np.float32))
+    magnitude_labels, angle_labels = flow_bins(flow, bins)
+    labels = torch.cat([magnitude_labels, angle_labels])
+    ours = window_entropy(labels, bins, windows)
+    torch.testing.assert_close(ours, previous_window_entropy(labels, bins, windows), atol=2e-6, rtol=0)
 
 
 @pytest.mark.parametrize("max_magnitude", [None, 10.0])
