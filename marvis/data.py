@@ -214,6 +214,16 @@ class FeatureExtractor:
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)[None]
 
 
+def loader_workers(workers: int) -> dict:
+    """DataLoader arguments for `workers` worker processes, started by a fork server.
+
+    A plain fork copies the parent's threads' locks mid-use: after ONNX Runtime, OpenVINO or inductor have run
+    in the process (marvis bench, predict, tests), a forked worker can crash the run. The fork server starts
+    clean and forks workers from there.
+    """
+    return {"num_workers": workers, "multiprocessing_context": "forkserver" if workers > 0 else None}
+
+
 def network_input(image: np.ndarray | torch.Tensor, lme_maps: np.ndarray | torch.Tensor) -> torch.Tensor:
     """(channels + windows) x H x W: the image (C x H x W, or H x W gray) in [0, 1], then the LME maps.
 

@@ -18,7 +18,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from marvis.checkpoint import load_model
-from marvis.data import MarvisSamples, read_manifest
+from marvis.data import MarvisSamples, loader_workers, read_manifest
 from marvis.device import (
     autocast,
     prepare_network,
@@ -48,7 +48,7 @@ def evaluate(
     model = prepare_network(model, run_on)
     samples = MarvisSamples([read_manifest(root) for root in data], split, features, Path(cache_dir), scenes=scenes)
     overall, per_scene, per_camera, rows = PixelCounts(), {}, {}, []
-    for batch in DataLoader(samples, batch_size, num_workers=workers, pin_memory=uses_pinned_memory(run_on)):
+    for batch in DataLoader(samples, batch_size, **loader_workers(workers), pin_memory=uses_pinned_memory(run_on)):
         with autocast(run_on):
             predicted = (model(to_device(batch["input"], run_on)).float() > 0).cpu()
         for x, prediction, mask, index in zip(

@@ -24,7 +24,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from marvis.checkpoint import checkpoint_payload, read_checkpoint, save_checkpoint
-from marvis.data import Augmentation, FeatureSettings, MarvisSamples, read_manifest
+from marvis.data import Augmentation, FeatureSettings, MarvisSamples, loader_workers, read_manifest
 from marvis.device import (
     autocast,
     grad_scaler,
@@ -214,7 +214,7 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
             train_samples,
             config.batch_size,
             sampler=sampler,
-            num_workers=config.workers,
+            **loader_workers(config.workers),
             drop_last=drop_last,
             pin_memory=uses_pinned_memory(device),
         )
@@ -336,7 +336,8 @@ def _validate(model, val_shard, loss_function, device, config: TrainConfig, worl
     """Val loss and micro metrics over the whole split: each rank scores its shard, then the counts are summed."""
     model.eval()
     counts, loss_sum, samples = PixelCounts(), 0.0, 0
-    loader = DataLoader(val_shard, config.batch_size, num_workers=config.workers, pin_memory=uses_pinned_memory(device))
+    loader = DataLoader(val_shard, config.batch_size, **loader_workers(config.workers),
+                        pin_memory=uses_pinned_memory(device))
     for batch in loader:
         x, mask, egc = (to_device(batch[name], device) for name in ("input", "mask", "egc"))
         with autocast(device):
