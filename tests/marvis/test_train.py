@@ -71,12 +71,8 @@ def test_the_trained_model_beats_every_trivial_predictor_on_val(synthetic_datase
     assert result.history[-1]["val_iou"] > max(trivial.values()) + 0.15, (result.history[-1], trivial)
 
 
-def test_a_resumed_run_matches_an_uninterrupted_one(synthetic_dataset, tmp_path):
-    whole = train(tiny_train_config(synthetic_dataset, tmp_path / "whole", epochs=2))
-    interrupted = tiny_train_config(synthetic_dataset, tmp_path / "parts", epochs=1)
-    train(interrupted)
-    # Workers differ on purpose: augmentation is seeded per (seed, epoch, sample), not per process.
-    resumed = train(replace(interrupted, epochs=2, resume=True, workers=2))
+def assert_same_run(whole, resumed) -> None:
+    """The same weights bit for bit and the same metrics per epoch (timings aside)."""
     whole_state, resumed_state = whole.model.state_dict(), resumed.model.state_dict()
     for name in whole_state:
         assert torch.equal(whole_state[name], resumed_state[name]), name
@@ -84,6 +80,15 @@ def test_a_resumed_run_matches_an_uninterrupted_one(synthetic_dataset, tmp_path)
     for a, b in zip(whole.history, resumed.history, strict=True):
         same = {k: v for k, v in a.items() if k not in timing}
         assert {k: v for k, v in b.items() if k not in timing} == pytest.approx(same, rel=0, abs=0, nan_ok=True)
+
+
+def test_a_resumed_run_matches_an_uninterrupted_one(synthetic_dataset, tmp_path):
+    whole = train(tiny_train_config(synthetic_dataset, tmp_path / "whole", epochs=2))
+    interrupted = tiny_train_config(synthetic_dataset, tmp_path / "parts", epochs=1)
+    train(interrupted)
+    # Workers differ on purpose: augmentation is seeded per (seed, epoch, sample), not per process.
+    resumed = train(replace(interrupted, epochs=2, resume=True, workers=2))
+    assert_same_run(whole, resumed)
 
 
 def test_resume_with_other_settings_or_without_a_checkpoint_is_refused(trained_run, tmp_path, synthetic_dataset):
@@ -161,10 +166,4 @@ def test_a_run_killed_mid_epoch_resumes_to_the_uninterrupted_result(tmp_path):
     assert len(list(csv.DictReader((tmp_path / "killed" / "metrics.csv").open()))) == 1  # epoch 2 never finished
     assert read_checkpoint(tmp_path / "killed" / "last.pt")["epoch"] == 1
     resumed = train(replace(config, resume=True))
-    whole_state, resumed_state = whole.model.state_dict(), resumed.model.state_dict()
-    for name in whole_state:
-        assert torch.equal(whole_state[name], resumed_state[name]), name
-    timing = {"step_s", "data_wait_share", "epoch_s"}
-    for a, b in zip(whole.history, resumed.history, strict=True):
-        same = {k: v for k, v in a.items() if k not in timing}
-        assert {k: v for k, v in b.items() if k not in timing} == pytest.approx(same, rel=0, abs=0, nan_ok=True)
+    assert_same_run(whole, resumed)
