@@ -18,11 +18,19 @@ demo: $(STAMP)
 	$(BIN)/aquasim render --scene harbor --n 8 --preset tiny --out data/demo_harbor --overwrite
 	$(BIN)/aquasim preview data/demo_harbor
 
+# The tests that load ONNX Runtime and OpenVINO run in a pytest process of their own: with those runtimes'
+# thread pools alive, later torch training in the same process crashed (a segmentation fault, only in a
+# whole-suite run). Users never mix them: marvis bench/predict and marvis train are separate processes.
+RUNTIME_TESTS := tests/marvis/test_export.py tests/marvis/test_predict.py tests/marvis/test_bench.py
+NOT_RUNTIME   := $(foreach t,$(RUNTIME_TESTS),--ignore=$(t))
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(NOT_RUNTIME)
+	$(BIN)/python -m pytest -q $(RUNTIME_TESTS)
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q -m ''
+	$(BIN)/python -m pytest -q -m '' $(NOT_RUNTIME)
+	$(BIN)/python -m pytest -q -m '' $(RUNTIME_TESTS)
 
 bench: $(STAMP)
 	$(BIN)/python bench/render.py
