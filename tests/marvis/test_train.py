@@ -144,13 +144,24 @@ train(TrainConfig(**json.loads(sys.argv[1])))
 """
 
 
+def _settings(config) -> str:
+    return json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config).items()})
+
+
+def _train_in_its_own_process(config) -> None:
+    """Every run of this test is a process of its own, as `marvis train` is: in-process training late in a long
+    pytest run crashed (a segmentation fault in native code, never seen in a fresh process)."""
+    done = subprocess.run([sys.executable, "-c", KILLABLE_RUN, _settings(config)], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+
+
 def test_a_run_killed_mid_epoch_resumes_to_the_uninterrupted_result(tmp_path):
     """kill -9 while epoch 2 trains (its checkpoint not yet written), then --resume: the same weights as one run."""
     dataset = write_dataset(tmp_path / "data", splits=("train", "train", "val"), n_frames=20)
-    whole = train(tiny_train_config(dataset, tmp_path / "whole", epochs=3))  # also fills the feature cache
+    _train_in_its_own_process(tiny_train_config(dataset, tmp_path / "whole", epochs=3))  # fills the feature cache
     config = tiny_train_config(dataset, tmp_path / "killed", epochs=3)
-    settings = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config).items()}
-    child = subprocess.Popen([sys.executable, "-c", KILLABLE_RUN, json.dumps(settings)], stderr=subprocess.PIPE,
+    child = subprocess.Popen([sys.executable, "-c", KILLABLE_RUN, _settings(config)], stderr=subprocess.PIPE,
                              text=True)
     try:
         line = child.stderr.readline()
@@ -165,5 +176,11 @@ def test_a_run_killed_mid_epoch_resumes_to_the_uninterrupted_result(tmp_path):
     assert child.returncode == -signal.SIGKILL
     assert len(list(csv.DictReader((tmp_path / "killed" / "metrics.csv").open()))) == 1  # epoch 2 never finished
     assert read_checkpoint(tmp_path / "killed" / "last.pt")["epoch"] == 1
-    resumed = train(replace(config, resume=True))
-    assert_same_run(whole, resumed)
+    _train_in_its_own_process(replace(config, resume=True))
+    whole, resumed = (read_checkpoint(tmp_path / run / "last.pt")["model"] for run in ("whole", "killed"))
+    for name in whole:
+        assert torch.equal(whole[name], resumed[name]), name
+    timing = {"step_s", "data_wait_share", "epoch_s"}
+    rows = [[{k: v for k, v in row.items() if k not in timing} for row in csv.DictReader((tmp_path / run /
+             "metrics.csv").open())] for run in ("whole", "killed")]
+    assert len(rows[0]) == 3 and rows[0] == rows[1]
