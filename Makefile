@@ -18,19 +18,18 @@ demo: $(STAMP)
 	$(BIN)/aquasim render --scene harbor --n 8 --preset tiny --out data/demo_harbor --overwrite
 	$(BIN)/aquasim preview data/demo_harbor
 
-# The tests that load ONNX Runtime and OpenVINO run in a pytest process of their own: with those runtimes'
-# thread pools alive, later torch training in the same process crashed (a segmentation fault, only in a
-# whole-suite run). Users never mix them: marvis bench/predict and marvis train are separate processes.
-RUNTIME_TESTS := tests/marvis/test_export.py tests/marvis/test_predict.py tests/marvis/test_bench.py
-NOT_RUNTIME   := $(foreach t,$(RUNTIME_TESTS),--ignore=$(t))
+# marvis's test files run one pytest process each, after the rest: late in one long process, in-process torch
+# training died of a segmentation fault in native code (never in a fresh process, never under gdb; cause not
+# yet found). Users never hit that path: marvis train, bench and predict are processes of their own.
+MARVIS_TESTS := $(sort $(wildcard tests/marvis/test_*.py))
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q $(NOT_RUNTIME)
-	$(BIN)/python -m pytest -q $(RUNTIME_TESTS)
+	$(BIN)/python -m pytest -q --ignore=tests/marvis
+	@for file in $(MARVIS_TESTS); do $(BIN)/python -m pytest -q $$file || exit 1; done
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q -m '' $(NOT_RUNTIME)
-	$(BIN)/python -m pytest -q -m '' $(RUNTIME_TESTS)
+	$(BIN)/python -m pytest -q -m '' --ignore=tests/marvis
+	@for file in $(MARVIS_TESTS); do $(BIN)/python -m pytest -q -m '' $$file || exit 1; done
 
 bench: $(STAMP)
 	$(BIN)/python bench/render.py
