@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper train weights results clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow train train-flow weights results clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -42,6 +42,17 @@ dataset: $(STAMP)
 dataset-paper: $(STAMP)
 	$(BIN)/aquasim dataset build --config configs/dataset/paper.toml --out data/dataset_paper
 	$(BIN)/aquasim validate data/dataset_paper
+
+# Flow training pairs from the seen scenes only (configs/dataset/flow.toml, about 15 minutes here).
+dataset-flow: $(STAMP)
+	$(BIN)/aquasim dataset build --config configs/dataset/flow.toml --out data/dataset_flow
+	$(BIN)/aquasim validate data/dataset_flow
+
+# RAFT-small from scratch on them (docs/flow.md); the result feeds `marvis train --flow raft_small
+# --flow-weights runs/raft_small/raft_small.pt`. Sized for this 2-core CPU; rerun to resume.
+train-flow: dataset-flow
+	$(BIN)/marvis train-flow --data data/dataset_flow --iterations 1500 --batch-size 4 --crop 160x128 \
+		--virtual ignore --threads 2 --out runs/raft_small $(if $(wildcard runs/raft_small/last.pt),--resume)
 
 # A first real model on `make dataset`'s output (docs/marvis.md); checkpoints and caches go under runs/.
 train: $(STAMP)

@@ -20,6 +20,7 @@ from pathlib import Path
 import torch
 
 from marvis.bench import bench
+from marvis.data import FeatureSettings
 from marvis.device import grad_scaler, prepare_network, to_device
 from marvis.losses import MarvisLoss
 from marvis.model import Marvis, MarvisConfig
@@ -97,7 +98,9 @@ def inference_section(settings: dict, device: torch.device | None) -> None:
     network = Marvis(MarvisConfig(in_channels=2))
     for batch in (1, 8):
         frames = max(settings["frames"], 2 * batch + 1)
-        lines = bench(network, (7,), width, height, frames, 1, settings["compile"], device=device, batch=batch)
+        lines = bench(
+            network, FeatureSettings(), width, height, frames, 1, settings["compile"], device=device, batch=batch
+        )
         for line in lines:
             print(line, flush=True)
 

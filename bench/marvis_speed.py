@@ -18,6 +18,7 @@ import torch
 from torchvision.models.optical_flow import raft_small
 
 from marvis.bench import bench, synthetic_sequence
+from marvis.data import FeatureSettings
 from marvis.flow import FarnebackFlow, RAFTSmallFlow
 from marvis.model import Marvis, MarvisConfig, count_parameters
 
@@ -52,7 +53,8 @@ def main() -> None:
         f"with RAFT-small {parameters + raft_parameters:,} (paper 2.56M); "
         f"paper: {PAPER_FPS_CPU} FPS on one i9 core, {PAPER_FPS_GPU} FPS on an RTX 4070"
     )
-    for line in bench(network, (7,), WIDTH, HEIGHT, args.frames, threads=1, compile_network=not args.no_compile):
+    settings = FeatureSettings()
+    for line in bench(network, settings, WIDTH, HEIGHT, args.frames, threads=1, compile_network=not args.no_compile):
         print(line, flush=True)
     if args.flow_front_ends:
         frames = synthetic_sequence(3, WIDTH, HEIGHT)

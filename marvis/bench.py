@@ -18,8 +18,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from marvis.data import FeatureSettings
 from marvis.export import onnx_bytes
-from marvis.flow import DISFlow
 from marvis.lme import LocalMotionEntropy
 from marvis.runtimes import CPU, OnnxRuntime, OpenVinoRuntime, TorchRuntime, installed_runtimes
 
@@ -175,38 +175,50 @@ def runtime_variants(
     return variants
 
 
+def describe_flow(settings: FeatureSettings) -> str:
+    """The flow front end that a pipeline with these settings runs, in a few words."""
+    if settings.flow == "raft_small":
+        return f"RAFT-small ({settings.flow_weights})"
+    if settings.flow == "farneback":
+        return "Farneback"
+    return f"DIS {settings.dis_preset}"
+
+
 def bench(
     network: nn.Module,
-    lme_windows: tuple[int, ...],
+    settings: FeatureSettings,
     width: int,
     height: int,
     frames: int = 21,
     threads: int = 1,
     compile_network: bool = True,
-    dis_preset: str = "fast",
     device: torch.device = CPU,
     batch: int = 1,
-    image_channels: int = 1,
     runtimes: Sequence[str] | None = None,
-    lme_bins: int = 8,
 ) -> list[str]:
-    """Report lines: one per runtime variant (default: every installed runtime), then the fastest."""
+    """Report lines: one per runtime variant (default: every installed runtime), then the fastest.
+
+    `settings` are the model's feature settings (its checkpoint's): they name the flow front end, the LME and
+    the image channels that the pipeline runs.
+    """
     runtimes = installed_runtimes() if runtimes is None else list(runtimes)
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
     sequence = synthetic_sequence(frames, width, height)
-    lme = LocalMotionEntropy(windows=lme_windows, bins=lme_bins) if lme_windows else None
-    flow = DISFlow(dis_preset)
+    lme = settings.make_lme()
+    flow = settings.make_flow_front_end()
+    image_channels = settings.image_channels
     where = torch.cuda.get_device_name(device) if device.type == "cuda" else "the CPU"
     clock = "wall" if device.type == "cuda" else "CPU"
     header = (
-        f"torch {torch.__version__}, OpenCV {cv2.__version__}, {threads} thread(s); DIS preset {dis_preset}; "
-        f"LME windows {lme_windows}{f', {lme.bins} bins' if lme else ' (no flow)'}; "
+        f"torch {torch.__version__}, OpenCV {cv2.__version__}, {threads} thread(s); flow {describe_flow(settings)}; "
+        f"LME windows {settings.lme_windows}"
+        f"{f', {lme.bins} bins, magnitude scale {lme.magnitude_scale}' if lme else ' (no flow)'}; "
         f"{image_channels} image channel(s); network on {where}, batch {batch}; "
         f"median ms per {width}x{height} frame over {frames - 1} pairs; runtimes: {', '.join(runtimes)}"
     )
     lines = [header]
-    in_channels = image_channels + len(lme_windows)
+    in_channels = settings.in_channels
     probe = _probe_input(flow, lme, sequence[0], sequence[1], image_channels)
     variants = runtime_variants(network, in_channels, runtimes, compile_network, device, threads)
     warm_ups = {}

@@ -1,4 +1,4 @@
-"""`marvis` command line: train, eval, predict, bench, export, pack, results."""
+"""`marvis` command line: train, train-flow, flow-eval, eval, predict, bench, export, pack, results."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ from pathlib import Path
 from marvis.errors import MarvisError
 
 MODELS = ("marvis", "unet", "fpn", "pspnet", "deeplabv3", "pan")  # marvis.networks.MODELS, without importing torch
+# marvis.data.FLOW_FRONT_ENDS, without importing torch
+FLOW_FRONT_ENDS = ("dis", "farneback", "deepflow", "dualtvl1", "rlof", "pcaflow", "raft_small", "ground_truth")
 RUNTIMES = ("torch", "onnxruntime", "openvino")  # marvis.runtimes.RUNTIMES, without importing torch
 
 DEVICE_HELP = "cpu, cuda, or auto: CUDA when torch sees a device, else the CPU (default cpu)"
@@ -34,13 +36,20 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--batch-size", type=int, help="samples per step and process (default 8)")
     train.add_argument("--lr", type=float, help="initial AdamW learning rate (default 1e-3)")
     train.add_argument("--resolution", help="WIDTHxHEIGHT to train at, e.g. 480x270 (default: as rendered)")
-    train.add_argument("--flow", choices=["dis", "farneback", "ground_truth"], help="flow front end (default dis)")
+    train.add_argument(
+        "--flow", choices=FLOW_FRONT_ENDS, help="flow front end (default dis; docs/flow.md)"
+    )
+    train.add_argument("--flow-weights", help="RAFT-small state_dict for --flow raft_small (marvis train-flow's)")
     train.add_argument(
         "--model", choices=MODELS, help="marvis (default) or a baseline from segmentation_models_pytorch"
     )
     train.add_argument("--image", choices=["gray", "rgb"], help="frame channels the network sees (default gray)")
     train.add_argument(
         "--lme-windows", type=_windows, help="comma-separated LME window sizes, e.g. 3,7,11, or none (default 7)"
+    )
+    train.add_argument("--lme-bins", type=int, help="LME histogram bins for magnitude and angle (default 8)")
+    train.add_argument(
+        "--lme-scale", help="LME magnitude normalisation: max (default), pNN, px:V, width:F or log:F (docs/marvis.md)"
     )
     train.add_argument("--egc-weight", type=float, help="weight of the EGC loss term; 0 turns it off (default 0.1)")
     train.add_argument("--scenes", type=_names, help="comma-separated scenes to train and validate on (default all)")
@@ -52,6 +61,58 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--no-augment", action="store_true", help="train without photometric jitter and flips")
     train.add_argument("--out", help="run directory: checkpoints, metrics.csv, curves.png (default runs/marvis)")
     train.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+
+    train_flow = commands.add_parser(
+        "train-flow", help="train RAFT-small on AquaSim's ground-truth flow (split train, validated on val)"
+    )
+    train_flow.add_argument("--data", action="append", help="dataset root holding manifest.json (repeat for several)")
+    train_flow.add_argument("--config", type=Path, help="TOML file of flow training settings (FlowTrainConfig names)")
+    train_flow.add_argument("--scenes", type=_names, help="comma-separated scenes to train and validate on")
+    train_flow.add_argument("--iterations", type=int, help="optimizer steps (default 20000)")
+    train_flow.add_argument("--batch-size", type=int, help="pairs per step (default 8)")
+    train_flow.add_argument("--crop", help="WIDTHxHEIGHT of the random crops, multiples of 8, >= 128 (default 256x128)")
+    train_flow.add_argument("--lr", type=float, help="peak AdamW learning rate, one-cycle schedule (default 4e-4)")
+    train_flow.add_argument(
+        "--virtual",
+        choices=["surface", "ignore"],
+        help="surface: learn the dataset's flow at virtual pixels too (the water surface's motion); "
+        "ignore: no loss there (default surface)",
+    )
+    train_flow.add_argument("--device", choices=["cpu", "cuda", "auto"], help=DEVICE_HELP)
+    train_flow.add_argument("--threads", type=int, help="torch threads (default: one per core)")
+    train_flow.add_argument("--seed", type=int, help="default 0")
+    train_flow.add_argument("--stop-at", type=int, help="end this session after that step; --resume goes on")
+    train_flow.add_argument(
+        "--out", help="run directory: last.pt, best.pt, raft_small.pt, metrics.csv, curves.png (runs/raft_small)"
+    )
+    train_flow.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+
+    flow_eval = commands.add_parser(
+        "flow-eval", help="end-point error of each flow front end against the dataset's flow, and its CPU time"
+    )
+    flow_eval.add_argument("--data", action="append", help="dataset root (repeat for several); none: only --time")
+    flow_eval.add_argument(
+        "--split", default="test", choices=["train", "val", "test", "all"], help="default test; all = every sequence"
+    )
+    flow_eval.add_argument("--scenes", type=_names, default=(), help="comma-separated scenes to score (default all)")
+    flow_eval.add_argument(
+        "--estimators",
+        type=_names,
+        help="comma-separated names from docs/flow.md (default: every CPU one, and raft_small with --flow-weights)",
+    )
+    flow_eval.add_argument("--flow-weights", type=Path, help="RAFT-small state_dict file, for raft_small")
+    flow_eval.add_argument("--cameras", type=_names, default=("cam0", "cam1"), help="default cam0,cam1")
+    flow_eval.add_argument("--max-pairs", type=_positive, help="pairs per sequence and camera, spread evenly")
+    flow_eval.add_argument("--time", action="store_true", help="also time each estimator per pair, one CPU thread")
+    flow_eval.add_argument("--time-resolution", default="960x540", help="WIDTHxHEIGHT timed (default 960x540)")
+    flow_eval.add_argument(
+        "--time-frames", type=int, default=6, help="synthetic frames timed (pairs = frames - 1; default 6)"
+    )
+    flow_eval.add_argument(
+        "--device", choices=["cpu", "cuda", "auto"], default="cpu", help="where raft_small is scored: " + DEVICE_HELP
+    )
+    flow_eval.add_argument("--json", type=Path, help="also write the report as JSON to this file")
+    flow_eval.add_argument("--markdown", type=Path, help="also write the report's Markdown tables to this file")
 
     evaluate = commands.add_parser("eval", help="IoU, F1, precision, recall of a checkpoint on a split")
     evaluate.add_argument("--checkpoint", type=Path, required=True)
@@ -119,7 +180,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
     results = commands.add_parser("results", help="train and score MARVIS, ablations and baselines; write the table")
     results.add_argument("--config", type=Path, default=Path("configs/results.toml"), help="the plan")
-    results.add_argument("--out", type=Path, default=Path("runs/results"), help="one directory per run")
+    results.add_argument("--out", type=Path, default=Path("runs/results"), help="one directory per run and seed (NAME/seed_N)")
     results.add_argument("--doc", type=Path, default=Path("docs/results.md"), help="the Markdown report")
     results.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
     results.add_argument("--retime", action="store_true", help="measure the CPU speed of finished runs again")
@@ -179,9 +240,12 @@ def _train(args) -> int:
         lr=args.lr,
         resolution=parse_resolution(args.resolution) if args.resolution else None,
         flow=args.flow,
+        flow_weights=args.flow_weights,
         model=args.model,
         image=args.image,
         lme_windows=args.lme_windows,
+        lme_bins=args.lme_bins,
+        lme_scale=args.lme_scale,
         egc_weight=args.egc_weight,
         scenes=args.scenes,
         device=_chosen_device(args.device).type if args.device else None,
@@ -196,6 +260,58 @@ def _train(args) -> int:
     result = train(config)
     if result.rank == 0:
         print(f"wrote {result.last_checkpoint} and {result.best_checkpoint}")
+    return 0
+
+
+def _train_flow(args) -> int:
+    from marvis.flow_train import flow_config_with_overrides, parse_crop, read_flow_config_file, train_flow
+
+    base = read_flow_config_file(args.config) if args.config else {}
+    config = flow_config_with_overrides(
+        base,
+        data=tuple(args.data) if args.data else None,
+        scenes=args.scenes,
+        iterations=args.iterations,
+        batch_size=args.batch_size,
+        crop=parse_crop(args.crop) if args.crop else None,
+        lr=args.lr,
+        virtual=args.virtual,
+        device=_chosen_device(args.device).type if args.device else None,
+        threads=args.threads,
+        seed=args.seed,
+        stop_at=args.stop_at,
+        out=args.out,
+        resume=True if args.resume else None,
+    )
+    result = train_flow(config)
+    print(f"wrote {result.last_checkpoint}, {result.best_checkpoint} and {result.weights} (pass it as --flow-weights)")
+    return 0
+
+
+def _flow_eval(args) -> int:
+    from marvis.data import parse_resolution
+    from marvis.flow_eval import (
+        default_estimators, evaluate_flow, format_flow_report, time_estimators, write_flow_report,
+    )  # fmt: skip
+
+    if not args.data and not args.time:
+        raise MarvisError("flow-eval needs --data (to score), --time (to time) or both")
+    estimators = args.estimators or default_estimators(args.flow_weights)
+    report = {}
+    if args.data:
+        device = _chosen_device(args.device).type
+        report = evaluate_flow(
+            args.data, args.split, args.scenes, estimators, args.flow_weights, args.cameras, args.max_pairs,
+            device=device,
+        )  # fmt: skip
+    if args.time:
+        width, height = parse_resolution(args.time_resolution)
+        report["timing"] = time_estimators(estimators, width, height, args.time_frames, raft_weights=args.flow_weights)
+    print(format_flow_report(report), end="")
+    write_flow_report(report, args.json, args.markdown)
+    for path in (args.json, args.markdown):
+        if path is not None:
+            print(f"wrote {path}")
     return 0
 
 
@@ -271,18 +387,15 @@ def _bench(args) -> int:
     print(f"{checkpoint}: {payload['architecture']}, {count_parameters(model):,} parameters")
     for line in bench(
         model,
-        settings.lme_windows,
+        settings,
         width,
         height,
         args.frames,
         args.threads,
         compile_network=not args.no_compile,
-        dis_preset=settings.dis_preset,
         device=device,
         batch=args.batch,
-        image_channels=settings.image_channels,
         runtimes=args.runtime,
-        lme_bins=settings.lme_bins,
     ):
         print(line)
     return 0
@@ -304,14 +417,15 @@ def _results(args) -> int:
 
     plan = read_plan(args.config)
     results = run_results(plan, args.out, args.doc, _chosen_device(args.device).type, args.retime)
-    print(f"wrote {args.doc} ({len(results)} runs) and {args.out / 'results.json'}")
+    print(f"wrote {args.doc} ({len(results)} runs) and {args.out / (args.doc.stem + '.json')}")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     handlers = {
-        "train": _train, "eval": _eval, "predict": _predict, "bench": _bench, "export": _export, "pack": _pack,
+        "train": _train, "train-flow": _train_flow, "flow-eval": _flow_eval, "eval": _eval, "predict": _predict,
+        "bench": _bench, "export": _export, "pack": _pack,
         "results": _results,
     }  # fmt: skip
     try:

@@ -22,15 +22,15 @@ import torch
 from marvis.egc import LOWE_RATIO, SATURATION_PX, epipolar_error_map
 from marvis.errors import MarvisError
 from marvis.files import atomic_path, write_text
-from marvis.flow import DISFlow, FarnebackFlow, read_flow_exr
-from marvis.lme import LocalMotionEntropy
+from marvis.flow import DISFlow, RAFTSmallFlow, make_flow_front_end, read_flow_exr
+from marvis.lme import LocalMotionEntropy, parse_magnitude_scale
 
 MANIFEST_FORMAT = "aquasim.dataset"
 KNOWN_MANIFEST_VERSIONS = (1,)
 SPLITS = ("train", "val", "test")
 IMAGE_KINDS = ("gray", "rgb")
 FEATURE_CODE_VERSION = 3  # bump when compute_features changes what it writes, so old caches are not reused
-FLOW_FRONT_ENDS = ("dis", "farneback", "ground_truth")
+FLOW_FRONT_ENDS = ("dis", "farneback", "deepflow", "dualtvl1", "rlof", "pcaflow", "raft_small", "ground_truth")
 #: The manifest's structure. marvis keeps its own copy of aquasim/contract/manifest.schema.json (a test holds the
 #: two equal) rather than finding aquasim's: marvis never imports aquasim and needs only the dataset on disk.
 MANIFEST_SCHEMA = Path(__file__).with_name("manifest.schema.json")
@@ -137,11 +137,13 @@ def parse_resolution(text: str) -> tuple[int, int]:
 class FeatureSettings:
     """Everything that decides a sample's cached features; its hash names the cache directory."""
 
-    flow: str = "dis"  # dis, farneback or ground_truth (the renderer's flow, an oracle)
+    flow: str = "dis"  # a FLOW_FRONT_ENDS name: raft_small with flow_weights; ground_truth is the oracle
     dis_preset: str = "fast"
+    flow_weights: str | None = None  # raft_small's state_dict file; the cache key holds its sha256, not its path
     image: str = "gray"  # the frame channel(s) the network sees: gray (MARVIS) or rgb (the paper's baselines)
     lme_windows: tuple[int, ...] = (7,)  # () for no motion input
     lme_bins: int = 8
+    lme_scale: str = "max"  # the LME's magnitude normalisation (marvis/lme.py): max, pNN, px:V, width:F, log:F
     egc: bool = True  # compute the stereo epipolar error map (training's EGC term)
     egc_ratio: float = LOWE_RATIO
     egc_saturation_px: float = SATURATION_PX
@@ -157,6 +159,19 @@ class FeatureSettings:
             raise MarvisError(f"image must be one of {IMAGE_KINDS}, got {self.image!r}")
         if any(not isinstance(w, int) or w < 1 or w % 2 == 0 for w in self.lme_windows):
             raise MarvisError(f"lme_windows must be odd sizes >= 1 (or empty for no LME), got {self.lme_windows}")
+        if not isinstance(self.lme_bins, int) or self.lme_bins < 2:
+            raise MarvisError(f"lme_bins must be a whole number >= 2, got {self.lme_bins!r}")
+        try:
+            parse_magnitude_scale(self.lme_scale)
+        except ValueError as exc:
+            raise MarvisError(f"lme_scale: {exc}") from None
+        if (self.flow == "raft_small") != (self.flow_weights is not None):
+            raise MarvisError(
+                "flow_weights (a RAFT-small state_dict from marvis train-flow) goes with flow raft_small and only "
+                f"with it; got flow {self.flow!r} and flow_weights {self.flow_weights!r}"
+            )
+        if self.flow_weights is not None and not Path(self.flow_weights).is_file():
+            raise MarvisError(f"flow_weights: {self.flow_weights} does not exist (a state_dict from marvis train-flow)")
 
     @property
     def image_channels(self) -> int:
@@ -167,8 +182,25 @@ class FeatureSettings:
         return self.image_channels + len(self.lme_windows)
 
     def key(self) -> str:
-        text = json.dumps({"features": asdict(self), "code": FEATURE_CODE_VERSION}, sort_keys=True)
+        features = asdict(self)
+        if self.flow_weights is not None:  # the same weights anywhere on disk give the same features
+            features["flow_weights"] = hashlib.sha256(Path(self.flow_weights).read_bytes()).hexdigest()
+        text = json.dumps({"features": features, "code": FEATURE_CODE_VERSION}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def make_lme(self) -> LocalMotionEntropy | None:
+        """The LME layer these settings describe; None for a model without motion input."""
+        if not self.lme_windows:
+            return None
+        return LocalMotionEntropy(windows=self.lme_windows, bins=self.lme_bins, magnitude_scale=self.lme_scale)
+
+    def make_flow_front_end(self):
+        """The flow estimator of these settings; ground truth, which a video lacks, falls back to DIS."""
+        if self.flow == "raft_small":
+            return RAFTSmallFlow(weights=self.flow_weights)
+        if self.flow in ("dis", "ground_truth"):
+            return DISFlow(self.dis_preset)
+        return make_flow_front_end(self.flow)
 
 
 class FeatureExtractor:
@@ -176,10 +208,8 @@ class FeatureExtractor:
 
     def __init__(self, settings: FeatureSettings):
         self.settings = settings
-        self.lme = (
-            LocalMotionEntropy(windows=settings.lme_windows, bins=settings.lme_bins) if settings.lme_windows else None
-        )
-        self.flow_front_end = FarnebackFlow() if settings.flow == "farneback" else DISFlow(settings.dis_preset)
+        self.lme = settings.make_lme()
+        self.flow_front_end = settings.make_flow_front_end() if settings.lme_windows else None
 
     def resize(self, image: np.ndarray, interpolation: int = cv2.INTER_AREA) -> np.ndarray:
         if self.settings.resolution is None or image.shape[1::-1] == self.settings.resolution:

@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from marvis.checkpoint import load_model
-from marvis.data import FeatureExtractor, FeatureSettings
+from marvis.data import FeatureSettings
 from marvis.errors import MarvisError
 from marvis.files import write_bytes, write_text
 
@@ -60,7 +60,7 @@ def input_channels(settings: FeatureSettings) -> list[str]:
 
 def sidecar(payload: dict, settings: FeatureSettings, checkpoint: Path, model_file: str, opset: int) -> dict:
     """What the pipeline around the ONNX network needs, and which checkpoint it came from."""
-    lme = FeatureExtractor(settings).lme
+    lme = settings.make_lme()
     history = payload.get("history") or [{}]
     return {
         "format": SIDECAR_FORMAT,
@@ -87,6 +87,9 @@ def sidecar(payload: dict, settings: FeatureSettings, checkpoint: Path, model_fi
             "dis_preset": settings.dis_preset,
             "pair": "gray frames t-1 -> t, forward flow in pixels on frame t-1's grid (u right, v down)",
             "trained_on": settings.flow,
+            "raft_small_weights_sha256": None
+            if settings.flow_weights is None
+            else hashlib.sha256(Path(settings.flow_weights).read_bytes()).hexdigest(),
         },
         "lme": None
         if lme is None
@@ -95,7 +98,7 @@ def sidecar(payload: dict, settings: FeatureSettings, checkpoint: Path, model_fi
             "bins": lme.bins,
             "alpha": lme.alpha,
             "beta": lme.beta,
-            "max_magnitude": lme.max_magnitude,  # null: the per-image largest magnitude
+            "magnitude_scale": lme.magnitude_scale,  # marvis/lme.py: max, pNN, px:V, width:F or log:F
         },
         "resolution": list(settings.resolution) if settings.resolution else None,
         "checkpoint": {

@@ -8,6 +8,9 @@ the LME layer (flow between t - dt and t) and the direction the dataset stores: 
 is the forward flow from frame NNNNNN to the next, so the oracle for the pair (t-1, t) reads the
 file of frame t-1. Only the oracle reads `flow_exr`; the estimators accept it so that a caller
 can treat every front end alike.
+
+Besides DIS, Farneback and RAFT-small, opencv-contrib's optflow module gives DeepFlow, DualTVL1, RLOF and
+PCAFlow; `marvis flow-eval` (marvis/flow_eval.py) measures them all against the dataset's flow.
 """
 
 import warnings
@@ -20,7 +23,13 @@ import torch
 import torch.nn.functional as F
 from torchvision.models.optical_flow import raft_small
 
+from marvis.errors import MarvisError
+
 RAFT_MIN_SIZE = 128
+#: PCAFlow and RLOF track sparse points through image pyramids; on frames with a side below this OpenCV 4.11's
+#: contrib code corrupts the heap and aborts the process (PCAFlow below about 64 rows, RLOF at 32 px and below),
+#: so they refuse such frames with an error instead.
+CONTRIB_MIN_SIDE = 64
 DIS_PRESETS = {
     "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
     "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
@@ -51,13 +60,46 @@ def _check_pair(gray_prev: np.ndarray, gray_curr: np.ndarray) -> tuple[np.ndarra
 
 
 class DISFlow:
-    """OpenCV's Dense Inverse Search: the default, fast enough for real time on one CPU core."""
+    """OpenCV's Dense Inverse Search: the default, fast enough for real time on one CPU core.
 
-    def __init__(self, preset: str = "fast"):
+    The preset fixes the patch search; the variational refinement that smooths its patch flow can be
+    changed on top of it (None keeps the preset's: 0 iterations at ultrafast, 5 at fast and medium;
+    alpha 20, delta 5, gamma 10), so "medium with more refinement" is a preset plus one number.
+    """
+
+    def __init__(
+        self,
+        preset: str = "fast",
+        refinement_iterations: int | None = None,
+        refinement_alpha: float | None = None,
+        refinement_delta: float | None = None,
+        refinement_gamma: float | None = None,
+    ):
         if preset not in DIS_PRESETS:
             raise ValueError(f"unknown DIS preset {preset!r}; choose one of {sorted(DIS_PRESETS)}")
+        if refinement_iterations is not None and refinement_iterations < 0:
+            raise ValueError(f"refinement_iterations must be >= 0, got {refinement_iterations}")
+        weights = {"alpha": refinement_alpha, "delta": refinement_delta, "gamma": refinement_gamma}
+        negative = [f"refinement_{name}={value}" for name, value in weights.items() if value is not None and value < 0]
+        if negative:
+            raise ValueError(f"the variational refinement weights must be >= 0, got {', '.join(negative)}")
         self.preset = preset
         self._dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
+        if refinement_iterations is not None:
+            self._dis.setVariationalRefinementIterations(refinement_iterations)
+        for name, value in weights.items():
+            if value is not None:
+                getattr(self._dis, f"setVariationalRefinement{name.capitalize()}")(value)
+
+    @property
+    def refinement(self) -> dict:
+        """The variational refinement OpenCV runs: iterations and the alpha, delta, gamma weights."""
+        return {
+            "iterations": self._dis.getVariationalRefinementIterations(),
+            "alpha": self._dis.getVariationalRefinementAlpha(),
+            "delta": self._dis.getVariationalRefinementDelta(),
+            "gamma": self._dis.getVariationalRefinementGamma(),
+        }
 
     def __call__(self, gray_prev: np.ndarray, gray_curr: np.ndarray, flow_exr: str | Path | None = None) -> np.ndarray:
         prev, curr = _check_pair(gray_prev, gray_curr)
@@ -81,6 +123,81 @@ class FarnebackFlow:
     def __call__(self, gray_prev: np.ndarray, gray_curr: np.ndarray, flow_exr: str | Path | None = None) -> np.ndarray:
         prev, curr = _check_pair(gray_prev, gray_curr)
         return cv2.calcOpticalFlowFarneback(prev, curr, None, *self.parameters)
+
+
+def _check_min_side(frame: np.ndarray, name: str) -> None:
+    if min(frame.shape) < CONTRIB_MIN_SIDE:
+        raise ValueError(
+            f"{name} needs frames of at least {CONTRIB_MIN_SIDE}x{CONTRIB_MIN_SIDE} pixels, got "
+            f"{frame.shape[1]}x{frame.shape[0]} (OpenCV's {name} crashes the process on small frames)"
+        )
+
+
+def _optflow():
+    """cv2.optflow, which only opencv-contrib builds have."""
+    optflow = getattr(cv2, "optflow", None)
+    if optflow is None:
+        raise MarvisError(
+            f"this OpenCV ({cv2.__version__}) has no optflow module; DeepFlow, DualTVL1, RLOF and PCAFlow need "
+            "opencv-contrib-python-headless (the project's pinned OpenCV: pip install -e .)"
+        )
+    return optflow
+
+
+class DeepFlow:
+    """opencv-contrib's DeepFlow (Weinzaepfel et al. 2013): variational flow, accurate and slow."""
+
+    def __init__(self):
+        self._flow = _optflow().createOptFlow_DeepFlow()
+
+    def __call__(self, gray_prev: np.ndarray, gray_curr: np.ndarray, flow_exr: str | Path | None = None) -> np.ndarray:
+        prev, curr = _check_pair(gray_prev, gray_curr)
+        return self._flow.calc(prev, curr, None)
+
+
+class DualTVL1Flow:
+    """opencv-contrib's TV-L1 flow (Zach et al. 2007): robust to outliers, one of the slowest on a CPU."""
+
+    def __init__(self):
+        self._flow = _optflow().DualTVL1OpticalFlow_create()
+
+    def __call__(self, gray_prev: np.ndarray, gray_curr: np.ndarray, flow_exr: str | Path | None = None) -> np.ndarray:
+        prev, curr = _check_pair(gray_prev, gray_curr)
+        return self._flow.calc(prev, curr, None)
+
+
+class RLOFFlow:
+    """opencv-contrib's dense Robust Local Optical Flow (Senst et al.): sparse RLOF on a 6 px grid, EPIC-interpolated.
+
+    Frames need both sides >= CONTRIB_MIN_SIDE pixels.
+    """
+
+    def __init__(self):
+        self._flow = _optflow().DenseRLOFOpticalFlow_create()
+
+    def __call__(self, gray_prev: np.ndarray, gray_curr: np.ndarray, flow_exr: str | Path | None = None) -> np.ndarray:
+        prev, curr = _check_pair(gray_prev, gray_curr)
+        _check_min_side(prev, "RLOF")
+        # RLOF accepts only 3-channel 8-bit frames; the gray frame three times is the same signal.
+        flow = self._flow.calc(cv2.cvtColor(prev, cv2.COLOR_GRAY2BGR), cv2.cvtColor(curr, cv2.COLOR_GRAY2BGR), None)
+        # On small frames it can return NaN, over whole frames at 96x64 (not seen from 128x72 up): no estimate,
+        # so no motion, rather than a NaN that would spread through the LME.
+        return np.nan_to_num(flow, nan=0.0, posinf=0.0, neginf=0.0)
+
+
+class PCAFlow:
+    """opencv-contrib's PCAFlow (Wulff and Black 2015): sparse matches fitted by a basis of smooth flows, fast.
+
+    Frames need both sides >= CONTRIB_MIN_SIDE pixels.
+    """
+
+    def __init__(self):
+        self._flow = _optflow().createOptFlow_PCAFlow()
+
+    def __call__(self, gray_prev: np.ndarray, gray_curr: np.ndarray, flow_exr: str | Path | None = None) -> np.ndarray:
+        prev, curr = _check_pair(gray_prev, gray_curr)
+        _check_min_side(prev, "PCAFlow")
+        return self._flow.calc(prev, curr, None)
 
 
 class RAFTSmallFlow:
@@ -157,11 +274,31 @@ class GroundTruthFlow:
         return flow
 
 
-FRONT_ENDS = {"dis": DISFlow, "farneback": FarnebackFlow, "raft_small": RAFTSmallFlow, "ground_truth": GroundTruthFlow}
+class ZeroFlow:
+    """No motion at all: the reference an estimator must beat. Its EPE is the mean length of the true flow,
+    which in small, slow frames (192x108: a median of 0.17 px a frame) is already a fraction of a pixel."""
+
+    def __call__(self, gray_prev: np.ndarray, gray_curr: np.ndarray, flow_exr: str | Path | None = None) -> np.ndarray:
+        prev, _ = _check_pair(gray_prev, gray_curr)
+        return np.zeros((*prev.shape, 2), dtype=np.float32)
+
+
+FRONT_ENDS = {
+    "zero": ZeroFlow,
+    "dis": DISFlow,
+    "farneback": FarnebackFlow,
+    "deepflow": DeepFlow,
+    "dualtvl1": DualTVL1Flow,
+    "rlof": RLOFFlow,
+    "pcaflow": PCAFlow,
+    "raft_small": RAFTSmallFlow,
+    "ground_truth": GroundTruthFlow,
+}
 
 
 def make_flow_front_end(name: str, **options):
-    """A flow front end by name ("dis", "farneback", "raft_small", "ground_truth") and its options."""
+    """A flow front end by name (a key of FRONT_ENDS: "dis", "farneback", the contrib "deepflow", "dualtvl1",
+    "rlof", "pcaflow", "raft_small", "ground_truth") and its options."""
     if name not in FRONT_ENDS:
         raise ValueError(f"unknown flow front end {name!r}; choose one of {sorted(FRONT_ENDS)}")
     return FRONT_ENDS[name](**options)

@@ -6,9 +6,15 @@ without looking at pixel values, which is why the feature transfers across domai
 
     H = -alpha * sum_m p(m) log2 p(m) - beta * sum_a p(a) log2 p(a)
 
-Normalisation (the paper only says both variables are mapped to [0, 1]):
-  m = |flow| / scale, clipped to [0, 1]; scale is the largest magnitude in the image (default)
-      or a fixed number of pixels (`max_magnitude`); an image with no motion has m = 0.
+Normalisation (the paper only says both variables are mapped to [0, 1]), chosen by `magnitude_scale`:
+  "max"      m = |flow| / (largest magnitude in the image): the paper's reading, but one outlier
+             rescales every window's histogram;
+  "pNN"      m = |flow| / (NN-th percentile of the image's magnitudes), clipped to [0, 1]: robust to outliers;
+  "px:V"     m = |flow| / V pixels, clipped: a fixed scale;
+  "width:F"  m = |flow| / (F * image width), clipped: fixed, and the same motion at any resolution;
+  "log:F"    m = log2(1 + 100 |flow| / S) / log2(101) with S = F * image width, clipped: bins that widen
+             with the magnitude (the first of 8 ends at 0.8% of S, the last starts at 56%).
+  An image with no motion has m = 0 under every scale.
   a = (atan2(v, u) + pi) / (2 pi), with u right and v down, so a = 0.5 points right.
 Each variable is cut into `bins` equal bins, bin = min(floor(x * bins), bins - 1), and the
 histograms count only the in-image pixels of a window, so border windows are smaller.
@@ -30,18 +36,52 @@ C_LOG2_C_BYTES = _COUNTS * np.log2(np.maximum(_COUNTS, 1))
 C_LOG2_C_BYTES.setflags(write=False)
 
 
-def flow_bins(flow: torch.Tensor, bins: int, max_magnitude: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+LOG_RANGE = 100.0  # "log:F": magnitudes from S / LOG_RANGE to S span the bins evenly in log2(1 + 100 m / S)
+
+
+def parse_magnitude_scale(spec: str) -> tuple[str, float]:
+    """'max', 'pNN', 'px:V', 'width:F' or 'log:F' -> (kind, value); a one-line ValueError otherwise."""
+    allowed = "allowed: max, pNN (percentile, 0 < NN <= 100), px:V, width:F, log:F (V, F > 0)"
+    if not isinstance(spec, str):
+        raise ValueError(f"magnitude_scale must be a string, got {spec!r}; {allowed}")
+    if spec == "max":
+        return "max", 0.0
+    kind, value = (spec[0], spec[1:]) if spec.startswith("p") and ":" not in spec else spec.partition(":")[::2]
+    try:
+        number = float(value)
+    except ValueError:
+        number = math.nan
+    if kind not in ("p", "px", "width", "log") or not number > 0 or (kind == "p" and number > 100):
+        raise ValueError(f"magnitude_scale {spec!r} is not valid; {allowed}")
+    return kind, number
+
+
+def magnitude_scale_px(magnitude: torch.Tensor, spec: str) -> torch.Tensor:
+    """The magnitude (pixels) that maps to the top of the range, per image: B x 1 x 1."""
+    kind, value = parse_magnitude_scale(spec)
+    if kind == "max":
+        return magnitude.amax(dim=(1, 2), keepdim=True)
+    if kind == "p":
+        # Nearest rank: the smallest magnitude with at least NN% of the image at or below it.
+        flat = magnitude.flatten(1)
+        rank = max(1, math.ceil(value / 100 * flat.shape[1]))
+        return flat.kthvalue(rank, dim=1).values.view(-1, 1, 1)
+    pixels = value if kind == "px" else value * magnitude.shape[-1]
+    return torch.full_like(magnitude[:, :1, :1], pixels)
+
+
+def flow_bins(flow: torch.Tensor, bins: int, magnitude_scale: str = "max") -> tuple[torch.Tensor, torch.Tensor]:
     """Magnitude and angle bin labels (B x H x W, values 0 .. bins - 1) of a B x 2 x H x W flow in pixels."""
     u, v = flow[:, 0], flow[:, 1]
     magnitude = torch.sqrt(u * u + v * v)
-    if max_magnitude is None:
-        scale = magnitude.amax(dim=(1, 2), keepdim=True)
+    scale = magnitude_scale_px(magnitude, magnitude_scale)
+    if magnitude_scale.startswith("log:"):
+        magnitude = magnitude.mul_(LOG_RANGE / scale).log1p_().mul_(bins / math.log1p(LOG_RANGE))
     else:
-        scale = torch.full_like(magnitude[:, :1, :1], max_magnitude)
-    # The clamp only keeps bins / scale finite; a motionless image gets factor 0, so m = 0.
-    magnitude_per_bin = torch.where(scale > 0, bins / scale.clamp_min(1e-30), 0.0)
+        # The clamp only keeps bins / scale finite; a motionless image gets factor 0, so m = 0.
+        magnitude = magnitude.mul_(torch.where(scale > 0, bins / scale.clamp_min(1e-30), 0.0))
     angle = torch.atan2(v, u).add_(math.pi)
-    return _to_bin(magnitude.mul_(magnitude_per_bin), bins), _to_bin(angle.mul_(bins / (2 * math.pi)), bins)
+    return _to_bin(magnitude, bins), _to_bin(angle.mul_(bins / (2 * math.pi)), bins)
 
 
 def _to_bin(scaled: torch.Tensor, bins: int) -> torch.Tensor:
@@ -110,7 +150,7 @@ class LocalMotionEntropy(nn.Module):
         bins: int = 8,
         alpha: float = 0.5,
         beta: float = 0.5,
-        max_magnitude: float | None = None,
+        magnitude_scale: str = "max",
     ):
         super().__init__()
         windows = tuple(windows)
@@ -120,15 +160,12 @@ class LocalMotionEntropy(nn.Module):
             raise ValueError(f"bins must be an integer >= 2, got {bins!r}")
         if alpha < 0 or beta < 0:
             raise ValueError(f"alpha and beta must be >= 0, got alpha={alpha}, beta={beta}")
-        if max_magnitude is not None and not max_magnitude > 0:
-            raise ValueError(
-                f"max_magnitude must be a positive number of pixels or None (per-image maximum), got {max_magnitude!r}"
-            )
+        parse_magnitude_scale(magnitude_scale)
         self.windows = windows
         self.bins = bins
         self.alpha = alpha
         self.beta = beta
-        self.max_magnitude = max_magnitude
+        self.magnitude_scale = magnitude_scale
 
     @property
     def out_channels(self) -> int:
@@ -145,7 +182,7 @@ class LocalMotionEntropy(nn.Module):
             raise ValueError("flow holds NaN or infinite values; the LME of such a flow is undefined")
         # Contiguous first: a flow permuted from H x W x 2 makes every read of u and v strided and slow.
         flow = flow.detach().float().contiguous()
-        magnitude_labels, angle_labels = flow_bins(flow, self.bins, self.max_magnitude)
+        magnitude_labels, angle_labels = flow_bins(flow, self.bins, self.magnitude_scale)
         entropy = window_entropy(torch.cat([magnitude_labels, angle_labels]), self.bins, self.windows)
         magnitude_entropy, angle_entropy = entropy.chunk(2)
         return magnitude_entropy.mul_(self.alpha).add_(angle_entropy, alpha=self.beta)
@@ -153,5 +190,5 @@ class LocalMotionEntropy(nn.Module):
     def extra_repr(self) -> str:
         return (
             f"windows={self.windows}, bins={self.bins}, alpha={self.alpha}, beta={self.beta}, "
-            f"max_magnitude={self.max_magnitude}"
+            f"magnitude_scale={self.magnitude_scale!r}"
         )

@@ -64,9 +64,12 @@ class TrainConfig:
     dice_weight: float = 0.1
     egc_weight: float = 0.1
     resolution: tuple[int, int] | None = None  # (width, height) to train at; None: as rendered
-    flow: str = "dis"
+    flow: str = "dis"  # dis, farneback, raft_small (with flow_weights) or ground_truth
+    flow_weights: str | None = None  # RAFT-small state_dict from marvis train-flow (OUT/raft_small.pt)
     image: str = "gray"  # gray or rgb: the frame channels the network sees
     lme_windows: tuple[int, ...] = (7,)  # () for no LME input (the baselines, and an ablation)
+    lme_bins: int = 8  # histogram bins of the LME's magnitude and angle
+    lme_scale: str = "max"  # the LME's magnitude normalisation: max, pNN, px:V, width:F, log:F (marvis/lme.py)
     augment: bool = True
     device: str = "cpu"  # cpu, cuda, or auto (CUDA when torch sees a device)
     workers: int = 2  # DataLoader worker processes per rank
@@ -103,8 +106,11 @@ class TrainConfig:
         # EGC maps are only worth computing when the EGC term has weight.
         return FeatureSettings(
             flow=self.flow,
+            flow_weights=self.flow_weights,
             image=self.image,
             lme_windows=self.lme_windows,
+            lme_bins=self.lme_bins,
+            lme_scale=self.lme_scale,
             egc=self.egc_weight > 0,
             resolution=self.resolution,
         )

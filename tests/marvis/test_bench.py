@@ -17,7 +17,7 @@ from marvis.bench import (
 )
 from marvis.checkpoint import load_model
 from marvis.cli import main
-from marvis.data import FeatureExtractor, network_input, read_manifest
+from marvis.data import FeatureExtractor, FeatureSettings, network_input, read_manifest
 from marvis.flow import DISFlow
 from marvis.lme import LocalMotionEntropy
 from marvis.metrics import PixelCounts
@@ -78,7 +78,7 @@ def test_stage_times_add_up_and_post_processing_yields_masks_at_the_frame_size()
 
 def test_bench_lines_cover_flow_lme_network_and_post():
     lines = bench(
-        Marvis(MarvisConfig(in_channels=2)), (7,), 64, 36, frames=3, compile_network=False, runtimes=["torch"]
+        Marvis(MarvisConfig(in_channels=2)), FeatureSettings(), 64, 36, frames=3, compile_network=False, runtimes=["torch"]
     )
     row = lines[1]
     for stage in ("flow", "LME", "network", "post", "total"):

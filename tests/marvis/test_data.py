@@ -200,3 +200,53 @@ def test_samples_without_lme_maps_flip_and_batch(synthetic_dataset, tmp_path):
     )
     sample = samples[0]
     assert sample["input"].shape == (1, 36, 64) and settings.in_channels == 1
+
+
+def test_the_lme_settings_reach_the_cached_maps(synthetic_dataset, tmp_path):
+    # Bins and magnitude scale decide the maps: the cache holds the LME of the dataset's flow with exactly those.
+    dataset = read_manifest(synthetic_dataset)
+    settings = FeatureSettings(flow="ground_truth", egc=False, lme_bins=4, lme_scale="p90")
+    sample = MarvisSamples([dataset], "val", settings, tmp_path / "cache")[0]
+    flow = read_exr_flow(synthetic_dataset / dataset.sequences[2].frames[0]["cam0"]["flow"])
+    expected = LocalMotionEntropy(windows=(7,), bins=4, magnitude_scale="p90")(
+        torch.from_numpy(flow).permute(2, 0, 1)[None]
+    )[0]
+    torch.testing.assert_close(sample["input"][1:], expected, atol=2e-3, rtol=1e-3)
+    default = MarvisSamples([dataset], "val", FeatureSettings(flow="ground_truth", egc=False), tmp_path / "cache")
+    assert (default[0]["input"][1:] - expected).abs().max() > 0.1
+
+
+def test_raft_weights_are_keyed_by_their_bytes_not_their_path(tmp_path):
+    from torchvision.models.optical_flow import raft_small
+
+    torch.manual_seed(0)
+    first, second = tmp_path / "a.pt", tmp_path / "b" / "raft.pt"
+    second.parent.mkdir()
+    torch.save(raft_small(weights=None).state_dict(), first)
+    second.write_bytes(first.read_bytes())
+    keys = [FeatureSettings(flow="raft_small", flow_weights=str(path)).key() for path in (first, second)]
+    assert keys[0] == keys[1]
+    torch.save(raft_small(weights=None).state_dict(), second)  # other weights, same path
+    assert FeatureSettings(flow="raft_small", flow_weights=str(second)).key() != keys[0]
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"lme_scale": "median"}, "lme_scale"),
+        ({"lme_bins": 1}, "lme_bins"),
+        ({"flow": "raft_small"}, "flow_weights"),
+        ({"flow": "dis", "flow_weights": "raft.pt"}, "flow_weights"),
+        ({"flow": "raft_small", "flow_weights": "missing.pt"}, "does not exist"),
+    ],
+)
+def test_bad_feature_settings_name_the_field(options, message):
+    with pytest.raises(MarvisError, match=message):
+        FeatureSettings(**options)
+
+
+def test_the_command_line_offers_every_flow_front_end_the_features_accept():
+    from marvis.cli import FLOW_FRONT_ENDS as CLI_FLOW_FRONT_ENDS
+    from marvis.data import FLOW_FRONT_ENDS
+
+    assert CLI_FLOW_FRONT_ENDS == FLOW_FRONT_ENDS

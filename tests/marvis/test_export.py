@@ -88,7 +88,7 @@ def test_the_sidecar_describes_the_pipeline_and_the_checkpoint(exported, synthet
     assert sidecar["input"]["channels"] == ["gray", "lme_k7"]
     assert sidecar["input"]["shape"] == ["batch", 2, "height", "width"]
     assert sidecar["flow"]["front_end"] == config.flow == "dis"
-    assert sidecar["lme"] == {"windows": [7], "bins": 8, "alpha": 0.5, "beta": 0.5, "max_magnitude": None}
+    assert sidecar["lme"] == {"windows": [7], "bins": 8, "alpha": 0.5, "beta": 0.5, "magnitude_scale": "max"}
     manifest_hash = hashlib.sha256((synthetic_dataset / "manifest.json").read_bytes()).hexdigest()
     assert sidecar["checkpoint"]["dataset_manifest_sha256"] == [manifest_hash]
     assert sidecar["checkpoint"]["sha256"] == hashlib.sha256(checkpoint.read_bytes()).hexdigest()

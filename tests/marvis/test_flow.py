@@ -7,7 +7,20 @@ import pytest
 import torch
 from torchvision.models.optical_flow import raft_small
 
-from marvis.flow import DISFlow, FarnebackFlow, GroundTruthFlow, RAFTSmallFlow, make_flow_front_end, read_flow_exr
+from marvis.errors import MarvisError
+from marvis.flow import (
+    CONTRIB_MIN_SIDE,
+    DeepFlow,
+    DISFlow,
+    DualTVL1Flow,
+    FarnebackFlow,
+    GroundTruthFlow,
+    PCAFlow,
+    RAFTSmallFlow,
+    RLOFFlow,
+    make_flow_front_end,
+    read_flow_exr,
+)
 
 
 def textured_frame(height: int = 120, width: int = 160, seed: int = 0) -> np.ndarray:
@@ -22,7 +35,18 @@ def translated(frame: np.ndarray, dx: float, dy: float) -> np.ndarray:
 
 
 @pytest.mark.parametrize(
-    "front_end", [DISFlow("fast"), DISFlow("medium"), FarnebackFlow()], ids=["dis-fast", "dis-medium", "farneback"]
+    "front_end",
+    [
+        DISFlow("fast"),
+        DISFlow("medium"),
+        DISFlow("medium", refinement_iterations=25),
+        FarnebackFlow(),
+        DeepFlow(),
+        DualTVL1Flow(),
+        RLOFFlow(),
+        PCAFlow(),
+    ],
+    ids=["dis-fast", "dis-medium", "dis-medium-refined", "farneback", "deepflow", "dualtvl1", "rlof", "pcaflow"],
 )
 @pytest.mark.parametrize("dx, dy", [(2.5, -1.25), (-1.0, 3.0)])
 def test_recovers_a_known_translation_as_forward_flow(front_end, dx, dy):
@@ -31,6 +55,32 @@ def test_recovers_a_known_translation_as_forward_flow(front_end, dx, dy):
     assert flow.shape == (120, 160, 2) and flow.dtype == np.float32
     interior = flow[20:-20, 20:-20].reshape(-1, 2)
     np.testing.assert_allclose(np.median(interior, axis=0), [dx, dy], atol=0.15)
+
+
+def test_dis_refinement_settings_reach_opencv_and_change_the_flow():
+    refined = DISFlow("medium", refinement_iterations=25, refinement_alpha=10, refinement_delta=2, refinement_gamma=5)
+    assert refined.refinement == {"iterations": 25, "alpha": 10.0, "delta": 2.0, "gamma": 5.0}
+    assert DISFlow("medium").refinement == {"iterations": 5, "alpha": 20.0, "delta": 5.0, "gamma": 10.0}  # the preset's
+    prev = textured_frame()
+    curr = translated(prev, 1.5, 0.5)
+    assert not np.array_equal(DISFlow("medium", refinement_iterations=0)(prev, curr), DISFlow("medium")(prev, curr))
+    with pytest.raises(ValueError, match="refinement_iterations must be >= 0"):
+        DISFlow(refinement_iterations=-1)
+    with pytest.raises(ValueError, match="refinement_gamma=-1"):
+        DISFlow(refinement_gamma=-1)
+
+
+@pytest.mark.parametrize("front_end, name", [(PCAFlow(), "PCAFlow"), (RLOFFlow(), "RLOF")])
+def test_contrib_estimators_refuse_frames_that_crash_opencv(front_end, name):
+    small = textured_frame(CONTRIB_MIN_SIDE - 1, 160)
+    with pytest.raises(ValueError, match=f"{name} needs frames of at least 64x64 pixels, got 160x63"):
+        front_end(small, small)
+
+
+def test_a_missing_contrib_build_is_one_line(monkeypatch):
+    monkeypatch.delattr(cv2, "optflow")
+    with pytest.raises(MarvisError, match="no optflow module; .* need opencv-contrib-python-headless"):
+        DeepFlow()
 
 
 def test_float_frames_in_unit_range_match_uint8_frames():
@@ -56,6 +106,9 @@ def test_bad_frames_are_refused_with_a_clear_message(prev, curr, message):
 def test_front_ends_are_made_by_name():
     assert isinstance(make_flow_front_end("dis", preset="ultrafast"), DISFlow)
     assert isinstance(make_flow_front_end("ground_truth"), GroundTruthFlow)
+    assert isinstance(make_flow_front_end("dis", preset="medium", refinement_iterations=25), DISFlow)
+    for name, kind in (("deepflow", DeepFlow), ("dualtvl1", DualTVL1Flow), ("rlof", RLOFFlow), ("pcaflow", PCAFlow)):
+        assert isinstance(make_flow_front_end(name), kind)
     with pytest.raises(ValueError, match="farneback"):
         make_flow_front_end("lucas_kanade")
     with pytest.raises(ValueError, match="ultrafast"):

@@ -2,6 +2,7 @@
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -24,24 +25,27 @@ def as_tensor(flow: np.ndarray) -> torch.Tensor:
 
 
 @pytest.mark.parametrize(
-    "height, width, bins, max_magnitude",
-    [(23, 37, 16, None), (31, 20, 8, None), (17, 29, 12, 4.0), (5, 3, 16, None)],
-)
-def test_matches_numpy_double_loop_reference(height, width, bins, max_magnitude):
+    "height, width, bins, magnitude_scale",
+    [
+        (23, 37, 16, "max"), (31, 20, 8, "max"), (17, 29, 12, "px:4"), (5, 3, 16, "max"), (24, 30, 8, "p95"),
+        (19, 40, 8, "width:0.05"), (21, 33, 8, "log:0.1"),
+    ],
+)  # fmt: skip
+def test_matches_numpy_double_loop_reference(height, width, bins, magnitude_scale):
     flow = random_flow(np.random.default_rng(height * width), height, width)
-    layer = LocalMotionEntropy(windows=(3, 7), bins=bins, max_magnitude=max_magnitude)
+    layer = LocalMotionEntropy(windows=(3, 7), bins=bins, magnitude_scale=magnitude_scale)
     maps = layer(as_tensor(flow))[0].numpy()
     assert maps.shape == (2, height, width)
     for channel, window in enumerate((3, 7)):
-        expected = reference_lme(flow, window, bins, max_magnitude=max_magnitude)
+        expected = reference_lme(flow, window, bins, magnitude_scale=magnitude_scale)
         np.testing.assert_allclose(maps[channel], expected, atol=1e-5, rtol=0)
 
 
 def test_binning_matches_reference_rule():
     flow = random_flow(np.random.default_rng(1), 40, 50)
-    for max_magnitude in (None, 2.5):
-        magnitude, angle = flow_bins(as_tensor(flow), 16, max_magnitude)
-        expected_magnitude, expected_angle = reference_labels(flow, 16, max_magnitude)
+    for magnitude_scale in ("max", "px:2.5", "p90", "p100", "width:0.04", "log:0.2"):
+        magnitude, angle = flow_bins(as_tensor(flow), 16, magnitude_scale)
+        expected_magnitude, expected_angle = reference_labels(flow, 16, magnitude_scale)
         np.testing.assert_array_equal(magnitude[0].numpy(), expected_magnitude)
         np.testing.assert_array_equal(angle[0].numpy(), expected_angle)
 
@@ -97,11 +101,11 @@ def test_packed_running_sums_equal_the_previous_implementation_on_random_flows(s
     torch.testing.assert_close(ours, previous_window_entropy(labels, bins, windows), atol=2e-6, rtol=0)
 
 
-@pytest.mark.parametrize("max_magnitude", [None, 10.0])
+@pytest.mark.parametrize("magnitude_scale", ["max", "px:10", "p95", "width:0.05", "log:0.05"])
 @pytest.mark.parametrize("u, v", [(2.0, -1.0), (0.0, 0.0), (-0.3, 5.0)])
-def test_constant_flow_has_zero_entropy(u, v, max_magnitude):
+def test_constant_flow_has_zero_entropy(u, v, magnitude_scale):
     flow = torch.tensor([u, v]).view(1, 2, 1, 1).expand(1, 2, 30, 41).contiguous()
-    maps = LocalMotionEntropy(windows=(3, 7, 11), max_magnitude=max_magnitude)(flow)
+    maps = LocalMotionEntropy(windows=(3, 7, 11), magnitude_scale=magnitude_scale)(flow)
     assert maps.shape == (1, 3, 30, 41)
     assert maps.abs().max().item() < 1e-6
 
@@ -118,9 +122,10 @@ def test_flow_uniform_over_all_bins_gives_log2_bins(window, bins):
     magnitude = (magnitude_label + 0.5) / bins * max_magnitude
     angle = (angle_label + 0.5) / bins * 2 * math.pi - math.pi
     flow = np.stack([magnitude * np.cos(angle), magnitude * np.sin(angle)], axis=-1).astype(np.float32)
-    magnitude_bins, angle_bins = flow_bins(as_tensor(flow), bins, max_magnitude)
+    magnitude_bins, angle_bins = flow_bins(as_tensor(flow), bins, f"px:{max_magnitude}")
     assert sorted(np.unique(magnitude_bins)) == sorted(np.unique(angle_bins)) == list(range(bins))
-    maps = LocalMotionEntropy(windows=(window,), bins=bins, max_magnitude=max_magnitude)(as_tensor(flow))[0, 0]
+    maps = LocalMotionEntropy(windows=(window,), bins=bins, magnitude_scale=f"px:{max_magnitude}")(as_tensor(flow))
+    maps = maps[0, 0]
     half = window // 2
     interior = maps[half : height - half, half : width - half]
     np.testing.assert_allclose(interior.numpy(), math.log2(bins), atol=1e-5)
@@ -149,7 +154,11 @@ def test_output_carries_no_gradient_and_keeps_parameters_fixed():
         ({"windows": ()}, "odd"),
         ({"windows": (1,)}, "odd"),
         ({"bins": 1}, "bins"),
-        ({"max_magnitude": 0.0}, "max_magnitude"),
+        ({"magnitude_scale": "px:0"}, "magnitude_scale"),
+        ({"magnitude_scale": "p0"}, "magnitude_scale"),
+        ({"magnitude_scale": "p101"}, "magnitude_scale"),
+        ({"magnitude_scale": "median"}, "magnitude_scale"),
+        ({"magnitude_scale": "width:x"}, "magnitude_scale"),
         ({"alpha": -1}, "alpha"),
     ],
 )
@@ -172,3 +181,25 @@ def test_gpu_matches_cpu():
     flow = as_tensor(random_flow(np.random.default_rng(3), 64, 80))
     layer = LocalMotionEntropy(windows=(3, 7))
     torch.testing.assert_close(layer(flow.cuda()).cpu(), layer(flow), atol=1e-5, rtol=0)
+
+
+def test_a_percentile_scale_ignores_one_outlier_that_the_maximum_follows():
+    # One wild vector (a DIS mismatch, say) far from a window rescales that window under "max" only.
+    flow = random_flow(np.random.default_rng(3), 40, 60)
+    spiked = flow.copy()
+    spiked[35, 55] = (400.0, 0.0)
+    window = (slice(0, 20), slice(0, 30))  # far from the spike
+    for magnitude_scale, should_change in (("max", True), ("p95", False)):
+        layer = LocalMotionEntropy(windows=(5,), magnitude_scale=magnitude_scale)
+        before, after = (layer(as_tensor(f))[0, 0][window] for f in (flow, spiked))
+        assert bool((before != after).any()) is should_change, magnitude_scale
+
+
+def test_a_width_scale_bins_the_same_motion_alike_at_any_resolution():
+    # The same scene at twice the resolution moves twice as many pixels: "width" bins it identically, "px" does not.
+    flow = random_flow(np.random.default_rng(4), 30, 40)
+    double = cv2.resize(flow, (80, 60), interpolation=cv2.INTER_NEAREST) * 2
+    small, large = (flow_bins(as_tensor(f), 8, "width:0.1")[0][0].numpy() for f in (flow, double))
+    np.testing.assert_array_equal(large[::2, ::2], small)
+    small_px, large_px = (flow_bins(as_tensor(f), 8, "px:4")[0][0].numpy() for f in (flow, double))
+    assert (large_px[::2, ::2] != small_px).mean() > 0.3
