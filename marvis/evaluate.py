@@ -1,6 +1,8 @@
 """`marvis eval`: IoU, F1, precision and recall of the virtual class on a split, overall and by group.
 
 Groups: each scene, and the rig above or below the water (from each sequence's scene.json).
+`per_sequence` keeps every sequence's raw pixel counts, so that intervals over test sequences
+(`marvis results`' bootstrap) can be computed from a report without scoring again.
 `scenes` and split "all" score a chosen set of scene families whole, as the unseen-domain test does.
 Frames are scored at the resolution the checkpoint was trained at (its feature settings), where
 the network, flow and LME see what they saw in training; the masks are resized to it (nearest).
@@ -10,6 +12,8 @@ With `sheet`, the middle frame of every sequence is drawn with its truth and pre
 
 import json
 import math
+from collections import Counter
+from dataclasses import asdict
 from pathlib import Path
 
 import cv2
@@ -47,7 +51,7 @@ def evaluate(
     model, features, payload = load_model(checkpoint)
     model = prepare_network(model, run_on)
     samples = MarvisSamples([read_manifest(root) for root in data], split, features, Path(cache_dir), scenes=scenes)
-    overall, per_scene, per_camera, rows = PixelCounts(), {}, {}, []
+    overall, per_scene, per_camera, per_sequence, rows = PixelCounts(), {}, {}, {}, []
     for batch in DataLoader(samples, batch_size, **loader_workers(workers), pin_memory=uses_pinned_memory(run_on)):
         with autocast(run_on):
             predicted = (model(to_device(batch["input"], run_on)).float() > 0).cpu()
@@ -60,7 +64,9 @@ def evaluate(
             overall.update(prediction, mask)
             per_scene.setdefault(sequence.scene, PixelCounts()).update(prediction, mask)
             per_camera.setdefault(sequence.camera, PixelCounts()).update(prediction, mask)
+            per_sequence.setdefault(samples.items[index][:2], PixelCounts()).update(prediction, mask)
     height, width = samples[0]["mask"].shape[-2:]
+    frames_of = Counter(item[:2] for item in samples.items)
     if sheet is not None:
         write_sheet(rows, Path(sheet))
     return {
@@ -73,6 +79,25 @@ def evaluate(
         "overall": overall.summary(),
         "per_scene": {name: counts.summary() for name, counts in sorted(per_scene.items())},
         "per_camera": {name: counts.summary() for name, counts in sorted(per_camera.items())},
+        "per_sequence": sorted(
+            (
+                _sequence_row(samples.datasets[dataset].sequences[sequence], frames_of[dataset, sequence], counts)
+                for (dataset, sequence), counts in per_sequence.items()
+            ),
+            key=lambda row: row["id"],
+        ),
+    }
+
+
+def _sequence_row(sequence, samples: int, counts: PixelCounts) -> dict:
+    return {
+        "id": sequence.id,
+        "scene": sequence.scene,
+        "camera": sequence.camera,
+        "samples": samples,
+        **asdict(counts),
+        "iou": counts.iou(),
+        "f1": counts.f1(),
     }
 
 
@@ -125,14 +150,17 @@ def _percent(value: float) -> str:
     return "n/a" if math.isnan(value) else f"{100 * value:.2f}"
 
 
+def finite(value):
+    """`value` with every undefined metric (NaN), at any depth of dicts and lists, as None (JSON null)."""
+    if isinstance(value, dict):
+        return {key: finite(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [finite(item) for item in value]
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
 def report_json(report: dict) -> str:
     """JSON with undefined metrics (NaN) as null, so that any JSON reader parses it."""
-
-    def clean(value):
-        if isinstance(value, dict):
-            return {key: clean(item) for key, item in value.items()}
-        if isinstance(value, float) and math.isnan(value):
-            return None
-        return value
-
-    return json.dumps(clean(report), indent=2)
+    return json.dumps(finite(report), indent=2)

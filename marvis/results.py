@@ -1,12 +1,15 @@
 """`marvis results`: MARVIS, its ablations and the baselines through one loop, and the results table.
 
 A plan file (configs/results.toml) names one dataset, the scene families to train on ("seen")
-and those held out ("unseen"), training settings shared by every run, and the runs, each a set
-of TrainConfig changes. Every run trains on the seen scenes' train split (validating on their val
-split), and its best checkpoint is scored twice: in-domain on the seen scenes' test split, and
-unseen-domain on every sequence of the unseen scenes, like the paper's synthetic and real columns.
-Each run's outcome is written to OUT/NAME/result.json as soon as it is known, so a rerun skips the
-finished runs and resumes an interrupted one; the Markdown table is rewritten after every run.
+and those held out ("unseen"), training settings shared by every run, the seeds, and the runs, each
+a set of TrainConfig changes. Every run is trained once per seed on the seen scenes' train split
+(validating on their val split), and each seed's best checkpoint is scored twice: in-domain on the
+seen scenes' test split, and unseen-domain on every sequence of the unseen scenes, like the paper's
+synthetic and real columns. Each seed's outcome is written to OUT/NAME/seed_N/result.json as soon as
+it is known, so a rerun skips the finished seeds and resumes an interrupted one; the Markdown report
+is rewritten after every seed. A figure is the mean and standard deviation over seeds with a 95%
+bootstrap interval over test sequences, and runs are compared with a reference run on the same
+resampled sequences, so that a difference is only called one when the test set cannot explain it.
 `retime` measures every finished run's speed again (for an idle machine, after a shared one).
 """
 
@@ -28,17 +31,22 @@ from marvis.bench import CPU, synthetic_sequence, time_pipeline
 from marvis.checkpoint import load_model, read_checkpoint
 from marvis.data import parse_resolution, read_manifest
 from marvis.errors import MarvisError
-from marvis.evaluate import evaluate
+from marvis.evaluate import evaluate, finite
 from marvis.files import atomic_path, write_text
-from marvis.flow import DISFlow
-from marvis.lme import LocalMotionEntropy
 from marvis.model import count_parameters
 from marvis.train import TrainConfig, read_toml, train
 
-PLAN_KEYS = {"dataset", "seen_scenes", "unseen_scenes", "fps_resolution", "fps_frames", "train", "run"}
+PLAN_KEYS = {
+    "dataset", "seen_scenes", "unseen_scenes", "fps_resolution", "fps_frames", "seeds", "reference", "train", "run",
+}  # fmt: skip
 RUN_KEYS = {"name", "group"}  # besides TrainConfig fields
 # Set by the plan for every run: a run may not change them.
 PLAN_OWNED = {"data", "scenes", "out", "cache_dir", "resume", "progress"}
+COUNT_KEYS = ("true_positive", "false_positive", "false_negative", "true_negative")
+# The bootstrap over test sequences: fixed, so that the report is reproducible from the result files.
+RESAMPLES = 2000
+BOOTSTRAP_SEED = 0
+LEVEL = 0.95
 
 
 @dataclass(frozen=True)
@@ -49,16 +57,24 @@ class ResultsPlan:
     unseen_scenes: tuple[str, ...]
     train: dict
     runs: tuple[dict, ...]  # each: name, group, and TrainConfig changes
+    seeds: tuple[int, ...] = (TrainConfig.seed,)  # every run's, unless the run sets its own seed
+    reference: str = ""  # the run every other is compared with; "" = the first
     fps_resolution: tuple[int, int] = (960, 540)
     fps_frames: int = 6
 
-    def config(self, run: dict, out: Path) -> TrainConfig:
+    def seeds_of(self, run: dict) -> tuple[int, ...]:
+        return (run["seed"],) if "seed" in run else self.seeds
+
+    def reference_name(self) -> str:
+        return self.reference or self.runs[0]["name"]
+
+    def config(self, run: dict, out: Path, seed: int) -> TrainConfig:
         changes = {key: value for key, value in run.items() if key not in RUN_KEYS}
         return TrainConfig(
-            **{**self.train, **changes},
+            **{**self.train, **changes, "seed": seed},
             data=(self.dataset,),
             scenes=self.seen_scenes,
-            out=str(out / slug(run["name"])),
+            out=str(out / slug(run["name"]) / f"seed_{seed}"),
             cache_dir=str(out / "feature_cache"),
             progress=False,
         )
@@ -69,7 +85,7 @@ def slug(name: str) -> str:
 
 
 def read_plan(path: str | Path) -> ResultsPlan:
-    """The plan, checked: known keys, distinct run names, disjoint scene sets, valid TrainConfigs."""
+    """The plan, checked: known keys, distinct run names, disjoint scene sets, seeds, valid TrainConfigs."""
     path = Path(path)
     values = read_toml(path, "results plan")
     unknown = sorted(set(values) - PLAN_KEYS)
@@ -85,24 +101,40 @@ def read_plan(path: str | Path) -> ResultsPlan:
         bad = sorted(set(table) - allowed)
         if bad:
             raise MarvisError(f"{path}: {where} sets {bad}; allowed: TrainConfig fields except {sorted(PLAN_OWNED)}")
+        if "seeds" in values and "seed" in table:
+            raise MarvisError(f"{path}: {where} sets seed and the plan sets seeds; give the seeds in one place only")
     names = [run.get("name") for run in values["run"]]
     if any(not isinstance(name, str) or not name for name in names) or len({slug(n) for n in names}) != len(names):
         raise MarvisError(f"{path}: every [[run]] needs a distinct name, got {names}")
     seen, unseen = tuple(values["seen_scenes"]), tuple(values["unseen_scenes"])
     if not seen or not unseen or set(seen) & set(unseen):
         raise MarvisError(f"{path}: seen_scenes and unseen_scenes must be non-empty and disjoint, got {seen}, {unseen}")
+    seeds = values.get("seeds", [values.get("train", {}).get("seed", TrainConfig.seed)])
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or any(not isinstance(seed, int) or isinstance(seed, bool) or seed < 0 for seed in seeds)
+        or len(set(seeds)) != len(seeds)
+    ):
+        raise MarvisError(f"{path}: seeds must be a non-empty list of distinct integers >= 0, got {seeds!r}")
+    reference = values.get("reference", "")
+    if reference and reference not in names:
+        raise MarvisError(f"{path}: reference = {reference!r} names no [[run]]; runs: {names}")
     plan = ResultsPlan(
         path=path,
         dataset=values["dataset"],
         seen_scenes=seen,
         unseen_scenes=unseen,
-        train=values.get("train", {}),
+        train={key: value for key, value in values.get("train", {}).items() if key != "seed"},
         runs=tuple({"group": "", **run} for run in values["run"]),
+        seeds=tuple(seeds),
+        reference=reference,
         fps_resolution=parse_resolution(values.get("fps_resolution", "960x540")),
         fps_frames=int(values.get("fps_frames", 6)),
     )
     for run in plan.runs:
-        plan.config(run, Path("runs/results"))  # every run's settings are valid before anything starts
+        for seed in plan.seeds_of(run):
+            plan.config(run, Path("runs/results"), seed)  # every run's settings are valid before anything starts
     return plan
 
 
@@ -113,12 +145,12 @@ def cpu_fps(network, settings, width: int, height: int, frames: int) -> dict:
     cv2_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        lme = LocalMotionEntropy(windows=settings.lme_windows) if settings.lme_windows else None
+        lme, flow = settings.make_lme(), settings.make_flow_front_end()
         network = network.eval().to(memory_format=torch.channels_last)
         sequence = synthetic_sequence(frames, width, height)
         timed = [
             # The first pass is a warm-up (oneDNN builds its kernels, buffers are allocated): not reported.
-            time_pipeline(DISFlow(settings.dis_preset), lme, network, pairs, CPU, image_channels=settings.image_channels)
+            time_pipeline(flow, lme, network, pairs, CPU, image_channels=settings.image_channels)
             for pairs in (sequence[:2], sequence)
         ]
         times = timed[-1]
@@ -132,13 +164,10 @@ def _write_json(path: Path, value) -> None:
     write_text(path, json.dumps(value, indent=2) + "\n")
 
 
-def _finite(report: dict) -> dict:
-    return {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in report.items()}
-
-
-def run_one(plan: ResultsPlan, run: dict, out: Path, device: str, retime: bool = False) -> dict:
-    """Train (or resume) one run, score it in-domain and unseen-domain, time it; result.json holds the outcome."""
-    config = plan.config(run, out)
+def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, retime: bool = False) -> dict:
+    """Train (or resume) one run with one seed, score it in-domain and unseen-domain with every test sequence's
+    pixel counts, time it; result.json holds the outcome."""
+    config = plan.config(run, out, seed)
     run_dir = Path(config.out)
     result_path = run_dir / "result.json"
     wanted = json.loads(json.dumps(asdict(config)))
@@ -164,9 +193,10 @@ def run_one(plan: ResultsPlan, run: dict, out: Path, device: str, retime: bool =
     in_domain = evaluate(best, [plan.dataset], "test", scenes=plan.seen_scenes, **scoring)
     unseen = evaluate(best, [plan.dataset], "all", scenes=plan.unseen_scenes, **scoring)
     network, settings, payload = load_model(best)
-    result = {
+    result = finite({
         "name": run["name"],
         "group": run["group"],
+        "seed": seed,
         "architecture": payload["architecture"],
         "input": _describe_input(settings),
         "egc_weight": config.egc_weight,
@@ -174,15 +204,16 @@ def run_one(plan: ResultsPlan, run: dict, out: Path, device: str, retime: bool =
         "best_epoch": payload["epoch"],
         "epochs": config.epochs,
         "train_seconds": sum(row["epoch_s"] for row in payload["history"]),
-        "in_domain": _finite(in_domain["overall"]),
-        "in_domain_samples": in_domain["samples"],
-        "unseen": _finite(unseen["overall"]),
-        "unseen_samples": unseen["samples"],
-        "unseen_per_scene": {name: _finite(m) for name, m in unseen["per_scene"].items()},
+        **{
+            f"{part}{suffix}": report[key]
+            for part, report in (("in_domain", in_domain), ("unseen", unseen))
+            for suffix, key in (("", "overall"), ("_samples", "samples"), ("_per_scene", "per_scene"),
+                                ("_per_camera", "per_camera"), ("_per_sequence", "per_sequence"))
+        },
         "cpu": cpu_fps(network, settings, *plan.fps_resolution, plan.fps_frames),
         "train_config": wanted,
         "wall_seconds": time.perf_counter() - started,
-    }
+    })
     _write_json(result_path, result)
     return result
 
@@ -196,25 +227,157 @@ def _describe_input(settings) -> str:
 
 
 def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", retime: bool = False) -> list[dict]:
+    """Every run once per seed, seed by seed (every run's first seed, then every run's second, ...), so that an
+    interrupted plan has a row for every run; the report is rewritten after each. Returns summarize()'s rows."""
     out.mkdir(parents=True, exist_ok=True)
     dataset = read_manifest(plan.dataset)  # refuses a missing or foreign dataset before any training
-    results, started = [], time.perf_counter()
-    for index, run in enumerate(plan.runs, start=1):
-        print(f"[{index}/{len(plan.runs)}] {run['name']}", file=sys.stderr, flush=True)
-        result = run_one(plan, run, out, device, retime)
-        results.append(result)
+    rounds = max(len(plan.seeds_of(run)) for run in plan.runs)
+    jobs = [(run, plan.seeds_of(run)[k]) for k in range(rounds) for run in plan.runs if k < len(plan.seeds_of(run))]
+    done = {run["name"]: [] for run in plan.runs}
+    started = time.perf_counter()
+    for index, (run, seed) in enumerate(jobs, start=1):
+        label = f"[{index}/{len(jobs)}] {run['name']} seed {seed}"
+        print(label, file=sys.stderr, flush=True)
+        result = run_one(plan, run, seed, out, device, retime)
+        done[run["name"]].append(result)
         elapsed = time.perf_counter() - started
-        remaining = elapsed / index * (len(plan.runs) - index)
+        remaining = elapsed / index * (len(jobs) - index)
         print(
-            f"[{index}/{len(plan.runs)}] {run['name']}: in-domain IoU {_pct(result['in_domain']['iou'])}, "
-            f"unseen IoU {_pct(result['unseen']['iou'])}, {result['cpu']['fps']:.2f} FPS; "
-            f"elapsed {elapsed / 60:.0f} min, about {remaining / 60:.0f} min left",
+            f"{label}: in-domain IoU {_pct(result['in_domain']['iou'])}, unseen IoU {_pct(result['unseen']['iou'])}, "
+            f"{result['cpu']['fps']:.2f} FPS; elapsed {elapsed / 60:.0f} min, about {remaining / 60:.0f} min left",
             file=sys.stderr,
             flush=True,
         )
-        write_report(plan, dataset.manifest_sha256, results, doc)
-    _write_json(out / "results.json", results)
-    return results
+        summaries = summarize(plan, [seeds for seeds in done.values() if seeds])
+        write_report(plan, dataset.manifest_sha256, summaries, doc)
+    _write_json(out / f"{doc.stem}.json", summaries)  # docs/results.md: OUT/results.json
+    return summaries
+
+
+def summarize(plan: ResultsPlan, per_run: list[list[dict]]) -> list[dict]:
+    """One row per run from its seeds' result.json: every figure's mean and std over seeds, its bootstrap
+    interval over test sequences, the paired difference from the plan's reference run, and the seeds' results."""
+    reference = next((seeds for seeds in per_run if seeds[0]["name"] == plan.reference_name()), None)
+    summaries = []
+    for seeds in per_run:
+        first = seeds[0]
+        summary = {key: first[key] for key in ("name", "group", "architecture", "input", "egc_weight", "parameters")}
+        summary["seeds"] = [result["seed"] for result in seeds]
+        for part in ("in_domain", "unseen"):
+            ids, counts = sequence_counts(seeds, part)
+            summary[part] = {
+                metric: {
+                    **seed_statistics([result[part][metric] for result in seeds]),
+                    "interval": bootstrap_interval(counts, metric),
+                }
+                for metric in ("iou", "f1")
+            }
+            if reference is not None:
+                reference_ids, reference_counts = sequence_counts(reference, part)
+                if reference_ids != ids:
+                    raise MarvisError(
+                        f"{first['name']} and {plan.reference_name()} were scored on other {part} sequences; "
+                        "delete the older result.json files and rerun"
+                    )
+                summary[part]["iou"]["vs_reference"] = {
+                    "reference": plan.reference_name(),
+                    **paired_difference(counts, reference_counts, "iou"),
+                }
+            summary[f"{part}_samples"], summary[f"{part}_sequences"] = first[f"{part}_samples"], len(ids)
+            for group in ("per_scene", "per_camera"):
+                names = sorted({name for result in seeds for name in result[f"{part}_{group}"]})
+                summary[f"{part}_{group}"] = {
+                    name: seed_statistics([result[f"{part}_{group}"].get(name, {}).get("iou") for result in seeds])
+                    for name in names
+                }
+        summary["cpu_fps"] = seed_statistics([result["cpu"]["fps"] for result in seeds])
+        summary["train_minutes"] = seed_statistics([result["train_seconds"] / 60 for result in seeds])
+        summary["per_seed"] = seeds
+        summaries.append(summary)
+    return summaries
+
+
+def sequence_counts(seeds: list[dict], part: str) -> tuple[list[str], np.ndarray]:
+    """The scored sequences' ids and pixel counts, (seeds, sequences, 4) in COUNT_KEYS order, from result.json."""
+    ids = [row["id"] for row in seeds[0][f"{part}_per_sequence"]]
+    for result in seeds:
+        if [row["id"] for row in result[f"{part}_per_sequence"]] != ids:
+            raise MarvisError(f"{result['name']}: seed {result['seed']} was scored on other {part} sequences")
+    counts = [[[row[key] for key in COUNT_KEYS] for row in result[f"{part}_per_sequence"]] for result in seeds]
+    return ids, np.array(counts, dtype=np.float64).reshape(len(seeds), len(ids), len(COUNT_KEYS))
+
+
+def seed_statistics(values: list[float | None]) -> dict:
+    """Mean and sample standard deviation (n - 1) over the seeds whose value is defined (None = undefined)."""
+    defined = [value for value in values if value is not None]
+    return {
+        "mean": float(np.mean(defined)) if defined else None,
+        "std": float(np.std(defined, ddof=1)) if len(defined) > 1 else None,
+        "per_seed": values,
+        "undefined": len(values) - len(defined),
+    }
+
+
+def bootstrap_interval(counts: np.ndarray, metric: str = "iou") -> list[float] | None:
+    """95% percentile interval of the seed mean of `metric` under resampling the test sequences with replacement.
+
+    counts: (seeds, sequences, 4) pixel counts in COUNT_KEYS order. Per resample, each seed's micro metric comes
+    from its counts summed over the drawn sequences; None when the metric is undefined in every resample.
+    """
+    return _percentile_interval(_seed_mean(_metric(_resampled(counts), metric)))
+
+
+def paired_difference(counts: np.ndarray, reference_counts: np.ndarray, metric: str = "iou") -> dict:
+    """The seed-mean `metric` of counts minus that of reference_counts (same sequences, in the same order), and its
+    95% interval on the same resampled sequences; `significant` when the interval excludes 0."""
+    point = _seed_mean(_metric(counts.sum(axis=1), metric)) - _seed_mean(_metric(reference_counts.sum(axis=1), metric))
+    differences = _seed_mean(_metric(_resampled(counts), metric)) - _seed_mean(
+        _metric(_resampled(reference_counts), metric)
+    )
+    interval = _percentile_interval(differences)
+    return {
+        "difference": None if np.isnan(point) else float(point),
+        "interval": interval,
+        "significant": interval is not None and (interval[0] > 0 or interval[1] < 0),
+    }
+
+
+def _resampled(counts: np.ndarray) -> np.ndarray:
+    """(seeds, RESAMPLES, 4): every seed's counts summed over each of RESAMPLES draws of the sequences. The draws
+    depend only on the number of sequences, so every run is resampled on the same sequences."""
+    sequences = counts.shape[1]
+    draws = np.random.default_rng(BOOTSTRAP_SEED).integers(0, sequences, size=(RESAMPLES, sequences))
+    rows = np.arange(RESAMPLES)[:, None] * sequences
+    multiplicity = np.bincount((draws + rows).ravel(), minlength=RESAMPLES * sequences).reshape(RESAMPLES, sequences)
+    return np.einsum("rj,sjk->srk", multiplicity.astype(np.float64), counts)
+
+
+def _metric(counts: np.ndarray, metric: str) -> np.ndarray:
+    """IoU or F1 from counts (..., 4), NaN where undefined."""
+    true_positive, false_positive, false_negative = counts[..., 0], counts[..., 1], counts[..., 2]
+    if metric == "iou":
+        numerator, denominator = true_positive, true_positive + false_positive + false_negative
+    elif metric == "f1":
+        numerator, denominator = 2 * true_positive, 2 * true_positive + false_positive + false_negative
+    else:
+        raise ValueError(f"metric must be iou or f1, got {metric!r}")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return numerator / denominator
+
+
+def _seed_mean(values: np.ndarray) -> np.ndarray:
+    """The mean over axis 0 (seeds) of the defined values; NaN where no seed's is defined."""
+    defined = ~np.isnan(values)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(defined, values, 0.0).sum(axis=0) / defined.sum(axis=0)
+
+
+def _percentile_interval(values: np.ndarray) -> list[float] | None:
+    defined = values[~np.isnan(values)]
+    if not defined.size:
+        return None
+    tail = 100 * (1 - LEVEL) / 2
+    return [float(bound) for bound in np.percentile(defined, [tail, 100 - tail])]
 
 
 def _pct(value) -> str:
@@ -231,36 +394,96 @@ def _cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
-def write_report(plan: ResultsPlan, manifest_sha256: str, results: list[dict], doc: Path) -> None:
-    """docs/results.md: the table, what produced it, and a bar chart beside it."""
+def _mean_std(statistics: dict, scale: float = 100, digits: int = 2) -> str:
+    """'mean ± std' of the defined seeds, saying in how many the value was undefined; 'n/a' when in all."""
+    if statistics["mean"] is None:
+        return "n/a"
+    text = f"{scale * statistics['mean']:.{digits}f}"
+    if statistics["std"] is not None:
+        text += f" ± {scale * statistics['std']:.{digits}f}"
+    if statistics["undefined"]:
+        text += f" (n/a in {statistics['undefined']} of {len(statistics['per_seed'])} seeds)"
+    return text
+
+
+def _figure(statistics: dict) -> str:
+    """'mean ± std [low, high]': the seed statistics and the bootstrap interval, in percent."""
+    text = _mean_std(statistics)
+    if statistics["interval"] is not None:
+        low, high = statistics["interval"]
+        text += f" [{100 * low:.2f}, {100 * high:.2f}]"
+    return text
+
+
+def _versus(summary: dict, part: str) -> str:
+    """The paired difference from the reference run in IoU points, or n.s. when its interval includes 0."""
+    comparison = summary[part]["iou"].get("vs_reference")
+    if comparison is None:
+        return "—"
+    if comparison["reference"] == summary["name"]:
+        return "reference"
+    if comparison["difference"] is None or comparison["interval"] is None:
+        return "n/a"
+    low, high = comparison["interval"]
+    interval = f"{100 * comparison['difference']:+.2f} [{100 * low:+.2f}, {100 * high:+.2f}]"
+    return interval if comparison["significant"] else f"n.s. ({interval})"
+
+
+def _table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> str:
+    """A Markdown table, the first text_columns left-aligned and the others (figures) right-aligned."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * text_columns + "---:|" * (len(header) - text_columns)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
+
+
+def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict], doc: Path) -> None:
+    """docs/results.md from summarize()'s rows: the table, what produced it, the breakdowns, and a chart."""
     doc.parent.mkdir(parents=True, exist_ok=True)
-    chart = doc.parent / "images" / "results.png"
-    _plot(results, chart)
-    first = results[0]
-    header = (
-        "| Model | Group | Input | EGC | Params | CPU FPS 960x540 | In-domain IoU | In-domain F1 "
-        "| Unseen IoU | Unseen F1 | Best epoch | Train min |\n"
-        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"
-    )
-    rows = [
-        f"| {r['name']} | {r['group']} | {r['input']} | {'yes' if r['egc_weight'] > 0 else 'no'} "
-        f"| {r['parameters'] / 1e6:.2f}M | {r['cpu']['fps']:.2f} | {_pct(r['in_domain']['iou'])} "
-        f"| {_pct(r['in_domain']['f1'])} | {_pct(r['unseen']['iou'])} | {_pct(r['unseen']['f1'])} "
-        f"| {r['best_epoch']}/{r['epochs']} | {r['train_seconds'] / 60:.1f} |"
-        for r in results
-    ]
-    shared = ", ".join(f"{k} = {v}" for k, v in sorted(plan.train.items()))
-    scenes = sorted({scene for r in results for scene in r["unseen_per_scene"]})
-    per_scene = "\n".join(
+    chart = doc.parent / "images" / f"{doc.stem}.png"  # docs/results.md: docs/images/results.png
+    _plot(summaries, chart)
+    first, reference = summaries[0], plan.reference_name()
+    main = _table(
+        ["Model", "Group", "Input", "EGC", "Params", "Seeds",
+         f"CPU FPS {plan.fps_resolution[0]}x{plan.fps_resolution[1]}",
+         "In-domain IoU", "In-domain F1", "Unseen IoU", "Unseen F1", f"In-domain IoU vs {reference}",
+         f"Unseen IoU vs {reference}", "Train min"],
         [
-            "| Model | " + " | ".join(f"{scene} IoU" for scene in scenes) + " |",
-            "|---|" + "---:|" * len(scenes),
-            *(
-                f"| {r['name']} | " + " | ".join(_pct(r["unseen_per_scene"][scene]["iou"]) for scene in scenes) + " |"
-                for r in results
-            ),
-        ]
+            [s["name"], s["group"], s["input"], "yes" if s["egc_weight"] > 0 else "no", f"{s['parameters'] / 1e6:.2f}M",
+             str(len(s["seeds"])), _mean_std(s["cpu_fps"], scale=1), _figure(s["in_domain"]["iou"]),
+             _figure(s["in_domain"]["f1"]), _figure(s["unseen"]["iou"]), _figure(s["unseen"]["f1"]),
+             _versus(s, "in_domain"), _versus(s, "unseen"), _mean_std(s["train_minutes"], scale=1, digits=1)]
+            for s in summaries
+        ],
+        text_columns=4,
     )
+    seeds = sorted({seed for s in summaries for seed in s["seeds"]})
+    per_seed = _table(
+        ["Model", *(f"seed {seed}" for seed in seeds)],
+        [
+            [s["name"], *(
+                next((f"{_pct(r['in_domain']['iou'])} / {_pct(r['unseen']['iou'])} ({r['best_epoch']}/{r['epochs']})"
+                      for r in s["per_seed"] if r["seed"] == seed), "")
+                for seed in seeds
+            )]
+            for s in summaries
+        ],
+    )
+    scenes = sorted({scene for s in summaries for scene in s["unseen_per_scene"]})
+    per_scene = _table(
+        ["Model", *(f"{scene} IoU" for scene in scenes)],
+        [[s["name"], *(_breakdown(s["unseen_per_scene"], scene) for scene in scenes)] for s in summaries],
+    )
+    cameras = [
+        (part, camera)
+        for part in ("in_domain", "unseen")
+        for camera in sorted({camera for s in summaries for camera in s[f"{part}_per_camera"]})
+    ]
+    per_camera = _table(
+        ["Model", *(f"{part.replace('_', '-').capitalize()} {camera} IoU" for part, camera in cameras)],
+        [[s["name"], *(_breakdown(s[f"{part}_per_camera"], camera) for part, camera in cameras)] for s in summaries],
+    )
+    shared = ", ".join(f"{k} = {v}" for k, v in sorted(plan.train.items()))
+    seed_line = ", ".join(str(seed) for seed in plan.seeds)
+    percent, tail = f"{100 * LEVEL:.0f}", 100 * (1 - LEVEL) / 2
     text = f"""# Results: MARVIS, ablations and baselines
 
 Written by `marvis results --config {plan.path}` (`make results`); every number below comes from
@@ -269,86 +492,81 @@ the runs under the plan's output directory, and a rerun skips finished runs.
 - **Data**: `{plan.dataset}` (manifest sha256 `{manifest_sha256[:16]}`), from `make dataset`
   (configs/dataset/default.toml). Every model trains on the train split of
   **{", ".join(plan.seen_scenes)}** and is validated on their val split; the best epoch by val IoU is scored
-  **in-domain** on their test split ({first["in_domain_samples"]} frames) and **unseen-domain** on every
-  sequence of **{", ".join(plan.unseen_scenes)}** ({first["unseen_samples"]} frames), scenes that differ in
-  light, water colour, turbidity and objects and that no model saw in training.
-- **Training** (shared by all runs): {shared}; otherwise the paper's defaults (AdamW 1e-3, ExponentialLR 0.9,
-  0.8 BCE + 0.1 Dice + 0.1 EGC where EGC is on). Baselines come from segmentation_models_pytorch with a
-  ResNet-18 encoder and `encoder_weights=None`: no weights can be downloaded here, so they train from scratch
-  like MARVIS.
+  **in-domain** on their test split ({first["in_domain_samples"]} frames in {first["in_domain_sequences"]} sequences)
+  and **unseen-domain** on every sequence of **{", ".join(plan.unseen_scenes)}** ({first["unseen_samples"]} frames
+  in {first["unseen_sequences"]} sequences), scenes that differ in light, water colour, turbidity and objects and
+  that no model saw in training.
+- **Training** (shared by all runs): {shared}; seeds {seed_line}, each run trained once per seed;
+  otherwise the paper's defaults (AdamW 1e-3, ExponentialLR 0.9, 0.8 BCE + 0.1 Dice + 0.1 EGC where EGC is on).
+  Baselines come from segmentation_models_pytorch with a ResNet-18 encoder and `encoder_weights=None`: no
+  weights can be downloaded here, so they train from scratch like MARVIS.
 - **Metrics**: IoU and F1 of the virtual class in percent, micro over pixels (`marvis eval`).
+- **Figures**: mean ± sample standard deviation (n − 1) over seeds, then in brackets a {percent}% bootstrap
+  interval over test sequences: the sequences are drawn with replacement {RESAMPLES} times (seed
+  {BOOTSTRAP_SEED}); in each draw every seed's micro IoU (or F1) comes from its pixel counts summed over the
+  drawn sequences, the seeds' values are averaged, and the interval runs from the {tail:.1f}th to the
+  {100 - tail:.1f}th percentile of that average. Sequences, not frames, are drawn because the frames of a
+  sequence are not independent. The standard deviation is the spread between trainings; the interval is what
+  the few test sequences allow. "vs {reference}" is the paired difference from {reference} in IoU points on the
+  same drawn sequences, with its {percent}% interval: a difference only where that interval excludes 0, "n.s."
+  (not significant) otherwise. An undefined IoU (no virtual pixel predicted nor present) is `n/a`, left out of
+  the mean with the number of seeds it was undefined in, and never counted as 0.
 - **Speed**: frames per second on one CPU thread at {plan.fps_resolution[0]}x{plan.fps_resolution[1]},
   eager float32, median of {plan.fps_frames - 1} frames, for the whole pipeline each model needs (DIS flow
-  and LME included for the models that use them), timed in thread CPU time.
+  and LME included for the models that use them), timed in thread CPU time; mean ± std over seeds.
 - **Hardware**: {_cpu_name()}, {os.cpu_count()} cores, no GPU; torch {torch.__version__}, marvis {__version__}.
 
-{header}
-{chr(10).join(rows)}
+{main}
 
-![In-domain and unseen-domain IoU of every run](images/{chart.name})
+![In-domain and unseen-domain IoU of every run: mean over seeds, whiskers the bootstrap interval](images/{chart.name})
 
-Unseen domain by scene:
+Each seed: in-domain / unseen IoU (best epoch):
+
+{per_seed}
+
+Unseen domain by scene (mean ± std over seeds):
 
 {per_scene}
 
+By camera placement, rig above or below the water (mean ± std over seeds):
+
+{per_camera}
+
 This is a small-scale reproduction (see the data and training lines above) with small test splits.
-{_seed_spread(results)}"Train min" is wall time under whatever else the machine ran at the time. The paper's Table III
+"Train min" is wall time under whatever else the machine ran at the time. The paper's Table III
 (960x540, 3012 pairs, real-world unseen domain) reports MARVIS 94.08 / 78.56 IoU (synthetic / real)
 against 89.02 / 68.68 for DeepLabv3, the best baseline on real images.
 """
     write_text(doc, text)
 
 
-def _seed_spread(results: list[dict]) -> str:
-    """Sentences on runs that differ only in their seed: the yardstick for every other difference.
-
-    An undefined IoU (no virtual pixel predicted nor present) is said to be undefined, never counted as 0.
-    """
-    groups = {}
-    for r in results:
-        key = json.dumps({k: v for k, v in r["train_config"].items() if k not in ("seed", "out")}, sort_keys=True)
-        groups.setdefault(key, []).append(r)
-    lines = []
-    for runs in groups.values():
-        if len(runs) < 2:
-            continue
-        fps = [r["cpu"]["fps"] for r in runs]
-        lines.append(
-            f"Runs that differ only in their seed ({', '.join(r['name'] for r in runs)}) span "
-            f"{_span([r['in_domain']['iou'] for r in runs], 'in-domain IoU', mean=False)}, "
-            f"{_span([r['unseen']['iou'] for r in runs], 'unseen IoU', mean=True)} and "
-            f"{min(fps):.2f} to {max(fps):.2f} FPS for the same network: differences smaller than that say nothing."
-        )
-    return "".join(line + "\n" for line in lines)
+def _breakdown(groups: dict, name: str) -> str:
+    return _mean_std(groups[name]) if name in groups else "—"
 
 
-def _span(values: list[float | None], what: str, mean: bool) -> str:
-    """'a to b WHAT' in percent over the defined values, saying how many runs left it undefined."""
-    defined = [100 * v for v in values if v is not None]
-    if not defined:
-        return f"an undefined {what} in every run"
-    text = f"{min(defined):.2f} to {max(defined):.2f} {what}"
-    notes = ([f"mean {np.mean(defined):.2f}"] if mean else []) + (
-        [f"undefined in {len(values) - len(defined)} of {len(values)} runs"] if len(defined) < len(values) else [])
-    return text + (f" ({', '.join(notes)})" if notes else "")
-
-
-def _plot(results: list[dict], path: Path) -> None:
+def _plot(summaries: list[dict], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    names = [r["name"] for r in results]
-    position = np.arange(len(results))
-    figure, axes = plt.subplots(figsize=(max(6, 0.6 * len(results) + 2), 4))
+    names = [s["name"] for s in summaries]
+    position = np.arange(len(summaries))
+    figure, axes = plt.subplots(figsize=(max(6, 0.6 * len(summaries) + 2), 4))
     for offset, key, label in ((-0.2, "in_domain", "in-domain"), (0.2, "unseen", "unseen domain")):
-        values = [r[key]["iou"] for r in results]
+        figures = [s[key]["iou"] for s in summaries]
         # An undefined IoU gets no bar (NaN) and says so, rather than a bar at 0 that reads as a score.
-        bars = axes.bar(position + offset, [np.nan if v is None else 100 * v for v in values], width=0.4, label=label)
-        for bar, value in zip(bars, values, strict=True):
-            if value is None:
+        means = np.array([np.nan if f["mean"] is None else 100 * f["mean"] for f in figures])
+        bounds = np.array([[np.nan] * 2 if f["interval"] is None else f["interval"] for f in figures]) * 100
+        bars = axes.bar(position + offset, means, width=0.4, label=label)
+        shown = ~np.isnan(bounds[:, 0])
+        if shown.any():
+            # A percentile interval need not hold the mean: a whisker is never drawn below 0 long.
+            whiskers = np.clip(np.stack([means - bounds[:, 0], bounds[:, 1] - means])[:, shown], 0, None)
+            axes.errorbar(position[shown] + offset, means[shown], yerr=whiskers, fmt="none", ecolor="black", capsize=2)
+        for bar, value in zip(bars, means, strict=True):
+            if np.isnan(value):
                 axes.text(bar.get_x() + bar.get_width() / 2, 2, "undefined", rotation=90, ha="center", va="bottom",
                           fontsize=8)
     axes.set_xticks(position, names, rotation=45, ha="right")

@@ -1,16 +1,22 @@
-"""`marvis results` end to end on a synthetic dataset: train, score in-domain and unseen-domain, report, resume."""
+"""`marvis results` end to end on a synthetic dataset: train every run per seed, score in-domain and unseen-domain,
+report mean and std over seeds with bootstrap intervals over test sequences, resume; the statistics on hand-made
+counts."""
 
 import json
 import re
 import subprocess
 import sys
+from dataclasses import asdict
 
 import cv2
+import numpy as np
 import pytest
+from scipy.stats import bootstrap
 
 from marvis.errors import MarvisError
-from marvis.evaluate import evaluate
-from marvis.results import read_plan, slug, write_report
+from marvis.evaluate import evaluate, finite
+from marvis.metrics import PixelCounts
+from marvis.results import bootstrap_interval, paired_difference, read_plan, slug, summarize, write_report
 from tests.marvis.synthetic_dataset import write_dataset
 
 PLAN = """
@@ -19,6 +25,7 @@ seen_scenes = ["harbor"]
 unseen_scenes = ["pond"]
 fps_resolution = "64x36"
 fps_frames = 3
+seeds = [0, 1]
 
 [train]
 epochs = 1
@@ -47,50 +54,73 @@ def marvis(*args, cwd):
 def plan_file(tmp_path):
     dataset = write_dataset(
         tmp_path / "data",
-        splits=("train", "train", "val", "test", "train", "test"),
-        scenes=("harbor", "harbor", "harbor", "harbor", "pond", "pond"),
+        splits=("train", "train", "val", "test", "test", "train", "test"),
+        scenes=("harbor", "harbor", "harbor", "harbor", "harbor", "pond", "pond"),
     )
     path = tmp_path / "plan.toml"
     path.write_text(PLAN.format(dataset=dataset))
     return path
 
 
-def test_results_train_score_and_report_every_run_and_a_rerun_skips_them(plan_file, tmp_path):
+def _row_of(text: str, name: str, table: int = 0) -> str:
+    """The row of run `name` in the doc's table number `table` (0 = the main table)."""
+    return [line for line in text.splitlines() if line.startswith(f"| {name} |")][table]
+
+
+def test_results_train_every_run_per_seed_report_mean_std_and_a_rerun_skips_them(plan_file, tmp_path):
     out, doc = tmp_path / "runs", tmp_path / "docs" / "results.md"
     done = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = json.loads((out / "results.json").read_text())
     assert [r["name"] for r in results] == ["MARVIS", "PSPNet gray"]
-    for result in results:
-        # In-domain: harbor's one test sequence (3 samples); unseen: both pond sequences, whatever their split.
-        assert result["in_domain_samples"] == 3 and result["unseen_samples"] == 6
-        assert set(result["unseen_per_scene"]) == {"pond"}
-        assert result["cpu"]["fps"] > 0 and result["parameters"] > 0
-        # The scores are those of the run's best checkpoint on the plan's scenes, as `marvis eval` gives them.
-        best = out / slug(result["name"]) / "best.pt"
-        in_domain = evaluate(best, [str(tmp_path / "data")], "test", cache_dir=str(tmp_path / "eval_cache"),
-                             workers=0, scenes=("harbor",))
+    text = doc.read_text()
+    for summary in results:
+        assert summary["seeds"] == [0, 1]
+        # One directory and result.json per seed, each trained with its seed; results.json keeps them all.
+        per_seed = [json.loads((out / slug(summary["name"]) / f"seed_{seed}" / "result.json").read_text())
+                    for seed in (0, 1)]
+        assert summary["per_seed"] == per_seed
+        assert [r["seed"] for r in per_seed] == [r["train_config"]["seed"] for r in per_seed] == [0, 1]
+        for result in per_seed:
+            # In-domain: harbor's two test sequences (6 samples); unseen: both pond sequences, whatever their split.
+            assert result["in_domain_samples"] == 6 and result["unseen_samples"] == 6
+            assert [row["id"] for row in result["in_domain_per_sequence"]] == ["harbor/seq_0003", "harbor/seq_0004"]
+            assert set(result["unseen_per_scene"]) == {"pond"}
+            assert set(result["unseen_per_camera"]) == {"above", "below"}
+            assert result["cpu"]["fps"] > 0 and result["parameters"] > 0
+        # The seed's scores are those of its best checkpoint on the plan's scenes, as `marvis eval` gives them.
+        best = out / slug(summary["name"]) / "seed_1" / "best.pt"
         unseen = evaluate(best, [str(tmp_path / "data")], "all", cache_dir=str(tmp_path / "eval_cache"), workers=0,
                           scenes=("pond",))
-        assert result["in_domain"]["iou"] == pytest.approx(in_domain["overall"]["iou"], abs=1e-12, nan_ok=True)
-        assert result["unseen"]["f1"] == pytest.approx(unseen["overall"]["f1"], abs=1e-12, nan_ok=True)
-    assert results[0]["input"] == "gray + LME 7x7" and results[1]["input"] == "gray"
-    text = doc.read_text()
-    rows = [line for line in text.splitlines() if line.startswith(("| MARVIS |", "| PSPNet gray |"))]
-    assert len(rows) == 4  # the main table, then the unseen-domain table by scene
-    assert f"{100 * results[1]['unseen']['iou']:.2f}" in rows[1]
-    assert f"{100 * results[1]['unseen_per_scene']['pond']['iou']:.2f}" in rows[3]
+        assert per_seed[1]["unseen"]["iou"] == pytest.approx(unseen["overall"]["iou"], abs=1e-12, nan_ok=True)
+        assert per_seed[1]["unseen_per_sequence"] == finite(unseen["per_sequence"])
+        # The doc's mean +- std are numpy's over the seeds' result.json values (n - 1 in the denominator).
+        row = _row_of(text, summary["name"])
+        for part, metric in (("in_domain", "iou"), ("in_domain", "f1"), ("unseen", "iou"), ("unseen", "f1")):
+            values = [100 * r[part][metric] for r in per_seed]
+            assert f"| {np.mean(values):.2f} ± {np.std(values, ddof=1):.2f} [" in row, (part, metric, row)
+        low, high = summary["unseen"]["iou"]["interval"]
+        assert f"± {100 * np.std([r['unseen']['iou'] for r in per_seed], ddof=1):.2f} [{100 * low:.2f}, " in row
+        scene_values = [100 * r["unseen_per_scene"]["pond"]["iou"] for r in per_seed]
+        scene_figure = f"| {np.mean(scene_values):.2f} ± {np.std(scene_values, ddof=1):.2f} |"
+        assert scene_figure in _row_of(text, summary["name"], 2)
+    # The reference (the first run) compared with itself is exactly 0 with a [0, 0] interval.
+    assert results[0]["unseen"]["iou"]["vs_reference"] == {
+        "reference": "MARVIS", "difference": 0.0, "interval": [0.0, 0.0], "significant": False}
+    assert "| reference | reference |" in _row_of(text, "MARVIS")
+    assert "| Model | seed 0 | seed 1 |" in text and "| pond IoU |" in text and "| Unseen below IoU |" in text
     assert cv2.imread(str(doc.parent / "images" / "results.png")) is not None
 
     # A rerun finds every result.json current and trains nothing.
     def stamps():
-        return {name: (out / name / "result.json").stat().st_mtime_ns for name in ("marvis", "pspnet_gray")}
+        return {path: path.stat().st_mtime_ns for path in out.glob("*/seed_*/result.json")}
 
     before = stamps()
+    assert len(before) == 4
     again = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
     assert again.returncode == 0, again.stderr
     assert "epoch 1/1" not in again.stderr
-    assert "| pond IoU |" in doc.read_text()
+    assert doc.read_text() == text
     assert stamps() == before
     # --retime measures the speed again and trains nothing.
     retimed = marvis(
@@ -98,53 +128,171 @@ def test_results_train_score_and_report_every_run_and_a_rerun_skips_them(plan_fi
     )
     assert retimed.returncode == 0 and "epoch 1/1" not in retimed.stderr, retimed.stderr
     after = json.loads((out / "results.json").read_text())
-    assert [r["cpu"] for r in after] != [r["cpu"] for r in results]
+    assert [r["cpu_fps"] for r in after] != [r["cpu_fps"] for r in results]
     assert [r["unseen"] for r in after] == [r["unseen"] for r in results]
 
 
 @pytest.mark.parametrize(
-    "change, message",
+    "change, replacement, message",
     [
-        ('seen_scenes = ["harbor"]', "unknown keys ['colour']"),
-        ('name = "MARVIS"\ngroup = "MARVIS"', "sets ['out']"),
-        ('unseen_scenes = ["pond"]', "must be non-empty and disjoint"),
-        ('name = "PSPNet gray"', "distinct name"),
-        ("lme_windows = []", "lme_windows must be odd"),
+        ('seen_scenes = ["harbor"]', 'seen_scenes = ["harbor"]\ncolour = "blue"', "unknown keys ['colour']"),
+        ('name = "MARVIS"\ngroup = "MARVIS"', 'name = "MARVIS"\ngroup = "MARVIS"\nout = "elsewhere"', "sets ['out']"),
+        ('unseen_scenes = ["pond"]', 'unseen_scenes = ["harbor"]', "must be non-empty and disjoint"),
+        ('name = "PSPNet gray"', 'name = "MARVIS"', "distinct name"),
+        ("lme_windows = []", "lme_windows = [4]", "lme_windows must be odd"),
+        ('name = "PSPNet gray"', 'name = "PSPNet gray"\nseed = 3', "'PSPNet gray' sets seed and the plan sets seeds"),
+        ("threads = 1", "threads = 1\nseed = 3", "[train] sets seed and the plan sets seeds"),
+        ("seeds = [0, 1]", "seeds = [0, 0]", "seeds must be a non-empty list of distinct integers"),
+        ("seeds = [0, 1]", "seeds = []", "seeds must be a non-empty list of distinct integers"),
+        ("seeds = [0, 1]", 'seeds = [0, 1]\nreference = "UNet"', "reference = 'UNet' names no [[run]]"),
     ],
 )
-def test_a_bad_plan_is_refused_naming_what_is_wrong(plan_file, change, message):
-    replacement = {
-        'seen_scenes = ["harbor"]': 'seen_scenes = ["harbor"]\ncolour = "blue"',
-        'name = "MARVIS"\ngroup = "MARVIS"': 'name = "MARVIS"\ngroup = "MARVIS"\nout = "elsewhere"',
-        'unseen_scenes = ["pond"]': 'unseen_scenes = ["harbor"]',
-        'name = "PSPNet gray"': 'name = "MARVIS"',
-        "lme_windows = []": "lme_windows = [4]",
-    }[change]
+def test_a_bad_plan_is_refused_naming_what_is_wrong(plan_file, change, replacement, message):
     plan_file.write_text(plan_file.read_text().replace(change, replacement))
-    with pytest.raises(MarvisError, match=message.replace("[", r"\[").replace("]", r"\]")):
+    with pytest.raises(MarvisError, match=re.escape(message)):
         read_plan(plan_file)
     done = marvis("results", "--config", str(plan_file), cwd=plan_file.parent)
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
 
 
-def _result(name, seed, in_domain_iou, unseen_iou):
-    scores = {"iou": in_domain_iou, "f1": in_domain_iou}
-    return {"name": name, "group": "MARVIS", "input": "gray + LME 7x7", "egc_weight": 0.1, "parameters": 1.5e6,
-            "cpu": {"fps": 10.0}, "in_domain": scores, "unseen": {"iou": unseen_iou, "f1": unseen_iou},
-            "unseen_per_scene": {"pond": {"iou": unseen_iou}}, "best_epoch": 1, "epochs": 1, "train_seconds": 60.0,
-            "in_domain_samples": 3, "unseen_samples": 6, "train_config": {"seed": seed, "out": name, "lr": 1e-3}}
+def test_without_seeds_a_run_may_set_its_own_seed_and_the_train_seed_is_the_default(plan_file):
+    text = plan_file.read_text().replace("seeds = [0, 1]\n", "").replace("threads = 1", "threads = 1\nseed = 4")
+    plan_file.write_text(text.replace('name = "PSPNet gray"', 'name = "PSPNet gray"\nseed = 2'))
+    plan = read_plan(plan_file)
+    marvis_run, pspnet = plan.runs
+    assert plan.seeds_of(marvis_run) == (4,) and plan.seeds_of(pspnet) == (2,)
+    config = plan.config(pspnet, plan_file.parent / "runs", 2)
+    assert config.seed == 2 and config.out == str(plan_file.parent / "runs" / "pspnet_gray" / "seed_2")
+
+
+def _iou(counts) -> float:
+    tp, fp, fn = np.asarray(counts, dtype=float).sum(axis=-2)[..., :3].T
+    return tp / (tp + fp + fn)
+
+
+def _counts(rng, seeds, sequences, quality=0.8):
+    """(seeds, sequences, 4) pixel counts with per-sequence IoUs scattered around `quality`."""
+    virtual = rng.integers(500, 2000, size=(seeds, sequences))
+    true_positive = (virtual * rng.uniform(quality - 0.15, min(quality + 0.15, 1), size=virtual.shape)).astype(int)
+    false_positive = rng.integers(0, 300, size=virtual.shape)
+    return np.stack([true_positive, false_positive, virtual - true_positive, 10_000 - virtual - false_positive], -1)
+
+
+def test_the_bootstrap_interval_holds_the_seed_mean_narrows_with_more_sequences_and_agrees_with_scipy():
+    rng = np.random.default_rng(3)
+    counts = _counts(rng, seeds=3, sequences=10)
+    point = float(np.mean(_iou(counts)))  # each seed's micro IoU over all sequences, averaged over seeds
+    low, high = bootstrap_interval(counts)
+    assert low < point < high
+    # The same sequences four times over: the same population, so the interval narrows by about sqrt(4).
+    low4, high4 = bootstrap_interval(np.tile(counts, (1, 4, 1)))
+    assert low4 < point < high4 and 0.35 < (high4 - low4) / (high - low) < 0.65
+    # Every sequence alike: every draw sums to the same counts, so the interval is the point.
+    alike = np.repeat(counts[:, :1], 10, axis=1)
+    assert bootstrap_interval(alike) == [float(np.mean(_iou(alike)))] * 2
+    # One seed: scipy's percentile bootstrap of the micro IoU (its own draws) gives about the same bounds.
+    tp, fp, fn = (counts[0, :, k].astype(float) for k in range(3))
+    scipy_interval = bootstrap(
+        (tp, fp, fn),
+        lambda tp, fp, fn, axis: tp.sum(axis) / (tp + fp + fn).sum(axis),
+        paired=True, vectorized=True, n_resamples=20_000, method="percentile", random_state=0,
+    ).confidence_interval
+    ours = bootstrap_interval(counts[:1])
+    width = scipy_interval.high - scipy_interval.low
+    # 2000 draws put each bound within a few percent of the width; a 90% interval would be about 8% off.
+    assert ours == pytest.approx([scipy_interval.low, scipy_interval.high], abs=0.04 * width)
+
+
+def test_a_paired_difference_is_zero_against_itself_and_significant_only_when_its_interval_excludes_zero():
+    rng = np.random.default_rng(5)
+    counts = _counts(rng, seeds=2, sequences=12)
+    assert paired_difference(counts, counts) == {"difference": 0.0, "interval": [0.0, 0.0], "significant": False}
+    # Every sequence better by the same margin: positive, with the point inside the interval, and significant.
+    better = counts.copy()
+    better[..., 0] += 200
+    better[..., 2] -= 200
+    compared = paired_difference(better, counts)
+    assert compared["difference"] == pytest.approx(float(np.mean(_iou(better)) - np.mean(_iou(counts))))
+    assert 0 < compared["interval"][0] < compared["difference"] < compared["interval"][1] and compared["significant"]
+    # Two draws from one model's distribution: no difference that the test set can tell.
+    other = _counts(np.random.default_rng(6), seeds=2, sequences=12)
+    assert not paired_difference(other, counts)["significant"]
+
+
+def _sequence_rows(counts, scene):
+    rows = []
+    for k, values in enumerate(counts):
+        pixels = PixelCounts(*map(int, values))
+        rows.append({"id": f"{scene}/seq_{k:04d}", "scene": scene, "camera": ("above", "below")[k % 2], "samples": 3,
+                     **asdict(pixels), "iou": pixels.iou(), "f1": pixels.f1()})
+    return rows
+
+
+def _result(name, seed, in_domain, unseen):
+    """A result.json as run_one writes it, from per-sequence counts (sequences, 4) of each test set."""
+    result = {"name": name, "group": "MARVIS", "seed": seed, "architecture": "marvis", "input": "gray + LME 7x7",
+              "egc_weight": 0.1, "parameters": 1.5e6, "cpu": {"fps": 10.0 + seed}, "best_epoch": 1, "epochs": 1,
+              "train_seconds": 60.0}
+    for part, counts, scene in (("in_domain", in_domain, "harbor"), ("unseen", unseen, "pond")):
+        rows = _sequence_rows(counts, scene)
+        groups = {}
+        for row, values in zip(rows, counts, strict=True):
+            for group in (f"per_scene/{row['scene']}", f"per_camera/{row['camera']}"):
+                groups[group] = groups.get(group, PixelCounts()) + PixelCounts(*map(int, values))
+        result |= {
+            part: sum((PixelCounts(*map(int, values)) for values in counts), PixelCounts()).summary(),
+            f"{part}_samples": 3 * len(rows),
+            f"{part}_per_sequence": rows,
+            **{f"{part}_{kind}": {group.split("/")[1]: counts.summary() for group, counts in groups.items()
+                                  if group.startswith(kind)} for kind in ("per_scene", "per_camera")},
+        }
+    return finite(result)
+
+
+def test_the_doc_calls_a_difference_only_where_the_paired_interval_excludes_zero(plan_file, tmp_path):
+    rng = np.random.default_rng(1)
+    reference = [_counts(rng, 1, 8)[0] for _ in range(4)]  # in-domain, unseen for seeds 0 and 1
+    better = [c.copy() for c in reference]
+    for c in better:
+        c[:, 0] += 300
+        c[:, 2] -= 300
+    alike = [_counts(rng, 1, 8)[0] for _ in range(4)]
+    runs = [[_result(name, seed, sets[2 * seed], sets[2 * seed + 1]) for seed in (0, 1)]
+            for name, sets in (("MARVIS", reference), ("MARVIS better", better), ("MARVIS alike", alike))]
+    summaries = summarize(read_plan(plan_file), runs)
+    doc = tmp_path / "docs" / "results.md"
+    write_report(read_plan(plan_file), "0" * 64, summaries, doc)
+    text = doc.read_text()
+    comparison = summaries[1]["unseen"]["iou"]["vs_reference"]
+    low, high = comparison["interval"]
+    assert comparison["significant"]
+    assert f"| {100 * comparison['difference']:+.2f} [{100 * low:+.2f}, {100 * high:+.2f}] |" in _row_of(
+        text, "MARVIS better")
+    assert "| n.s. (" in _row_of(text, "MARVIS alike")
+    # The per-seed table: each seed's in-domain / unseen IoU as its result.json has it.
+    seed_row = _row_of(text, "MARVIS better", 1)
+    for result in runs[1]:
+        assert f"{100 * result['in_domain']['iou']:.2f} / {100 * result['unseen']['iou']:.2f} (1/1)" in seed_row
+    fps = [result["cpu"]["fps"] for result in runs[0]]
+    assert f"| {np.mean(fps):.2f} ± {np.std(fps, ddof=1):.2f} |" in _row_of(text, "MARVIS")
 
 
 def test_an_undefined_iou_is_reported_as_undefined_not_as_zero(plan_file, tmp_path):
     """Two seeds of one run, one with no virtual pixel predicted nor present on the unseen scenes."""
-    results = [_result("seed 0", 0, 0.8, 0.5), _result("seed 1", 1, 0.7, None)]
+    rng = np.random.default_rng(2)
+    in_domain, unseen = _counts(rng, 2, 4), _counts(rng, 2, 4)
+    unseen[1, :, :3] = 0
+    results = [[_result("MARVIS", seed, in_domain[seed], unseen[seed]) for seed in (0, 1)]]
+    assert results[0][1]["unseen"]["iou"] is None
     doc = tmp_path / "docs" / "results.md"
-    write_report(read_plan(plan_file), "0" * 64, results, doc)
-    text = doc.read_text()
-    assert ("span 70.00 to 80.00 in-domain IoU, 50.00 to 50.00 unseen IoU (mean 50.00, undefined in 1 of 2 runs) "
-            "and 10.00 to 10.00 FPS") in text, text
-    assert "| seed 1 | MARVIS | gray + LME 7x7 | yes | 1.50M | 10.00 | 70.00 | 70.00 | n/a | n/a |" in text
-    both_undefined = [_result("seed 0", 0, 0.8, None), _result("seed 1", 1, 0.7, None)]
-    write_report(read_plan(plan_file), "0" * 64, both_undefined, doc)
-    assert "an undefined unseen IoU in every run" in doc.read_text()
-    assert not re.search(r"(?<![\d.])0\.00 to", doc.read_text())  # no IoU counted as 0
+    write_report(read_plan(plan_file), "0" * 64, summarize(read_plan(plan_file), results), doc)
+    row = _row_of(doc.read_text(), "MARVIS")
+    # The defined seed's IoU, its interval from that seed alone, and the count of seeds it was undefined in.
+    low, high = bootstrap_interval(unseen[:1])
+    defined = results[0][0]["unseen"]["iou"]
+    assert f"| {100 * defined:.2f} (n/a in 1 of 2 seeds) [{100 * low:.2f}, {100 * high:.2f}] |" in row
+    undefined = [[_result("MARVIS", seed, in_domain[seed], unseen[1]) for seed in (0, 1)]]
+    write_report(read_plan(plan_file), "0" * 64, summarize(read_plan(plan_file), undefined), doc)
+    row = _row_of(doc.read_text(), "MARVIS")
+    assert row.split(" | ")[9:11] == ["n/a", "n/a"]  # unseen IoU and F1
+    assert not re.search(r"(?<![\d.])0\.00 ±", doc.read_text())  # no IoU counted as 0
