@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow train train-flow weights results clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow train train-flow weights results results-extra clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -48,11 +48,13 @@ dataset-flow: $(STAMP)
 	$(BIN)/aquasim dataset build --config configs/dataset/flow.toml --out data/dataset_flow
 	$(BIN)/aquasim validate data/dataset_flow
 
-# RAFT-small from scratch on them (docs/flow.md); the result feeds `marvis train --flow raft_small
-# --flow-weights runs/raft_small/raft_small.pt`. Sized for this 2-core CPU; rerun to resume.
+# RAFT-small from scratch on them, virtual pixels left out of the loss (docs/flow.md); the result feeds
+# `marvis train --flow raft_small --flow-weights runs/raft_small_ignore/raft_small.pt` and
+# configs/flow_ablation.toml. About 30 minutes on this 2-core CPU; rerun to resume.
 train-flow: dataset-flow
-	$(BIN)/marvis train-flow --data data/dataset_flow --iterations 1500 --batch-size 4 --crop 160x128 \
-		--virtual ignore --threads 2 --out runs/raft_small $(if $(wildcard runs/raft_small/last.pt),--resume)
+	$(BIN)/marvis train-flow --data data/dataset_flow --iterations 1200 --batch-size 4 --crop 160x128 \
+		--virtual ignore --threads 2 --out runs/raft_small_ignore \
+		$(if $(wildcard runs/raft_small_ignore/last.pt),--resume)
 
 # A first real model on `make dataset`'s output (docs/marvis.md); checkpoints and caches go under runs/.
 train: $(STAMP)
@@ -72,6 +74,10 @@ weights: dataset
 # (configs/results.toml); writes docs/results.md and docs/images/results.png; rerun to resume.
 results: dataset
 	$(BIN)/marvis results --config configs/results.toml --out runs/results --doc docs/results.md
+
+# The other baselines, into the same runs (MARVIS, the reference, is trained once): docs/results_extra.md.
+results-extra: dataset
+	$(BIN)/marvis results --config configs/results_extra.toml --out runs/results --doc docs/results_extra.md
 
 clean:
 	rm -rf $(VENV) data runs
