@@ -50,7 +50,8 @@ dataset-flow: $(STAMP)
 
 # RAFT-small from scratch on them, virtual pixels left out of the loss (docs/flow.md); the result feeds
 # `marvis train --flow raft_small --flow-weights runs/raft_small_ignore/raft_small.pt` and
-# configs/flow_ablation.toml. About 30 minutes on this 2-core CPU; rerun to resume.
+# configs/flow_ablation.toml. 29 minutes measured here with one thread while a second run shared the
+# machine; rerun to resume.
 train-flow: dataset-flow
 	$(BIN)/marvis train-flow --data data/dataset_flow --iterations 1200 --batch-size 4 --crop 160x128 \
 		--virtual ignore --threads 2 --out runs/raft_small_ignore \

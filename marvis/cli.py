@@ -264,7 +264,8 @@ def _train(args) -> int:
 
 
 def _train_flow(args) -> int:
-    from marvis.flow_train import flow_config_with_overrides, parse_crop, read_flow_config_file, train_flow
+    from marvis.data import parse_resolution
+    from marvis.flow_train import flow_config_with_overrides, read_flow_config_file, train_flow
 
     base = read_flow_config_file(args.config) if args.config else {}
     config = flow_config_with_overrides(
@@ -273,7 +274,7 @@ def _train_flow(args) -> int:
         scenes=args.scenes,
         iterations=args.iterations,
         batch_size=args.batch_size,
-        crop=parse_crop(args.crop) if args.crop else None,
+        crop=parse_resolution(args.crop, "crop") if args.crop else None,
         lr=args.lr,
         virtual=args.virtual,
         device=_chosen_device(args.device).type if args.device else None,

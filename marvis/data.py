@@ -122,14 +122,14 @@ def read_manifest(root: str | Path) -> DatasetIndex:
     return DatasetIndex(root=root, manifest_sha256=hashlib.sha256(raw).hexdigest(), sequences=tuple(sequences))
 
 
-def parse_resolution(text: str) -> tuple[int, int]:
-    """'WIDTHxHEIGHT' -> (width, height)."""
+def parse_resolution(text: str, what: str = "resolution") -> tuple[int, int]:
+    """'WIDTHxHEIGHT' -> (width, height); `what` names the value in errors (resolution, crop, ...)."""
     try:
         width, height = (int(part) for part in text.lower().split("x"))
     except ValueError:
-        raise MarvisError(f"resolution must be WIDTHxHEIGHT, e.g. 480x270, got {text!r}") from None
+        raise MarvisError(f"{what} must be WIDTHxHEIGHT, e.g. 480x270, got {text!r}") from None
     if width < 1 or height < 1:
-        raise MarvisError(f"resolution must be positive, got {text!r}")
+        raise MarvisError(f"{what} must be positive, got {text!r}")
     return width, height
 
 
@@ -387,9 +387,11 @@ class MarvisSamples(torch.utils.data.Dataset):
     scenes: tuple[str, ...] = ()
     epoch: int = 0
     items: list[tuple[int, int, int]] = field(init=False)
+    settings_key: str = field(init=False)  # settings.key() once: it hashes RAFT weights, a file read per call
 
     def __post_init__(self):
         self.cache_root = Path(self.cache_root)
+        self.settings_key = self.settings.key()
         self.scenes = tuple(self.scenes)
         if self.split not in (*SPLITS, "all"):
             raise MarvisError(f"split must be one of {', '.join(SPLITS)} or all, got {self.split!r}")
@@ -428,7 +430,7 @@ class MarvisSamples(torch.utils.data.Dataset):
         dataset_index, sequence_index, t = self.items[index]
         dataset = self.datasets[dataset_index]
         name = dataset.sequences[sequence_index].id.replace("/", "__")
-        return self.cache_root / self.settings.key() / dataset.manifest_sha256[:16] / f"{name}_{t:06d}.npz"
+        return self.cache_root / self.settings_key / dataset.manifest_sha256[:16] / f"{name}_{t:06d}.npz"
 
     def features(self, index: int) -> dict:
         """The sample's cached arrays, computed and written on first use."""

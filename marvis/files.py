@@ -7,6 +7,7 @@ resumed run would trust.
 from __future__ import annotations
 
 import contextlib
+import csv
 import os
 import uuid
 from collections.abc import Iterator
@@ -47,6 +48,14 @@ def write_bytes(path: Path, data: bytes) -> None:
     """Write `data` to `path` atomically."""
     with atomic_path(path) as temporary:
         temporary.write_bytes(data)
+
+
+def write_csv(path: Path, columns: list[str], rows: list[dict]) -> None:
+    """A CSV file of `rows` under the header `columns`, written whole or not at all."""
+    with atomic_path(path) as temporary, temporary.open("w", newline="") as file:
+        writer = csv.DictWriter(file, columns)
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def write_text(path: Path, text: str) -> None:

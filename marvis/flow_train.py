@@ -23,12 +23,10 @@ can cut a long run into sessions (a machine lent for minutes at a time). Trainin
 float32 on every device (RAFT's correlation lookups are sensitive to reduced precision).
 """
 
-import csv
 import math
 import sys
 import time
-import tomllib
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import cv2
@@ -38,10 +36,11 @@ import torch.nn.functional as F
 from torchvision.models.optical_flow import raft_small
 
 from marvis import __version__
+from marvis.config import check_resumable, read_settings_file, settings_with_overrides
 from marvis.data import SPLITS, DatasetIndex, read_bgr, read_manifest
 from marvis.device import resolve_device
 from marvis.errors import MarvisError
-from marvis.files import atomic_path
+from marvis.files import atomic_path, write_csv
 from marvis.flow import RAFT_MIN_SIZE, read_flow_exr
 
 CAMERAS = ("cam0", "cam1")
@@ -122,32 +121,14 @@ class FlowTrainConfig:
         resolve_device(self.device)  # refuses an unknown kind, and cuda where torch sees none
 
 
-def parse_crop(text: str) -> tuple[int, int]:
-    """'WIDTHxHEIGHT' -> (width, height), for --crop (FlowTrainConfig checks the sizes)."""
-    try:
-        width, height = (int(part) for part in text.lower().split("x"))
-    except ValueError:
-        raise MarvisError(f"crop must be WIDTHxHEIGHT, e.g. 256x128, got {text!r}") from None
-    return width, height
-
-
 def read_flow_config_file(path: str | Path) -> dict:
     """FlowTrainConfig fields from a TOML file (keys are the field names)."""
-    path = Path(path)
-    try:
-        values = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise MarvisError(f"cannot read config {path}: {exc}") from None
-    known = {f.name for f in fields(FlowTrainConfig)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise MarvisError(f"{path}: unknown flow training settings {unknown}; known: {sorted(known)}")
-    return values
+    return read_settings_file(path, FlowTrainConfig, "flow training settings")
 
 
 def flow_config_with_overrides(base: dict, **overrides) -> FlowTrainConfig:
     """A FlowTrainConfig from a config file's values and the command line's (those that are not None win)."""
-    return FlowTrainConfig(**{**base, **{name: value for name, value in overrides.items() if value is not None}})
+    return settings_with_overrides(FlowTrainConfig, base, **overrides)
 
 
 class FlowPairs:
@@ -394,7 +375,7 @@ def train_flow(config: FlowTrainConfig) -> FlowTrainResult:
     history, best_epe, step = [], math.inf, 0
     if config.resume:
         state = _read_flow_checkpoint(last_path)
-        _check_resumable(config, state["train_config"], last_path)
+        check_resumable(config, state["train_config"], last_path, RESUMABLE_CHANGES)
         if state["dataset_manifest_sha256"] != manifest_hashes:
             raise MarvisError(
                 f"--resume: the datasets changed since {last_path} was written (their manifests differ); "
@@ -466,7 +447,7 @@ def train_flow(config: FlowTrainConfig) -> FlowTrainResult:
         if improved or not best_path.is_file():
             _save(payload, best_path)
             _save({name: value.cpu() for name, value in network.state_dict().items()}, weights_path)
-        _write_metrics(out, history)
+        write_csv(out / "metrics.csv", METRIC_COLUMNS, history)
         _plot_curves(out / "curves.png", history)
         if show_progress:
             print(file=sys.stderr)
@@ -503,23 +484,6 @@ def _read_flow_checkpoint(path: Path) -> dict:
             f"{path} is flow checkpoint version {payload.get('version')!r}; this marvis reads {FLOW_CHECKPOINT_VERSION}"
         )
     return payload
-
-
-def _check_resumable(config: FlowTrainConfig, saved: dict, path: Path) -> None:
-    current, saved_config = asdict(config), asdict(FlowTrainConfig(**saved))
-    changed = [name for name in current if name not in RESUMABLE_CHANGES and current[name] != saved_config[name]]
-    if changed:
-        raise MarvisError(
-            f"--resume: {path} was trained with other settings "
-            f"({', '.join(f'{n}={saved_config[n]!r}' for n in changed)}); use the same ones or a new --out"
-        )
-
-
-def _write_metrics(out: Path, history: list[dict]) -> None:
-    with atomic_path(out / "metrics.csv") as temporary, temporary.open("w", newline="") as file:
-        writer = csv.DictWriter(file, METRIC_COLUMNS)
-        writer.writeheader()
-        writer.writerows(history)
 
 
 def _plot_curves(path: Path, history: list[dict]) -> None:

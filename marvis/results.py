@@ -29,12 +29,13 @@ import torch
 from marvis import __version__
 from marvis.bench import CPU, synthetic_sequence, time_pipeline
 from marvis.checkpoint import load_model, read_checkpoint
+from marvis.config import read_toml
 from marvis.data import parse_resolution, read_manifest
 from marvis.errors import MarvisError
 from marvis.evaluate import evaluate, finite
 from marvis.files import atomic_path, write_text
 from marvis.model import count_parameters
-from marvis.train import TrainConfig, read_toml, train
+from marvis.train import TrainConfig, train
 
 PLAN_KEYS = {
     "dataset", "seen_scenes", "unseen_scenes", "fps_resolution", "fps_frames", "seeds", "reference", "train", "run",

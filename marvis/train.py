@@ -9,13 +9,11 @@ of the baselines (marvis/baselines.py); `image`, `lme_windows` and `egc_weight` 
 loss, which is how the ablations are run; `scenes` restricts every split to some scene families.
 """
 
-import csv
 import math
 import os
 import sys
 import time
-import tomllib
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
@@ -24,6 +22,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from marvis.checkpoint import checkpoint_payload, read_checkpoint, save_checkpoint
+from marvis.config import check_resumable, read_settings_file, settings_with_overrides
 from marvis.data import Augmentation, FeatureSettings, MarvisSamples, loader_workers, read_manifest
 from marvis.device import (
     autocast,
@@ -34,7 +33,7 @@ from marvis.device import (
     uses_pinned_memory,
 )
 from marvis.errors import MarvisError
-from marvis.files import atomic_path
+from marvis.files import atomic_path, write_csv
 from marvis.losses import MarvisLoss
 from marvis.metrics import PixelCounts
 from marvis.networks import MODELS, build_network
@@ -116,23 +115,9 @@ class TrainConfig:
         )
 
 
-def read_toml(path: Path, what: str) -> dict:
-    """A TOML file's table, or a one-line error naming the file as `what`."""
-    try:
-        return tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise MarvisError(f"cannot read {what} {path}: {exc}") from None
-
-
 def read_config_file(path: str | Path) -> dict:
     """TrainConfig fields from a TOML file (keys are the field names)."""
-    path = Path(path)
-    values = read_toml(path, "config")
-    known = {f.name for f in fields(TrainConfig)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise MarvisError(f"{path}: unknown training settings {unknown}; known: {sorted(known)}")
-    return values
+    return read_settings_file(path, TrainConfig, "training settings")
 
 
 @dataclass
@@ -193,7 +178,7 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
         if not last_path.is_file():
             raise MarvisError(f"--resume: {last_path} does not exist; start without --resume")
         state = read_checkpoint(last_path)
-        _check_resumable(config, state["train_config"], last_path)
+        check_resumable(config, state["train_config"], last_path, RESUMABLE_CHANGES)
         if state["dataset_manifest_sha256"] != [d.manifest_sha256 for d in datasets]:
             raise MarvisError(
                 f"--resume: the datasets changed since {last_path} was written (their manifests differ); "
@@ -249,7 +234,7 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
             save_checkpoint(payload, last_path)
             if improved or not best_path.is_file():
                 save_checkpoint(payload, best_path)
-            _write_metrics(out, history)
+            write_csv(out / "metrics.csv", METRIC_COLUMNS, history)
             _plot_curves(out / "curves.png", history)
             if writer is not None:
                 for name, value in row.items():
@@ -264,17 +249,6 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     if writer is not None:
         writer.close()
     return TrainResult(model, history, last_path, best_path, rank)
-
-
-def _check_resumable(config: TrainConfig, saved: dict, path: Path) -> None:
-    current = asdict(config)
-    saved_config = asdict(TrainConfig(**saved))
-    changed = [name for name in current if name not in RESUMABLE_CHANGES and current[name] != saved_config[name]]
-    if changed:
-        raise MarvisError(
-            f"--resume: {path} was trained with other settings "
-            f"({', '.join(f'{n}={saved_config[n]!r}' for n in changed)}); use the same ones or a new --out"
-        )
 
 
 def _train_epoch(network, loader, optimizer, scaler, loss_function, device, epoch, config, rank, last_path) -> dict:
@@ -363,13 +337,6 @@ def _validate(model, val_shard, loss_function, device, config: TrainConfig, worl
     }
 
 
-def _write_metrics(out: Path, history: list[dict]) -> None:
-    with atomic_path(out / "metrics.csv") as temporary, temporary.open("w", newline="") as file:
-        writer = csv.DictWriter(file, METRIC_COLUMNS)
-        writer.writeheader()
-        writer.writerows(history)
-
-
 def _plot_curves(path: Path, history: list[dict]) -> None:
     import matplotlib
 
@@ -403,4 +370,4 @@ def _tensorboard_writer(out: Path):
 
 def config_with_overrides(base: dict, **overrides) -> TrainConfig:
     """A TrainConfig from a config file's values and the command line's (those that are not None win)."""
-    return TrainConfig(**{**base, **{name: value for name, value in overrides.items() if value is not None}})
+    return settings_with_overrides(TrainConfig, base, **overrides)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from marvis.data import read_manifest
+from marvis.data import parse_resolution, read_manifest
 from marvis.errors import MarvisError
 from marvis.flow import RAFTSmallFlow, read_flow_exr
 from marvis.flow_train import (
@@ -18,7 +18,6 @@ from marvis.flow_train import (
     FlowPairs,
     FlowTrainConfig,
     flow_config_with_overrides,
-    parse_crop,
     read_flow_config_file,
     sequence_loss,
     train_flow,
@@ -220,10 +219,10 @@ def test_bad_settings_are_refused_in_one_line(changes, field):
 def test_config_files_and_command_line_values(tmp_path):
     path = tmp_path / "flow.toml"
     path.write_text('data = ["a"]\ncrop = [192, 128]\nvirtual = "ignore"\n')
-    config = flow_config_with_overrides(read_flow_config_file(path), crop=parse_crop("256x128"), lr=None)
+    config = flow_config_with_overrides(read_flow_config_file(path), crop=parse_resolution("256x128", "crop"), lr=None)
     assert config.crop == (256, 128) and config.virtual == "ignore" and config.data == ("a",)
     path.write_text("epochs = 3\n")
     with pytest.raises(MarvisError, match=r"unknown flow training settings \['epochs'\]"):
         read_flow_config_file(path)
     with pytest.raises(MarvisError, match="WIDTHxHEIGHT"):
-        parse_crop("256")
+        parse_resolution("256", "crop")
