@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow train train-flow weights results results-extra clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -42,6 +42,12 @@ dataset: $(STAMP)
 dataset-paper: $(STAMP)
 	$(BIN)/aquasim dataset build --config configs/dataset/paper.toml --out data/dataset_paper
 	$(BIN)/aquasim validate data/dataset_paper
+
+# Domain randomisation: one distribution of waves and viewpoints over seven looks, pond and lake_dusk held out
+# (configs/dataset/randomized.toml, 1008 stereo frames; about half an hour here).
+dataset-randomized: $(STAMP)
+	$(BIN)/aquasim dataset build --config configs/dataset/randomized.toml --out data/dataset_randomized
+	$(BIN)/aquasim validate data/dataset_randomized
 
 # Flow training pairs from the seen scenes only (configs/dataset/flow.toml, about 15 minutes here).
 dataset-flow: $(STAMP)

@@ -36,7 +36,7 @@ from aquasim.errors import AquaSimError
 from aquasim.progress import Progress
 from aquasim.render.jobs import optional_layers, prepare_output, sequence_entry, sequence_seeds
 from aquasim.render.settings import RenderSettings
-from aquasim.scene.spec import SCENES_DIR, available_scenes, load_scene, sample_scene
+from aquasim.scene.spec import SCENES_DIR, available_scenes, load_scene, sample_scene, with_overrides
 
 RECORD_KIND = "aquasim dataset build"
 LOW_DISK_BYTES = 64 * 2**20
@@ -74,7 +74,8 @@ def plan_dataset(config: DatasetConfig) -> list[SequencePlan]:
             camera = {"alternate": ("above", "below")[k % 2], "scene": None}.get(config.camera, config.camera)
             plans.append(SequencePlan(index=i, scene=scene, seq_id=sequence_id(scene, k), seed=seeds[i],
                                       n_frames=lengths[i], camera=camera, split=splits[i],
-                                      virtual_labels=config.virtual_labels))
+                                      virtual_labels=config.virtual_labels,
+                                      scene_overrides=config.scene_overrides(scene)))
     return plans
 
 
@@ -104,15 +105,16 @@ class Shard:
         return f"{self.index}/{self.count}"
 
 
-def scene_digests(scenes: tuple[str, ...]) -> dict[str, str]:
-    """sha256 of each scene as loaded (extends merged in): a job.json with them refuses a resume after a change."""
-    missing = [s for s in scenes if not (SCENES_DIR / f"{s}.toml").is_file()]
+def scene_digests(config: DatasetConfig) -> dict[str, str]:
+    """sha256 of each scene as the config renders it (extends and overrides merged in): a job.json with them
+    refuses a resume after a change."""
+    missing = [s for s in config.scenes if not (SCENES_DIR / f"{s}.toml").is_file()]
     if missing:
         raise AquaSimError(f"scenes {', '.join(missing)}: no scene file in {SCENES_DIR} (known: "
                            f"{', '.join(available_scenes())}); add them or remove them from the config")
     digests = {}
-    for scene in scenes:
-        spec = load_scene(scene)
+    for scene in config.scenes:
+        spec = with_overrides(load_scene(scene), config.scene_overrides(scene))
         resolved = json.dumps({"name": spec.name, "sections": spec.sections, "objects": spec.objects}, sort_keys=True)
         digests[scene] = hashlib.sha256(resolved.encode()).hexdigest()
     return digests
@@ -231,7 +233,7 @@ def build_dataset(config: DatasetConfig, root: Path, shard: Shard | None = None,
     if frames_per_worker < 1:
         raise AquaSimError(f"--frames-per-worker {frames_per_worker}: must be at least 1")
     start = time.monotonic()
-    scenes = scene_digests(config.scenes)
+    scenes = scene_digests(config)
     plans = plan_dataset(config)
     if shard is not None:
         plans = shard.select(plans)
@@ -246,7 +248,7 @@ def build_dataset(config: DatasetConfig, root: Path, shard: Shard | None = None,
         disk = f" (only {free / 2**20:.0f} MiB free on {root}'s file system)" if free < LOW_DISK_BYTES else ""
         raise AquaSimError(f"stopped: {exc}{disk}; {complete} of {progress.bar.total} frames are complete and "
                            f"kept; rerun the same command to resume") from None
-    specs = {scene: load_scene(scene) for scene in config.scenes}
+    specs = {scene: with_overrides(load_scene(scene), config.scene_overrides(scene)) for scene in config.scenes}
     entries = [sequence_entry(sample_scene(specs[p.scene], p.seed, p.n_frames, settings.width, settings.height,
                                            p.camera), p.seq_id, p.split, optional_layers(p.virtual_labels))
                for p in plans]

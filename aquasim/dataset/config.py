@@ -10,19 +10,21 @@ from __future__ import annotations
 
 import re
 import tomllib
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from aquasim.errors import AquaSimError
 from aquasim.render.settings import DEVICES, ENGINES, PRESETS, RenderSettings, preset, with_added_fields
 from aquasim.scene.camera import parse_resolution
-from aquasim.scene.spec import check_keys
+from aquasim.scene.spec import check_keys, check_scene_overrides
 
 CONFIGS_DIR = Path(__file__).resolve().parents[2] / "configs" / "dataset"
 #: alternate: above, below, above, ... within each scene; scene: the scene file's rig.camera.
 CAMERA_MODES = ("alternate", "above", "below", "scene")
 TOP_KEYS = {"name", "description", "seed", "scenes", "sequences_per_scene", "frames_per_sequence", "total_frames",
-            "camera", "render"}
+            "camera", "render", "overrides"}
+#: overrides.all applies to every scene of the config, overrides.<scene> to that scene after it.
+ALL_SCENES = "all"
 REQUIRED = ("scenes", "sequences_per_scene", "frames_per_sequence")
 RENDER_KEYS = {"preset", "resolution", "samples", "engine", "device", "virtual_labels"}
 _SCENE_NAME = re.compile(r"[a-z0-9_]+")
@@ -46,10 +48,14 @@ class DatasetConfig:
     engine: str
     device: str = "auto"
     virtual_labels: bool = False
+    overrides: dict = field(default_factory=dict)  # {"all" or scene: {section: {key: value}}}, as in the file
 
     @property
     def n_sequences(self) -> int:
         return len(self.scenes) * self.sequences_per_scene
+
+    def scene_overrides(self, scene: str) -> dict:
+        return merged_overrides(self.overrides, scene)
 
     @property
     def settings(self) -> RenderSettings:
@@ -73,7 +79,18 @@ class DatasetConfig:
         }
         if self.total_frames is not None:
             record["total_frames"] = self.total_frames
+        if self.overrides:  # absent when empty, so the job.json of a config without them reads as it always did
+            record["overrides"] = self.overrides
         return record
+
+
+def merged_overrides(overrides: dict, scene: str) -> dict:
+    """The scene tables' keys that a config replaces for scene: overrides.all, then overrides.<scene>."""
+    merged: dict = {}
+    for source in (overrides.get(ALL_SCENES, {}), overrides.get(scene, {})):
+        for section, table in source.items():
+            merged[section] = {**merged.get(section, {}), **table}
+    return merged
 
 
 def available_configs(directory: Path = CONFIGS_DIR) -> list[str]:
@@ -158,6 +175,12 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
     virtual_labels = render.get("virtual_labels", False)
     if not isinstance(virtual_labels, bool):
         bad("render.virtual_labels", virtual_labels, "true or false")
+    overrides = raw.get("overrides", {})
+    check_keys(source, "overrides.", overrides, {ALL_SCENES, *scenes})
+    for target, tables in overrides.items():
+        check_scene_overrides(source, f"overrides.{target}.", tables)
+    for scene in scenes:  # overrides.all and overrides.<scene> together must not give conflicting water
+        check_scene_overrides(source, f"overrides (all + {scene}).", merged_overrides(overrides, scene))
     name = raw.get("name", default_name)
     description = raw.get("description", "")
     for key, value in (("name", name), ("description", description)):
@@ -166,7 +189,7 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
     return DatasetConfig(name=name, description=description, seed=seed, scenes=tuple(scenes),
                          sequences_per_scene=per_scene, frames_per_sequence=(low, high), total_frames=total,
                          camera=camera, preset=preset_name, resolution=resolution, samples=samples, engine=engine,
-                         device=device, virtual_labels=virtual_labels)
+                         device=device, virtual_labels=virtual_labels, overrides=overrides)
 
 
 def config_from_record(record: dict, source: str) -> DatasetConfig:

@@ -20,14 +20,14 @@ import subprocess
 import sys
 from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from aquasim.contract.layout import frame_files
 from aquasim.errors import AquaSimError
 from aquasim.render.jobs import frame_done, optional_layers, render_sequence
 from aquasim.render.settings import RenderSettings
-from aquasim.scene.spec import load_scene, sample_scene
+from aquasim.scene.spec import load_scene, sample_scene, with_overrides
 
 REPORT_PREFIX = "aquasim-worker-report "
 ERROR_PREFIX = "aquasim: error: "
@@ -49,6 +49,7 @@ class SequencePlan:
     camera: str | None  # None: the scene file's rig.camera
     split: str
     virtual_labels: bool = False  # also write the optional virtual_labels layer
+    scene_overrides: dict = field(default_factory=dict)  # the config's replacements of the scene file's keys
 
 
 class WorkerFailed(AquaSimError):
@@ -141,8 +142,8 @@ def worker_main(argv: list[str]) -> int:
     plan = SequencePlan(**task["plan"])
     settings = RenderSettings(**task["settings"])
     try:
-        desc = sample_scene(load_scene(plan.scene), plan.seed, plan.n_frames, settings.width, settings.height,
-                            plan.camera)
+        spec = with_overrides(load_scene(plan.scene), plan.scene_overrides)
+        desc = sample_scene(spec, plan.seed, plan.n_frames, settings.width, settings.height, plan.camera)
         render_sequence(desc, settings, Path(task["root"]), plan.seq_id, plan.split, progress=_ReportToParent(),
                         frames=range(*task["frames"]), virtual_labels=plan.virtual_labels)
     except AquaSimError as exc:

@@ -21,6 +21,7 @@ import trimesh.creation as tc
 
 from aquasim.errors import AquaSimError
 from aquasim.scene.description import MEDIA, Material, SceneObject
+from aquasim.scene.ranges import draw_range
 
 ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
 INDEX_NAME = "index.toml"
@@ -217,11 +218,10 @@ def default_pattern(material: Material) -> str:
 def vary_material(material: Material, rng: np.random.Generator, ranges: dict) -> Material:
     """The material as one sequence shows it: brightness and roughness jittered, its pattern at a drawn strength.
 
-    ranges holds [materials] values of a scene file (a number or [low, high] each); absent keys change nothing.
+    ranges holds [materials] values of a scene file (aquasim.scene.ranges); absent keys change nothing.
     """
     def draw(key, default):
-        value = ranges.get(key, default)
-        return float(rng.uniform(*value)) if isinstance(value, list) else float(value)
+        return float(draw_range(rng, ranges.get(key, default)))
 
     value = draw("value_jitter", 1.0)
     colour = tuple(round(float(np.clip(c * value, 0.0, 1.0)), 4) for c in material.base_color)

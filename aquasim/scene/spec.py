@@ -33,11 +33,12 @@ from aquasim.scene.description import (
 from aquasim.scene.jerlov import TYPES as JERLOV_TYPES
 from aquasim.scene.jerlov import coefficients_rgb
 from aquasim.scene.objects import CATEGORIES, load_mesh_object, make_object, vary_material
+from aquasim.scene.ranges import draw_range, range_ends, range_problem
 from aquasim.scene.shore import GROUNDS, Shore, shore_objects
 from aquasim.scene.shore import KINDS as SHORE_KINDS
 from aquasim.sensors.imu import GRADES, imu_grade
 from aquasim.sensors.streams import frame_timestamps_ns
-from aquasim.sensors.trajectory import camera_poses, default_T_cam0_imu, make_trajectory
+from aquasim.sensors.trajectory import RovParams, VesselParams, camera_poses, default_T_cam0_imu, make_trajectory
 
 SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
 CAMERA_PLACEMENTS = ("above", "below")
@@ -169,16 +170,7 @@ def _validate(path: Path, raw: dict) -> None:
                            f"absorption and scattering, so give one or the other")
     if "extends" in raw and not isinstance(raw["extends"], str):
         raise AquaSimError(f"{path}: extends = {raw['extends']!r} is not allowed; expected a scene name")
-    for section, schema in SCHEMA.items():
-        table = raw.get(section, {})
-        check_keys(path, section + ".", table, schema)
-        for key, value in table.items():
-            _check_value(path, f"{section}.{key}", value, schema[key])
-            if (section, key) in BOUNDS:
-                low, high = BOUNDS[section, key]
-                if not all(low <= v <= high for v in np.atleast_1d(value)):
-                    raise AquaSimError(f"{path}: {section}.{key} = {value!r} is not allowed; expected values in "
-                                       f"{low:g}..{high:g}")
+    _validate_sections(path, "", raw)
     for i, group in enumerate(raw.get("objects", [])):
         where = f"objects[{i}]."
         check_keys(path, where, group, OBJECT_SCHEMA)
@@ -191,6 +183,39 @@ def _validate(path: Path, raw: dict) -> None:
                     raise AquaSimError(f"{path}: {where}category = {value!r} is not allowed; expected a name")
                 continue  # a user's mesh names its own category
             _check_value(path, where + key, value, OBJECT_SCHEMA[key])
+
+
+def _validate_sections(path, prefix: str, raw: dict) -> None:
+    """The [water], [waves], ... tables of raw, key by key; errors name path and prefix + section.key."""
+    for section, schema in SCHEMA.items():
+        table = raw.get(section, {})
+        check_keys(path, f"{prefix}{section}.", table, schema)
+        for key, value in table.items():
+            _check_value(path, f"{prefix}{section}.{key}", value, schema[key])
+            if (section, key) in BOUNDS:
+                low, high = BOUNDS[section, key]
+                if not all(low <= v <= high for v in range_ends(value)):
+                    raise AquaSimError(f"{path}: {prefix}{section}.{key} = {value!r} is not allowed; expected "
+                                       f"values in {low:g}..{high:g}")
+
+
+def check_scene_overrides(source, prefix: str, overrides: dict) -> None:
+    """Overrides of a scene's tables (no objects): the same keys and values a scene file allows."""
+    check_keys(source, prefix, overrides, SCHEMA)
+    water = overrides.get("water", {})
+    if isinstance(water, dict) and "jerlov" in water and any(k in water for k in FREE_OPTICS_KEYS):
+        raise AquaSimError(f"{source}: {prefix}water gives both jerlov and free optics "
+                           f"({', '.join(k for k in FREE_OPTICS_KEYS if k in water)}); give one or the other")
+    _validate_sections(source, prefix, overrides)
+
+
+def with_overrides(spec: SceneSpec, overrides: dict) -> SceneSpec:
+    """The scene with some tables' keys replaced (checked by check_scene_overrides), as `extends` merges them:
+    a dataset config draws dynamics and viewpoint alike for scenes that differ in look."""
+    sections = dict(spec.sections)
+    for section, table in overrides.items():
+        sections[section] = {**_without_replaced_optics(sections[section], table), **table}
+    return replace(spec, sections=sections)
 
 
 def check_keys(path, prefix: str, table: dict, allowed) -> None:
@@ -240,10 +265,9 @@ def _check_value(path: Path, key: str, value, kind) -> None:
         if not ok:
             bad("a count >= 0 or a range [low, high] of counts")
     elif kind == "range":
-        ok = _is_number(value) or (
-            isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value) and value[0] <= value[1])
-        if not ok:
-            bad("a number or a range [low, high] with low <= high")
+        problem = range_problem(value)
+        if problem:
+            bad(problem)
     elif kind == "vector":
         if not (isinstance(value, list) and len(value) == 3):
             bad("three components (x forward, y left, z up), each a number or [low, high]")
@@ -254,14 +278,14 @@ def _check_value(path: Path, key: str, value, kind) -> None:
             bad("three channel gains (red, green, blue), each a number or [low, high] in 0.25..4")
         for channel in value:
             _check_value(path, key, channel, "range")
-            if not all(0.25 <= v <= 4.0 for v in np.atleast_1d(channel)):
+            if not all(0.25 <= v <= 4.0 for v in range_ends(channel)):
                 bad("channel gains in 0.25..4")
     elif kind == "colour":
         if not (isinstance(value, list) and len(value) == 3):
             bad("three channels (red, green, blue), each a number or [low, high] in 0..1")
         for channel in value:
             _check_value(path, key, channel, "range")
-            if not all(0.0 <= v <= 1.0 for v in np.atleast_1d(channel)):
+            if not all(0.0 <= v <= 1.0 for v in range_ends(channel)):
                 bad("channel values in 0..1")
 
 
@@ -288,7 +312,7 @@ class _Sampler:
         return drawn
 
     def _range(self, value):
-        return float(self.rng.uniform(value[0], value[1])) if isinstance(value, list) else value
+        return draw_range(self.rng, value)
 
 
 def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: int,
@@ -340,12 +364,12 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
     heading = float(rng.uniform(0.0, 2.0 * math.pi))
     speed = draw("rig", "speed_m_s", 0.2)
     if placement == "above":
-        params = {"height_m": draw("rig", "above_height_m", 1.0), "speed_m_s": speed, "heading_rad": heading,
-                  "pitch_rad": math.radians(draw("rig", "above_pitch_deg", 10.0))}
+        height, pitch = _above_viewpoint(draw, water)
+        params = {"height_m": height, "speed_m_s": speed, "heading_rad": heading, "pitch_rad": math.radians(pitch)}
         trajectory = make_trajectory("vessel", params, rng)
     else:
-        params = {"depth_m": draw("rig", "below_depth_m", 1.5), "speed_m_s": speed, "heading_rad": heading,
-                  "pitch_rad": math.radians(draw("rig", "below_pitch_deg", -15.0))}
+        depth, pitch = _below_viewpoint(draw, water, floor_depth)
+        params = {"depth_m": depth, "speed_m_s": speed, "heading_rad": heading, "pitch_rad": math.radians(pitch)}
         trajectory = make_trajectory("rov", params, rng)
     times = frame_timestamps_ns(n_frames + 1, fps) / 1e9
     T_cam0_imu = default_T_cam0_imu(baseline, draw("rig", "camera_offset_m", [0.05, 0.0, 0.0]))
@@ -373,6 +397,45 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
         imu=imu,
         distortion=distortion,
     )
+
+
+#: Free space kept between the rig and the water it must not touch: wave crests, the floor.
+CLEARANCE_M = 0.15
+#: The steepest mean pitch a viewpoint rule may ask for (the trajectory allows 60 deg with its sway).
+STEEPEST_PITCH_DEG = 55.0
+
+
+def _above_viewpoint(draw, water: Water) -> tuple[float, float]:
+    """Height and pitch (deg) of a rig above the water, as drawn and then kept physical: clear of the crests
+    (significant wave height plus heave), and low and steep enough that the optical axis meets the water inside
+    the simulated patch (at the rig's mean attitude; its sway of a few degrees may carry it further, as it
+    always has in the shipped scenes, which these rules leave as they were). Values that had to move are written to scene.json as used."""
+    height, pitch = draw("rig", "above_height_m", 1.0), draw("rig", "above_pitch_deg", 10.0)
+    reach = 0.45 * water.size_m
+    lowest = water.waves.height_m + VesselParams.heave_amplitude_m + CLEARANCE_M
+    used_height = min(max(height, lowest), reach * math.tan(math.radians(STEEPEST_PITCH_DEG)))
+    used_pitch = max(pitch, math.degrees(math.atan2(used_height, reach)))
+    return _record_limited(draw, "above", (height, pitch), (used_height, used_pitch))
+
+
+def _below_viewpoint(draw, water: Water, floor_depth: float) -> tuple[float, float]:
+    """Depth and pitch (deg) of a rig under water, as drawn and then kept between the wave troughs and the floor."""
+    depth, pitch = draw("rig", "below_depth_m", 1.5), draw("rig", "below_pitch_deg", -15.0)
+    shallowest = water.waves.height_m + RovParams.heave_amplitude_m + CLEARANCE_M
+    deepest = floor_depth - 2.0 * CLEARANCE_M
+    if shallowest > deepest:
+        raise AquaSimError(f"water.floor_depth_m {floor_depth:.3g} m is too shallow for waves.height_m "
+                           f"{water.waves.height_m:.3g} m: an ROV needs {shallowest + 2 * CLEARANCE_M:.3g} m")
+    return _record_limited(draw, "below", (depth, pitch), (min(max(depth, shallowest), deepest), pitch))
+
+
+def _record_limited(draw, placement: str, drawn: tuple[float, float], used: tuple[float, float]):
+    if used != drawn:
+        where = ("above_height_m", "above_pitch_deg") if placement == "above" else ("below_depth_m", "below_pitch_deg")
+        for key, value in zip(where, used):
+            draw.drawn["rig"][key] = value
+        draw.drawn["rig"]["viewpoint_limited_from"] = list(drawn)
+    return used
 
 
 def _jerlov_water(draw, water: Water) -> Water:
@@ -460,7 +523,6 @@ def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsic
         count = group.get("count", 1)
         count = int(rng.integers(count[0], count[1] + 1)) if isinstance(count, list) else int(count)
         distance_range = group.get("distance_m", [3.0, 12.0])
-        lo, hi = distance_range if isinstance(distance_range, list) else (distance_range, distance_range)
         for _ in range(count):
             object_rng = np.random.default_rng(int(rng.integers(0, 2**63 - 1)))
             yaw = float(rng.uniform(0, 2 * math.pi))
@@ -474,7 +536,9 @@ def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsic
                                                        for m in shape.materials))
             radius = 0.5 * float(np.hypot(*np.ptp(shape.vertices[:, :2], axis=0)))
             for _attempt in range(100):
-                distance = float(rng.uniform(lo, hi))
+                # a fixed distance still takes a draw, as it always has: the scenes' streams stay as they were
+                distance = (draw_range(rng, distance_range) if isinstance(distance_range, dict)
+                            else float(rng.uniform(*range_ends(distance_range))))
                 bearing = heading + float(rng.uniform(-half_fov, half_fov))
                 xy = origin + distance * np.array([math.cos(bearing), math.sin(bearing)])
                 if all(np.linalg.norm(xy - c) > radius + r + 0.3 for c, r in footprints):

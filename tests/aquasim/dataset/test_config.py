@@ -181,7 +181,7 @@ def test_a_job_recorded_before_a_render_setting_existed_still_resumes(tmp_path):
     # job.json of an aquasim without glossy_bounces, transparent_bounces, caustics and persistent_data:
     # their defaults render what that version hard-coded, so the same config resumes there.
     config = load_dataset_config(CONFIGS_DIR / "default.toml")
-    record = build_record(config, scene_digests(config.scenes), None)
+    record = build_record(config, scene_digests(config), None)
     older = json.loads(json.dumps(record))
     for name in ("glossy_bounces", "transparent_bounces", "caustics_reflective", "caustics_refractive",
                  "persistent_data"):

@@ -1,0 +1,159 @@
+"""Domain randomisation: log ranges, dataset-config overrides of scene keys, and viewpoints kept physical."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from aquasim.dataset.build import plan_dataset, scene_digests
+from aquasim.dataset.config import CONFIGS_DIR, config_from_dict, config_from_record, load_dataset_config
+from aquasim.errors import AquaSimError
+from aquasim.scene.ranges import draw_range, range_problem
+from aquasim.scene.spec import (
+    CLEARANCE_M,
+    available_scenes,
+    check_scene_overrides,
+    load_scene,
+    sample_scene,
+    with_overrides,
+)
+from aquasim.sensors.trajectory import camera_poses
+
+RANDOMIZED = CONFIGS_DIR / "randomized.toml"
+
+
+def test_a_log_range_is_uniform_in_the_log_and_stays_inside_its_ends():
+    rng = np.random.default_rng(3)
+    draws = np.array([draw_range(rng, {"log": [0.005, 0.8]}) for _ in range(4000)])
+    assert draws.min() >= 0.005 and draws.max() <= 0.8
+    logs = (np.log(draws) - math.log(0.005)) / (math.log(0.8) - math.log(0.005))
+    assert stats.kstest(logs, "uniform").pvalue > 0.01
+    assert stats.kstest((draws - 0.005) / 0.795, "uniform").pvalue < 1e-6  # and not uniform in the value
+
+
+@pytest.mark.parametrize("value", [{"log": [0.0, 1.0]}, {"log": [2.0, 1.0]}, {"log": 3.0}, {"lin": [1, 2]},
+                                   [1.0], "x"])
+def test_bad_ranges_say_what_is_allowed(value):
+    assert range_problem(value)
+    with pytest.raises(AquaSimError, match=r"cfg: overrides\.all\.waves\.height_m = .* expected .*low <= high"):
+        check_scene_overrides("cfg", "overrides.all.", {"waves": {"height_m": value}})
+
+
+def test_an_unknown_override_key_is_named_with_a_close_match():
+    with pytest.raises(AquaSimError, match=r"unknown key overrides\.all\.waves\.hieght_m \(did you mean 'height_m'"):
+        check_scene_overrides("cfg", "overrides.all.", {"waves": {"hieght_m": 0.1}})
+    with pytest.raises(AquaSimError, match=r"unknown key overrides\.all\.objects"):
+        check_scene_overrides("cfg", "overrides.all.", {"objects": []})
+
+
+def _raw(**changes) -> dict:
+    raw = {"scenes": ["harbor", "reef"], "sequences_per_scene": 2, "frames_per_sequence": 2,
+           "overrides": {"all": {"waves": {"height_m": 0.01}, "rig": {"speed_m_s": 0.0}},
+                         "reef": {"waves": {"height_m": 0.3}}}}
+    raw.update(changes)
+    return raw
+
+
+def test_overrides_replace_the_scene_keys_all_first_then_per_scene_and_survive_the_job_record():
+    config = config_from_dict(_raw(), "cfg")
+    plans = {p.scene: p for p in plan_dataset(config)}
+    assert plans["harbor"].scene_overrides == {"waves": {"height_m": 0.01}, "rig": {"speed_m_s": 0.0}}
+    assert plans["reef"].scene_overrides == {"waves": {"height_m": 0.3}, "rig": {"speed_m_s": 0.0}}
+    spec = with_overrides(load_scene("reef"), plans["reef"].scene_overrides)
+    assert spec.sections["waves"]["height_m"] == 0.3
+    assert spec.sections["waves"]["choppiness"] == load_scene("reef").sections["waves"]["choppiness"]
+    desc = sample_scene(spec, plans["reef"].seed, 2, 64, 36, "below")
+    assert desc.water.waves.height_m == 0.3 and desc.parameters["drawn"]["rig"]["speed_m_s"] == 0.0
+    assert config_from_record(config.record(), "job.json") == config
+    assert scene_digests(config) != scene_digests(config_from_dict(_raw(overrides={}), "cfg"))
+    assert "overrides" not in config_from_dict(_raw(overrides={}), "cfg").record()
+
+
+@pytest.mark.parametrize("overrides, needle", [
+    ({"lake": {}}, r"unknown key overrides\.lake"),
+    ({"all": {"water": {"jerlov": "II", "colour": [0.1, 0.2, 0.3]}}}, "both jerlov and free optics"),
+    ({"all": {"water": {"jerlov": "II"}}, "reef": {"water": {"turbidity_per_m": 0.2}}}, r"all \+ reef"),
+    ({"all": {"rig": {"shutter": 2.0}}}, r"overrides\.all\.rig\.shutter = 2\.0 .* values in 0\.\.1"),
+])
+def test_bad_overrides_name_the_file_and_key(overrides, needle):
+    with pytest.raises(AquaSimError, match=needle):
+        config_from_dict(_raw(overrides=overrides), "cfg")
+
+
+def _axis_hits_water_within(T_world_cam: np.ndarray) -> float:
+    """Horizontal distance at which the optical axis meets the mean water level (inf if it never does)."""
+    origin, axis = T_world_cam[:3, 3], T_world_cam[:3, 2]
+    if axis[2] >= 0:
+        return math.inf
+    return float(np.hypot(*(axis[:2] * (-origin[2] / axis[2]))))
+
+
+@pytest.mark.parametrize("scene", ["pond", "open_sea"])
+def test_a_rig_above_stays_clear_of_the_crests_and_looks_at_the_water(scene):
+    spec = with_overrides(load_scene(scene), {"waves": {"height_m": 0.6},
+                                              "rig": {"above_height_m": [0.3, 40.0], "above_pitch_deg": [0.0, 5.0]}})
+    for seed in range(30):
+        desc = sample_scene(spec, seed, 4, 64, 36, "above")
+        heights = desc.cam_poses[:, :, 2, 3]
+        assert heights.min() > 0.6 + CLEARANCE_M - 0.06  # the cameras sit 5 cm off the IMU, which heaves 8 cm
+        reach = 0.45 * desc.water.size_m
+        calm = replace(desc.trajectory, heave=(), sway=(), roll=(), pitch=(), yaw=())  # the mean attitude
+        T_world_cam0 = camera_poses(calm, np.array(desc.parameters["T_cam0_imu"]), np.array([0.0]))[0]
+        assert _axis_hits_water_within(T_world_cam0) < reach
+        drawn = desc.parameters["drawn"]["rig"]
+        assert drawn["above_pitch_deg"] <= 55.0 + 1e-9
+        if "viewpoint_limited_from" in drawn:
+            assert drawn["viewpoint_limited_from"] != [drawn["above_height_m"], drawn["above_pitch_deg"]]
+
+
+def test_a_rig_below_stays_between_the_troughs_and_the_floor():
+    spec = with_overrides(load_scene("pond"), {"waves": {"height_m": 0.5}, "rig": {"below_depth_m": [0.05, 9.0]}})
+    limited = 0
+    for seed in range(30):
+        desc = sample_scene(spec, seed, 4, 64, 36, "below")
+        z = desc.cam_poses[:, :, 2, 3]
+        assert z.max() < -(0.5 + CLEARANCE_M) + 0.06
+        assert z.min() > -desc.floor.depth_m + 2 * CLEARANCE_M - 0.06
+        limited += "viewpoint_limited_from" in desc.parameters["drawn"]["rig"]
+    assert limited > 10
+
+
+def test_too_shallow_a_floor_for_the_waves_is_refused_in_one_line():
+    spec = with_overrides(load_scene("pond"), {"waves": {"height_m": 1.5}, "water": {"floor_depth_m": 1.6}})
+    with pytest.raises(AquaSimError, match=r"water\.floor_depth_m 1\.6 m is too shallow for waves\.height_m 1\.5 m"):
+        sample_scene(spec, 0, 2, 64, 36, "below")
+
+
+@pytest.mark.parametrize("scene", available_scenes())
+def test_the_viewpoint_rules_move_no_shipped_scene(scene):
+    """The rules only bind where a draw was unphysical: every dataset made before them keeps its bytes."""
+    spec = load_scene(scene)
+    for seed in range(40):
+        for placement in ("above", "below"):
+            assert "viewpoint_limited_from" not in sample_scene(spec, seed, 1, 64, 36, placement).parameters[
+                "drawn"]["rig"]
+
+
+def test_the_randomized_config_draws_dynamics_and_viewpoints_alike_for_seen_and_unseen_looks():
+    config = load_dataset_config(RANDOMIZED)
+    unseen = {"pond", "lake_dusk"}
+    waves = {"seen": [], "unseen": []}
+    sources, pitches_below = set(), []
+    for plan in plan_dataset(config):
+        spec = with_overrides(load_scene(plan.scene), plan.scene_overrides)
+        desc = sample_scene(spec, plan.seed, plan.n_frames, 64, 36, plan.camera)
+        group = "unseen" if plan.scene in unseen else "seen"
+        waves[group].append(desc.water.waves.height_m)
+        if group == "seen":
+            sources.add(desc.environment.source)
+            if plan.camera == "below":
+                pitches_below.append(desc.parameters["drawn"]["rig"]["below_pitch_deg"])
+    seen = np.array(waves["seen"])
+    assert np.mean(seen < 0.02) > 0.15 and np.mean(seen > 0.3) > 0.1  # glassy and rough water both trained on
+    assert stats.ks_2samp(np.log(seen), np.log(waves["unseen"])).pvalue > 0.05
+    assert not sources & {"forest", "courtyard"}  # the held-out photographs
+    assert min(pitches_below) < -20 and max(pitches_below) > 20  # looking up at the surface and down at the floor
