@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra results-randomized clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -85,6 +85,11 @@ results: dataset
 # The other baselines, into the same runs (MARVIS, the reference, is trained once): docs/results_extra.md.
 results-extra: dataset
 	$(BIN)/marvis results --config configs/results_extra.toml --out runs/results --doc docs/results_extra.md
+
+# The same rows on the domain-randomised set (configs/results_randomized.toml): docs/results_randomized.md.
+results-randomized: dataset-randomized
+	$(BIN)/marvis results --config configs/results_randomized.toml --out runs/results_randomized \
+		--doc docs/results_randomized.md
 
 clean:
 	rm -rf $(VENV) data runs

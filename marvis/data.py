@@ -45,6 +45,8 @@ class SequenceEntry:
     resolution: tuple[int, int]  # width, height as rendered
     calibration: dict
     frames: tuple[dict, ...]
+    wave_height_m: float | None = None  # significant wave height drawn for the sequence, when scene.json says
+    environment: str = "unknown"  # what surrounds the scene: "sky" or a photographed map's name
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,7 @@ class DatasetIndex:
     root: Path
     manifest_sha256: str
     sequences: tuple[SequenceEntry, ...]
+    command: str = ""  # the command that wrote the dataset, as its manifest records it
 
     def path(self, relative: str) -> Path:
         return self.root / relative
@@ -73,13 +76,20 @@ def schema_problems(manifest: object) -> list[str]:
     return problems
 
 
-def _camera_placement(root: Path, scene_file: str) -> str:
-    """Above or below the water, from scene.json's drawn rig parameters (the writer's record of it)."""
-    if not (root / scene_file).is_file():
-        return "unknown"
-    scene = json.loads((root / scene_file).read_text())
-    camera = scene.get("parameters", {}).get("drawn", {}).get("rig", {}).get("camera")
-    return camera if camera in ("above", "below") else "unknown"
+def _conditions(root: Path, scene_file: str) -> dict:
+    """Camera placement, wave height and environment of a sequence, from scene.json's drawn parameters (the
+    writer's record of them), for breakdowns; "unknown" or None where the file does not say."""
+    path = root / scene_file
+    drawn = json.loads(path.read_text()).get("parameters", {}).get("drawn", {}) if path.is_file() else {}
+    camera = drawn.get("rig", {}).get("camera")
+    height = drawn.get("waves", {}).get("height_m")
+    source = drawn.get("environment", {}).get("source")
+    return {
+        "camera": camera if camera in ("above", "below") else "unknown",
+        "wave_height_m": float(height) if isinstance(height, (int, float)) and not isinstance(height, bool) else None,
+        # a user's map file is named by its stem, so a breakdown groups it with itself across machines
+        "environment": Path(source).stem if isinstance(source, str) and source else "unknown",
+    }
 
 
 def read_manifest(root: str | Path) -> DatasetIndex:
@@ -113,13 +123,14 @@ def read_manifest(root: str | Path) -> DatasetIndex:
                 id=entry["id"],
                 scene=entry["scene"],
                 split=entry["split"],
-                camera=_camera_placement(root, entry["files"]["scene"]),
                 resolution=tuple(entry["resolution"]),
                 calibration=entry["calibration"],
                 frames=tuple(entry["frames"]),
+                **_conditions(root, entry["files"]["scene"]),
             )
         )
-    return DatasetIndex(root=root, manifest_sha256=hashlib.sha256(raw).hexdigest(), sequences=tuple(sequences))
+    return DatasetIndex(root=root, manifest_sha256=hashlib.sha256(raw).hexdigest(), sequences=tuple(sequences),
+                        command=manifest.get("generator", {}).get("command", ""))
 
 
 def parse_resolution(text: str, what: str = "resolution") -> tuple[int, int]:

@@ -94,6 +94,8 @@ def _sequence_row(sequence, samples: int, counts: PixelCounts) -> dict:
         "id": sequence.id,
         "scene": sequence.scene,
         "camera": sequence.camera,
+        "wave_height_m": sequence.wave_height_m,
+        "environment": sequence.environment,
         "samples": samples,
         **asdict(counts),
         "iou": counts.iou(),

@@ -14,6 +14,7 @@ resampled sequences, so that a difference is only called one when the test set c
 """
 
 import json
+import math
 import os
 import platform
 import re
@@ -48,6 +49,9 @@ COUNT_KEYS = ("true_positive", "false_positive", "false_negative", "true_negativ
 RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
 LEVEL = 0.95
+#: The wave-height bins of the breakdowns: name and upper bound of the significant wave height in metres
+#: (glassy water mirrors; from calm on the surface breaks reflections up).
+WAVE_BINS = (("glassy <2 cm", 0.02), ("calm 2-10 cm", 0.10), ("moderate 10-40 cm", 0.40), ("rough >=40 cm", math.inf))
 
 
 @dataclass(frozen=True)
@@ -250,7 +254,7 @@ def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", re
             flush=True,
         )
         summaries = summarize(plan, [seeds for seeds in done.values() if seeds])
-        write_report(plan, dataset.manifest_sha256, summaries, doc)
+        write_report(plan, dataset.manifest_sha256, summaries, doc, dataset.command)
     _write_json(out / f"{doc.stem}.json", summaries)  # docs/results.md: OUT/results.json
     return summaries
 
@@ -291,6 +295,8 @@ def summarize(plan: ResultsPlan, per_run: list[list[dict]]) -> list[dict]:
                     name: seed_statistics([result[f"{part}_{group}"].get(name, {}).get("iou") for result in seeds])
                     for name in names
                 }
+            summary[f"{part}_per_wave"] = grouped_iou(seeds, part, lambda row: wave_bin(row.get("wave_height_m")))
+            summary[f"{part}_per_environment"] = grouped_iou(seeds, part, lambda row: row.get("environment", "unknown"))
         summary["cpu_fps"] = seed_statistics([result["cpu"]["fps"] for result in seeds])
         summary["train_minutes"] = seed_statistics([result["train_seconds"] / 60 for result in seeds])
         summary["per_seed"] = seeds
@@ -306,6 +312,34 @@ def sequence_counts(seeds: list[dict], part: str) -> tuple[list[str], np.ndarray
             raise MarvisError(f"{result['name']}: seed {result['seed']} was scored on other {part} sequences")
     counts = [[[row[key] for key in COUNT_KEYS] for row in result[f"{part}_per_sequence"]] for result in seeds]
     return ids, np.array(counts, dtype=np.float64).reshape(len(seeds), len(ids), len(COUNT_KEYS))
+
+
+def wave_bin(height_m: float | None) -> str:
+    """The WAVE_BINS name of a significant wave height; "unknown" for a sequence whose scene.json does not say."""
+    if height_m is None:
+        return "unknown"
+    return next(name for name, upper in WAVE_BINS if height_m < upper)
+
+
+def grouped_iou(seeds: list[dict], part: str, group_of) -> dict:
+    """IoU per group of test sequences (group_of(row) names a row's group): each seed's micro IoU over the pixel
+    counts of its group's sequences, then seed_statistics; groups in WAVE_BINS order, then by name."""
+    groups = sorted({group_of(row) for row in seeds[0][f"{part}_per_sequence"]}, key=_group_order)
+    statistics = {}
+    for group in groups:
+        values = []
+        for result in seeds:
+            rows = [row for row in result[f"{part}_per_sequence"] if group_of(row) == group]
+            counts = np.array([[row[key] for key in COUNT_KEYS] for row in rows], dtype=np.float64).sum(axis=0)
+            iou = float(_metric(counts, "iou"))
+            values.append(None if math.isnan(iou) else iou)
+        statistics[group] = {**seed_statistics(values), "sequences": len(rows)}
+    return statistics
+
+
+def _group_order(name: str) -> tuple[int, str]:
+    names = [bin_name for bin_name, _ in WAVE_BINS]
+    return (names.index(name), "") if name in names else (len(names), name)
 
 
 def seed_statistics(values: list[float | None]) -> dict:
@@ -436,7 +470,8 @@ def _table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> s
     return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
 
 
-def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict], doc: Path) -> None:
+def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict], doc: Path,
+                 data_command: str = "") -> None:
     """docs/results.md from summarize()'s rows: the table, what produced it, the breakdowns, and a chart."""
     doc.parent.mkdir(parents=True, exist_ok=True)
     chart = doc.parent / "images" / f"{doc.stem}.png"  # docs/results.md: docs/images/results.png
@@ -482,7 +517,9 @@ def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict],
         ["Model", *(f"{part.replace('_', '-').capitalize()} {camera} IoU" for part, camera in cameras)],
         [[s["name"], *(_breakdown(s[f"{part}_per_camera"], camera) for part, camera in cameras)] for s in summaries],
     )
+    per_wave, per_environment = (_condition_table(summaries, group) for group in ("per_wave", "per_environment"))
     shared = ", ".join(f"{k} = {v}" for k, v in sorted(plan.train.items()))
+    made_by = f"`{data_command}`" if data_command else "a command its manifest does not record"
     seed_line = ", ".join(str(seed) for seed in plan.seeds)
     percent, tail = f"{100 * LEVEL:.0f}", 100 * (1 - LEVEL) / 2
     text = f"""# Results: MARVIS, ablations and baselines
@@ -490,8 +527,8 @@ def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict],
 Written by `marvis results --config {plan.path}` (`make results`); every number below comes from
 the runs under the plan's output directory, and a rerun skips finished runs.
 
-- **Data**: `{plan.dataset}` (manifest sha256 `{manifest_sha256[:16]}`), from `make dataset`
-  (configs/dataset/default.toml). Every model trains on the train split of
+- **Data**: `{plan.dataset}` (manifest sha256 `{manifest_sha256[:16]}`), written by
+  {made_by}. Every model trains on the train split of
   **{", ".join(plan.seen_scenes)}** and is validated on their val split; the best epoch by val IoU is scored
   **in-domain** on their test split ({first["in_domain_samples"]} frames in {first["in_domain_sequences"]} sequences)
   and **unseen-domain** on every sequence of **{", ".join(plan.unseen_scenes)}** ({first["unseen_samples"]} frames
@@ -533,12 +570,34 @@ By camera placement, rig above or below the water (mean ± std over seeds):
 
 {per_camera}
 
+By the sequence's significant wave height (scene.json; IoU over the pixels of the bin's sequences, per seed,
+then mean ± std; the number of sequences in brackets):
+
+{per_wave}
+
+By environment, the sky or photographed map around the scene (as above):
+
+{per_environment}
+
 This is a small-scale reproduction (see the data and training lines above) with small test splits.
 "Train min" is wall time under whatever else the machine ran at the time. The paper's Table III
 (960x540, 3012 pairs, real-world unseen domain) reports MARVIS 94.08 / 78.56 IoU (synthetic / real)
 against 89.02 / 68.68 for DeepLabv3, the best baseline on real images.
 """
     write_text(doc, text)
+
+
+def _condition_table(summaries: list[dict], group: str) -> str:
+    """A breakdown of grouped_iou() figures: one column per part and group, with the group's sequence count."""
+    columns = [
+        (part, name, next(s[f"{part}_{group}"][name]["sequences"] for s in summaries if name in s[f"{part}_{group}"]))
+        for part in ("in_domain", "unseen")
+        for name in sorted({name for s in summaries for name in s[f"{part}_{group}"]}, key=_group_order)
+    ]
+    return _table(
+        ["Model", *(f"{part.replace('_', '-').capitalize()} {name} ({count})" for part, name, count in columns)],
+        [[s["name"], *(_breakdown(s[f"{part}_{group}"], name) for part, name, _ in columns)] for s in summaries],
+    )
 
 
 def _breakdown(groups: dict, name: str) -> str:

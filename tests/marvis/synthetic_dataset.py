@@ -68,7 +68,9 @@ def write_sequence(
             entry[camera_name] = names
         frames.append(entry)
     sequence_dir.mkdir(parents=True, exist_ok=True)
-    (sequence_dir / "scene.json").write_text(json.dumps({"parameters": {"drawn": {"rig": {"camera": camera}}}}))
+    drawn = {"rig": {"camera": camera}, "waves": {"height_m": 0.01 * (seed + 1)},
+             "environment": {"source": ("sky", "maps/forest.exr")[seed % 2]}}
+    (sequence_dir / "scene.json").write_text(json.dumps({"parameters": {"drawn": drawn}}))
     return {
         "id": sequence_id,
         "scene": sequence_id.split("/")[0],

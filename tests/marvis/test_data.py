@@ -33,6 +33,10 @@ def test_manifest_is_read_with_splits_cameras_and_its_hash(synthetic_dataset):
     dataset = read_manifest(synthetic_dataset)
     assert [s.split for s in dataset.sequences] == ["train", "train", "val", "test"]
     assert [s.camera for s in dataset.sequences] == ["above", "below", "above", "below"]
+    # The breakdowns' conditions, as scene.json records them; a map file is named by its stem.
+    seeds = [json.loads((synthetic_dataset / "manifest.json").read_text())["sequences"][i]["seed"] for i in range(4)]
+    assert [s.wave_height_m for s in dataset.sequences] == pytest.approx([0.01 * (seed + 1) for seed in seeds])
+    assert [s.environment for s in dataset.sequences] == [("sky", "forest")[seed % 2] for seed in seeds]
     assert dataset.manifest_sha256 == hashlib.sha256((synthetic_dataset / "manifest.json").read_bytes()).hexdigest()
 
 

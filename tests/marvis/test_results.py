@@ -296,3 +296,36 @@ def test_an_undefined_iou_is_reported_as_undefined_not_as_zero(plan_file, tmp_pa
     row = _row_of(doc.read_text(), "MARVIS")
     assert row.split(" | ")[9:11] == ["n/a", "n/a"]  # unseen IoU and F1
     assert not re.search(r"(?<![\d.])0\.00 ±", doc.read_text())  # no IoU counted as 0
+
+
+def test_breakdowns_by_wave_height_and_environment_pool_each_groups_pixels_per_seed(plan_file, tmp_path):
+    rng = np.random.default_rng(3)
+    in_domain, unseen = _counts(rng, 2, 6), _counts(rng, 2, 6)
+    heights = [0.005, 0.05, 0.3, 0.7, None, 0.019]
+    environments = ["sky", "forest", "sky", "city", "sky", "forest"]
+    results = [_result("MARVIS", seed, in_domain[seed], unseen[seed]) for seed in (0, 1)]
+    for result in results:
+        for part in ("in_domain", "unseen"):
+            for row, height, environment in zip(result[f"{part}_per_sequence"], heights, environments, strict=True):
+                row |= {"wave_height_m": height, "environment": environment}
+    summary = summarize(read_plan(plan_file), [results])[0]
+    expected_bins = {"glassy <2 cm": [0, 5], "calm 2-10 cm": [1], "moderate 10-40 cm": [2], "rough >=40 cm": [3],
+                     "unknown": [4]}
+    assert list(summary["unseen_per_wave"]) == list(expected_bins)  # in WAVE_BINS order, unknown last
+    for name, members in expected_bins.items():
+        per_seed = [sum((PixelCounts(*map(int, unseen[seed][i])) for i in members), PixelCounts()).iou()
+                    for seed in (0, 1)]
+        figure = summary["unseen_per_wave"][name]
+        assert figure["sequences"] == len(members)
+        assert figure["mean"] == pytest.approx(np.mean(per_seed)) and figure["std"] == pytest.approx(
+            np.std(per_seed, ddof=1))
+    forest = [sum((PixelCounts(*map(int, in_domain[seed][i])) for i in (1, 5)), PixelCounts()).iou()
+              for seed in (0, 1)]
+    assert summary["in_domain_per_environment"]["forest"]["mean"] == pytest.approx(np.mean(forest))
+    doc = tmp_path / "docs" / "results.md"
+    write_report(read_plan(plan_file), "0" * 64, [summary], doc, "aquasim dataset build --config c.toml --out d")
+    text = doc.read_text()
+    assert "written by\n  `aquasim dataset build --config c.toml --out d`" in text
+    assert "Unseen glassy <2 cm (2)" in text and "In-domain forest (2)" in text
+    glassy = summary["unseen_per_wave"]["glassy <2 cm"]
+    assert f"{100 * glassy['mean']:.2f} ± {100 * glassy['std']:.2f}" in _row_of(text, "MARVIS", 4)
