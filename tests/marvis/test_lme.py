@@ -10,7 +10,7 @@ import torch.nn.functional as F
 from skimage.filters.rank import entropy as rank_entropy
 
 from marvis.lme import LocalMotionEntropy, flow_bins, window_entropy
-from tests.marvis.lme_reference import reference_labels, reference_lme
+from tests.marvis.lme_reference import reference_labels, reference_lme, reference_window_entropy
 
 
 def random_flow(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
@@ -203,3 +203,19 @@ def test_a_width_scale_bins_the_same_motion_alike_at_any_resolution():
     np.testing.assert_array_equal(large[::2, ::2], small)
     small_px, large_px = (flow_bins(as_tensor(f), 8, "px:4")[0][0].numpy() for f in (flow, double))
     assert (large_px[::2, ::2] != small_px).mean() > 0.3
+
+
+@pytest.mark.parametrize("bins", [8, 16])
+@pytest.mark.parametrize("window", [3, 7, 15, 17])
+@pytest.mark.parametrize("height, width", [(9, 13), (40, 52)])
+def test_byte_and_float_counts_and_windows_larger_than_the_image_match_the_double_loop(bins, window, height, width):
+    # k <= 15 counts in bytes, k = 17 in float32; the 9 x 13 image is smaller than the 15 and 17 windows.
+    labels = np.random.default_rng(bins * window + height).integers(0, bins, (height, width))
+    ours = window_entropy(torch.from_numpy(labels.astype(np.uint8))[None], bins, (window,))[0, 0].numpy()
+    np.testing.assert_allclose(ours, reference_window_entropy(labels, bins, window), atol=2e-6, rtol=0)
+
+
+@pytest.mark.parametrize("label", [0, 7, 15])
+def test_labels_all_in_one_bin_give_zero_entropy(label):
+    labels = torch.full((2, 20, 33), label, dtype=torch.uint8)
+    assert window_entropy(labels, 16, (3, 7, 15, 17)).abs().max().item() < 2e-6  # float32 rounding of log2(n)
