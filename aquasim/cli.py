@@ -62,6 +62,8 @@ def _build_parser() -> argparse.ArgumentParser:
     preview = commands.add_parser("preview", help="write a contact sheet PNG per sequence of a dataset")
     preview.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
     preview.add_argument("--out", type=Path, help="output directory (default: DATASET/preview)")
+    preview.add_argument("--overview", type=Path, metavar="FILE.png",
+                         help="instead, one PNG with a frame of up to 28 sequences and their viewpoint and waves")
 
     view = commands.add_parser("view", help="look at a sequence of a dataset in Rerun (or write a .rrd recording)")
     view.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
@@ -178,8 +180,13 @@ def _show(args) -> int:
 
 
 def _preview(args) -> int:
-    from aquasim.dataset.preview import write_previews
+    from aquasim.contract.files import write_png
+    from aquasim.dataset.preview import overview_sheet, write_previews
 
+    if args.overview is not None:
+        write_png(args.overview, overview_sheet(args.dataset))
+        print(f"wrote {args.overview}")
+        return 0
     for path in write_previews(args.dataset, args.out):
         print(f"wrote {path}")
     return 0

@@ -81,6 +81,37 @@ def contact_sheet(root: Path, sequence: dict, columns: int = 5) -> np.ndarray:
     return np.concatenate([_margin_text(scene, grid.shape[0]), grid], axis=1)
 
 
+def _viewpoint_caption(scene: dict) -> str:
+    """'above 2.3 m, 25 deg down, waves 0.04 m': what a randomised sequence drew, in one line."""
+    drawn = scene.get("parameters", {}).get("drawn", {})
+    rig, waves = drawn.get("rig", {}), drawn.get("waves", {})
+    if rig.get("camera") == "above":
+        where = f"above {rig.get('above_height_m', 0):.1f} m, {rig.get('above_pitch_deg', 0):.0f} deg down"
+    else:
+        pitch = rig.get("below_pitch_deg", 0)
+        where = f"below {rig.get('below_depth_m', 0):.1f} m, {abs(pitch):.0f} deg {'down' if pitch > 0 else 'up'}"
+    return f"{where}, waves {waves.get('height_m', 0):.2f} m"
+
+
+def overview_sheet(root: Path, columns: int = 7, limit: int = 28) -> np.ndarray:
+    """One tile per sequence (its middle frame, the virtual mask in magenta) captioned with its scene,
+    viewpoint and wave height: the spread of a dataset at a glance. At most `limit` sequences, taken at even
+    steps through the manifest so that every scene shows."""
+    root = Path(root)
+    sequences = read_manifest(root)["sequences"]
+    tiles = []
+    for sequence in sequences[::max(1, len(sequences) // limit)][:limit]:
+        files = sequence["frames"][len(sequence["frames"]) // 2]["cam0"]
+        tile = _tile(_overlay(read_png(root / files["rgb"]), read_png(root / files["mask"])))
+        scene = json.loads((root / sequence["files"]["scene"]).read_text())
+        caption = np.full((34, TILE_WIDTH, 3), 255, np.uint8)
+        for i, line in enumerate((sequence["id"], _viewpoint_caption(scene))):
+            cv2.putText(caption, line, (4, 13 + 15 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.36, (20, 20, 20), 1, cv2.LINE_AA)
+        tiles.append(np.concatenate([tile, caption], axis=0))
+    tiles += [np.full_like(tiles[0], 255)] * (-len(tiles) % columns)
+    return np.concatenate([np.concatenate(tiles[i:i + columns], axis=1) for i in range(0, len(tiles), columns)])
+
+
 def write_previews(root: Path, out: Path | None = None) -> list[Path]:
     """One contact sheet PNG per sequence, into out (default: ROOT/preview/)."""
     root = Path(root)

@@ -74,6 +74,21 @@ def test_preview_draws_each_frame_its_mask_and_labels(rendered, tmp_path):
         assert tinted == pytest.approx((mask == 255).mean(), abs=0.03), (tinted, (mask == 255).mean())
 
 
+def test_preview_overview_is_one_tile_per_sequence_with_its_middle_frame(rendered, tmp_path):
+    root, sequence = rendered
+    aquasim("preview", root, "--overview", tmp_path / "overview.png")
+    sheet = read_png(tmp_path / "overview.png")
+    tile_w, tile_h = 240, 135
+    assert sheet.shape == (tile_h + 34, 7 * tile_w, 3)  # one sequence, padded to a row of seven with white
+    rgb = read_png(root / sequence["frames"][FRAMES // 2]["cam0"]["rgb"])
+    mask = read_png(root / sequence["frames"][FRAMES // 2]["cam0"]["mask"])
+    tile = sheet[:tile_h, :tile_w].astype(float)
+    real = cv2.resize((mask == 0).astype(np.uint8), (tile_w, tile_h), interpolation=cv2.INTER_NEAREST) == 1
+    expected = cv2.resize(rgb, (tile_w, tile_h), interpolation=cv2.INTER_NEAREST)
+    np.testing.assert_array_equal(tile[real], expected[real])  # real pixels untinted
+    assert np.all(sheet[:, tile_w:] == 255)
+
+
 def _rows(path):
     with open(path, newline="") as file:
         return [row for row in csv.reader(file) if not row[0].startswith("#")]
