@@ -12,6 +12,7 @@ MODELS = ("marvis", "unet", "fpn", "pspnet", "deeplabv3", "pan")  # marvis.netwo
 # marvis.data.FLOW_FRONT_ENDS, without importing torch
 FLOW_FRONT_ENDS = ("dis", "farneback", "deepflow", "dualtvl1", "rlof", "pcaflow", "raft_small", "ground_truth")
 RUNTIMES = ("torch", "onnxruntime", "openvino")  # marvis.runtimes.RUNTIMES, without importing torch
+OPENVINO_PRECISIONS = ("default", "f32", "bf16", "int8")  # marvis.runtimes.OPENVINO_PRECISIONS, likewise
 
 DEVICE_HELP = "cpu, cuda, or auto: CUDA when torch sees a device, else the CPU (default cpu)"
 CHECKPOINT_HELP = "a checkpoint from marvis train (default: the shipped model, marvis/weights/marvis.pt)"
@@ -142,6 +143,14 @@ def _build_parser() -> argparse.ArgumentParser:
     predict.add_argument("--overlay", type=Path, help="also write the frames with virtual regions tinted (.mp4/.avi)")
     predict.add_argument("--runtime", choices=RUNTIMES, default="torch", help="network runtime (default torch)")
     predict.add_argument("--threads", type=_positive, default=1, help="torch, OpenCV and runtime threads (default 1)")
+    predict.add_argument(
+        "--precision", choices=OPENVINO_PRECISIONS, default="default",
+        help="OpenVINO's precision (default the CPU plugin's: bfloat16 on AMX CPUs); int8 is calibrated by NNCF",
+    )  # fmt: skip
+    predict.add_argument(
+        "--calibration-data", action="append", default=[],
+        help="int8: a dataset root whose train split calibrates (repeat; default the checkpoint's training data)",
+    )  # fmt: skip
     predict.add_argument(
         "--split", default="all", choices=["train", "val", "test", "all"], help="a dataset's sequences (default all)"
     )
@@ -349,9 +358,12 @@ def _predict(args) -> int:
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
     device = _chosen_device(args.device).type
+    if args.precision != "default" and args.runtime != "openvino":
+        raise MarvisError(f"--precision {args.precision} is OpenVINO's: add --runtime openvino")
     summary = predict(
-        args.checkpoint, args.input, args.out, device, args.runtime, args.threads, args.overlay, args.split
-    )
+        args.checkpoint, args.input, args.out, device, args.runtime, args.threads, args.overlay, args.split,
+        precision=args.precision, calibration_data=args.calibration_data,
+    )  # fmt: skip
     scored = "" if summary.iou is None else f"; IoU {summary.iou:.4f} against the dataset's masks"
     print(f"wrote {summary.frames} masks under {args.out} ({args.runtime}, {summary.fps:.1f} FPS){scored}")
     if args.overlay:

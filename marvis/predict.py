@@ -15,7 +15,7 @@ import itertools
 import sys
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +30,7 @@ from marvis.device import resolve_device
 from marvis.errors import MarvisError
 from marvis.files import atomic_path, write_bytes
 from marvis.metrics import PixelCounts
+from marvis.quantize import dataset_calibration
 from marvis.runtimes import make_runtime
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -114,10 +115,24 @@ def frame_sources(source: Path, split: str = "all") -> list[FrameSource]:
 class MaskPredictor:
     """Checkpoint (None: the shipped model) -> virtual logits of frame t from BGR frames t-1 and t (any size)."""
 
-    def __init__(self, checkpoint: str | Path | None, device: str = "cpu", runtime: str = "torch", threads: int = 1):
+    def __init__(self, checkpoint: str | Path | None, device: str = "cpu", runtime: str = "torch", threads: int = 1,
+                 precision: str = "default", calibration_data: Sequence[str | Path] = (),
+                 feature_cache: str | Path = "runs/feature_cache", int8_cache: str | Path = "runs/int8_cache"):
         checkpoint = checkpoint_or_shipped(checkpoint)
-        model, self.settings, _ = load_model(checkpoint)
-        self.network = make_runtime(runtime, model, self.settings.in_channels, resolve_device(device), threads)
+        model, self.settings, payload = load_model(checkpoint)
+        calibration = None
+        if precision == "int8":  # calibrated on the train split: the checkpoint's own data unless told otherwise
+            trained = payload.get("train_config") or {}
+            data = tuple(calibration_data) or tuple(trained.get("data") or ())
+            if not data or not all((Path(root) / "manifest.json").is_file() for root in data):
+                raise MarvisError(
+                    f"--precision int8 calibrates on a dataset's train split: {list(data) or 'none recorded'} "
+                    f"is not there; give --calibration-data DATASET"
+                )
+            scenes = () if calibration_data else tuple(trained.get("scenes") or ())
+            calibration = dataset_calibration(data, self.settings, feature_cache, "train", scenes)
+        self.network = make_runtime(runtime, model, self.settings.in_channels, resolve_device(device), threads,
+                                    precision, calibration, int8_cache if calibration is not None else None)
         if self.settings.flow == "ground_truth":
             warnings.warn(
                 f"{checkpoint} was trained on the renderer's ground-truth flow, which a video does not have; "
@@ -235,6 +250,8 @@ def predict(
     overlay_path: str | Path | None = None,
     split: str = "all",
     progress: bool = True,
+    precision: str = "default",
+    calibration_data: Sequence[str | Path] = (),
 ) -> PredictionSummary:
     """Write OUT/masks/NNNNNN.png (a dataset: OUT/SEQUENCE_ID/masks/NNNNNN.png; 255 = virtual), and the overlay."""
     source, out = Path(source), Path(out)
@@ -242,7 +259,7 @@ def predict(
     if overlay_path is not None and overlay_path.suffix.lower() not in OVERLAY_SUFFIXES:
         raise MarvisError(f"--overlay {overlay_path}: the video must end in {' or '.join(OVERLAY_SUFFIXES)}")
     sources = frame_sources(source, split)
-    predictor = MaskPredictor(checkpoint, device, runtime, threads)
+    predictor = MaskPredictor(checkpoint, device, runtime, threads, precision, calibration_data)
     total = None if any(s.frame_count is None for s in sources) else sum(s.frame_count for s in sources)
     bar = Progress(total, progress and sys.stderr.isatty())
     counts = PixelCounts()

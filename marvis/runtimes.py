@@ -5,10 +5,14 @@ float32 on the CPU), so prediction and the benchmark treat them alike. ONNX Runt
 run the network exported by marvis/export.py, in memory; they run on the CPU only. OpenVINO
 compiles one static-shape model per input size (a video keeps its size): on this machine that
 ran the 960x540 network in 39 ms instead of 48 ms with dynamic shapes. Its default precision is
-the CPU plugin's: bfloat16 where the CPU has AMX or AVX512-BF16 units, float32 elsewhere.
+the CPU plugin's: bfloat16 where the CPU has AMX or AVX512-BF16 units, float32 elsewhere. Its
+precision int8 runs the network quantised by NNCF (marvis/quantize.py), calibrated on given inputs
+and cached on disk; the ops left unquantised run in the default precision.
 """
 
 import importlib.util
+from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -18,10 +22,11 @@ from torch import nn
 from marvis.device import mixed_precision_dtype
 from marvis.errors import MarvisError
 from marvis.export import INPUT_NAME, onnx_bytes
+from marvis.quantize import int8_model
 
 CPU = torch.device("cpu")
 RUNTIMES = ("torch", "onnxruntime", "openvino")
-OPENVINO_PRECISIONS = ("default", "f32", "bf16")
+OPENVINO_PRECISIONS = ("default", "f32", "bf16", "int8")
 
 
 def installed_runtimes() -> list[str]:
@@ -83,18 +88,31 @@ class OnnxRuntime:
 
 
 class OpenVinoRuntime:
-    """OpenVINO's CPU plugin, latency mode, on `threads` threads; one compiled model per input shape."""
+    """OpenVINO's CPU plugin, latency mode, on `threads` threads; one compiled model per input shape.
 
-    def __init__(self, model: bytes, threads: int = 1, precision: str = "default"):
+    Precision int8 needs `calibration`, network inputs of a train or val split (quantize.SampleInputs),
+    and `cache_dir`, where the quantised model is kept (quantize.int8_model).
+    """
+
+    def __init__(
+        self, model: bytes, threads: int = 1, precision: str = "default",
+        calibration: Sequence[torch.Tensor] | None = None, cache_dir: str | Path | None = None,
+    ):  # fmt: skip
         _require("openvino")
         import openvino
 
         if precision not in OPENVINO_PRECISIONS:
             raise MarvisError(f"OpenVINO precision {precision!r}: allowed are {', '.join(OPENVINO_PRECISIONS)}")
+        if precision == "int8" and (calibration is None or cache_dir is None):
+            raise MarvisError("OpenVINO precision int8 needs calibration inputs (train or val) and a cache directory")
+        if precision != "int8" and (calibration is not None or cache_dir is not None):
+            raise MarvisError(
+                f"calibration inputs and a cache directory go with OpenVINO precision int8, not {precision!r}"
+            )
         self.core = openvino.Core()
-        self.model = model
+        self.model = str(int8_model(model, calibration, cache_dir)) if precision == "int8" else model
         self.config = {"INFERENCE_NUM_THREADS": threads, "NUM_STREAMS": 1, "PERFORMANCE_HINT": "LATENCY"}
-        if precision != "default":
+        if precision not in ("default", "int8"):
             self.config["INFERENCE_PRECISION_HINT"] = precision
         self.requests = {}
         chosen = precision
@@ -116,11 +134,18 @@ class OpenVinoRuntime:
         return torch.from_numpy(request.get_output_tensor(0).data.copy())
 
 
-def make_runtime(name: str, network: nn.Module, in_channels: int, device: torch.device = CPU, threads: int = 1):
-    """The runtime `name` for a float32 network (OpenVINO in its default precision); ONNX Runtime and
-    OpenVINO get it exported in memory."""
+def make_runtime(
+    name: str, network: nn.Module, in_channels: int, device: torch.device = CPU, threads: int = 1,
+    precision: str = "default", calibration: Sequence[torch.Tensor] | None = None, cache_dir: str | Path | None = None,
+):  # fmt: skip
+    """The runtime `name` for a float32 network; ONNX Runtime and OpenVINO get it exported in memory.
+
+    `precision` is OpenVINO's (OPENVINO_PRECISIONS); int8 takes `calibration` and `cache_dir` (OpenVinoRuntime).
+    """
     if name not in RUNTIMES:
         raise MarvisError(f"--runtime {name!r}: allowed are {', '.join(RUNTIMES)}")
+    if name != "openvino" and precision != "default":
+        raise MarvisError(f"--precision {precision} is OpenVINO's: use it with --runtime openvino, not {name}")
     if name == "torch":
         return TorchRuntime(network, device, autocast_dtype=mixed_precision_dtype(device))  # float32 on the CPU
     if device.type != "cpu":
@@ -129,4 +154,4 @@ def make_runtime(name: str, network: nn.Module, in_channels: int, device: torch.
     model = onnx_bytes(network, in_channels)
     if name == "onnxruntime":
         return OnnxRuntime(model, threads)
-    return OpenVinoRuntime(model, threads)
+    return OpenVinoRuntime(model, threads, precision, calibration, cache_dir)

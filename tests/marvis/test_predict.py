@@ -152,3 +152,28 @@ def test_exported_runtimes_refuse_cuda(trained_run, tmp_path, capsys, runtime):
     video = write_video(tmp_path / "ok.mp4", 3, 64, 36)
     argv = ["predict", "--checkpoint", result.last_checkpoint, "--input", video, "--out", tmp_path / "o"]
     assert "CPU only" in one_line_error(capsys, [*argv, "--runtime", runtime, "--device", "cuda"])
+
+
+def test_int8_predicts_through_the_cli_calibrated_on_the_checkpoints_train_split(
+    trained_run, synthetic_dataset, tmp_path, capsys
+):
+    _, result, dataset = *trained_run, synthetic_dataset
+    base = ["predict", "--checkpoint", result.last_checkpoint, "--input", dataset, "--split", "test",
+            "--runtime", "openvino"]
+    assert main([str(a) for a in [*base, "--out", tmp_path / "bf16"]]) == 0
+    assert main([str(a) for a in [*base, "--out", tmp_path / "int8", "--precision", "int8"]]) == 0
+    printed = capsys.readouterr().out
+    ious = [float(line.rsplit("IoU ", 1)[1].split()[0]) for line in printed.splitlines() if "IoU" in line]
+    assert len(ious) == 2 and abs(ious[0] - ious[1]) < 0.01, ious
+    assert "--runtime openvino" in one_line_error(capsys, [str(a) for a in [
+        "predict", "--checkpoint", result.last_checkpoint, "--input", dataset, "--out", tmp_path / "x",
+        "--precision", "int8"]])
+    assert "give --calibration-data" in one_line_error(capsys, [str(a) for a in [
+        *base, "--out", tmp_path / "y", "--precision", "int8", "--calibration-data", tmp_path / "nowhere"]])
+
+
+def test_the_command_line_offers_every_openvino_precision():
+    from marvis.cli import OPENVINO_PRECISIONS as CLI_PRECISIONS
+    from marvis.runtimes import OPENVINO_PRECISIONS
+
+    assert CLI_PRECISIONS == OPENVINO_PRECISIONS
