@@ -30,7 +30,7 @@ from aquasim.dataset.workers import (
     FrameCallback,
     SequencePlan,
     WorkerFailed,
-    render_planned_sequence,
+    render_planned_sequences,
 )
 from aquasim.errors import AquaSimError
 from aquasim.progress import Progress
@@ -148,8 +148,9 @@ class _JobProgress:
 
 def render_serially(plans: list[SequencePlan], settings: RenderSettings, root: Path, frames_per_worker: int,
                     on_frames: FrameCallback) -> int:
-    """The local backend: one worker process at a time (Cycles already uses every core)."""
-    return sum(render_planned_sequence(p, settings, root, frames_per_worker, on_frames) for p in plans)
+    """The local backend: one worker process at a time (Cycles already uses every core), each rendering
+    consecutive sequences until it has frames_per_worker frames."""
+    return render_planned_sequences(plans, settings, root, frames_per_worker, on_frames)
 
 
 @dataclass

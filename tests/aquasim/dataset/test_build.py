@@ -44,7 +44,8 @@ def test_build_writes_a_valid_dataset_with_every_split_and_both_cameras(tiny_dat
     assert "sequences 3/3" in result.stderr and "frames 6/6" in result.stderr  # the workers' progress reached us
     summary = result.stdout
     assert "3 sequences (train 1, val 1, test 1), 6 stereo frames (6 rendered now, 0 already done)" in summary
-    assert "3 worker processes" in summary and "2 above, 1 below" in summary and "disk used" in summary
+    assert "1 worker processes" in summary  # the three 2-frame sequences fit one worker's 50 frames
+    assert "2 above, 1 below" in summary and "disk used" in summary
     virtual = float(summary.split("harbor")[1].split("%")[0].split()[-1])
     masks = [read_png(root / frame[cam]["mask"]) for seq in manifest["sequences"] for frame in seq["frames"]
              for cam in ("cam0", "cam1")]
