@@ -40,6 +40,7 @@ from marvis.train import TrainConfig, train
 
 PLAN_KEYS = {
     "dataset", "seen_scenes", "unseen_scenes", "fps_resolution", "fps_frames", "seeds", "reference", "train", "run",
+    "note",
 }  # fmt: skip
 RUN_KEYS = {"name", "group"}  # besides TrainConfig fields
 # Set by the plan for every run: a run may not change them.
@@ -66,6 +67,7 @@ class ResultsPlan:
     reference: str = ""  # the run every other is compared with; "" = the first
     fps_resolution: tuple[int, int] = (960, 540)
     fps_frames: int = 6
+    note: str = ""  # printed under the report's data line: what is held out, and why
 
     def seeds_of(self, run: dict) -> tuple[int, ...]:
         return (run["seed"],) if "seed" in run else self.seeds
@@ -123,6 +125,8 @@ def read_plan(path: str | Path) -> ResultsPlan:
     ):
         raise MarvisError(f"{path}: seeds must be a non-empty list of distinct integers >= 0, got {seeds!r}")
     reference = values.get("reference", "")
+    if not isinstance(values.get("note", ""), str):
+        raise MarvisError(f"{path}: note must be a string (a paragraph of the report), got {values['note']!r}")
     if reference and reference not in names:
         raise MarvisError(f"{path}: reference = {reference!r} names no [[run]]; runs: {names}")
     plan = ResultsPlan(
@@ -136,6 +140,7 @@ def read_plan(path: str | Path) -> ResultsPlan:
         reference=reference,
         fps_resolution=parse_resolution(values.get("fps_resolution", "960x540")),
         fps_frames=int(values.get("fps_frames", 6)),
+        note=values.get("note", ""),
     )
     for run in plan.runs:
         for seed in plan.seeds_of(run):
@@ -524,7 +529,7 @@ def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict],
     percent, tail = f"{100 * LEVEL:.0f}", 100 * (1 - LEVEL) / 2
     text = f"""# Results: MARVIS, ablations and baselines
 
-Written by `marvis results --config {plan.path}` (`make results`); every number below comes from
+Written by `marvis results --config {plan.path}`; every number below comes from
 the runs under the plan's output directory, and a rerun skips finished runs.
 
 - **Data**: `{plan.dataset}` (manifest sha256 `{manifest_sha256[:16]}`), written by
@@ -533,7 +538,7 @@ the runs under the plan's output directory, and a rerun skips finished runs.
   **in-domain** on their test split ({first["in_domain_samples"]} frames in {first["in_domain_sequences"]} sequences)
   and **unseen-domain** on every sequence of **{", ".join(plan.unseen_scenes)}** ({first["unseen_samples"]} frames
   in {first["unseen_sequences"]} sequences), scenes that differ in light, water colour, turbidity and objects and
-  that no model saw in training.
+  that no model saw in training.{f"{chr(10)}  {plan.note}" if plan.note else ""}
 - **Training** (shared by all runs): {shared}; seeds {seed_line}, each run trained once per seed;
   otherwise the paper's defaults (AdamW 1e-3, ExponentialLR 0.9, 0.8 BCE + 0.1 Dice + 0.1 EGC where EGC is on).
   Baselines come from segmentation_models_pytorch with a ResNet-18 encoder and `encoder_weights=None`: no

@@ -145,6 +145,7 @@ def test_results_train_every_run_per_seed_report_mean_std_and_a_rerun_skips_them
         ("seeds = [0, 1]", "seeds = [0, 0]", "seeds must be a non-empty list of distinct integers"),
         ("seeds = [0, 1]", "seeds = []", "seeds must be a non-empty list of distinct integers"),
         ("seeds = [0, 1]", 'seeds = [0, 1]\nreference = "UNet"', "reference = 'UNet' names no [[run]]"),
+        ("seeds = [0, 1]", "seeds = [0, 1]\nnote = 3", "note must be a string"),
     ],
 )
 def test_a_bad_plan_is_refused_naming_what_is_wrong(plan_file, change, replacement, message):
@@ -323,8 +324,10 @@ def test_breakdowns_by_wave_height_and_environment_pool_each_groups_pixels_per_s
               for seed in (0, 1)]
     assert summary["in_domain_per_environment"]["forest"]["mean"] == pytest.approx(np.mean(forest))
     doc = tmp_path / "docs" / "results.md"
+    plan_file.write_text(plan_file.read_text().replace("seeds = [0, 1]", 'seeds = [0, 1]\nnote = "Held out: pond."'))
     write_report(read_plan(plan_file), "0" * 64, [summary], doc, "aquasim dataset build --config c.toml --out d")
     text = doc.read_text()
+    assert "no model saw in training.\n  Held out: pond.\n" in text
     assert "written by\n  `aquasim dataset build --config c.toml --out d`" in text
     assert "Unseen glassy <2 cm (2)" in text and "In-domain forest (2)" in text
     glassy = summary["unseen_per_wave"]["glassy <2 cm"]
