@@ -358,8 +358,6 @@ def _predict(args) -> int:
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
     device = _chosen_device(args.device).type
-    if args.precision != "default" and args.runtime != "openvino":
-        raise MarvisError(f"--precision {args.precision} is OpenVINO's: add --runtime openvino")
     summary = predict(
         args.checkpoint, args.input, args.out, device, args.runtime, args.threads, args.overlay, args.split,
         precision=args.precision, calibration_data=args.calibration_data,

@@ -121,7 +121,9 @@ class MaskPredictor:
         checkpoint = checkpoint_or_shipped(checkpoint)
         model, self.settings, payload = load_model(checkpoint)
         calibration = None
-        if precision == "int8":  # calibrated on the train split: the checkpoint's own data unless told otherwise
+        # Calibrated on the train split (the checkpoint's own data unless told otherwise), and only for OpenVINO:
+        # make_runtime refuses int8 with another runtime before any calibration would be wasted.
+        if precision == "int8" and runtime == "openvino":
             trained = payload.get("train_config") or {}
             data = tuple(calibration_data) or tuple(trained.get("data") or ())
             if not data or not all((Path(root) / "manifest.json").is_file() for root in data):

@@ -120,6 +120,7 @@ def int8_model(model: bytes, inputs: Sequence[torch.Tensor], cache_dir: str | Pa
     import openvino
 
     cache_dir = Path(cache_dir)
+    inputs = [_array(x) for x in inputs]  # built once: the key and the calibration both read every input
     target = cache_dir / f"marvis-int8-{cache_key(model, inputs)[:20]}"
     if (target / MODEL_FILE).is_file():
         return target / MODEL_FILE

@@ -14,19 +14,20 @@ import numpy as np
 LOG_KEY = "log"
 
 
-def _is_number(v) -> bool:
+def is_number(v) -> bool:
+    """A finite int or float, not a bool (TOML's true is not 1)."""
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def range_problem(value) -> str | None:
     """None when value is a valid range, else what is allowed (for a one-line error)."""
-    if _is_number(value):
+    if is_number(value):
         return None
-    if isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value) and value[0] <= value[1]:
+    if isinstance(value, list) and len(value) == 2 and all(is_number(v) for v in value) and value[0] <= value[1]:
         return None
     if isinstance(value, dict) and set(value) == {LOG_KEY}:
         ends = value[LOG_KEY]
-        if isinstance(ends, list) and len(ends) == 2 and all(_is_number(v) for v in ends) and 0 < ends[0] <= ends[1]:
+        if isinstance(ends, list) and len(ends) == 2 and all(is_number(v) for v in ends) and 0 < ends[0] <= ends[1]:
             return None
         return "{log = [low, high]} with 0 < low <= high"
     return "a number, a range [low, high] with low <= high, or {log = [low, high]} with 0 < low <= high"

@@ -33,7 +33,7 @@ from aquasim.scene.description import (
 from aquasim.scene.jerlov import TYPES as JERLOV_TYPES
 from aquasim.scene.jerlov import coefficients_rgb
 from aquasim.scene.objects import CATEGORIES, load_mesh_object, make_object, vary_material
-from aquasim.scene.ranges import draw_range, range_ends, range_problem
+from aquasim.scene.ranges import draw_range, is_number, range_ends, range_problem
 from aquasim.scene.shore import GROUNDS, Shore, shore_objects
 from aquasim.scene.shore import KINDS as SHORE_KINDS
 from aquasim.sensors.imu import GRADES, imu_grade
@@ -139,11 +139,11 @@ def with_rig_overrides(spec: SceneSpec, overrides: dict) -> SceneSpec:
     limits = {"baseline_m": (0.0, 10.0), "fov_deg": (0.0, 180.0), "fps": (0.0, 1000.0)}
     for key, value in overrides.items():
         if key == "camera_offset_m":
-            if not (isinstance(value, list) and len(value) == 3 and all(_is_number(v) and abs(v) < 100 for v in value)):
+            if not (isinstance(value, list) and len(value) == 3 and all(is_number(v) and abs(v) < 100 for v in value)):
                 raise AquaSimError(f"--camera-offset {value}: expected X,Y,Z in metres (IMU frame: x forward, y left)")
             continue
         low, high = limits[key]
-        if not (_is_number(value) and low < value < high):
+        if not (is_number(value) and low < value < high):
             raise AquaSimError(f"--{key.split('_')[0]} {value}: allowed is between {low:g} and {high:g} (exclusive)")
     return replace(spec, sections={**spec.sections, "rig": {**spec.sections["rig"], **overrides}})
 
@@ -231,10 +231,6 @@ def check_keys(path, prefix: str, table: dict, allowed) -> None:
 
 def _is_map_file(path: Path) -> bool:
     return path.suffix.lower() in (".exr", ".hdr") and path.is_file()
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def _check_value(path: Path, key: str, value, kind) -> None:
@@ -415,7 +411,7 @@ def _above_viewpoint(draw, water: Water) -> tuple[float, float]:
     lowest = water.waves.height_m + VesselParams.heave_amplitude_m + CLEARANCE_M
     used_height = min(max(height, lowest), reach * math.tan(math.radians(STEEPEST_PITCH_DEG)))
     used_pitch = max(pitch, math.degrees(math.atan2(used_height, reach)))
-    return _record_limited(draw, "above", (height, pitch), (used_height, used_pitch))
+    return _record_limited(draw, ("above_height_m", "above_pitch_deg"), (height, pitch), (used_height, used_pitch))
 
 
 def _below_viewpoint(draw, water: Water, floor_depth: float) -> tuple[float, float]:
@@ -426,13 +422,14 @@ def _below_viewpoint(draw, water: Water, floor_depth: float) -> tuple[float, flo
     if shallowest > deepest:
         raise AquaSimError(f"water.floor_depth_m {floor_depth:.3g} m is too shallow for waves.height_m "
                            f"{water.waves.height_m:.3g} m: an ROV needs {shallowest + 2 * CLEARANCE_M:.3g} m")
-    return _record_limited(draw, "below", (depth, pitch), (min(max(depth, shallowest), deepest), pitch))
+    used = (min(max(depth, shallowest), deepest), pitch)
+    return _record_limited(draw, ("below_depth_m", "below_pitch_deg"), (depth, pitch), used)
 
 
-def _record_limited(draw, placement: str, drawn: tuple[float, float], used: tuple[float, float]):
+def _record_limited(draw, keys: tuple[str, str], drawn: tuple[float, float], used: tuple[float, float]):
+    """used, written to scene.json's [rig] under keys in place of what was drawn, when they differ."""
     if used != drawn:
-        where = ("above_height_m", "above_pitch_deg") if placement == "above" else ("below_depth_m", "below_pitch_deg")
-        for key, value in zip(where, used):
+        for key, value in zip(keys, used):
             draw.drawn["rig"][key] = value
         draw.drawn["rig"]["viewpoint_limited_from"] = list(drawn)
     return used
