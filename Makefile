@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra results-randomized clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra results-randomized results-recipe clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -90,6 +90,10 @@ results-extra: dataset
 results-randomized: dataset-randomized
 	$(BIN)/marvis results --config configs/results_randomized.toml --out runs/results_randomized \
 		--doc docs/results_randomized.md
+
+# The training recipe (cosine + EMA, length) and a change of resolution, on the randomised set (about an hour here).
+results-recipe: dataset-randomized
+	$(BIN)/marvis results --config configs/results_recipe.toml --out runs/results_recipe --doc docs/results_recipe.md
 
 clean:
 	rm -rf $(VENV) data runs

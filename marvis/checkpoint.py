@@ -24,7 +24,7 @@ SHIPPED_WEIGHTS = Path(__file__).resolve().parent / "weights" / "marvis.pt"
 # What a shipped file keeps of a training checkpoint: all but the optimizer, scheduler and RNG state.
 SHIPPED_KEYS = (
     "format", "version", "architecture", "code_version", "model_config", "feature_settings", "train_config",
-    "dataset_manifest_sha256", "epoch", "history", "best_val_iou",
+    "dataset_manifest_sha256", "epoch", "history", "best_val_iou", "trained_resolution",
 )  # fmt: skip
 
 

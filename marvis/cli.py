@@ -36,6 +36,13 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--epochs", type=int, help="epochs (default 30)")
     train.add_argument("--batch-size", type=int, help="samples per step and process (default 8)")
     train.add_argument("--lr", type=float, help="initial AdamW learning rate (default 1e-3)")
+    train.add_argument(
+        "--lr-schedule", choices=["exponential", "cosine"],
+        help="exponential: times 0.9 per epoch (default, the paper's); cosine: to 0 over the run's steps",
+    )
+    train.add_argument(
+        "--ema-decay", type=float, help="validate and save an EMA of the weights with this decay per step (default 0: off)"
+    )
     train.add_argument("--resolution", help="WIDTHxHEIGHT to train at, e.g. 480x270 (default: as rendered)")
     train.add_argument(
         "--flow", choices=FLOW_FRONT_ENDS, help="flow front end (default dis; docs/flow.md)"
@@ -122,6 +129,13 @@ def _build_parser() -> argparse.ArgumentParser:
         "--split", default="test", choices=["train", "val", "test", "all"], help="default test; all = every sequence"
     )
     evaluate.add_argument("--scenes", type=_names, default=(), help="comma-separated scenes to score (default all)")
+    evaluate.add_argument(
+        "--resolution", help="WIDTHxHEIGHT to score at (default: the checkpoint's training resolution)"
+    )
+    evaluate.add_argument(
+        "--scale-lme-windows", action="store_true",
+        help="scale the LME windows by the change from the training width (default: fixed in pixels)",
+    )
     evaluate.add_argument("--json", type=Path, help="also write the report as JSON to this file")
     evaluate.add_argument(
         "--sheet", type=Path, help="also draw each sequence's middle frame, truth and prediction (PNG)"
@@ -247,6 +261,8 @@ def _train(args) -> int:
         epochs=args.epochs,
         batch_size=args.batch_size,
         lr=args.lr,
+        lr_schedule=args.lr_schedule,
+        ema_decay=args.ema_decay,
         resolution=parse_resolution(args.resolution) if args.resolution else None,
         flow=args.flow,
         flow_weights=args.flow_weights,
@@ -326,6 +342,7 @@ def _flow_eval(args) -> int:
 
 
 def _eval(args) -> int:
+    from marvis.data import parse_resolution
     from marvis.evaluate import evaluate, format_table, report_json
 
     device = _chosen_device(args.device).type
@@ -338,6 +355,8 @@ def _eval(args) -> int:
         device=device,
         scenes=args.scenes,
         sheet=args.sheet,
+        resolution=parse_resolution(args.resolution) if args.resolution else None,
+        scale_lme_windows=args.scale_lme_windows,
     )
     print(format_table(report))
     if args.json:

@@ -11,6 +11,7 @@ RGB instead of gray, or with no LME maps at all (then no flow is computed).
 
 import hashlib
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -155,6 +156,9 @@ class FeatureSettings:
     lme_windows: tuple[int, ...] = (7,)  # () for no motion input
     lme_bins: int = 8
     lme_scale: str = "max"  # the LME's magnitude normalisation (marvis/lme.py): max, pNN, px:V, width:F, log:F
+    # The image width lme_windows are sized for: at another width they scale with it (windows_at). None: the
+    # windows are fixed in pixels at every width.
+    lme_window_width: int | None = None
     egc: bool = True  # compute the stereo epipolar error map (training's EGC term)
     egc_ratio: float = LOWE_RATIO
     egc_saturation_px: float = SATURATION_PX
@@ -172,6 +176,10 @@ class FeatureSettings:
             raise MarvisError(f"lme_windows must be odd sizes >= 1 (or empty for no LME), got {self.lme_windows}")
         if not isinstance(self.lme_bins, int) or self.lme_bins < 2:
             raise MarvisError(f"lme_bins must be a whole number >= 2, got {self.lme_bins!r}")
+        if self.lme_window_width is not None and (
+            not isinstance(self.lme_window_width, int) or self.lme_window_width < 1
+        ):
+            raise MarvisError(f"lme_window_width must be a width in pixels >= 1 or None, got {self.lme_window_width!r}")
         try:
             parse_magnitude_scale(self.lme_scale)
         except ValueError as exc:
@@ -192,18 +200,31 @@ class FeatureSettings:
     def in_channels(self) -> int:
         return self.image_channels + len(self.lme_windows)
 
+    def windows_at(self, width: int) -> tuple[int, ...]:
+        """The LME windows for an image `width` pixels wide: lme_windows, or with lme_window_width each scaled by
+        width / lme_window_width to the nearest odd size (ties up, at least 1), so a window covers the same part
+        of the scene at any resolution."""
+        if self.lme_window_width is None or width == self.lme_window_width:
+            return self.lme_windows
+        factor = width / self.lme_window_width
+        return tuple(max(1, 2 * math.floor((window * factor - 1) / 2 + 0.5) + 1) for window in self.lme_windows)
+
     def key(self) -> str:
         features = asdict(self)
+        if self.lme_window_width is None:  # settings from before the field existed keep their caches
+            del features["lme_window_width"]
         if self.flow_weights is not None:  # the same weights anywhere on disk give the same features
             features["flow_weights"] = hashlib.sha256(Path(self.flow_weights).read_bytes()).hexdigest()
         text = json.dumps({"features": features, "code": FEATURE_CODE_VERSION}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
-    def make_lme(self) -> LocalMotionEntropy | None:
-        """The LME layer these settings describe; None for a model without motion input."""
+    def make_lme(self, width: int | None = None) -> LocalMotionEntropy | None:
+        """The LME layer these settings describe for images `width` wide (windows_at; None: lme_windows as given);
+        None for a model without motion input."""
         if not self.lme_windows:
             return None
-        return LocalMotionEntropy(windows=self.lme_windows, bins=self.lme_bins, magnitude_scale=self.lme_scale)
+        windows = self.lme_windows if width is None else self.windows_at(width)
+        return LocalMotionEntropy(windows=windows, bins=self.lme_bins, magnitude_scale=self.lme_scale)
 
     def make_flow_front_end(self):
         """The flow estimator of these settings; ground truth, which a video lacks, falls back to DIS."""
@@ -220,19 +241,28 @@ class FeatureExtractor:
     def __init__(self, settings: FeatureSettings):
         self.settings = settings
         self.lme = settings.make_lme()
+        self._lme_by_width = {}  # with lme_window_width: one layer per image width seen
         self.flow_front_end = settings.make_flow_front_end() if settings.lme_windows else None
 
     def resize(self, image: np.ndarray, interpolation: int = cv2.INTER_AREA) -> np.ndarray:
+        """`image` at the settings' resolution. Area averaging shrinks; enlarging with it would copy pixels into
+        blocks (OpenCV's INTER_AREA upscales like nearest), so colour is enlarged bilinearly."""
         if self.settings.resolution is None or image.shape[1::-1] == self.settings.resolution:
             return image
+        if interpolation == cv2.INTER_AREA and self.settings.resolution[0] > image.shape[1]:
+            interpolation = cv2.INTER_LINEAR
         return cv2.resize(image, self.settings.resolution, interpolation=interpolation)
 
     def motion_entropy(self, flow: np.ndarray) -> np.ndarray:
         """LME maps (windows x H x W float32) of an H x W x 2 flow."""
         if self.lme is None:
             return np.zeros((0, *flow.shape[:2]), dtype=np.float32)
+        lme = self.lme
+        if self.settings.lme_window_width is not None:
+            width = flow.shape[1]
+            lme = self._lme_by_width.setdefault(width, self.settings.make_lme(width))
         with torch.inference_mode():
-            return self.lme(torch.from_numpy(flow).permute(2, 0, 1)[None])[0].numpy()
+            return lme(torch.from_numpy(flow).permute(2, 0, 1)[None])[0].numpy()
 
     def estimate_flow(self, gray_prev: np.ndarray, gray_curr: np.ndarray) -> np.ndarray:
         return self.flow_front_end(gray_prev, gray_curr)

@@ -6,6 +6,8 @@ Groups: each scene, and the rig above or below the water (from each sequence's s
 `scenes` and split "all" score a chosen set of scene families whole, as the unseen-domain test does.
 Frames are scored at the resolution the checkpoint was trained at (its feature settings), where
 the network, flow and LME see what they saw in training; the masks are resized to it (nearest).
+`resolution` scores at another one instead (how a model fares at a camera's own resolution), with
+the LME windows fixed in pixels or, with `scale_lme_windows`, scaled by the change of width.
 On CUDA the network runs under mixed precision (marvis/device.py); the CPU scores in float32.
 With `sheet`, the middle frame of every sequence is drawn with its truth and prediction.
 """
@@ -13,7 +15,7 @@ With `sheet`, the middle frame of every sequence is drawn with its truth and pre
 import json
 import math
 from collections import Counter
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import cv2
@@ -46,9 +48,13 @@ def evaluate(
     device: str = "cpu",
     scenes: tuple[str, ...] = (),
     sheet: Path | None = None,
+    resolution: tuple[int, int] | None = None,
+    scale_lme_windows: bool = False,
 ) -> dict:
     run_on = resolve_device(device)
     model, features, payload = load_model(checkpoint)
+    if resolution is not None or scale_lme_windows:
+        features = scoring_features(features, payload, checkpoint, resolution, scale_lme_windows)
     model = prepare_network(model, run_on)
     samples = MarvisSamples([read_manifest(root) for root in data], split, features, Path(cache_dir), scenes=scenes)
     overall, per_scene, per_camera, per_sequence, rows = PixelCounts(), {}, {}, {}, []
@@ -76,6 +82,7 @@ def evaluate(
         "scenes": list(scenes) or sorted(per_scene),
         "samples": len(samples),
         "resolution": [width, height],
+        "lme_windows": list(features.windows_at(width)),
         "overall": overall.summary(),
         "per_scene": {name: counts.summary() for name, counts in sorted(per_scene.items())},
         "per_camera": {name: counts.summary() for name, counts in sorted(per_camera.items())},
@@ -87,6 +94,23 @@ def evaluate(
             key=lambda row: row["id"],
         ),
     }
+
+
+def scoring_features(features, payload: dict, checkpoint, resolution, scale_lme_windows: bool):
+    """The checkpoint's feature settings moved to `resolution` (None: as trained), the LME windows scaled from the
+    trained width when asked; no EGC maps, which scoring does not use."""
+    trained = payload.get("trained_resolution")
+    if scale_lme_windows and trained is None:
+        raise MarvisError(
+            f"{checkpoint} does not record the resolution it was trained at, so its LME windows cannot be scaled; "
+            f"retrain it with this marvis or score without scaling"
+        )
+    return replace(
+        features,
+        resolution=tuple(resolution) if resolution is not None else features.resolution,
+        lme_window_width=trained[0] if scale_lme_windows else None,
+        egc=False,
+    )
 
 
 def _sequence_row(sequence, samples: int, counts: PixelCounts) -> dict:
@@ -133,7 +157,8 @@ def format_table(report: dict) -> str:
     """The report as an aligned text table (metrics in percent)."""
     lines = [
         f"{report['checkpoint']} (epoch {report['epoch']}) on split {report['split']}: "
-        f"{report['samples']} frames at {report['resolution'][0]}x{report['resolution'][1]}",
+        f"{report['samples']} frames at {report['resolution'][0]}x{report['resolution'][1]}"
+        + (f", LME windows {', '.join(map(str, report['lme_windows']))}" if report.get("lme_windows") else ""),
         f"{'group':<22}{'IoU':>8}{'F1':>8}{'precision':>11}{'recall':>8}{'virtual px':>12}{'pixels':>10}",
     ]
     rows = [("overall", report["overall"])]

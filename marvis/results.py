@@ -11,6 +11,9 @@ is rewritten after every seed. A figure is the mean and standard deviation over 
 bootstrap interval over test sequences, and runs are compared with a reference run on the same
 resampled sequences, so that a difference is only called one when the test set cannot explain it.
 `retime` measures every finished run's speed again (for an idle machine, after a shared one).
+Besides the main figures, a plan can ask for other scorings of the same trainings: the last epoch's
+checkpoint (`score_last`), and the best one at other resolutions (`scale_resolutions`), with the LME
+windows fixed in pixels and scaled with the width; they are added to finished runs without retraining.
 """
 
 import json
@@ -40,7 +43,7 @@ from marvis.train import TrainConfig, train
 
 PLAN_KEYS = {
     "dataset", "seen_scenes", "unseen_scenes", "fps_resolution", "fps_frames", "seeds", "reference", "train", "run",
-    "note",
+    "note", "score_last", "scale_resolutions",
 }  # fmt: skip
 RUN_KEYS = {"name", "group"}  # besides TrainConfig fields
 # Set by the plan for every run: a run may not change them.
@@ -68,6 +71,8 @@ class ResultsPlan:
     fps_resolution: tuple[int, int] = (960, 540)
     fps_frames: int = 6
     note: str = ""  # printed under the report's data line: what is held out, and why
+    score_last: bool = False  # also score each seed's last epoch (what choosing the best epoch by val is worth)
+    scale_resolutions: tuple[tuple[int, int], ...] = ()  # also score the best epoch at these (width, height)
 
     def seeds_of(self, run: dict) -> tuple[int, ...]:
         return (run["seed"],) if "seed" in run else self.seeds
@@ -125,6 +130,11 @@ def read_plan(path: str | Path) -> ResultsPlan:
     ):
         raise MarvisError(f"{path}: seeds must be a non-empty list of distinct integers >= 0, got {seeds!r}")
     reference = values.get("reference", "")
+    if not isinstance(values.get("score_last", False), bool):
+        raise MarvisError(f"{path}: score_last must be true or false, got {values['score_last']!r}")
+    resolutions = values.get("scale_resolutions", [])
+    if not isinstance(resolutions, list) or not all(isinstance(text, str) for text in resolutions):
+        raise MarvisError(f"{path}: scale_resolutions must be a list of WIDTHxHEIGHT strings, got {resolutions!r}")
     if not isinstance(values.get("note", ""), str):
         raise MarvisError(f"{path}: note must be a string (a paragraph of the report), got {values['note']!r}")
     if reference and reference not in names:
@@ -141,6 +151,8 @@ def read_plan(path: str | Path) -> ResultsPlan:
         fps_resolution=parse_resolution(values.get("fps_resolution", "960x540")),
         fps_frames=int(values.get("fps_frames", 6)),
         note=values.get("note", ""),
+        score_last=values.get("score_last", False),
+        scale_resolutions=tuple(parse_resolution(text, "scale_resolutions") for text in resolutions),
     )
     for run in plan.runs:
         for seed in plan.seeds_of(run):
@@ -183,10 +195,11 @@ def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, ret
     wanted = json.loads(json.dumps(asdict(config)))
     if result_path.is_file():
         result = json.loads(result_path.read_text())
-        if result.get("train_config") == wanted:
+        if same_train_config(result.get("train_config"), wanted):
             if retime:
                 network, settings, _ = load_model(run_dir / "best.pt")
                 result["cpu"] = cpu_fps(network, settings, *plan.fps_resolution, plan.fps_frames)
+            if retime or _add_other_scorings(plan, config, run_dir, result, device):
                 _write_json(result_path, result)
             return result
     last = run_dir / "last.pt"
@@ -212,6 +225,7 @@ def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, ret
         "egc_weight": config.egc_weight,
         "parameters": count_parameters(network),
         "best_epoch": payload["epoch"],
+        "val_iou": payload["best_val_iou"],
         "epochs": config.epochs,
         "train_seconds": sum(row["epoch_s"] for row in payload["history"]),
         **{
@@ -224,8 +238,58 @@ def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, ret
         "train_config": wanted,
         "wall_seconds": time.perf_counter() - started,
     })
+    _add_other_scorings(plan, config, run_dir, result, device)
     _write_json(result_path, result)
     return result
+
+
+def same_train_config(saved: dict | None, wanted: dict) -> bool:
+    """Whether a result.json's training settings are `wanted`; a field it predates counts as its default."""
+    if saved is None:
+        return False
+    defaults = json.loads(json.dumps({f.name: f.default for f in fields(TrainConfig)}))
+    return {**{name: defaults[name] for name in wanted if name not in saved}, **saved} == wanted
+
+
+def other_scorings(plan: ResultsPlan, trained_resolution: tuple[int, int], uses_lme: bool) -> dict[str, dict]:
+    """The plan's other scorings of one run: label -> evaluate() arguments (checkpoint file name included)."""
+    scorings = {"last epoch": {"file": "last.pt"}} if plan.score_last else {}
+    for width, height in plan.scale_resolutions:
+        if (width, height) == tuple(trained_resolution):
+            continue  # the main figures
+        scorings[f"{width}x{height}"] = {"file": "best.pt", "resolution": (width, height)}
+        if uses_lme:
+            scorings[f"{width}x{height}, LME scaled"] = {
+                "file": "best.pt", "resolution": (width, height), "scale_lme_windows": True,
+            }  # fmt: skip
+    return scorings
+
+
+def _add_other_scorings(plan: ResultsPlan, config: TrainConfig, run_dir: Path, result: dict, device: str) -> bool:
+    """Scores what result["other"] lacks of the plan's other scorings; whether anything was added."""
+    payload = read_checkpoint(run_dir / "best.pt")
+    trained = payload.get("trained_resolution")
+    if trained is None:
+        return False  # a checkpoint from before trained_resolution: only its main figures
+    wanted = other_scorings(plan, trained, bool(payload["feature_settings"]["lme_windows"]))
+    missing = {label: scoring for label, scoring in wanted.items() if label not in result.get("other", {})}
+    for label, scoring in missing.items():
+        arguments = {key: value for key, value in scoring.items() if key != "file"}
+        common = {"cache_dir": config.cache_dir, "batch_size": config.batch_size, "workers": config.workers,
+                  "device": device, **arguments}  # fmt: skip
+        checkpoint = run_dir / scoring["file"]
+        reports = {
+            "in_domain": evaluate(checkpoint, [plan.dataset], "test", scenes=plan.seen_scenes, **common),
+            "unseen": evaluate(checkpoint, [plan.dataset], "all", scenes=plan.unseen_scenes, **common),
+        }
+        result.setdefault("other", {})[label] = finite({
+            "epoch": reports["unseen"]["epoch"],
+            "resolution": reports["unseen"]["resolution"],
+            "lme_windows": reports["unseen"]["lme_windows"],
+            **{part: report["overall"] for part, report in reports.items()},
+            **{f"{part}_per_sequence": report["per_sequence"] for part, report in reports.items()},
+        })
+    return bool(missing)
 
 
 def _describe_input(settings) -> str:
@@ -302,11 +366,33 @@ def summarize(plan: ResultsPlan, per_run: list[list[dict]]) -> list[dict]:
                 }
             summary[f"{part}_per_wave"] = grouped_iou(seeds, part, lambda row: wave_bin(row.get("wave_height_m")))
             summary[f"{part}_per_environment"] = grouped_iou(seeds, part, lambda row: row.get("environment", "unknown"))
+        summary["other"] = _summarize_other(seeds)
+        summary["val_iou"] = seed_statistics([result.get("val_iou") for result in seeds])
         summary["cpu_fps"] = seed_statistics([result["cpu"]["fps"] for result in seeds])
         summary["train_minutes"] = seed_statistics([result["train_seconds"] / 60 for result in seeds])
         summary["per_seed"] = seeds
         summaries.append(summary)
     return summaries
+
+
+def _summarize_other(seeds: list[dict]) -> dict:
+    """Every other scoring that all seeds have: IoU statistics and interval per part, and the paired difference
+    from the run's own main figure on the same resampled sequences."""
+    labels = [label for label in seeds[0].get("other", {}) if all(label in r.get("other", {}) for r in seeds)]
+    summary = {}
+    for label in labels:
+        scored = [{"name": r["name"], "seed": r["seed"], **r["other"][label]} for r in seeds]
+        summary[label] = {"epoch": [r["epoch"] for r in scored], "resolution": scored[0]["resolution"],
+                          "lme_windows": scored[0]["lme_windows"]}  # fmt: skip
+        for part in ("in_domain", "unseen"):
+            _, counts = sequence_counts(scored, part)
+            _, main_counts = sequence_counts(seeds, part)
+            summary[label][part] = {
+                **seed_statistics([r[part]["iou"] for r in scored]),
+                "interval": bootstrap_interval(counts, "iou"),
+                "vs_main": paired_difference(counts, main_counts, "iou"),
+            }
+    return summary
 
 
 def sequence_counts(seeds: list[dict], part: str) -> tuple[list[str], np.ndarray]:
@@ -462,11 +548,7 @@ def _versus(summary: dict, part: str) -> str:
         return "—"
     if comparison["reference"] == summary["name"]:
         return "reference"
-    if comparison["difference"] is None or comparison["interval"] is None:
-        return "n/a"
-    low, high = comparison["interval"]
-    interval = f"{100 * comparison['difference']:+.2f} [{100 * low:+.2f}, {100 * high:+.2f}]"
-    return interval if comparison["significant"] else f"n.s. ({interval})"
+    return _difference(comparison)
 
 
 def _table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> str:
@@ -485,11 +567,12 @@ def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict],
     main = _table(
         ["Model", "Group", "Input", "EGC", "Params", "Seeds",
          f"CPU FPS {plan.fps_resolution[0]}x{plan.fps_resolution[1]}",
-         "In-domain IoU", "In-domain F1", "Unseen IoU", "Unseen F1", f"In-domain IoU vs {reference}",
+         "Val IoU", "In-domain IoU", "In-domain F1", "Unseen IoU", "Unseen F1", f"In-domain IoU vs {reference}",
          f"Unseen IoU vs {reference}", "Train min"],
         [
             [s["name"], s["group"], s["input"], "yes" if s["egc_weight"] > 0 else "no", f"{s['parameters'] / 1e6:.2f}M",
-             str(len(s["seeds"])), _mean_std(s["cpu_fps"], scale=1), _figure(s["in_domain"]["iou"]),
+             str(len(s["seeds"])), _mean_std(s["cpu_fps"], scale=1), _mean_std(s["val_iou"]),
+             _figure(s["in_domain"]["iou"]),
              _figure(s["in_domain"]["f1"]), _figure(s["unseen"]["iou"]), _figure(s["unseen"]["f1"]),
              _versus(s, "in_domain"), _versus(s, "unseen"), _mean_std(s["train_minutes"], scale=1, digits=1)]
             for s in summaries
@@ -523,6 +606,13 @@ def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict],
         [[s["name"], *(_breakdown(s[f"{part}_per_camera"], camera) for part, camera in cameras)] for s in summaries],
     )
     per_wave, per_environment = (_condition_table(summaries, group) for group in ("per_wave", "per_environment"))
+    other = _other_section(summaries)
+    own = [
+        f"{run['name']}: " + ", ".join(f"{key} = {value}" for key, value in run.items() if key not in RUN_KEYS)
+        for run in plan.runs
+        if set(run) - RUN_KEYS
+    ]
+    own_settings = "".join(f"{chr(10)}  - {line}" for line in own)
     shared = ", ".join(f"{k} = {v}" for k, v in sorted(plan.train.items()))
     made_by = f"`{data_command}`" if data_command else "a command its manifest does not record"
     seed_line = ", ".join(str(seed) for seed in plan.seeds)
@@ -541,9 +631,11 @@ the runs under the plan's output directory, and a rerun skips finished runs.
   that no model saw in training.{f"{chr(10)}  {plan.note}" if plan.note else ""}
 - **Training** (shared by all runs): {shared}; seeds {seed_line}, each run trained once per seed;
   otherwise the paper's defaults (AdamW 1e-3, ExponentialLR 0.9, 0.8 BCE + 0.1 Dice + 0.1 EGC where EGC is on).
+  Each run's own settings:{own_settings or " none"}
   Baselines come from segmentation_models_pytorch with a ResNet-18 encoder and `encoder_weights=None`: no
   weights can be downloaded here, so they train from scratch like MARVIS.
-- **Metrics**: IoU and F1 of the virtual class in percent, micro over pixels (`marvis eval`).
+- **Metrics**: IoU and F1 of the virtual class in percent, micro over pixels (`marvis eval`). "Val IoU" is
+  the chosen epoch's on the seen scenes' val split, the only figure a choice between recipes may use.
 - **Figures**: mean ± sample standard deviation (n − 1) over seeds, then in brackets a {percent}% bootstrap
   interval over test sequences: the sequences are drawn with replacement {RESAMPLES} times (seed
   {BOOTSTRAP_SEED}); in each draw every seed's micro IoU (or F1) comes from its pixel counts summed over the
@@ -583,13 +675,51 @@ then mean ± std; the number of sequences in brackets):
 By environment, the sky or photographed map around the scene (as above):
 
 {per_environment}
-
+{other}
 This is a small-scale reproduction (see the data and training lines above) with small test splits.
 "Train min" is wall time under whatever else the machine ran at the time. The paper's Table III
 (960x540, 3012 pairs, real-world unseen domain) reports MARVIS 94.08 / 78.56 IoU (synthetic / real)
 against 89.02 / 68.68 for DeepLabv3, the best baseline on real images.
 """
     write_text(doc, text)
+
+
+def _other_section(summaries: list[dict]) -> str:
+    """The other scorings of the same trainings (the last epoch, other resolutions), or nothing."""
+    rows = []
+    for s in summaries:
+        for label, figures in s["other"].items():
+            windows = ", ".join(f"{w}x{w}" for w in figures["lme_windows"]) or "none"
+            epochs = "/".join(str(epoch) for epoch in figures["epoch"])
+            rows.append([
+                s["name"], label, f"{figures['resolution'][0]}x{figures['resolution'][1]}", windows, epochs,
+                _figure(figures["in_domain"]), _difference(figures["in_domain"]["vs_main"]),
+                _figure(figures["unseen"]), _difference(figures["unseen"]["vs_main"]),
+            ])  # fmt: skip
+    if not rows:
+        return ""
+    table = _table(
+        ["Model", "Scoring", "Resolution", "LME windows", "Epoch per seed", "In-domain IoU", "vs main",
+         "Unseen IoU", "vs main"],
+        rows,
+        text_columns=5,
+    )
+    return f"""
+Other scorings of the same trainings: the last epoch's checkpoint instead of the best by val IoU, and the best
+one at another resolution (frames area-averaged down or bilinearly enlarged, masks nearest), with the LME windows
+fixed in pixels or scaled by the change of width. "vs main" is the paired difference from the run's main figure
+in IoU points on the same drawn sequences, n.s. where its {100 * LEVEL:.0f}% interval includes 0:
+
+{table}
+"""
+
+
+def _difference(comparison: dict) -> str:
+    if comparison["difference"] is None or comparison["interval"] is None:
+        return "n/a"
+    low, high = comparison["interval"]
+    text = f"{100 * comparison['difference']:+.2f} [{100 * low:+.2f}, {100 * high:+.2f}]"
+    return text if comparison["significant"] else f"n.s. ({text})"
 
 
 def _condition_table(summaries: list[dict], group: str) -> str:

@@ -1,7 +1,11 @@
 """Training MARVIS on AquaSim datasets: one function of a TrainConfig.
 
 Defaults are the paper's (Sec. V): AdamW at lr 1e-3, the learning rate times 0.9 after every
-epoch, loss 0.8 BCE + 0.1 Dice + 0.1 EGC, grayscale input, one 7x7 LME window. Runs on one
+epoch, loss 0.8 BCE + 0.1 Dice + 0.1 EGC, grayscale input, one 7x7 LME window. `lr_schedule`
+"cosine" anneals the rate to 0 over the run's steps instead, and `ema_decay` > 0 keeps an
+exponential moving average of the weights (and BatchNorm statistics) that is validated and saved
+in place of the raw weights, which a run resumes from (short runs on small data end wherever the
+last noisy steps left them; the average and the annealing take that luck out). Runs on one
 process, or on several under torchrun (DistributedDataParallel; gloo on CPU, NCCL on CUDA).
 Every epoch validates on the val split, appends a row to metrics.csv, redraws curves.png and
 writes last.pt (and best.pt when val IoU improves), each atomically. `model` picks MARVIS or one
@@ -19,6 +23,7 @@ from pathlib import Path
 import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from marvis.checkpoint import checkpoint_payload, read_checkpoint, save_checkpoint
@@ -45,6 +50,7 @@ METRIC_COLUMNS = [
     "val_loss", "val_iou", "val_f1", "val_precision", "val_recall",
     "step_s", "data_wait_share", "epoch_s",
 ]  # fmt: skip
+LR_SCHEDULES = ("exponential", "cosine")
 
 
 @dataclass(frozen=True)
@@ -57,7 +63,9 @@ class TrainConfig:
     epochs: int = 30
     batch_size: int = 8
     lr: float = 1e-3
+    lr_schedule: str = "exponential"  # exponential: times lr_gamma per epoch; cosine: to 0 over the run's steps
     lr_gamma: float = 0.9  # ExponentialLR factor per epoch
+    ema_decay: float = 0.0  # > 0: validate and save an EMA of the weights, updated every step; 0: the raw weights
     weight_decay: float = 0.01  # AdamW's default
     bce_weight: float = 0.8
     dice_weight: float = 0.1
@@ -96,6 +104,10 @@ class TrainConfig:
                 f"epochs, batch size and threads must be >= 1 and workers >= 0, "
                 f"got {self.epochs}, {self.batch_size}, {self.threads}, {self.workers}"
             )
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise MarvisError(f"lr_schedule {self.lr_schedule!r}: allowed are {', '.join(LR_SCHEDULES)}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise MarvisError(f"ema_decay must be in [0, 1) (0 = no weight averaging), got {self.ema_decay!r}")
         if self.model not in MODELS:
             raise MarvisError(f"model {self.model!r}: allowed are {', '.join(MODELS)}")
         resolve_device(self.device)  # refuses an unknown kind, and cuda where torch sees none
@@ -170,7 +182,18 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     torch.manual_seed(config.seed)
     model = prepare_network(build_network(config.model, features.in_channels, config.encoder), device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_gamma)
+    sampler = DistributedSampler(train_samples, num_replicas=world_size, rank=rank, shuffle=True, seed=config.seed)
+    # BatchNorm cannot normalise a batch of one pooled value (PSPNet's and DeepLabV3's pooling
+    # branches): a last batch of a single sample is dropped.
+    drop_last = len(sampler) > 1 and len(sampler) % config.batch_size == 1
+    steps_per_epoch = len(sampler) // config.batch_size if drop_last else math.ceil(len(sampler) / config.batch_size)
+    scheduler = _scheduler(optimizer, config, steps_per_epoch)
+    # The average starts as a copy of the initial weights (torch's EMA copies on its first update).
+    ema = (
+        AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(config.ema_decay), use_buffers=True)
+        if config.ema_decay > 0
+        else None
+    )
     loss_function = MarvisLoss(config.bce_weight, config.dice_weight, config.egc_weight)
     scaler = grad_scaler(device)
     history, best_iou, start_epoch = [], -math.inf, 1
@@ -184,20 +207,29 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
                 f"--resume: the datasets changed since {last_path} was written (their manifests differ); "
                 f"start a new run with another --out"
             )
-        model.load_state_dict(state["model"])
+        if config.lr_schedule == "cosine" and state["train_config"]["epochs"] != config.epochs:
+            raise MarvisError(
+                f"--resume: {last_path} anneals its cosine schedule over {state['train_config']['epochs']} epochs; "
+                f"resume with --epochs {state['train_config']['epochs']} or start a new run with another --out"
+            )
+        if ema is None:
+            model.load_state_dict(state["model"])
+        else:  # "model" holds the average, which is what is validated and scored
+            model.load_state_dict(state["training_model"])
+            ema.module.load_state_dict(state["model"])
+            ema.n_averaged.fill_(state["ema_updates"])
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
         torch.set_rng_state(state["rng_torch"])
         history, best_iou, start_epoch = state["history"], state["best_val_iou"], state["epoch"] + 1
     network = DistributedDataParallel(model) if world_size > 1 else model
+    judged = model if ema is None else ema.module  # the weights validated, saved as "model" and scored
 
-    sampler = DistributedSampler(train_samples, num_replicas=world_size, rank=rank, shuffle=True, seed=config.seed)
     val_shard = Subset(val_samples, range(rank, len(val_samples), world_size))
     manifest_hashes = [d.manifest_sha256 for d in datasets]
+    # (width, height) of the frames the network learned from: what a change of resolution is measured against.
+    trained_resolution = list(features.resolution or train_samples.sequence_of(0).resolution)
     writer = _tensorboard_writer(out) if rank == 0 else None
-    # BatchNorm cannot normalise a batch of one pooled value (PSPNet's and DeepLabV3's pooling
-    # branches): a last batch of a single sample is dropped.
-    drop_last = len(sampler) > 1 and len(sampler) % config.batch_size == 1
     for epoch in range(start_epoch, config.epochs + 1):
         sampler.set_epoch(epoch)
         train_samples.epoch = epoch
@@ -210,26 +242,33 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
             pin_memory=uses_pinned_memory(device),
         )
         lr = optimizer.param_groups[0]["lr"]
+        per_step = scheduler if config.lr_schedule == "cosine" else None
         train_row = _train_epoch(
-            network, loader, optimizer, scaler, loss_function, device, epoch, config, rank, last_path
+            network, loader, optimizer, scaler, loss_function, device, epoch, config, rank, last_path, per_step, ema
         )
-        scheduler.step()
+        if per_step is None:
+            scheduler.step()
         if world_size > 1:
             # DDP syncs buffers at the start of a forward, so each rank's last step left its own
-            # BatchNorm statistics; every rank validates (and rank 0 saves) rank 0's.
-            for buffer in model.buffers():
+            # BatchNorm statistics (and averaged them into its own EMA); every rank validates (and
+            # rank 0 saves) rank 0's.
+            for buffer in [*model.buffers(), *judged.buffers()]:
                 dist.broadcast(buffer, src=0)
         # The plain module: identical on every rank now, and free of DDP's per-forward synchronisation.
-        val_row = _validate(model, val_shard, loss_function, device, config, world_size)
+        val_row = _validate(judged, val_shard, loss_function, device, config, world_size)
         row = {"epoch": epoch, "lr": lr, **train_row, **val_row}
         history.append(row)
         if rank == 0:
             improved = not math.isnan(row["val_iou"]) and row["val_iou"] > best_iou
             best_iou = row["val_iou"] if improved else best_iou
+            averaged = {} if ema is None else {
+                "training_model": model.state_dict(), "ema_updates": int(ema.n_averaged),
+            }  # fmt: skip
             payload = checkpoint_payload(
-                model, features, asdict(config), manifest_hashes,
+                judged, features, asdict(config), manifest_hashes,
                 epoch=epoch, optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(),
                 rng_torch=torch.get_rng_state(), history=history, best_val_iou=best_iou,
+                trained_resolution=trained_resolution, **averaged,
             )  # fmt: skip
             save_checkpoint(payload, last_path)
             if improved or not best_path.is_file():
@@ -248,11 +287,24 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
             )
     if writer is not None:
         writer.close()
-    return TrainResult(model, history, last_path, best_path, rank)
+    return TrainResult(judged, history, last_path, best_path, rank)
 
 
-def _train_epoch(network, loader, optimizer, scaler, loss_function, device, epoch, config, rank, last_path) -> dict:
-    """One pass over the training shard; times the wait for each batch apart from the step itself."""
+def _scheduler(optimizer, config: TrainConfig, steps_per_epoch: int):
+    """The paper's ExponentialLR, stepped per epoch; or a cosine from lr to 0 over every step of the run."""
+    if config.lr_schedule == "exponential":
+        return torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_gamma)
+    total = config.epochs * steps_per_epoch
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, lambda step: 0.5 * (1 + math.cos(math.pi * step / total)))
+
+
+def _train_epoch(
+    network, loader, optimizer, scaler, loss_function, device, epoch, config, rank, last_path, per_step, ema
+) -> dict:
+    """One pass over the training shard; times the wait for each batch apart from the step itself.
+
+    per_step: a scheduler stepped after every optimizer step (None: the caller steps per epoch);
+    ema: the AveragedModel updated after every step, or None."""
     network.train()
     # A bar redrawn in place only makes sense on a terminal; logs get the epoch line alone.
     show_progress = config.progress and rank == 0 and sys.stderr.isatty()
@@ -270,6 +322,10 @@ def _train_epoch(network, loader, optimizer, scaler, loss_function, device, epoc
                 f"training stopped: the loss is {terms.total.item()} at epoch {epoch}, step {step}; "
                 f"the last good checkpoint ({last_path if last_path.is_file() else 'none yet'}) is left as it was"
             )
+        if per_step is not None:
+            per_step.step()
+        if ema is not None:
+            ema.update_parameters(network.module if isinstance(network, DistributedDataParallel) else network)
         counts.update(logits.detach() > 0, mask > 0.5)
         for name, value in zip(("loss", "bce", "dice", "egc"), terms, strict=True):
             sums[name] += value.item()

@@ -295,7 +295,7 @@ def test_an_undefined_iou_is_reported_as_undefined_not_as_zero(plan_file, tmp_pa
     undefined = [[_result("MARVIS", seed, in_domain[seed], unseen[1]) for seed in (0, 1)]]
     write_report(read_plan(plan_file), "0" * 64, summarize(read_plan(plan_file), undefined), doc)
     row = _row_of(doc.read_text(), "MARVIS")
-    assert row.split(" | ")[9:11] == ["n/a", "n/a"]  # unseen IoU and F1
+    assert row.split(" | ")[10:12] == ["n/a", "n/a"]  # unseen IoU and F1
     assert not re.search(r"(?<![\d.])0\.00 ±", doc.read_text())  # no IoU counted as 0
 
 
@@ -332,3 +332,33 @@ def test_breakdowns_by_wave_height_and_environment_pool_each_groups_pixels_per_s
     assert "Unseen glassy <2 cm (2)" in text and "In-domain forest (2)" in text
     glassy = summary["unseen_per_wave"]["glassy <2 cm"]
     assert f"{100 * glassy['mean']:.2f} ± {100 * glassy['std']:.2f}" in _row_of(text, "MARVIS", 4)
+
+
+def test_other_scorings_are_added_to_finished_runs_without_training_and_match_marvis_eval(plan_file, tmp_path):
+    out, doc = tmp_path / "runs", tmp_path / "docs" / "results.md"
+    first = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    assert "Other scorings" not in doc.read_text()
+    plan_file.write_text(plan_file.read_text().replace(
+        "seeds = [0, 1]", 'seeds = [0, 1]\nscore_last = true\nscale_resolutions = ["128x72", "64x36"]'))
+    again = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert "epoch 1/1" not in again.stderr  # nothing retrained
+    results = {r["name"]: r for r in json.loads((out / "results.json").read_text())}
+    # 64x36 is the runs' own resolution (the main figures); the LME is scaled only for the model that has one.
+    assert list(results["MARVIS"]["other"]) == ["last epoch", "128x72", "128x72, LME scaled"]
+    assert list(results["PSPNet gray"]["other"]) == ["last epoch", "128x72"]
+    seed_1 = out / "marvis" / "seed_1"
+    scored = json.loads((seed_1 / "result.json").read_text())["other"]["128x72, LME scaled"]
+    direct = evaluate(seed_1 / "best.pt", [str(tmp_path / "data")], "all", cache_dir=str(tmp_path / "eval_cache"),
+                      workers=0, scenes=("pond",), resolution=(128, 72), scale_lme_windows=True)
+    assert scored["lme_windows"] == direct["lme_windows"] == [15] and scored["resolution"] == [128, 72]
+    assert scored["unseen"]["iou"] == pytest.approx(direct["overall"]["iou"], abs=1e-12, nan_ok=True)
+    assert scored["unseen_per_sequence"] == finite(direct["per_sequence"])
+    last = results["MARVIS"]["other"]["last epoch"]
+    assert last["epoch"] == [1, 1]  # one epoch: the last is the best, and the paired difference is exactly 0
+    assert last["unseen"]["vs_main"]["difference"] == pytest.approx(0.0, abs=1e-12)
+    text = doc.read_text()
+    assert "Other scorings of the same trainings" in text
+    assert "| MARVIS | 128x72, LME scaled | 128x72 | 15x15 | 1/1 |" in text
+    assert "| PSPNet gray | 128x72 | 128x72 | none | 1/1 |" in text
