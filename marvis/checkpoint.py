@@ -96,6 +96,15 @@ def read_checkpoint(path: str | Path) -> dict:
     return payload
 
 
+def network_resolution(settings: FeatureSettings, payload: dict) -> tuple[int, int] | None:
+    """(width, height) the network should see frames at: the settings' resolution, else the one it was trained at
+    (a run on frames as rendered), else None (frames as they come: checkpoints from before trained_resolution)."""
+    if settings.resolution is not None:
+        return settings.resolution
+    trained = payload.get("trained_resolution")
+    return None if trained is None else tuple(trained)
+
+
 def load_model(path: str | Path) -> tuple[nn.Module, FeatureSettings, dict]:
     """The trained network in eval mode, the feature settings it was trained on, and the checkpoint dict."""
     payload = read_checkpoint(path)

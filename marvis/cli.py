@@ -155,6 +155,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "--out", type=Path, required=True, help="writes OUT/masks/NNNNNN.png (a dataset: OUT/SEQUENCE/masks/)"
     )
     predict.add_argument("--overlay", type=Path, help="also write the frames with virtual regions tinted (.mp4/.avi)")
+    predict.add_argument(
+        "--resolution", help="WIDTHxHEIGHT the network runs at (default: the checkpoint's training resolution)"
+    )
     predict.add_argument("--runtime", choices=RUNTIMES, default="torch", help="network runtime (default torch)")
     predict.add_argument("--threads", type=_positive, default=1, help="torch, OpenCV and runtime threads (default 1)")
     predict.add_argument(
@@ -372,6 +375,7 @@ def _predict(args) -> int:
     import cv2
     import torch
 
+    from marvis.data import parse_resolution
     from marvis.predict import predict
 
     torch.set_num_threads(args.threads)
@@ -380,6 +384,7 @@ def _predict(args) -> int:
     summary = predict(
         args.checkpoint, args.input, args.out, device, args.runtime, args.threads, args.overlay, args.split,
         precision=args.precision, calibration_data=args.calibration_data,
+        resolution=parse_resolution(args.resolution) if args.resolution else None,
     )  # fmt: skip
     scored = "" if summary.iou is None else f"; IoU {summary.iou:.4f} against the dataset's masks"
     print(f"wrote {summary.frames} masks under {args.out} ({args.runtime}, {summary.fps:.1f} FPS){scored}")

@@ -18,7 +18,7 @@ import onnx
 import torch
 from torch import nn
 
-from marvis.checkpoint import load_model
+from marvis.checkpoint import load_model, network_resolution
 from marvis.data import FeatureSettings
 from marvis.errors import MarvisError
 from marvis.files import write_bytes, write_text
@@ -100,7 +100,7 @@ def sidecar(payload: dict, settings: FeatureSettings, checkpoint: Path, model_fi
             "beta": lme.beta,
             "magnitude_scale": lme.magnitude_scale,  # marvis/lme.py: max, pNN, px:V, width:F or log:F
         },
-        "resolution": list(settings.resolution) if settings.resolution else None,
+        "resolution": list(resolution) if (resolution := network_resolution(settings, payload)) else None,
         "checkpoint": {
             "file": checkpoint.name,
             "sha256": hashlib.sha256(checkpoint.read_bytes()).hexdigest(),

@@ -158,6 +158,13 @@ def model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir) 
     best = history.get(payload.get("epoch"), {})
     seen, held_out = ", ".join(plan.seen_scenes), ", ".join(plan.unseen_scenes)
     resolution = "x".join(map(str, in_domain["resolution"]))
+    # What `marvis predict` does with other frame sizes (marvis.checkpoint.network_resolution).
+    resizing = (
+        f"`marvis predict` resizes frames to {resolution} for the network"
+        if payload.get("trained_resolution") or payload["feature_settings"].get("resolution")
+        else f"`marvis predict` runs the network at the frames' own size (this file records no training "
+        f"resolution): pass `--resolution {resolution}` to run it at the size it trained at"
+    )
     render = (data_config or {}).get("render", {})
     renders = f"{resolution} renders" + (
         f" (preset {render.get('preset')}, {render.get('samples')} samples)" if render else ""
@@ -213,7 +220,7 @@ Reproduce: `{evals[0]}` and `{evals[1]}`.
 ## Limits
 
 - Trained on {renders} of {len(plan.seen_scenes)} scene families ({seen}); real cameras,
-  other water and other scenes are untested. Frames are resized to {resolution} for the network.
+  other water and other scenes are untested. {resizing}.
 - The unseen figure is from one training seed ({config["seed"]}) on {unseen["samples"]} frame pairs; its spread
   over seeds is not measured for this model (docs/results.md measures it for `make results`' runs).
 """

@@ -16,7 +16,7 @@ import sys
 import time
 import warnings
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -24,7 +24,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from marvis.checkpoint import checkpoint_or_shipped, load_model
+from marvis.checkpoint import checkpoint_or_shipped, load_model, network_resolution
 from marvis.data import FeatureExtractor, network_input, read_manifest
 from marvis.device import resolve_device
 from marvis.errors import MarvisError
@@ -117,9 +117,13 @@ class MaskPredictor:
 
     def __init__(self, checkpoint: str | Path | None, device: str = "cpu", runtime: str = "torch", threads: int = 1,
                  precision: str = "default", calibration_data: Sequence[str | Path] = (),
-                 feature_cache: str | Path = "runs/feature_cache", int8_cache: str | Path = "runs/int8_cache"):
+                 feature_cache: str | Path = "runs/feature_cache", int8_cache: str | Path = "runs/int8_cache",
+                 resolution: tuple[int, int] | None = None):
         checkpoint = checkpoint_or_shipped(checkpoint)
-        model, self.settings, payload = load_model(checkpoint)
+        model, settings, payload = load_model(checkpoint)
+        # A model trained on frames as rendered runs at that size too, not at the camera's: a 7x7 window and the
+        # network's receptive field would cover a fifth of the scene on 960x540 frames from a 192x108-trained model.
+        self.settings = replace(settings, resolution=resolution or network_resolution(settings, payload))
         calibration = None
         # Calibrated on the train split (the checkpoint's own data unless told otherwise), and only for OpenVINO:
         # make_runtime refuses int8 with another runtime before any calibration would be wasted.
@@ -254,6 +258,7 @@ def predict(
     progress: bool = True,
     precision: str = "default",
     calibration_data: Sequence[str | Path] = (),
+    resolution: tuple[int, int] | None = None,
 ) -> PredictionSummary:
     """Write OUT/masks/NNNNNN.png (a dataset: OUT/SEQUENCE_ID/masks/NNNNNN.png; 255 = virtual), and the overlay."""
     source, out = Path(source), Path(out)
@@ -261,7 +266,8 @@ def predict(
     if overlay_path is not None and overlay_path.suffix.lower() not in OVERLAY_SUFFIXES:
         raise MarvisError(f"--overlay {overlay_path}: the video must end in {' or '.join(OVERLAY_SUFFIXES)}")
     sources = frame_sources(source, split)
-    predictor = MaskPredictor(checkpoint, device, runtime, threads, precision, calibration_data)
+    predictor = MaskPredictor(checkpoint, device, runtime, threads, precision, calibration_data,
+                              resolution=resolution)
     total = None if any(s.frame_count is None for s in sources) else sum(s.frame_count for s in sources)
     bar = Progress(total, progress and sys.stderr.isatty())
     counts = PixelCounts()

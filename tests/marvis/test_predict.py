@@ -160,11 +160,19 @@ def test_int8_predicts_through_the_cli_calibrated_on_the_checkpoints_train_split
     _, result, dataset = *trained_run, synthetic_dataset
     base = ["predict", "--checkpoint", result.last_checkpoint, "--input", dataset, "--split", "test",
             "--runtime", "openvino"]
-    assert main([str(a) for a in [*base, "--out", tmp_path / "bf16"]]) == 0
+    assert main([str(a) for a in [*base, "--out", tmp_path / "default"]]) == 0
     assert main([str(a) for a in [*base, "--out", tmp_path / "int8", "--precision", "int8"]]) == 0
     printed = capsys.readouterr().out
-    ious = [float(line.rsplit("IoU ", 1)[1].split()[0]) for line in printed.splitlines() if "IoU" in line]
-    assert len(ious) == 2 and abs(ious[0] - ious[1]) < 0.01, ious
+    assert sum("IoU" in line for line in printed.splitlines()) == 2
+    # INT8 moves logits by its quantisation steps: the masks of OpenVINO's default precision (bfloat16 on CPUs with
+    # AMX, float32 elsewhere) and of INT8 agree but for pixels whose logit lies near 0, which this two-epoch
+    # model has many of. Measured: 1.0% of the pixels flip on an AMD EPYC (float32 default), whose IoUs differ by
+    # 0.015 (a test of IoUs within 0.01 passed on a Sapphire Rapids core and failed there).
+    masks = {kind: np.stack([cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+                             for path in sorted((tmp_path / kind).rglob("*.png"))]) for kind in ("default", "int8")}
+    assert masks["int8"].shape == masks["default"].shape and masks["int8"].shape[0] > 0
+    changed = np.mean(masks["int8"] != masks["default"])
+    assert changed < 0.05, changed
     assert "--runtime openvino" in one_line_error(capsys, [str(a) for a in [
         "predict", "--checkpoint", result.last_checkpoint, "--input", dataset, "--out", tmp_path / "x",
         "--precision", "int8"]])

@@ -7,13 +7,18 @@ import subprocess
 import sys
 from dataclasses import asdict
 
+import cv2
 import numpy as np
 import pytest
+import torch
+import torch.nn.functional as F
 
 from marvis.checkpoint import read_checkpoint, save_checkpoint
 from marvis.data import FEATURE_CODE_VERSION, FeatureExtractor, FeatureSettings
 from marvis.errors import MarvisError
 from marvis.evaluate import evaluate
+from marvis.export import export_onnx
+from marvis.predict import MaskPredictor
 from tests.marvis.lme_reference import reference_lme
 from tests.marvis.synthetic_dataset import WATER_ROW_FRACTION
 
@@ -87,3 +92,33 @@ def test_scaling_windows_of_a_checkpoint_that_does_not_record_its_resolution_is_
     report = evaluate(tmp_path / "older.pt", [str(synthetic_dataset)], "test", resolution=(128, 72),
                       cache_dir=str(tmp_path / "cache"), workers=0)  # fmt: skip
     assert report["resolution"] == [128, 72]
+
+
+def test_predict_runs_a_model_trained_on_frames_as_rendered_at_their_size_and_older_ones_at_the_frames_own(
+    trained_run, synthetic_dataset, tmp_path
+):
+    _, result = trained_run
+    predictor = MaskPredictor(result.best_checkpoint)
+    assert predictor.settings.resolution == (64, 36)
+    sequence = sorted(next(synthetic_dataset.rglob("cam0/rgb")).glob("*.png"))[:2]
+    assert len(sequence) == 2
+    small = [cv2.imread(str(path)) for path in sequence]
+    large = [cv2.resize(frame, (128, 72), interpolation=cv2.INTER_LINEAR) for frame in small]
+    # The network sees the 128x72 frames area-averaged to 64x36; its logits come back bilinearly enlarged.
+    at_training_size = predictor.logits(*(cv2.resize(f, (64, 36), interpolation=cv2.INTER_AREA) for f in large))
+    expected = F.interpolate(at_training_size[None, None], size=(72, 128), mode="bilinear", align_corners=False)
+    torch.testing.assert_close(predictor.logits(*large), expected[0, 0])
+    sidecar = json.loads(export_onnx(result.best_checkpoint, tmp_path / "m.onnx")[1].read_text())
+    assert sidecar["resolution"] == [64, 36]
+    older = read_checkpoint(result.best_checkpoint)
+    del older["trained_resolution"]
+    save_checkpoint(older, tmp_path / "older.pt")
+    assert MaskPredictor(tmp_path / "older.pt").settings.resolution is None
+    # --resolution sets the network's size for any checkpoint.
+    assert MaskPredictor(tmp_path / "older.pt", resolution=(32, 18)).settings.resolution == (32, 18)
+    done = subprocess.run(
+        [sys.executable, "-m", "marvis.cli", "predict", "--checkpoint", str(tmp_path / "older.pt"), "--input",
+         str(synthetic_dataset), "--out", str(tmp_path / "masks"), "--resolution", "32by18"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode != 0 and "resolution must be WIDTHxHEIGHT" in done.stderr and "Traceback" not in done.stderr

@@ -154,6 +154,7 @@ def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path)
     original = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
     assert all(v.dtype == torch.float16 for v in float_tensors(stored["model"]).values())
     assert not {"optimizer", "scheduler", "rng_torch"} & set(stored)
+    assert stored["trained_resolution"] == [64, 36]  # what `marvis predict` resizes frames to
     # Logits of the float16 weights (run in float32) stay close to the float32 checkpoint's.
     full, _, _ = load_model(run / "best.pt")
     half, _, _ = load_model(shipped)
@@ -163,6 +164,7 @@ def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path)
 
     card = (shipped.parent / "MODEL_CARD.md").read_text()
     assert hashlib.sha256((dataset / "manifest.json").read_bytes()).hexdigest() in card
+    assert "`marvis predict` resizes frames to 64x36 for the network" in card
     # The card's IoU figures are `marvis eval`'s on the float16 file.
     for split, scenes, label in (("test", "harbor", "in-domain test"), ("all", "pond", "unseen, all sequences")):
         report_path = tmp_path / f"{split}.json"
