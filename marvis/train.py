@@ -3,9 +3,11 @@
 Defaults are the paper's (Sec. V): AdamW at lr 1e-3, the learning rate times 0.9 after every
 epoch, loss 0.8 BCE + 0.1 Dice + 0.1 EGC, grayscale input, one 7x7 LME window. `lr_schedule`
 "cosine" anneals the rate to 0 over the run's steps instead, and `ema_decay` > 0 keeps an
-exponential moving average of the weights (and BatchNorm statistics) that is validated and saved
-in place of the raw weights, which a run resumes from (short runs on small data end wherever the
-last noisy steps left them; the average and the annealing take that luck out). Runs on one
+exponential moving average of the weights that is validated and saved in place of the raw weights,
+which a run resumes from (short runs on small data end wherever the last noisy steps left them; the
+average and the annealing take that luck out). BatchNorm statistics are not averaged: before each
+validation they are recounted over the train split for the averaged weights, since statistics
+gathered under other weights do not fit them (averaged ones gave val IoU 0 for five of six epochs). Runs on one
 process, or on several under torchrun (DistributedDataParallel; gloo on CPU, NCCL on CUDA).
 Every epoch validates on the val split, appends a row to metrics.csv, redraws curves.png and
 writes last.pt (and best.pt when val IoU improves), each atomically. `model` picks MARVIS or one
@@ -23,7 +25,7 @@ from pathlib import Path
 import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
-from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn, update_bn
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from marvis.checkpoint import checkpoint_payload, read_checkpoint, save_checkpoint
@@ -188,12 +190,9 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     drop_last = len(sampler) > 1 and len(sampler) % config.batch_size == 1
     steps_per_epoch = len(sampler) // config.batch_size if drop_last else math.ceil(len(sampler) / config.batch_size)
     scheduler = _scheduler(optimizer, config, steps_per_epoch)
-    # The average starts as a copy of the initial weights (torch's EMA copies on its first update).
-    ema = (
-        AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(config.ema_decay), use_buffers=True)
-        if config.ema_decay > 0
-        else None
-    )
+    # The average starts as a copy of the first step's weights (torch's EMA copies on its first update); its
+    # buffers follow the raw model's until _recount_batchnorm replaces them for validation.
+    ema = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(config.ema_decay)) if config.ema_decay > 0 else None
     loss_function = MarvisLoss(config.bce_weight, config.dice_weight, config.egc_weight)
     scaler = grad_scaler(device)
     history, best_iou, start_epoch = [], -math.inf, 1
@@ -248,6 +247,8 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
         )
         if per_step is None:
             scheduler.step()
+        if ema is not None:
+            _recount_batchnorm(ema.module, train_samples, device, config)
         if world_size > 1:
             # DDP syncs buffers at the start of a forward, so each rank's last step left its own
             # BatchNorm statistics (and averaged them into its own EMA); every rank validates (and
@@ -288,6 +289,15 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     if writer is not None:
         writer.close()
     return TrainResult(judged, history, last_path, best_path, rank)
+
+
+def _recount_batchnorm(model, train_samples, device, config: TrainConfig) -> None:
+    """BatchNorm statistics of `model` counted afresh over the whole train split (this epoch's augmented
+    samples, in order): torch's update_bn, a plain average over the batches."""
+    loader = DataLoader(train_samples, config.batch_size, **loader_workers(config.workers),
+                        pin_memory=uses_pinned_memory(device))  # fmt: skip
+    with autocast(device):
+        update_bn((to_device(batch["input"], device) for batch in loader), model)
 
 
 def _scheduler(optimizer, config: TrainConfig, steps_per_epoch: int):

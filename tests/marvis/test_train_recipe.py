@@ -1,15 +1,20 @@
 """The training recipe's options on real runs: the cosine schedule and the EMA of the weights, checked against
-the schedule's formula and against the average computed by hand from plain runs' weights."""
+the schedule's formula, against the average computed by hand from plain runs' weights, and the recounted BatchNorm
+statistics against the batch's own."""
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 import torch
+import torch.nn.functional as F
 
-from marvis.checkpoint import read_checkpoint
+from marvis.checkpoint import load_model, read_checkpoint
+from marvis.data import Augmentation, MarvisSamples, read_manifest
 from marvis.errors import MarvisError
 from marvis.evaluate import evaluate
+from marvis.model import DOWNSAMPLING
 from marvis.train import TrainConfig, train
 from tests.marvis.conftest import tiny_train_config
 
@@ -34,15 +39,17 @@ def test_a_cosine_run_resumed_with_other_epochs_is_refused(synthetic_dataset, tm
         train(replace(config, epochs=2, resume=True))
 
 
-def test_the_ema_is_the_hand_computed_average_of_the_raw_weights_and_leaves_them_alone(synthetic_dataset, tmp_path):
+def test_the_ema_is_the_hand_computed_average_of_the_raw_weights_with_batchnorm_recounted_for_it(
+    synthetic_dataset, tmp_path
+):
     decay = 0.75
     plain = [
         read_checkpoint(train(tiny_train_config(
             synthetic_dataset, tmp_path / f"plain_{epochs}", epochs=epochs, batch_size=ONE_STEP)).last_checkpoint)
         for epochs in (1, 2, 3)
     ]  # fmt: skip
-    averaged = train(tiny_train_config(synthetic_dataset, tmp_path / "ema", epochs=3, batch_size=ONE_STEP,
-                                       ema_decay=decay))  # fmt: skip
+    config = tiny_train_config(synthetic_dataset, tmp_path / "ema", epochs=3, batch_size=ONE_STEP, ema_decay=decay)
+    averaged = train(config)
     saved = read_checkpoint(averaged.last_checkpoint)
     assert saved["ema_updates"] == 3
     # The raw weights follow the plain run's path bit for bit: averaging takes nothing from training.
@@ -50,12 +57,22 @@ def test_the_ema_is_the_hand_computed_average_of_the_raw_weights_and_leaves_them
         assert torch.equal(saved["training_model"][name], value), name
     # torch's EMA copies the first step's weights, then ema = decay * ema + (1 - decay) * w after each step.
     w1, w2, w3 = (checkpoint["model"] for checkpoint in plain)
-    for name, value in saved["model"].items():
-        if not value.is_floating_point():
-            continue
+    network, _, _ = load_model(averaged.last_checkpoint)
+    for name, _ in network.named_parameters():
         expected = decay * (decay * w1[name] + (1 - decay) * w2[name]) + (1 - decay) * w3[name]
-        torch.testing.assert_close(value, expected, rtol=1e-5, atol=1e-6, msg=name)
-    assert any(not torch.equal(saved["model"][n], saved["training_model"][n]) for n in saved["model"])
+        torch.testing.assert_close(saved["model"][name], expected, rtol=1e-5, atol=1e-6, msg=name)
+    # BatchNorm statistics are counted for the averaged weights over the last epoch's train samples (one batch of
+    # all six, padded as the network pads): the stem's are the batch mean and unbiased variance of its convolution's output.
+    samples = MarvisSamples([read_manifest(synthetic_dataset)], "train", config.features(), Path(config.cache_dir),
+                            Augmentation(), config.seed)  # fmt: skip
+    samples.epoch = 3
+    batch = torch.stack([samples[i]["input"] for i in range(len(samples))])
+    height, width = batch.shape[-2:]  # padded as the network pads its input
+    batch = F.pad(batch, (0, -width % DOWNSAMPLING, 0, -height % DOWNSAMPLING), mode="replicate")
+    with torch.no_grad():
+        stem = network.stage1[0](batch)
+    torch.testing.assert_close(saved["model"]["stage1.1.running_mean"], stem.mean(dim=(0, 2, 3)))
+    torch.testing.assert_close(saved["model"]["stage1.1.running_var"], stem.var(dim=(0, 2, 3), unbiased=True))
     # What is validated is the average: its val IoU is what `marvis eval` gives the saved weights.
     report = evaluate(averaged.last_checkpoint, [str(synthetic_dataset)], "val",
                       cache_dir=str(tmp_path / "eval_cache"), workers=0)  # fmt: skip
