@@ -45,7 +45,8 @@ def test_bench_times_each_stage_in_every_installed_runtime(trained_run):
     names = [row.split("  flow")[0].strip() for row in rows]
     assert names[0] == "torch eager, float32"
     assert set(installed_runtimes()) == {"torch", "onnxruntime", "openvino"}  # the marvis extra pins both
-    assert "onnxruntime, float32" in names and "openvino, float32" in names
+    # OpenVINO's float32 line is its default on CPUs without bfloat16 units (this AMD EPYC), a second line elsewhere.
+    assert "onnxruntime, float32" in names and any(name.startswith("openvino, float32") for name in names)
     for row in rows:
         stages = {name: float(row.split(f"{name} ")[1].split()[0]) for name in ("flow", "LME", "network", "post")}
         total = float(row.split("total ")[1].split()[0])
