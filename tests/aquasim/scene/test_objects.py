@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+
 import cv2
 import numpy as np
 import pytest
@@ -77,12 +79,38 @@ def test_every_category_loads_at_a_sensible_size_with_its_origin_where_its_mediu
     assert set(entry.paint) <= {m.name for m in obj.materials}
 
 
+def _same_meshes(built: bytes, committed: bytes) -> bool:
+    """Whether two GLB files hold the same parts, faces and materials, with vertices and UVs equal to 1e-9: the
+    builder's trigonometry rounds the last bit differently on other CPUs (an AMD EPYC moved 9 of the committed
+    files by at most 4.4e-16 m), which is not a stale asset."""
+    scenes = [trimesh.load(io.BytesIO(data), file_type="glb", force="scene") for data in (built, committed)]
+    if list(scenes[0].geometry) != list(scenes[1].geometry):
+        return False
+    for name, mesh in scenes[0].geometry.items():
+        other = scenes[1].geometry[name]
+        uvs = [getattr(m.visual, "uv", None) for m in (mesh, other)]
+        if (
+            mesh.vertices.shape != other.vertices.shape
+            or not np.array_equal(mesh.faces, other.faces)
+            or not np.allclose(mesh.vertices, other.vertices, rtol=0, atol=1e-9)
+            or (uvs[0] is None) != (uvs[1] is None)
+            or (uvs[0] is not None and not np.allclose(uvs[0], uvs[1], rtol=0, atol=1e-9))
+            or mesh.visual.material.name != other.visual.material.name
+            or not np.array_equal(mesh.visual.material.baseColorFactor, other.visual.material.baseColorFactor)
+        ):
+            return False
+    return True
+
+
 def test_the_catalogue_on_disk_is_what_the_builder_makes_now(tmp_path):
     catalogue.main(["build", "--out", str(tmp_path)])
     built = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     committed = {p.name: p.read_bytes() for p in ASSETS_DIR.iterdir()}
     assert sorted(built) == sorted(committed)
-    stale = [name for name in built if built[name] != committed[name]]
+    stale = [
+        name for name in built
+        if built[name] != committed[name] and not (name.endswith(".glb") and _same_meshes(built[name], committed[name]))
+    ]  # fmt: skip
     assert not stale, f"assets/ differs from aquasim/scene/catalogue/ for {stale}: run python -m aquasim.scene.catalogue"
     assert sum(len(b) for b in built.values()) < 2 * 2**20
 
