@@ -227,7 +227,8 @@ def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, ret
         "best_epoch": payload["epoch"],
         "val_iou": payload["best_val_iou"],
         "epochs": config.epochs,
-        "train_seconds": sum(row["epoch_s"] for row in payload["history"]),
+        # Every epoch's, from the last checkpoint: the best one's history stops at its own epoch.
+        "train_seconds": sum(row["epoch_s"] for row in read_checkpoint(last)["history"]),
         **{
             f"{part}{suffix}": report[key]
             for part, report in (("in_domain", in_domain), ("unseen", unseen))
