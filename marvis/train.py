@@ -7,8 +7,8 @@ exponential moving average of the weights that is validated and saved in place o
 which a run resumes from (short runs on small data end wherever the last noisy steps left them; the
 average and the annealing take that luck out). BatchNorm statistics are not averaged: before each
 validation they are recounted over the train split for the averaged weights, since statistics
-gathered under other weights do not fit them (averaged ones gave val IoU 0 for five of six epochs). Runs on one
-process, or on several under torchrun (DistributedDataParallel; gloo on CPU, NCCL on CUDA).
+gathered under other weights do not fit them (averaged ones gave val IoU 0 for five of six
+epochs). Runs on one process, or on several under torchrun (DistributedDataParallel; gloo on CPU, NCCL on CUDA).
 Every epoch validates on the val split, appends a row to metrics.csv, redraws curves.png and
 writes last.pt (and best.pt when val IoU improves), each atomically. `model` picks MARVIS or one
 of the baselines (marvis/baselines.py); `image`, `lme_windows` and `egc_weight` pick its inputs and
@@ -251,8 +251,8 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
             _recount_batchnorm(ema.module, train_samples, device, config)
         if world_size > 1:
             # DDP syncs buffers at the start of a forward, so each rank's last step left its own
-            # BatchNorm statistics (and averaged them into its own EMA); every rank validates (and
-            # rank 0 saves) rank 0's.
+            # BatchNorm statistics (an EMA's are recounted on every rank alike); every rank validates
+            # (and rank 0 saves) rank 0's.
             for buffer in [*model.buffers(), *judged.buffers()]:
                 dist.broadcast(buffer, src=0)
         # The plain module: identical on every rank now, and free of DDP's per-forward synchronisation.
