@@ -16,8 +16,8 @@ from dataclasses import dataclass, fields
 from datetime import UTC, datetime
 from pathlib import Path
 
-from marvis.checkpoint import read_checkpoint, save_checkpoint, shipped_payload
-from marvis.data import DatasetIndex, read_manifest
+from marvis.checkpoint import network_resolution, read_checkpoint, save_checkpoint, shipped_payload
+from marvis.data import DatasetIndex, FeatureSettings, read_manifest
 from marvis.errors import MarvisError
 from marvis.evaluate import evaluate
 from marvis.files import write_text
@@ -161,7 +161,7 @@ def model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir) 
     # What `marvis predict` does with other frame sizes (marvis.checkpoint.network_resolution).
     resizing = (
         f"`marvis predict` resizes frames to {resolution} for the network"
-        if payload.get("trained_resolution") or payload["feature_settings"].get("resolution")
+        if network_resolution(FeatureSettings(**payload["feature_settings"]), payload) is not None
         else f"`marvis predict` runs the network at the frames' own size (this file records no training "
         f"resolution): pass `--resolution {resolution}` to run it at the size it trained at"
     )

@@ -268,6 +268,8 @@ def other_scorings(plan: ResultsPlan, trained_resolution: tuple[int, int], uses_
 
 def _add_other_scorings(plan: ResultsPlan, config: TrainConfig, run_dir: Path, result: dict, device: str) -> bool:
     """Scores what result["other"] lacks of the plan's other scorings; whether anything was added."""
+    if not plan.score_last and not plan.scale_resolutions:
+        return False  # nothing to read the checkpoint for
     payload = read_checkpoint(run_dir / "best.pt")
     trained = payload.get("trained_resolution")
     if trained is None:
