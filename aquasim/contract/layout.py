@@ -39,11 +39,15 @@ def timestamp_ns(frame: int, fps: float) -> int:
     return int(round(frame * 1e9 / fps))
 
 
-def assign_splits(n_sequences: int, seed: int, ratios=(0.8, 0.05, 0.15)) -> list[str]:
-    """A split per sequence, 80:5:15 by default, shuffled by seed; every split non-empty from 3 sequences on."""
-    counts = np.floor(np.asarray(ratios) * n_sequences).astype(int)
+def assign_splits(n_sequences: int, seed: int | list[int], ratios=(0.8, 0.05, 0.15)) -> list[str]:
+    """A split per sequence, train:val:test by ratios, shuffled by seed.
+
+    Counts are floored and the remainder goes to train; from 3 sequences on, every split with a ratio above 0
+    gets at least one sequence.
+    """
+    counts = np.floor(np.asarray(ratios) * n_sequences + 1e-9).astype(int)
     if n_sequences >= 3:
-        counts = np.maximum(counts, 1)
+        counts = np.where(np.asarray(ratios) > 0, np.maximum(counts, 1), counts)
     while counts.sum() > n_sequences:
         counts[np.argmax(counts)] -= 1
     counts[0] += n_sequences - counts.sum()  # remainders go to train

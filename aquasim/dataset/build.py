@@ -24,7 +24,7 @@ import numpy as np
 from aquasim import __version__
 from aquasim.contract.files import read_png
 from aquasim.contract.layout import CAMERAS, SPLITS, assign_splits, sequence_id, write_manifest
-from aquasim.dataset.config import DatasetConfig
+from aquasim.dataset.config import STRATIFY_FIELDS, DatasetConfig
 from aquasim.dataset.workers import (
     DEFAULT_FRAMES_PER_WORKER,
     FrameCallback,
@@ -62,21 +62,37 @@ def frame_counts(low: int, high: int, count: int, total: int | None, seed: int) 
 
 
 def plan_dataset(config: DatasetConfig) -> list[SequencePlan]:
-    """Every sequence of the config, scene by scene; splits 80:5:15 over all sequences, shuffled by the seed."""
+    """Every sequence of the config, scene by scene, with its split (config.split_ratios, shuffled by the seed)."""
     count = config.n_sequences
     seeds = sequence_seeds(config.seed, count)
     lengths = frame_counts(*config.frames_per_sequence, count, config.total_frames, config.seed)
-    splits = assign_splits(count, config.seed)
+    places = [(scene, {"alternate": ("above", "below")[k % 2], "scene": None}.get(config.camera, config.camera))
+              for scene in config.scenes for k in range(config.sequences_per_scene)]
+    splits = stratified_splits(places, config)
     plans = []
     for s, scene in enumerate(config.scenes):
         for k in range(config.sequences_per_scene):
             i = s * config.sequences_per_scene + k
-            camera = {"alternate": ("above", "below")[k % 2], "scene": None}.get(config.camera, config.camera)
             plans.append(SequencePlan(index=i, scene=scene, seq_id=sequence_id(scene, k), seed=seeds[i],
-                                      n_frames=lengths[i], camera=camera, split=splits[i],
+                                      n_frames=lengths[i], camera=places[i][1], split=splits[i],
                                       virtual_labels=config.virtual_labels,
                                       scene_overrides=config.scene_overrides(scene)))
     return plans
+
+
+def stratified_splits(places: list[tuple[str, str | None]], config: DatasetConfig) -> list[str]:
+    """Each sequence's split: over the whole job, or within each group of config.split_stratify's fields."""
+    if not config.split_stratify:
+        return assign_splits(len(places), config.seed, config.split_ratios)
+    fields = [STRATIFY_FIELDS.index(field) for field in config.split_stratify]
+    keys = [tuple(place[f] for f in fields) for place in places]
+    groups = list(dict.fromkeys(keys))  # in the order they first appear, so the plan follows the config
+    splits: list[str] = [""] * len(places)
+    for g, key in enumerate(groups):
+        members = [i for i, other in enumerate(keys) if other == key]
+        for i, split in zip(members, assign_splits(len(members), [config.seed, g], config.split_ratios)):
+            splits[i] = split
+    return splits
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from aquasim.contract.layout import SPLITS
 from aquasim.errors import AquaSimError
 from aquasim.render.settings import DEVICES, ENGINES, PRESETS, RenderSettings, preset, with_added_fields
 from aquasim.scene.camera import parse_resolution
@@ -22,17 +23,27 @@ CONFIGS_DIR = Path(__file__).resolve().parents[2] / "configs" / "dataset"
 #: alternate: above, below, above, ... within each scene; scene: the scene file's rig.camera.
 CAMERA_MODES = ("alternate", "above", "below", "scene")
 TOP_KEYS = {"name", "description", "seed", "scenes", "sequences_per_scene", "frames_per_sequence", "total_frames",
-            "camera", "render", "overrides"}
+            "camera", "splits", "render", "overrides"}
 #: overrides.all applies to every scene of the config, overrides.<scene> to that scene after it.
 ALL_SCENES = "all"
 REQUIRED = ("scenes", "sequences_per_scene", "frames_per_sequence")
 RENDER_KEYS = {"preset", "resolution", "samples", "engine", "device", "virtual_labels"}
+SPLIT_KEYS = {*SPLITS, "stratify"}
+#: what [splits].stratify may group sequences by before each group is split on its own.
+STRATIFY_FIELDS = ("scene", "camera")
+#: 80:5:15 by sequence over the whole job: what every dataset before the [splits] table was split by.
+DEFAULT_SPLIT_RATIOS = (0.8, 0.05, 0.15)
 _SCENE_NAME = re.compile(r"[a-z0-9_]+")
 
 
 @dataclass(frozen=True)
 class DatasetConfig:
-    """A validated dataset config. frames_per_sequence is (low, high); low == high for a fixed length."""
+    """A validated dataset config. frames_per_sequence is (low, high); low == high for a fixed length.
+
+    split_ratios are train:val:test; split_stratify names the fields (scene, camera) whose every combination
+    is split on its own at them, so that each is in every split (a small val split drawn over the whole job can
+    miss a scene, or hold only views from above).
+    """
 
     name: str
     description: str
@@ -48,6 +59,8 @@ class DatasetConfig:
     engine: str
     device: str = "auto"
     virtual_labels: bool = False
+    split_ratios: tuple[float, float, float] = DEFAULT_SPLIT_RATIOS
+    split_stratify: tuple[str, ...] = ()
     overrides: dict = field(default_factory=dict)  # {"all" or scene: {section: {key: value}}}, as in the file
 
     @property
@@ -79,6 +92,8 @@ class DatasetConfig:
         }
         if self.total_frames is not None:
             record["total_frames"] = self.total_frames
+        if (self.split_ratios, self.split_stratify) != (DEFAULT_SPLIT_RATIOS, ()):  # absent as before the key
+            record["splits"] = {**dict(zip(SPLITS, self.split_ratios)), "stratify": list(self.split_stratify)}
         if self.overrides:  # absent when empty, so the job.json of a config without them reads as it always did
             record["overrides"] = self.overrides
         return record
@@ -154,6 +169,9 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
     camera = raw.get("camera", "alternate")
     if camera not in CAMERA_MODES:
         bad("camera", camera, "one of " + ", ".join(CAMERA_MODES))
+    split_ratios, split_stratify = parse_splits(raw.get("splits", {}), bad, source)
+    if "camera" in split_stratify and camera == "scene":
+        bad("splits.stratify", list(split_stratify), "no camera with camera = \"scene\" (the scene files set it)")
     preset_name = render.get("preset", "tiny")
     if preset_name not in PRESETS:
         bad("render.preset", preset_name, "one of " + ", ".join(PRESETS))
@@ -189,7 +207,34 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
     return DatasetConfig(name=name, description=description, seed=seed, scenes=tuple(scenes),
                          sequences_per_scene=per_scene, frames_per_sequence=(low, high), total_frames=total,
                          camera=camera, preset=preset_name, resolution=resolution, samples=samples, engine=engine,
-                         device=device, virtual_labels=virtual_labels, overrides=overrides)
+                         device=device, virtual_labels=virtual_labels, split_ratios=split_ratios,
+                         split_stratify=split_stratify, overrides=overrides)
+
+
+def parse_splits(table, bad, source: str) -> tuple[tuple[float, float, float], tuple[str, ...]]:
+    """[splits]: train, val and test fractions (each 0 to 1, adding up to 1; all three or none) and stratify."""
+    if not isinstance(table, dict):
+        bad("splits", table, "a table: [splits] with train, val, test fractions and stratify")
+    check_keys(source, "splits.", table, SPLIT_KEYS)
+    given = [name for name in SPLITS if name in table]
+    if given and len(given) != len(SPLITS):
+        missing = ", ".join(name for name in SPLITS if name not in table)
+        raise AquaSimError(f"{source}: splits.{missing} missing: give train, val and test together (they add up to 1)")
+    ratios = DEFAULT_SPLIT_RATIOS
+    if given:
+        for name in SPLITS:
+            value = table[name]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+                bad(f"splits.{name}", value, "a fraction from 0 to 1")
+        ratios = tuple(float(table[name]) for name in SPLITS)
+        if abs(sum(ratios) - 1) > 1e-9:
+            bad("splits", {name: table[name] for name in SPLITS}, "train + val + test = 1")
+    stratify = table.get("stratify", [])
+    if not (isinstance(stratify, list) and all(field in STRATIFY_FIELDS for field in stratify)
+            and len(set(stratify)) == len(stratify)):
+        bad("splits.stratify", stratify, "a list of distinct fields from " + ", ".join(STRATIFY_FIELDS)
+            + ", e.g. [\"scene\", \"camera\"]")
+    return ratios, tuple(f for f in STRATIFY_FIELDS if f in stratify)
 
 
 def config_from_record(record: dict, source: str) -> DatasetConfig:

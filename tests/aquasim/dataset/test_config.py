@@ -56,6 +56,41 @@ def test_every_split_is_non_empty_from_three_sequences_on(per_scene):
     assert set(Counter(p.split for p in plan_dataset(config))) == {"train", "val", "test"}
 
 
+def test_split_ratios_set_each_splits_share_over_the_whole_job():
+    config = config_from_dict(BASE | {"scenes": ["harbor", "pond"], "sequences_per_scene": 10,
+                                      "splits": {"train": 0.5, "val": 0.3, "test": 0.2}}, "test")
+    assert Counter(p.split for p in plan_dataset(config)) == {"train": 10, "val": 6, "test": 4}
+    no_val = config_from_dict(BASE | {"splits": {"train": 0.8, "val": 0, "test": 0.2}}, "test")
+    assert "val" not in Counter(p.split for p in plan_dataset(no_val))  # a zero share stays empty
+
+
+def test_stratified_splits_put_every_scene_and_camera_in_every_split_at_the_ratios():
+    scenes = ["harbor", "open_sea", "reef", "pond", "lake_dusk"]
+    table = {"train": 0.7, "val": 0.15, "test": 0.15}
+    config = config_from_dict(BASE | {"scenes": scenes, "sequences_per_scene": 14, "seed": 3,
+                                      "splits": table | {"stratify": ["camera", "scene"]}}, "test")
+    assert config.split_stratify == ("scene", "camera")
+    plans = plan_dataset(config)
+    for scene in scenes:
+        for camera in ("above", "below"):  # floor(7 x 0.15) = 1 each, the remainder to train
+            group = [p.split for p in plans if p.scene == scene and p.camera == camera]
+            assert Counter(group) == {"train": 5, "val": 1, "test": 1}
+    assert len({tuple(p.split for p in plans if p.scene == scene) for scene in scenes}) > 1  # shuffled per group
+    by_scene = plan_dataset(config_from_dict(BASE | {"scenes": scenes, "sequences_per_scene": 14, "seed": 3,
+                                                     "splits": table | {"stratify": ["scene"]}}, "test"))
+    for scene in scenes:  # floor(14 x 0.15) = 2
+        assert Counter(p.split for p in by_scene if p.scene == scene) == {"train": 10, "val": 2, "test": 2}
+    over_job = plan_dataset(config_from_dict(BASE | {"scenes": scenes, "sequences_per_scene": 14, "seed": 3,
+                                                     "splits": table}, "test"))
+    assert Counter(p.split for p in over_job) == {"train": 50, "val": 10, "test": 10}
+    assert [(p.seed, p.camera) for p in over_job] == [(p.seed, p.camera) for p in plans]  # only splits change
+    assert config_from_record(config.record(), "job.json") == config
+    default = config_from_dict(BASE, "test")
+    assert "splits" not in default.record()  # job.json of a config without [splits] reads as before the key
+    assert config_from_dict(BASE | {"splits": {"train": 0.8, "val": 0.05, "test": 0.15}}, "t").record() == \
+        default.record()
+
+
 def test_camera_modes():
     def cameras(mode):
         plans = plan_dataset(config_from_dict(BASE | {"scenes": ["harbor", "pond"], "camera": mode}, "test"))
@@ -130,6 +165,15 @@ def test_worker_chunks_cover_exactly_the_missing_frames():
     ({"render": {"virtual_labels": "yes"}}, ["render.virtual_labels", "true or false"]),
     ({"render": {"device": "tpu"}}, ["render.device = 'tpu'", "auto, cpu, gpu"]),
     ({"seed": -1}, ["seed = -1", ">= 0"]),
+    ({"splits": {"train": 0.8, "val": 0.1}}, ["splits.test missing", "train, val and test together"]),
+    ({"splits": {"train": 0.8, "val": 0.1, "test": 0.2}}, ["splits = ", "train + val + test = 1"]),
+    ({"splits": {"train": 1.2, "val": -0.1, "test": -0.1}}, ["splits.train = 1.2", "fraction from 0 to 1"]),
+    ({"splits": {"train": 0.8, "val": "a", "test": 0.1}}, ["splits.val = 'a'", "fraction from 0 to 1"]),
+    ({"splits": {"stratify": ["scene", "look"]}}, ["splits.stratify = ['scene', 'look']", "scene, camera"]),
+    ({"splits": {"stratify": "scene"}}, ["splits.stratify = 'scene'", "a list of distinct fields"]),
+    ({"camera": "scene", "splits": {"stratify": ["camera"]}}, ["splits.stratify = ['camera']", "camera = \"scene\""]),
+    ({"splits": {"validation": 0.1}}, ["unknown key splits.validation"]),
+    ({"splits": 0.8}, ["splits = 0.8", "a table"]),
 ])
 def test_bad_configs_name_the_file_the_key_and_what_is_allowed(change, needles):
     with pytest.raises(AquaSimError) as caught:
