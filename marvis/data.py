@@ -48,6 +48,7 @@ class SequenceEntry:
     frames: tuple[dict, ...]
     wave_height_m: float | None = None  # significant wave height drawn for the sequence, when scene.json says
     environment: str = "unknown"  # what surrounds the scene: "sky" or a photographed map's name
+    pitch_deg: float | None = None  # the rig's mean pitch: above, 0 at the horizon, + down; below, - up, + down
 
 
 @dataclass(frozen=True)
@@ -78,19 +79,25 @@ def schema_problems(manifest: object) -> list[str]:
 
 
 def _conditions(root: Path, scene_file: str) -> dict:
-    """Camera placement, wave height and environment of a sequence, from scene.json's drawn parameters (the
-    writer's record of them), for breakdowns; "unknown" or None where the file does not say."""
+    """Camera placement and pitch, wave height and environment of a sequence, from scene.json's drawn parameters
+    (the writer's record of them, as used), for breakdowns; "unknown" or None where the file does not say."""
     path = root / scene_file
     drawn = json.loads(path.read_text()).get("parameters", {}).get("drawn", {}) if path.is_file() else {}
     camera = drawn.get("rig", {}).get("camera")
+    pitch = drawn.get("rig", {}).get(f"{camera}_pitch_deg")
     height = drawn.get("waves", {}).get("height_m")
     source = drawn.get("environment", {}).get("source")
     return {
         "camera": camera if camera in ("above", "below") else "unknown",
-        "wave_height_m": float(height) if isinstance(height, (int, float)) and not isinstance(height, bool) else None,
+        "wave_height_m": _number(height),
+        "pitch_deg": _number(pitch),
         # a user's map file is named by its stem, so a breakdown groups it with itself across machines
         "environment": Path(source).stem if isinstance(source, str) and source else "unknown",
     }
+
+
+def _number(value) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
 def read_manifest(root: str | Path) -> DatasetIndex:

@@ -119,6 +119,7 @@ def _sequence_row(sequence, samples: int, counts: PixelCounts) -> dict:
         "scene": sequence.scene,
         "camera": sequence.camera,
         "wave_height_m": sequence.wave_height_m,
+        "pitch_deg": sequence.pitch_deg,
         "environment": sequence.environment,
         "samples": samples,
         **asdict(counts),

@@ -202,7 +202,7 @@ when no `--checkpoint` is given; loading casts the weights to float32. Packed by
 {config_block}
 ## Training
 
-- Training command (`make weights` runs it): `{train_command(config)}`
+- Training command: `{train_command(config)}`
 - then: `marvis pack --checkpoint {Path(config["out"]) / "best.pt"} --plan {plan.path} --out {out} --cache-dir {cache_dir}`
 - Checkpoint: epoch {payload.get("epoch")} of {config["epochs"]}, chosen on validation IoU only (best.pt:
   val IoU {_percent(payload.get("best_val_iou"))}%{_train_iou(best)}).
@@ -222,7 +222,8 @@ Reproduce: `{evals[0]}` and `{evals[1]}`.
 - Trained on {renders} of {len(plan.seen_scenes)} scene families ({seen}); real cameras,
   other water and other scenes are untested. {resizing}.
 - The unseen figure is from one training seed ({config["seed"]}) on {unseen["samples"]} frame pairs; its spread
-  over seeds is not measured for this model (docs/results.md measures it for `make results`' runs).
+  over seeds is not measured for this model; `marvis results --config {plan.path}` measures it for the plan's
+  runs, this recipe among them.
 """
 
 

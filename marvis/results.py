@@ -56,6 +56,13 @@ LEVEL = 0.95
 #: The wave-height bins of the breakdowns: name and upper bound of the significant wave height in metres
 #: (glassy water mirrors; from calm on the surface breaks reflections up).
 WAVE_BINS = (("glassy <2 cm", 0.02), ("calm 2-10 cm", 0.10), ("moderate 10-40 cm", 0.40), ("rough >=40 cm", math.inf))
+#: The viewpoint bins: camera placement, then name and upper bound of the rig's mean pitch in degrees (above:
+#: 0 at the horizon, positive down; below: negative up at the surface, positive down at the floor, where a
+#: view may hold no virtual pixel at all).
+VIEW_BINS = {
+    "above": (("above, horizon <25 deg", 25.0), ("above, down >=25 deg", math.inf)),
+    "below": (("below, up <-15 deg", -15.0), ("below, ahead ±15 deg", 15.0), ("below, down >15 deg", math.inf)),
+}
 
 
 @dataclass(frozen=True)
@@ -369,6 +376,8 @@ def summarize(plan: ResultsPlan, per_run: list[list[dict]]) -> list[dict]:
                 }
             summary[f"{part}_per_wave"] = grouped_iou(seeds, part, lambda row: wave_bin(row.get("wave_height_m")))
             summary[f"{part}_per_environment"] = grouped_iou(seeds, part, lambda row: row.get("environment", "unknown"))
+            summary[f"{part}_per_view"] = grouped_iou(
+                seeds, part, lambda row: view_bin(row.get("camera", "unknown"), row.get("pitch_deg")))
         summary["other"] = _summarize_other(seeds)
         summary["val_iou"] = seed_statistics([result.get("val_iou") for result in seeds])
         summary["cpu_fps"] = seed_statistics([result["cpu"]["fps"] for result in seeds])
@@ -415,9 +424,16 @@ def wave_bin(height_m: float | None) -> str:
     return next(name for name, upper in WAVE_BINS if height_m < upper)
 
 
+def view_bin(camera: str, pitch_deg: float | None) -> str:
+    """The VIEW_BINS name of a placement and pitch; the placement alone where the pitch is not known."""
+    if camera not in VIEW_BINS or pitch_deg is None:
+        return camera
+    return next(name for name, upper in VIEW_BINS[camera] if pitch_deg < upper)
+
+
 def grouped_iou(seeds: list[dict], part: str, group_of) -> dict:
     """IoU per group of test sequences (group_of(row) names a row's group): each seed's micro IoU over the pixel
-    counts of its group's sequences, then seed_statistics; groups in WAVE_BINS order, then by name."""
+    counts of its group's sequences, then seed_statistics; groups in WAVE_BINS or VIEW_BINS order, then by name."""
     groups = sorted({group_of(row) for row in seeds[0][f"{part}_per_sequence"]}, key=_group_order)
     statistics = {}
     for group in groups:
@@ -432,7 +448,7 @@ def grouped_iou(seeds: list[dict], part: str, group_of) -> dict:
 
 
 def _group_order(name: str) -> tuple[int, str]:
-    names = [bin_name for bin_name, _ in WAVE_BINS]
+    names = [bin_name for bin_name, _ in WAVE_BINS] + [bin_name for bins in VIEW_BINS.values() for bin_name, _ in bins]
     return (names.index(name), "") if name in names else (len(names), name)
 
 
@@ -608,7 +624,8 @@ def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict],
         ["Model", *(f"{part.replace('_', '-').capitalize()} {camera} IoU" for part, camera in cameras)],
         [[s["name"], *(_breakdown(s[f"{part}_per_camera"], camera) for part, camera in cameras)] for s in summaries],
     )
-    per_wave, per_environment = (_condition_table(summaries, group) for group in ("per_wave", "per_environment"))
+    per_wave, per_environment, per_view = (
+        _condition_table(summaries, group) for group in ("per_wave", "per_environment", "per_view"))
     other = _other_section(summaries)
     own = [
         f"{run['name']}: " + ", ".join(f"{key} = {value}" for key, value in run.items() if key not in RUN_KEYS)
@@ -669,6 +686,11 @@ Unseen domain by scene (mean ± std over seeds):
 By camera placement, rig above or below the water (mean ± std over seeds):
 
 {per_camera}
+
+By viewpoint, the rig's mean pitch as scene.json records it (as above): from above, toward the horizon or
+looking down; from below, up at the surface, ahead, or down at the floor:
+
+{per_view}
 
 By the sequence's significant wave height (scene.json; IoU over the pixels of the bin's sequences, per seed,
 then mean ± std; the number of sequences in brackets):

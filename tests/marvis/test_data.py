@@ -37,6 +37,7 @@ def test_manifest_is_read_with_splits_cameras_and_its_hash(synthetic_dataset):
     seeds = [json.loads((synthetic_dataset / "manifest.json").read_text())["sequences"][i]["seed"] for i in range(4)]
     assert [s.wave_height_m for s in dataset.sequences] == pytest.approx([0.01 * (seed + 1) for seed in seeds])
     assert [s.environment for s in dataset.sequences] == [("sky", "forest")[seed % 2] for seed in seeds]
+    assert [s.pitch_deg for s in dataset.sequences] == [seed % 40 - 20.0 for seed in seeds]  # the placement's own
     assert dataset.manifest_sha256 == hashlib.sha256((synthetic_dataset / "manifest.json").read_bytes()).hexdigest()
 
 

@@ -304,12 +304,21 @@ def test_breakdowns_by_wave_height_and_environment_pool_each_groups_pixels_per_s
     in_domain, unseen = _counts(rng, 2, 6), _counts(rng, 2, 6)
     heights = [0.005, 0.05, 0.3, 0.7, None, 0.019]
     environments = ["sky", "forest", "sky", "city", "sky", "forest"]
+    views = [("above", 5.0), ("below", -30.0), ("below", 40.0), ("above", 30.0), ("below", None), ("below", 16.0)]
     results = [_result("MARVIS", seed, in_domain[seed], unseen[seed]) for seed in (0, 1)]
     for result in results:
         for part in ("in_domain", "unseen"):
-            for row, height, environment in zip(result[f"{part}_per_sequence"], heights, environments, strict=True):
-                row |= {"wave_height_m": height, "environment": environment}
+            for row, height, environment, (camera, pitch) in zip(result[f"{part}_per_sequence"], heights,
+                                                                  environments, views, strict=True):
+                row |= {"wave_height_m": height, "environment": environment, "camera": camera, "pitch_deg": pitch}
     summary = summarize(read_plan(plan_file), [results])[0]
+    expected_views = {"above, horizon <25 deg": [0], "above, down >=25 deg": [3], "below, up <-15 deg": [1],
+                      "below, down >15 deg": [2, 5], "below": [4]}  # no pitch recorded: the placement alone
+    assert list(summary["in_domain_per_view"]) == list(expected_views)  # in VIEW_BINS order, then by name
+    for name, members in expected_views.items():
+        per_seed = [sum((PixelCounts(*map(int, in_domain[seed][i])) for i in members), PixelCounts()).iou()
+                    for seed in (0, 1)]
+        assert summary["in_domain_per_view"][name]["mean"] == pytest.approx(np.mean(per_seed))
     expected_bins = {"glassy <2 cm": [0, 5], "calm 2-10 cm": [1], "moderate 10-40 cm": [2], "rough >=40 cm": [3],
                      "unknown": [4]}
     assert list(summary["unseen_per_wave"]) == list(expected_bins)  # in WAVE_BINS order, unknown last
@@ -330,8 +339,9 @@ def test_breakdowns_by_wave_height_and_environment_pool_each_groups_pixels_per_s
     assert "no model saw in training.\n  Held out: pond.\n" in text
     assert "written by\n  `aquasim dataset build --config c.toml --out d`" in text
     assert "Unseen glassy <2 cm (2)" in text and "In-domain forest (2)" in text
+    assert "In-domain below, down >15 deg (2)" in text
     glassy = summary["unseen_per_wave"]["glassy <2 cm"]
-    assert f"{100 * glassy['mean']:.2f} ± {100 * glassy['std']:.2f}" in _row_of(text, "MARVIS", 4)
+    assert f"{100 * glassy['mean']:.2f} ± {100 * glassy['std']:.2f}" in _row_of(text, "MARVIS", 5)  # after the view table
 
 
 def test_other_scorings_are_added_to_finished_runs_without_training_and_match_marvis_eval(plan_file, tmp_path):

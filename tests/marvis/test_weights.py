@@ -177,7 +177,7 @@ def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path)
         row = re.search(rf"\| {re.escape(label)} \([a-z, _]+\) \| ([0-9.]+|n/a) \|", card)
         assert row and row.group(1) == ("n/a" if iou is None else f"{100 * iou:.2f}"), (row, iou)
     # The training command in the card gives the checkpoint's training config again.
-    command = re.search(r"Training command \(`make weights` runs it\): `([^`]+)`", card).group(1)
+    command = re.search(r"Training command: `([^`]+)`", card).group(1)
     words = shlex.split(command)
     assert words[:2] == ["marvis", "train"]
     args = _build_parser().parse_args(words[1:])
