@@ -93,14 +93,21 @@ def _viewpoint_caption(scene: dict) -> str:
     return f"{where}, waves {waves.get('height_m', 0):.2f} m"
 
 
+def overview_indices(count: int, limit: int) -> list[int]:
+    """min(count, limit) indices from 0 to count - 1 at even steps (a step of count // limit would stop short of
+    the last scenes when limit does not divide count)."""
+    return sorted({int(i) for i in np.linspace(0, count - 1, min(count, limit)).round()})
+
+
 def overview_sheet(root: Path, columns: int = 7, limit: int = 28) -> np.ndarray:
     """One tile per sequence (its middle frame, the virtual mask in magenta) captioned with its scene,
-    viewpoint and wave height: the spread of a dataset at a glance. At most `limit` sequences, taken at even
-    steps through the manifest so that every scene shows."""
+    viewpoint and wave height: the spread of a dataset at a glance. At most `limit` sequences, spread evenly
+    over the manifest from its first to its last, so that every scene shows."""
     root = Path(root)
     sequences = read_manifest(root)["sequences"]
     tiles = []
-    for sequence in sequences[::max(1, len(sequences) // limit)][:limit]:
+    for index in overview_indices(len(sequences), limit):
+        sequence = sequences[index]
         files = sequence["frames"][len(sequence["frames"]) // 2]["cam0"]
         tile = _tile(_overlay(read_png(root / files["rgb"]), read_png(root / files["mask"])))
         scene = json.loads((root / sequence["files"]["scene"]).read_text())

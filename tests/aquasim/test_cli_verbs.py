@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from aquasim.contract.files import read_png
+from aquasim.dataset.preview import overview_indices
 from aquasim.dataset.validate import validate_dataset
 from tests.aquasim.dataset_helpers import TINY_CONFIG, aquasim
 
@@ -72,6 +73,16 @@ def test_preview_draws_each_frame_its_mask_and_labels(rendered, tmp_path):
         np.testing.assert_allclose(colour.reshape(-1, 3).mean(axis=0), rgb.reshape(-1, 3).mean(axis=0), atol=2.0)
         tinted = np.any(colour != overlay, axis=-1).mean()  # the magenta tint marks the virtual pixels
         assert tinted == pytest.approx((mask == 255).mean(), abs=0.03), (tinted, (mask == 255).mean())
+
+
+@pytest.mark.parametrize("count", [1, 5, 28, 84, 98, 300])
+def test_the_overview_spreads_its_tiles_from_the_first_sequence_to_the_last(count):
+    indices = overview_indices(count, 28)
+    assert len(indices) == min(count, 28) and indices[0] == 0 and indices[-1] == count - 1
+    steps = np.diff(indices)
+    assert steps.size == 0 or steps.max() - steps.min() <= 1  # even steps
+    if count == 98:  # seven scenes of 14 sequences: four tiles each
+        assert [sum(14 * s <= i < 14 * (s + 1) for i in indices) for s in range(7)] == [4] * 7
 
 
 def test_preview_overview_is_one_tile_per_sequence_with_its_middle_frame(rendered, tmp_path):
