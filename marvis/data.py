@@ -61,6 +61,12 @@ class DatasetIndex:
     def path(self, relative: str) -> Path:
         return self.root / relative
 
+    def split_size(self, split: str, scenes: tuple[str, ...]) -> tuple[int, int]:
+        """(t-1, t) frame pairs and sequences of a split ("all" for every one) of these scenes, as MarvisSamples
+        counts them."""
+        chosen = [s for s in self.sequences if split in ("all", s.split) and s.scene in scenes]
+        return sum(len(s.frames) - 1 for s in chosen), len(chosen)
+
 
 def schema_problems(manifest: object) -> list[str]:
     """Every way the manifest breaks MANIFEST_SCHEMA, one line each, located like sequences[0].frames[1].cam0.rgb."""

@@ -91,15 +91,6 @@ def git_commit(where: Path) -> str:
     return commit + (" (with uncommitted changes to tracked files)" if dirty else "")
 
 
-def sample_count(dataset: DatasetIndex, split: str, scenes: tuple[str, ...]) -> int:
-    """(t-1, t) frame pairs of a split's sequences of these scenes, as MarvisSamples counts them."""
-    return sum(
-        len(sequence.frames) - 1
-        for sequence in dataset.sequences
-        if split in ("all", sequence.split) and sequence.scene in scenes
-    )
-
-
 def pack(
     checkpoint: str | Path,
     plan_path: str | Path,
@@ -197,8 +188,8 @@ when no `--checkpoint` is given; loading casts the weights to float32. Packed by
 - sha256 of its manifest.json: `{dataset.manifest_sha256}`
 - Scenes from `{plan.path}`: trained and validated on the seen scenes ({seen}); the unseen
   scenes ({held_out}) took no part in training or in choosing the checkpoint.
-- Frames counted (cam0 frame pairs t-1, t at {resolution}): train {sample_count(dataset, "train", plan.seen_scenes)},
-  val {sample_count(dataset, "val", plan.seen_scenes)}, in-domain test {in_domain["samples"]}, unseen {unseen["samples"]}.
+- Frames counted (cam0 frame pairs t-1, t at {resolution}): train {dataset.split_size("train", plan.seen_scenes)[0]},
+  val {dataset.split_size("val", plan.seen_scenes)[0]}, in-domain test {in_domain["samples"]}, unseen {unseen["samples"]}.
 {config_block}
 ## Training
 

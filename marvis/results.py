@@ -333,7 +333,8 @@ def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", re
             flush=True,
         )
         summaries = summarize(plan, [seeds for seeds in done.values() if seeds])
-        write_report(plan, dataset.manifest_sha256, summaries, doc, dataset.command)
+        sizes = {split: dataset.split_size(split, plan.seen_scenes) for split in ("train", "val")}
+        write_report(plan, dataset.manifest_sha256, summaries, doc, dataset.command, sizes)
     _write_json(out / f"{doc.stem}.json", summaries)  # docs/results.md: OUT/results.json
     return summaries
 
@@ -577,8 +578,9 @@ def _table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> s
 
 
 def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict], doc: Path,
-                 data_command: str = "") -> None:
-    """docs/results.md from summarize()'s rows: the table, what produced it, the breakdowns, and a chart."""
+                 data_command: str = "", split_sizes: dict[str, tuple[int, int]] | None = None) -> None:
+    """docs/results.md from summarize()'s rows: the table, what produced it, the breakdowns, and a chart.
+    split_sizes: the seen scenes' (frame pairs, sequences) of train and val, as the dataset holds them."""
     doc.parent.mkdir(parents=True, exist_ok=True)
     chart = doc.parent / "images" / f"{doc.stem}.png"  # docs/results.md: docs/images/results.png
     _plot(summaries, chart)
@@ -636,6 +638,11 @@ def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict],
     shared = ", ".join(f"{k} = {v}" for k, v in sorted(plan.train.items()))
     made_by = f"`{data_command}`" if data_command else "a command its manifest does not record"
     seed_line = ", ".join(str(seed) for seed in plan.seeds)
+
+    def size(split: str) -> str:
+        pairs, sequences = (split_sizes or {}).get(split, (None, None))
+        return "" if pairs is None else f" ({pairs} frames in {sequences} sequence{'s' * (sequences != 1)})"
+
     percent, tail = f"{100 * LEVEL:.0f}", 100 * (1 - LEVEL) / 2
     text = f"""# Results: MARVIS, ablations and baselines
 
@@ -643,8 +650,8 @@ Written by `marvis results --config {plan.path}`; every number below comes from
 the runs under the plan's output directory, and a rerun skips finished runs.
 
 - **Data**: `{plan.dataset}` (manifest sha256 `{manifest_sha256[:16]}`), written by
-  {made_by}. Every model trains on the train split of
-  **{", ".join(plan.seen_scenes)}** and is validated on their val split; the best epoch by val IoU is scored
+  {made_by}. Every model trains on the train split{size("train")} of
+  **{", ".join(plan.seen_scenes)}** and is validated on their val split{size("val")}; the best epoch by val IoU is scored
   **in-domain** on their test split ({first["in_domain_samples"]} frames in {first["in_domain_sequences"]} sequences)
   and **unseen-domain** on every sequence of **{", ".join(plan.unseen_scenes)}** ({first["unseen_samples"]} frames
   in {first["unseen_sequences"]} sequences), scenes that differ in light, water colour, turbidity and objects and

@@ -74,6 +74,9 @@ def test_results_train_every_run_per_seed_report_mean_std_and_a_rerun_skips_them
     results = json.loads((out / "results.json").read_text())
     assert [r["name"] for r in results] == ["MARVIS", "PSPNet gray"]
     text = doc.read_text()
+    # harbor's train and val sequences of four frames: (t-1, t) pairs, as the manifest holds them.
+    assert "trains on the train split (6 frames in 2 sequences) of\n  **harbor** and is validated on their val " \
+           "split (3 frames in 1 sequence);" in text
     for summary in results:
         assert summary["seeds"] == [0, 1]
         # One directory and result.json per seed, each trained with its seed; results.json keeps them all.
