@@ -194,13 +194,14 @@ class BuildSummary:
     def text(self) -> str:
         minutes, seconds = divmod(int(round(self.seconds)), 60)
         split_text = ", ".join(f"{name} {self.splits.get(name, 0)}" for name in SPLITS)
+        width = max([12, *map(len, self.scenes)])  # the scene column fits its longest name
         lines = [f"{self.root}: {sum(s.sequences for s in self.scenes.values())} sequences ({split_text}), "
                  f"{self.frames} stereo frames ({self.rendered} rendered now, {self.skipped} already done) "
                  f"in {minutes}m{seconds:02d}s, {self.workers} worker processes",
-                 f"{'scene':12s} {'sequences':>9s} {'cameras':>18s} {'frames':>7s} {'virtual':>8s}"]
+                 f"{'scene':{width}s} {'sequences':>9s} {'cameras':>18s} {'frames':>7s} {'virtual':>8s}"]
         for name, s in self.scenes.items():
             cameras = ", ".join(f"{n} {c}" for c, n in sorted(s.cameras.items()))
-            lines.append(f"{name:12s} {s.sequences:9d} {cameras:>18s} {s.frames:7d} "
+            lines.append(f"{name:{width}s} {s.sequences:9d} {cameras:>18s} {s.frames:7d} "
                          f"{100 * s.virtual_pixels / max(s.pixels, 1):7.1f}%")
         lines.append(f"disk used {self.disk_bytes / 2**20:.1f} MiB; manifest {self.manifest}")
         return "\n".join(lines)
