@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra results-randomized results-recipe clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra results-randomized results-recipe results-val clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -68,15 +68,13 @@ train: $(STAMP)
 	$(BIN)/marvis train --data data/dataset --epochs 30 --threads 2 --workers 1 --out runs/marvis_dataset
 	$(BIN)/marvis eval --checkpoint runs/marvis_dataset/best.pt --data data/dataset --split test --json runs/marvis_dataset/test.json
 
-# The shipped model, marvis/weights/ (docs/marvis.md "Shipped weights"): MARVIS as configs/results_randomized.toml
-# trains it (seed 0), on the seen looks of the domain-randomised set (marvis pack refuses any other selection),
-# best.pt chosen on validation, then packed to float16 and scored as shipped, in-domain and on the unseen looks,
-# into marvis/weights/MODEL_CARD.md.
-weights: dataset-randomized
-	$(BIN)/marvis train --data data/dataset_randomized --scenes harbor,harbor_jerlov,open_sea,open_sea_jerlov,reef \
-		--epochs 6 --batch-size 8 --seed 0 --threads 2 --workers 1 --cache-dir runs/weights/feature_cache \
-		--out runs/weights $(if $(wildcard runs/weights/last.pt),--resume)
-	$(BIN)/marvis pack --checkpoint runs/weights/best.pt --plan configs/results_randomized.toml \
+# The shipped model, marvis/weights/ (docs/marvis.md "Shipped weights"): trained on the seen scenes of
+# configs/results.toml (marvis pack refuses any other selection), best.pt chosen on validation, then packed to
+# float16 and scored as shipped, in-domain and on the unseen scenes, into marvis/weights/MODEL_CARD.md.
+weights: dataset
+	$(BIN)/marvis train --data data/dataset --scenes harbor,open_sea,reef --epochs 30 --seed 0 \
+		--threads 1 --workers 1 --cache-dir runs/weights/feature_cache --out runs/weights
+	$(BIN)/marvis pack --checkpoint runs/weights/best.pt --plan configs/results.toml \
 		--out marvis/weights/marvis.pt --cache-dir runs/weights/feature_cache
 
 # MARVIS, its ablations and the baselines trained on seen scenes, scored in-domain and on unseen ones
@@ -96,6 +94,10 @@ results-randomized: dataset-randomized
 # The training recipe (cosine + EMA, length) and a change of resolution, on the randomised set (about an hour here).
 results-recipe: dataset-randomized
 	$(BIN)/marvis results --config configs/results_recipe.toml --out runs/results_recipe --doc docs/results_recipe.md
+
+# The recipe rows again, chosen on the 10-sequence val split (configs/results_val.toml): docs/results_val.md.
+results-val: dataset-randomized
+	$(BIN)/marvis results --config configs/results_val.toml --out runs/results_recipe --doc docs/results_val.md
 
 clean:
 	rm -rf $(VENV) data runs
