@@ -214,7 +214,7 @@ Reproduce: `{evals[0]}` and `{evals[1]}`.
   other water and other scenes are untested. {resizing}.
 - The unseen figure is from one training seed ({config["seed"]}) on {unseen["samples"]} frame pairs; its spread
   over seeds is not measured for this model; `marvis results --config {plan.path}` measures it for the plan's
-  runs, this recipe among them.
+  own runs.
 """
 
 

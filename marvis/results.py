@@ -318,6 +318,7 @@ def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", re
     rounds = max(len(plan.seeds_of(run)) for run in plan.runs)
     jobs = [(run, plan.seeds_of(run)[k]) for k in range(rounds) for run in plan.runs if k < len(plan.seeds_of(run))]
     done = {run["name"]: [] for run in plan.runs}
+    sizes = {split: dataset.split_size(split, plan.seen_scenes) for split in ("train", "val")}
     started = time.perf_counter()
     for index, (run, seed) in enumerate(jobs, start=1):
         label = f"[{index}/{len(jobs)}] {run['name']} seed {seed}"
@@ -333,7 +334,6 @@ def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", re
             flush=True,
         )
         summaries = summarize(plan, [seeds for seeds in done.values() if seeds])
-        sizes = {split: dataset.split_size(split, plan.seen_scenes) for split in ("train", "val")}
         write_report(plan, dataset.manifest_sha256, summaries, doc, dataset.command, sizes)
     _write_json(out / f"{doc.stem}.json", summaries)  # docs/results.md: OUT/results.json
     return summaries
