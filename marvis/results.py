@@ -434,17 +434,26 @@ def view_bin(camera: str, pitch_deg: float | None) -> str:
 
 def grouped_iou(seeds: list[dict], part: str, group_of) -> dict:
     """IoU per group of test sequences (group_of(row) names a row's group): each seed's micro IoU over the pixel
-    counts of its group's sequences, then seed_statistics; groups in WAVE_BINS or VIEW_BINS order, then by name."""
+    counts of its group's sequences, then seed_statistics; groups in WAVE_BINS or VIEW_BINS order, then by name.
+
+    A group may hold no virtual pixel at all (views down at the floor from below), where IoU can only be 0 or
+    undefined; so each group also says how many virtual pixels its truth has and, per seed, the share of its real
+    pixels called virtual (the false-positive rate), which is what such a group measures."""
     groups = sorted({group_of(row) for row in seeds[0][f"{part}_per_sequence"]}, key=_group_order)
     statistics = {}
     for group in groups:
-        values = []
+        values, false_positive_rates = [], []
         for result in seeds:
             rows = [row for row in result[f"{part}_per_sequence"] if group_of(row) == group]
             counts = np.array([[row[key] for key in COUNT_KEYS] for row in rows], dtype=np.float64).sum(axis=0)
             iou = float(_metric(counts, "iou"))
             values.append(None if math.isnan(iou) else iou)
-        statistics[group] = {**seed_statistics(values), "sequences": len(rows)}
+            false_positive, true_negative = counts[1], counts[3]
+            real = false_positive + true_negative
+            false_positive_rates.append(float(false_positive / real) if real else None)
+        statistics[group] = {**seed_statistics(values), "sequences": len(rows),
+                             "virtual_pixels": int(counts[0] + counts[2]),  # the truth's: every seed's alike
+                             "false_positive_rate": seed_statistics(false_positive_rates)}
     return statistics
 
 
@@ -695,7 +704,9 @@ By camera placement, rig above or below the water (mean ± std over seeds):
 {per_camera}
 
 By viewpoint, the rig's mean pitch as scene.json records it (as above): from above, toward the horizon or
-looking down; from below, up at the surface, ahead, or down at the floor:
+looking down; from below, up at the surface, ahead, or down at the floor. A group whose truth holds no virtual
+pixel (the floor seen from below, when the frame's top edge is under the horizontal) has no IoU to give but 0
+or n/a; its cell gives the share of its pixels called virtual instead (mean ± std over seeds):
 
 {per_view}
 
@@ -768,7 +779,12 @@ def _condition_table(summaries: list[dict], group: str) -> str:
 
 
 def _breakdown(groups: dict, name: str) -> str:
-    return _mean_std(groups[name]) if name in groups else "—"
+    """The group's IoU; for a group with no virtual pixel, the share of its pixels called virtual instead."""
+    if name not in groups:
+        return "—"
+    if groups[name].get("virtual_pixels") == 0:
+        return f"none virtual: {_mean_std(groups[name]['false_positive_rate'])}% called virtual"
+    return _mean_std(groups[name])
 
 
 def _plot(summaries: list[dict], path: Path) -> None:

@@ -347,6 +347,34 @@ def test_breakdowns_by_wave_height_and_environment_pool_each_groups_pixels_per_s
     assert f"{100 * glassy['mean']:.2f} ± {100 * glassy['std']:.2f}" in _row_of(text, "MARVIS", 5)  # after the view table
 
 
+def test_a_view_group_without_virtual_pixels_reports_the_share_called_virtual_not_an_iou(plan_file, tmp_path):
+    rng = np.random.default_rng(5)
+    in_domain, unseen = _counts(rng, 2, 4), _counts(rng, 2, 4)
+    floor = (2, 3)  # the floor seen from below: the truth has no virtual pixel, the model calls some virtual
+    for seed in (0, 1):
+        for i in floor:
+            in_domain[seed][i] = [0, rng.integers(0, 5000), 0, 0]
+            in_domain[seed][i][3] = 10_000 - in_domain[seed][i][1]
+    views = [("above", 5.0), ("below", -30.0), ("below", 40.0), ("below", 20.0)]
+    results = [_result("MARVIS", seed, in_domain[seed], unseen[seed]) for seed in (0, 1)]
+    for result in results:
+        for part in ("in_domain", "unseen"):
+            for row, (camera, pitch) in zip(result[f"{part}_per_sequence"], views, strict=True):
+                row |= {"camera": camera, "pitch_deg": pitch}
+    summary = summarize(read_plan(plan_file), [results])[0]
+    group = summary["in_domain_per_view"]["below, down >15 deg"]
+    called = [sum(in_domain[seed][i][1] for i in floor) / 20_000 for seed in (0, 1)]  # false positives / real pixels
+    assert group["virtual_pixels"] == 0 and group["sequences"] == 2
+    assert group["mean"] == 0.0  # what IoU gives: any false positive makes it 0, none makes it undefined
+    assert group["false_positive_rate"]["mean"] == pytest.approx(np.mean(called))
+    assert group["false_positive_rate"]["std"] == pytest.approx(np.std(called, ddof=1))
+    assert summary["unseen_per_view"]["below, down >15 deg"]["virtual_pixels"] > 0
+    doc = tmp_path / "docs" / "results.md"
+    write_report(read_plan(plan_file), "0" * 64, [summary], doc)
+    cell = f"none virtual: {100 * np.mean(called):.2f} ± {100 * np.std(called, ddof=1):.2f}% called virtual"
+    assert cell in _row_of(doc.read_text(), "MARVIS", 4)  # the view table
+
+
 def test_other_scorings_are_added_to_finished_runs_without_training_and_match_marvis_eval(plan_file, tmp_path):
     out, doc = tmp_path / "runs", tmp_path / "docs" / "results.md"
     first = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
