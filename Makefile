@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra results-randomized results-recipe results-val clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -98,6 +98,11 @@ results-recipe: dataset-randomized
 # The recipe rows again, chosen on the 10-sequence val split (configs/results_val.toml): docs/results_val.md.
 results-val: dataset-randomized
 	$(BIN)/marvis results --config configs/results_val.toml --out runs/results_recipe --doc docs/results_val.md
+
+# MARVIS on the set as auto exposure renders it (configs/results_exposure.toml): docs/results_exposure.md.
+results-exposure: dataset-randomized
+	$(BIN)/marvis results --config configs/results_exposure.toml --out runs/results_exposure \
+		--doc docs/results_exposure.md
 
 clean:
 	rm -rf $(VENV) data runs

@@ -210,6 +210,14 @@ def _build_parser() -> argparse.ArgumentParser:
     results.add_argument("--doc", type=Path, default=Path("docs/results.md"), help="the Markdown report")
     results.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
     results.add_argument("--retime", action="store_true", help="measure the CPU speed of finished runs again")
+
+    compare = commands.add_parser(
+        "compare", help="one run of two `marvis results` reports on the same sequences: paired IoU differences"
+    )
+    compare.add_argument("report", type=Path, help="a `marvis results` JSON (written beside its doc)")
+    compare.add_argument("--baseline", type=Path, required=True, help="the report it is compared with")
+    compare.add_argument("--run", default="MARVIS", help="the run's name in the report (default MARVIS)")
+    compare.add_argument("--baseline-run", help="the run's name in the baseline (default: --run)")
     return parser
 
 
@@ -456,12 +464,24 @@ def _results(args) -> int:
     return 0
 
 
+def _compare(args) -> int:
+    from marvis.compare import compare, comparison_table, run_seeds
+
+    seeds = run_seeds(args.report, args.run)
+    baseline = run_seeds(args.baseline, args.baseline_run or args.run)
+    print(f"{args.run} in {args.report} ({len(seeds)} seeds) against {args.baseline_run or args.run} in "
+          f"{args.baseline} ({len(baseline)} seeds): seed means of micro IoU (%), the difference with its 95% "
+          "bootstrap interval over test sequences, n.s. where it holds 0")
+    print(comparison_table(compare(seeds, baseline)))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     handlers = {
         "train": _train, "train-flow": _train_flow, "flow-eval": _flow_eval, "eval": _eval, "predict": _predict,
         "bench": _bench, "export": _export, "pack": _pack,
-        "results": _results,
+        "results": _results, "compare": _compare,
     }  # fmt: skip
     try:
         return handlers[args.command](args)

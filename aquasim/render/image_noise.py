@@ -1,5 +1,6 @@
 """What the camera does to the rendered 8-bit colour image: exposure, white balance, a physical sensor's noise
-(photon shot noise, read noise, row noise), the paper's Gaussian and uniform noise, and JPEG compression."""
+(photon shot noise, read noise, row noise), the paper's Gaussian and uniform noise, and JPEG compression; and
+the auto exposure's metering rule, which the renderer applies to the scene-linear image before it is encoded."""
 
 from __future__ import annotations
 
@@ -9,6 +10,22 @@ import numpy as np
 from aquasim.scene.description import ImageNoise
 
 IDENTITY = ImageNoise()
+#: Auto exposure brings a frame's log-average luminance (Reinhard's key of the scene) to middle grey.
+MIDDLE_GREY = 0.18
+#: Added to every luminance before its log, so that black pixels do not send the log-average to zero.
+LOG_FLOOR = 1e-6
+
+
+def log_average_luminance(linear_rgb: np.ndarray) -> float:
+    """exp(mean(log(floor + Y))) of a scene-linear (H, W, 3) image, Y its Rec. 709 luminance: what average
+    metering reads; a small bright sky does not darken the water as much as under a plain mean."""
+    luminance = linear_rgb[..., :3] @ np.array([0.2126, 0.7152, 0.0722])
+    return float(np.exp(np.mean(np.log(LOG_FLOOR + np.maximum(luminance, 0.0)))))
+
+
+def auto_exposure_ev(luminance: float, limit_ev: float) -> float:
+    """The exposure, in stops, that brings a metered log-average luminance to middle grey, within +-limit_ev."""
+    return float(np.clip(np.log2(MIDDLE_GREY / max(luminance, LOG_FLOOR)), -limit_ev, limit_ev))
 
 
 def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:

@@ -181,7 +181,7 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
     wanted = range(desc.n_frames) if frames is None else frames
     todo = [i for i in wanted if not frame_done(root, frame_files(seq_id, i, optional))]
     if todo:
-        from aquasim.render.blender import blender_version, build_scene, render_stereo
+        from aquasim.render.blender import auto_expose, blender_version, build_scene, render_stereo
 
         for stale in seq_dir.rglob(".*.tmp*"):  # a killed run's half-written files, never under final names
             stale.unlink()
@@ -191,6 +191,9 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
                                                for o in desc.objects))
         summary = as_built.summary() | {"aquasim": __version__, "blender": blender_version(),
                                         "render_settings": asdict(settings)}
+        if desc.noise.auto_exposure_limit_ev > 0:  # metered on frame 0 by every worker alike: Cycles is seeded
+            luminance = auto_expose(built, desc.noise.auto_exposure_limit_ev, desc.seed, seq_dir / "blender.log")
+            summary["auto_exposure"] = {"metered_luminance": luminance, "exposure_ev": built.exposure_ev}
         write_json(seq_dir / "scene.json", summary)
         write_text(seq_dir / "calib.yaml", calibration_yaml(rig, T_cam0_imu))
         _write_sensor_streams(desc, seq_dir)

@@ -123,7 +123,7 @@ class Environment:
 
 @dataclass(frozen=True)
 class ImageNoise:
-    """What the camera does to the rendered image: exposure and white balance, photon shot noise, read and row
+    """What the camera does to the rendered image: auto exposure, exposure and white balance, photon shot noise, read and row
     noise (in electrons, for a sensor whose full well is full_well_e), Gaussian and uniform noise (in 8-bit
     levels) and a JPEG round trip. The defaults change nothing."""
 
@@ -133,6 +133,9 @@ class ImageNoise:
     read_noise_e: float = 0.0  # per pixel and channel
     row_noise_e: float = 0.0  # one offset per row and channel (a rolling readout's banding)
     exposure_ev: float = 0.0  # the image's linear values x 2**exposure_ev before the sensor
+    # > 0: the camera meters frame 0 and sets the render's exposure so that its log-average luminance is middle
+    # grey, by at most this many stops either way (the exposure times and gains it has); 0 keeps a fixed exposure
+    auto_exposure_limit_ev: float = 0.0
     white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0)  # per-channel gain on the linear values
     jpeg_quality: int = 0  # 1..100 compresses and decodes the colour image (the files stay PNG); 0 does not
 

@@ -67,7 +67,8 @@ SCHEMA: dict[str, dict[str, object]] = {
     "materials": {"value_jitter": "range", "roughness_jitter": "range", "pattern_strength": "range",
                   "pattern_scale_m": "range"},
     "noise": {"gaussian_sigma": "range", "uniform_amplitude": "range", "full_well_e": "range", "read_noise_e": "range",
-              "row_noise_e": "range", "exposure_ev": "range", "white_balance": "gains", "jpeg_quality": "count"},
+              "row_noise_e": "range", "exposure_ev": "range", "auto_exposure_limit_ev": "range",
+              "white_balance": "gains", "jpeg_quality": "count"},
     "imu": {"grade": tuple(GRADES), "rate_hz": "int"},
     "rig": {"camera": SCENE_CAMERA_CHOICES, "fov_deg": "range", "baseline_m": "range", "fps": "range",
             "above_height_m": "range", "above_pitch_deg": "range", "below_depth_m": "range",
@@ -83,7 +84,8 @@ BOUNDS = {("environment", "exposure_ev"): (-10.0, 10.0), ("environment", "satura
     ("materials", "value_jitter"): (0.0, 4.0), ("materials", "roughness_jitter"): (-1.0, 1.0),
     ("materials", "pattern_strength"): (0.0, 1.0), ("materials", "pattern_scale_m"): (0.001, 100.0),
     ("noise", "full_well_e"): (0.0, 1e7), ("noise", "read_noise_e"): (0.0, 1e4), ("noise", "row_noise_e"): (0.0, 1e4),
-    ("noise", "exposure_ev"): (-10.0, 10.0), ("noise", "jpeg_quality"): (0, 100), ("rig", "shutter"): (0.0, 1.0),
+    ("noise", "exposure_ev"): (-10.0, 10.0), ("noise", "auto_exposure_limit_ev"): (0.0, 16.0),
+    ("noise", "jpeg_quality"): (0, 100), ("rig", "shutter"): (0.0, 1.0),
     ("rig", "k1"): (-1.0, 1.0), ("rig", "k2"): (-1.0, 1.0), ("rig", "p1"): (-0.05, 0.05), ("rig", "p2"): (-0.05, 0.05)}
 #: The [rig] keys of the lens: OpenCV's radial-tangential coefficients, in calib.yaml's order.
 LENS_KEYS = ("k1", "k2", "p1", "p2")
@@ -481,6 +483,7 @@ def _sensor(draw, noise: ImageNoise) -> ImageNoise:
         read_noise_e=draw("noise", "read_noise_e", defaults.read_noise_e),
         row_noise_e=draw("noise", "row_noise_e", defaults.row_noise_e),
         exposure_ev=draw("noise", "exposure_ev", defaults.exposure_ev),
+        auto_exposure_limit_ev=draw("noise", "auto_exposure_limit_ev", defaults.auto_exposure_limit_ev),
         white_balance=tuple(draw("noise", "white_balance", list(defaults.white_balance))),
         jpeg_quality=draw("noise", "jpeg_quality", defaults.jpeg_quality),
     )

@@ -375,6 +375,44 @@ def test_a_view_group_without_virtual_pixels_reports_the_share_called_virtual_no
     assert cell in _row_of(doc.read_text(), "MARVIS", 4)  # the view table
 
 
+def test_compare_pairs_one_run_of_two_reports_on_their_sequences_and_refuses_other_sequences(tmp_path):
+    rng = np.random.default_rng(11)
+    better, worse = (_counts(rng, 3, 6, quality) for quality in (0.85, 0.5))
+    unseen = _counts(rng, 3, 6)
+    reports = {}
+    for name, in_domain in (("better", better), ("worse", worse)):
+        seeds = [_result("MARVIS", seed, in_domain[seed], unseen[seed]) for seed in range(3)]
+        reports[name] = tmp_path / f"{name}.json"
+        reports[name].write_text(json.dumps([{"name": "MARVIS", "per_seed": seeds}]))
+    done = subprocess.run([sys.executable, "-m", "marvis.cli", "compare", str(reports["better"]), "--baseline",
+                           str(reports["worse"])], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+
+    def seed_mean_iou(counts, members):  # each seed's micro IoU over the members' pixels, then the mean
+        return np.mean([sum((PixelCounts(*map(int, counts[s][i])) for i in members), PixelCounts()).iou()
+                        for s in range(3)])
+
+    rows = {line.split(" | ")[1]: line for line in done.stdout.splitlines() if line.startswith("| in-domain |")}
+    everything = seed_mean_iou(better, range(6)) - seed_mean_iou(worse, range(6))
+    assert f"| {100 * seed_mean_iou(better, range(6)):.2f} | {100 * seed_mean_iou(worse, range(6)):.2f} | " \
+           f"{100 * everything:+.2f} [" in rows["all"]  # 35 points on 6 sequences: no "n.s."
+    below = seed_mean_iou(better, (1, 3, 5)) - seed_mean_iou(worse, (1, 3, 5))  # odd sequences are from below
+    assert f"| camera below | 3 | {100 * seed_mean_iou(better, (1, 3, 5)):.2f} |" in rows["camera below"]
+    assert f"{100 * below:+.2f} [" in rows["camera below"]
+    unseen_rows = [line for line in done.stdout.splitlines() if line.startswith("| unseen | all |")]
+    assert unseen_rows and "+0.00" in unseen_rows[0] and "n.s." in unseen_rows[0]  # the same counts on both sides
+    other = json.loads(reports["worse"].read_text())
+    for result in other[0]["per_seed"]:
+        result["in_domain_per_sequence"][0]["id"] = "harbor/seq_0099"
+    reports["worse"].write_text(json.dumps(other))
+    refused = subprocess.run([sys.executable, "-m", "marvis.cli", "compare", str(reports["better"]), "--baseline",
+                              str(reports["worse"])], capture_output=True, text=True, cwd=tmp_path)
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert refused.stderr.strip().splitlines() == [
+        "marvis: error: the two reports scored other in-domain sequences (6 and 6, 2 not in both); compare runs of "
+        "one plan's sequences"]
+
+
 def test_other_scorings_are_added_to_finished_runs_without_training_and_match_marvis_eval(plan_file, tmp_path):
     out, doc = tmp_path / "runs", tmp_path / "docs" / "results.md"
     first = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)

@@ -2,7 +2,7 @@
 
 `build_scene` turns a SceneDescription into Blender state; `render_stereo`
 renders both cameras of the rig at one frame (`render_view` one camera) and
-returns their passes as numpy arrays. The
+returns their passes as numpy arrays; `auto_expose` meters a sequence's exposure. The
 layer knows nothing of the dataset layout and makes no random choice.
 """
 
@@ -17,6 +17,7 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
 
 from aquasim.render.blender.build import BuiltScene, build_scene  # noqa: E402
 from aquasim.render.blender.device import select_device  # noqa: E402
-from aquasim.render.blender.render import blender_version, render_stereo, render_view  # noqa: E402
+from aquasim.render.blender.render import auto_expose, blender_version, render_stereo, render_view  # noqa: E402
 
-__all__ = ["BuiltScene", "build_scene", "render_stereo", "render_view", "blender_version", "select_device"]
+__all__ = ["BuiltScene", "auto_expose", "build_scene", "render_stereo", "render_view", "blender_version",
+           "select_device"]

@@ -48,6 +48,7 @@ class BuiltScene:
     sun: bpy.types.Object
     compute_device: str  # 'CPU' or the Cycles GPU backend in use
     shutter: float = 0.0  # the colour image's motion blur: the fraction of a frame the shutter is open
+    exposure_ev: float = 0.0  # the colour image's film exposure, in stops (auto_expose meters it)
 
 
 #: The rig's cameras are CAMERA_BASE_NAME + index: multiview renders find each view's camera by that suffix.

@@ -24,6 +24,7 @@ import numpy as np
 from aquasim.contract.files import read_exr
 from aquasim.render.blender.build import CAMERA_BASE_NAME, BuiltScene, blender_frame
 from aquasim.render.blender.device import blender_output_to
+from aquasim.render.image_noise import auto_exposure_ev, log_average_luminance
 from aquasim.render.settings import RenderSettings
 
 PASS_CHANNELS = {
@@ -31,6 +32,11 @@ PASS_CHANNELS = {
     "vector": ["ViewLayer.Vector.X", "ViewLayer.Vector.Y", "ViewLayer.Vector.Z", "ViewLayer.Vector.W"],
     "object_index": ["ViewLayer.Object Index.X"],
 }
+
+
+#: The auto exposure's metering render: a quarter of the frame's width and height, a few samples.
+METERING_PERCENT = 25
+METERING_SAMPLES = 4
 
 
 def blender_version() -> str:
@@ -160,10 +166,35 @@ def configure_colour_render(built: BuiltScene, seed: int, region: tuple[int, int
         scene.render.engine = "BLENDER_EEVEE"
         scene.eevee.taa_render_samples = settings.samples
     scene.cycles.filter_width = 1.5  # Blender's default pixel filter for the colour image
+    scene.view_settings.exposure = built.exposure_ev  # on the scene-linear image, before the view transform
     if built.shutter > 0:  # the rig's motion during the exposure, centred on the frame's time (the ground truth's)
         scene.render.use_motion_blur = True
         scene.render.motion_blur_position = "CENTER"
         scene.render.motion_blur_shutter = built.shutter
+
+
+def auto_expose(built: BuiltScene, limit_ev: float, seed: int, log_path: Path) -> float:
+    """Meter as a camera's auto exposure does, once per sequence: render frame 0 of the first camera at
+    METERING_PERCENT of its size and METERING_SAMPLES samples at most, undenoised, read its scene-linear colour,
+    and set the film exposure of every later colour render of `built` (auto_exposure_ev of the log-average
+    luminance, within +-limit_ev). Returns that luminance. The ground truth does not depend on it."""
+    scene, settings = built.scene, built.settings
+    use_views(built, (0,))
+    scene.frame_set(blender_frame(0))
+    with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, blender_output_to(log_path):
+        configure_colour_render(built, seed)
+        if settings.engine == "cycles":
+            scene.cycles.samples = min(settings.samples, METERING_SAMPLES)
+            scene.cycles.use_denoising = False
+        scene.render.resolution_percentage = METERING_PERCENT
+        try:
+            channels = read_exr(_render_stills(built, (0,), Path(scratch) / "meter", "exr")[0])
+        finally:
+            scene.render.resolution_percentage = 100
+    linear = np.stack([channels[f"ViewLayer.Combined.{c}"] for c in "RGB"], axis=-1)
+    luminance = log_average_luminance(linear)
+    built.exposure_ev = auto_exposure_ev(luminance, limit_ev)
+    return luminance
 
 
 def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path: Path,

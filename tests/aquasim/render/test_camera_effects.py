@@ -1,18 +1,31 @@
 """The camera model: sensor noise recovered from flat targets (photon transfer), exposure, white balance and
-JPEG on the image alone; motion blur on real renders, with the ground truth still at the shutter's centre."""
+JPEG on the image alone; motion blur on real renders, with the ground truth still at the shutter's centre; auto
+exposure that undoes a change of the light, with the ground truth untouched."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.stats import gmean
 
-from aquasim.render.image_noise import add_image_noise, linear_to_srgb, srgb_to_linear
+from aquasim.render.image_noise import (
+    LOG_FLOOR,
+    MIDDLE_GREY,
+    add_image_noise,
+    auto_exposure_ev,
+    linear_to_srgb,
+    log_average_luminance,
+    srgb_to_linear,
+)
+from aquasim.render.jobs import render_sequence
 from aquasim.render.settings import RenderSettings
 from aquasim.scene.camera import look_at
 from aquasim.scene.description import ImageNoise, Material, SceneDescription, Water
 from aquasim.scene.objects import make_object
+from aquasim.scene.spec import load_scene, sample_scene
 from tests.aquasim.helpers import intrinsics, read_frame, stereo_poses
 
 
@@ -102,3 +115,50 @@ def test_the_sensor_reaches_the_written_frames_and_leaves_the_masks_alone(render
         return np.diff(frame["rgb"][:8].astype(float), axis=1).std()
 
     assert grain(sensed) > 2 * grain(clean)
+
+
+def test_auto_exposure_brings_the_log_average_luminance_to_middle_grey_within_its_limit():
+    rng = np.random.default_rng(2)
+    linear = rng.uniform(0.0, 0.05, size=(36, 64, 3))
+    luminance = 0.2126 * linear[..., 0] + 0.7152 * linear[..., 1] + 0.0722 * linear[..., 2]
+    assert log_average_luminance(linear) == pytest.approx(gmean(LOG_FLOOR + luminance.ravel()), rel=1e-9)
+    key = log_average_luminance(linear)
+    assert key * 2 ** auto_exposure_ev(key, 16.0) == pytest.approx(MIDDLE_GREY)
+    assert auto_exposure_ev(MIDDLE_GREY / 2**9, 6.0) == 6.0  # a camera out of gain stays dark
+    assert auto_exposure_ev(MIDDLE_GREY * 2**9, 6.0) == -6.0
+    assert auto_exposure_ev(0.0, 4.0) == 4.0  # black: as far as it goes
+
+
+@pytest.mark.render
+def test_auto_exposure_undoes_halving_the_light_and_leaves_the_ground_truth_alone(tmp_path):
+    """A dusk lake seen from below, its sun, sky and photographed map halved: the metered luminance halves, the
+    exposure rises one stop, and the frames match the unhalved ones; a fixed exposure keeps them dark."""
+    settings = RenderSettings(width=64, height=36, samples=4, denoise=False, max_bounces=4, transmission_bounces=4)
+    desc = sample_scene(load_scene("lake_dusk"), 3, 2, 64, 36, "below")
+    assert desc.environment.is_hdri and desc.noise.auto_exposure_limit_ev == 0.0
+    frames, metered = {}, {}
+    for name, limit, scale in (("fixed", 0.0, 1.0), ("auto", 8.0, 1.0), ("halved", 8.0, 0.5)):
+        light = replace(desc.light, sun_strength=scale * desc.light.sun_strength,
+                        sky_strength=scale * desc.light.sky_strength)
+        environment = replace(desc.environment, exposure_ev=desc.environment.exposure_ev + np.log2(scale))
+        noise = replace(desc.noise, auto_exposure_limit_ev=limit)
+        render_sequence(replace(desc, name=name, light=light, environment=environment, noise=noise), settings,
+                        tmp_path, f"{name}/seq_0000", "test")
+        frames[name] = read_frame(tmp_path, f"{name}/seq_0000", frame=1)
+        metered[name] = json.loads((tmp_path / name / "seq_0000" / "scene.json").read_text()).get("auto_exposure")
+    assert metered["fixed"] is None
+    assert metered["halved"]["metered_luminance"] == pytest.approx(metered["auto"]["metered_luminance"] / 2,
+                                                                   rel=1e-3)
+    assert metered["halved"]["exposure_ev"] == pytest.approx(metered["auto"]["exposure_ev"] + 1.0, abs=1e-3)
+    assert 0.0 < metered["auto"]["exposure_ev"] < 8.0
+    auto, halved, fixed = frames["auto"], frames["halved"], frames["fixed"]
+    assert np.abs(auto["rgb"].astype(int) - halved["rgb"]).mean() < 0.5
+    assert auto["rgb"].mean() > 2 * fixed["rgb"].mean()
+    for layer in ("labels", "mask", "depth", "flow"):
+        np.testing.assert_array_equal(auto[layer], fixed[layer])
+    # A worker that renders only frame 1 meters frame 0 all the same: the sequence has one exposure.
+    render_sequence(replace(desc, name="auto", noise=replace(desc.noise, auto_exposure_limit_ev=8.0)), settings,
+                    tmp_path / "worker", "auto/seq_0000", "test", frames=range(1, 2))
+    worker = json.loads((tmp_path / "worker" / "auto" / "seq_0000" / "scene.json").read_text())["auto_exposure"]
+    assert worker == metered["auto"]
+    np.testing.assert_array_equal(read_frame(tmp_path / "worker", "auto/seq_0000", frame=1)["rgb"], auto["rgb"])
