@@ -3,9 +3,10 @@
 Run: .venv/bin/python bench/camera_effects.py [--resolution 480x270] [--figure docs/images/camera_effects.png]
 
 One harbor sequence (seed 4, the preview preset) rendered through the render job (render_sequence, as
-`aquasim render` does) five times: clean (a pinhole, no sensor, no blur), then with each effect alone
+`aquasim render` does) six times: clean (a pinhole, no sensor, no blur), then with each effect alone
 (the sensor: exposure, white balance, shot, read and row noise and JPEG; motion blur over half a frame;
-a barrel lens), then all three. Frame 0 is rendered first (kernels, caches), then frame 1 is timed the
+a barrel lens; auto exposure, whose metering render every worker's share of a sequence pays once), then the
+first three together. Frame 0 is rendered first (kernels, caches), then frame 1 is timed the
 way a worker renders it, scene build included (the same for every variant but the lens's larger render).
 Prints seconds per stereo frame and the ratio to clean; the figure shows frame 1 of cam0 of each.
 """
@@ -38,6 +39,7 @@ def variants(desc):
     clean = replace(desc, noise=ImageNoise(), shutter=0.0, distortion=(PINHOLE, PINHOLE))
     return {"clean": clean, "sensor": replace(clean, noise=SENSOR), "motion blur": replace(clean, shutter=0.5),
             "lens": replace(clean, distortion=(LENS, LENS)),
+            "auto exposure": replace(clean, noise=ImageNoise(auto_exposure_limit_ev=8.0)),
             "all three": replace(clean, noise=SENSOR, shutter=0.5, distortion=(LENS, LENS))}
 
 

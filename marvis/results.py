@@ -193,9 +193,11 @@ def _write_json(path: Path, value) -> None:
     write_text(path, json.dumps(value, indent=2) + "\n")
 
 
-def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, retime: bool = False) -> dict:
+def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, retime: bool = False,
+            manifest_sha256: str | None = None) -> dict:
     """Train (or resume) one run with one seed, score it in-domain and unseen-domain with every test sequence's
-    pixel counts, time it; result.json holds the outcome."""
+    pixel counts, time it; result.json holds the outcome. A finished run trained on another build of the dataset
+    (its manifest differs from manifest_sha256) is refused, not reported under the new build's name."""
     config = plan.config(run, out, seed)
     run_dir = Path(config.out)
     result_path = run_dir / "result.json"
@@ -203,6 +205,7 @@ def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, ret
     if result_path.is_file():
         result = json.loads(result_path.read_text())
         if same_train_config(result.get("train_config"), wanted):
+            _check_same_build(result, run_dir, manifest_sha256, plan.dataset)
             if retime:
                 network, settings, _ = load_model(run_dir / "best.pt")
                 result["cpu"] = cpu_fps(network, settings, *plan.fps_resolution, plan.fps_frames)
@@ -244,11 +247,27 @@ def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, ret
         },
         "cpu": cpu_fps(network, settings, *plan.fps_resolution, plan.fps_frames),
         "train_config": wanted,
+        "dataset_manifest_sha256": payload["dataset_manifest_sha256"],
         "wall_seconds": time.perf_counter() - started,
     })
     _add_other_scorings(plan, config, run_dir, result, device)
     _write_json(result_path, result)
     return result
+
+
+def _check_same_build(result: dict, run_dir: Path, manifest_sha256: str | None, dataset: str) -> None:
+    """Refuse a finished run whose training data was another build of the plan's dataset (the manifest records
+    every file, so a rebuilt set with other images has another hash); older result.json files name it in best.pt."""
+    if manifest_sha256 is None:
+        return
+    trained_on = result.get("dataset_manifest_sha256")
+    if trained_on is None:
+        trained_on = read_checkpoint(run_dir / "best.pt")["dataset_manifest_sha256"]
+    if list(trained_on) != [manifest_sha256]:
+        raise MarvisError(
+            f"{run_dir} was trained on another build of {dataset} (manifest {trained_on[0][:16]}, now "
+            f"{manifest_sha256[:16]}); give this plan another --out, or move the old runs away to retrain them"
+        )
 
 
 def same_train_config(saved: dict | None, wanted: dict) -> bool:
@@ -323,7 +342,7 @@ def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", re
     for index, (run, seed) in enumerate(jobs, start=1):
         label = f"[{index}/{len(jobs)}] {run['name']} seed {seed}"
         print(label, file=sys.stderr, flush=True)
-        result = run_one(plan, run, seed, out, device, retime)
+        result = run_one(plan, run, seed, out, device, retime, dataset.manifest_sha256)
         done[run["name"]].append(result)
         elapsed = time.perf_counter() - started
         remaining = elapsed / index * (len(jobs) - index)

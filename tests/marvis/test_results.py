@@ -2,6 +2,7 @@
 report mean and std over seeds with bootstrap intervals over test sequences, resume; the statistics on hand-made
 counts."""
 
+import hashlib
 import json
 import re
 import subprocess
@@ -69,6 +70,7 @@ def _row_of(text: str, name: str, table: int = 0) -> str:
 
 def test_results_train_every_run_per_seed_report_mean_std_and_a_rerun_skips_them(plan_file, tmp_path):
     out, doc = tmp_path / "runs", tmp_path / "docs" / "results.md"
+    manifest_bytes = (tmp_path / "data" / "manifest.json").read_bytes()
     done = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = json.loads((out / "results.json").read_text())
@@ -133,6 +135,21 @@ def test_results_train_every_run_per_seed_report_mean_std_and_a_rerun_skips_them
     after = json.loads((out / "results.json").read_text())
     assert [r["cpu_fps"] for r in after] != [r["cpu_fps"] for r in results]
     assert [r["unseen"] for r in after] == [r["unseen"] for r in results]
+    # A rebuilt dataset (another manifest) is not reported with the old build's runs, nor are older result.json
+    # files without the manifest's hash (best.pt names it).
+    manifest = tmp_path / "data" / "manifest.json"
+    manifest.write_text(json.dumps(json.loads(manifest.read_text()), indent=1))
+    first = out / "marvis" / "seed_0" / "result.json"  # the plan's first job
+    older = json.loads(first.read_text())
+    assert older.pop("dataset_manifest_sha256") == [hashlib.sha256(manifest_bytes).hexdigest()]
+    first.write_text(json.dumps(older))
+    refused = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert refused.stderr.strip().splitlines()[-1] == (
+        f"marvis: error: {out / 'marvis' / 'seed_0'} was trained on another build of {tmp_path / 'data'} (manifest "
+        f"{hashlib.sha256(manifest_bytes).hexdigest()[:16]}, now {hashlib.sha256(manifest.read_bytes()).hexdigest()[:16]}); "
+        "give this plan another --out, or move the old runs away to retrain them")
+    assert "epoch 1/1" not in refused.stderr
 
 
 @pytest.mark.parametrize(
