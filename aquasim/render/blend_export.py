@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 from aquasim.contract.output_file import check_output_file
@@ -21,8 +22,12 @@ def export_blend(job: RenderJob, out: Path, overwrite: bool = False) -> Path:
     """Build the job's first sequence in Blender and save it as out (a .blend); return its path."""
     out = check_output_file(out, ".blend", overwrite)
     desc = job_sequence(job)
-    from aquasim.render.blender import build_scene
+    from aquasim.render.blender import auto_expose, build_scene
     from aquasim.render.blender.blend_file import save_blend
 
-    save_blend(build_scene(desc, job.settings), desc, out)
+    built = build_scene(desc, job.settings)
+    if desc.noise.auto_exposure_limit_ev > 0:  # the film exposure the sequence renders with, metered as it is
+        with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch:
+            auto_expose(built, desc.noise.auto_exposure_limit_ev, desc.seed, Path(scratch) / "blender.log")
+    save_blend(built, desc, out)
     return out
