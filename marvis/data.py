@@ -57,6 +57,9 @@ class DatasetIndex:
     manifest_sha256: str
     sequences: tuple[SequenceEntry, ...]
     command: str = ""  # the command that wrote the dataset, as its manifest records it
+    # sha256 of the manifest and every sequence's scene.json: the manifest lists files, not what they hold, so two
+    # builds of one config with other render or camera settings share a manifest; scene.json records those
+    build_sha256: str = ""
 
     def path(self, relative: str) -> Path:
         return self.root / relative
@@ -131,7 +134,10 @@ def read_manifest(root: str | Path) -> DatasetIndex:
         more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
         raise MarvisError(f"{manifest_path}: {problems[0]}{more}; see DATA_CONTRACT.md")
     sequences = []
+    build = hashlib.sha256(raw)
     for entry in manifest["sequences"]:
+        scene_file = root / entry["files"]["scene"]
+        build.update(scene_file.read_bytes() if scene_file.is_file() else f"no {entry['files']['scene']}".encode())
         sequences.append(
             SequenceEntry(
                 id=entry["id"],
@@ -144,7 +150,7 @@ def read_manifest(root: str | Path) -> DatasetIndex:
             )
         )
     return DatasetIndex(root=root, manifest_sha256=hashlib.sha256(raw).hexdigest(), sequences=tuple(sequences),
-                        command=manifest.get("generator", {}).get("command", ""))
+                        command=manifest.get("generator", {}).get("command", ""), build_sha256=build.hexdigest())
 
 
 def parse_resolution(text: str, what: str = "resolution") -> tuple[int, int]:
@@ -484,7 +490,7 @@ class MarvisSamples(torch.utils.data.Dataset):
         dataset_index, sequence_index, t = self.items[index]
         dataset = self.datasets[dataset_index]
         name = dataset.sequences[sequence_index].id.replace("/", "__")
-        return self.cache_root / self.settings_key / dataset.manifest_sha256[:16] / f"{name}_{t:06d}.npz"
+        return self.cache_root / self.settings_key / dataset.build_sha256[:16] / f"{name}_{t:06d}.npz"
 
     def features(self, index: int) -> dict:
         """The sample's cached arrays, computed and written on first use."""

@@ -34,7 +34,7 @@ from marvis import __version__
 from marvis.bench import CPU, synthetic_sequence, time_pipeline
 from marvis.checkpoint import load_model, read_checkpoint
 from marvis.config import read_toml
-from marvis.data import parse_resolution, read_manifest
+from marvis.data import DatasetIndex, parse_resolution, read_manifest
 from marvis.errors import MarvisError
 from marvis.evaluate import evaluate, finite
 from marvis.files import atomic_path, write_text
@@ -194,10 +194,10 @@ def _write_json(path: Path, value) -> None:
 
 
 def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, retime: bool = False,
-            manifest_sha256: str | None = None) -> dict:
+            dataset: DatasetIndex | None = None) -> dict:
     """Train (or resume) one run with one seed, score it in-domain and unseen-domain with every test sequence's
-    pixel counts, time it; result.json holds the outcome. A finished run trained on another build of the dataset
-    (its manifest differs from manifest_sha256) is refused, not reported under the new build's name."""
+    pixel counts, time it; result.json holds the outcome. A finished run trained on another build of `dataset`
+    (another manifest or scene.json files) is refused, not reported under the new build's name."""
     config = plan.config(run, out, seed)
     run_dir = Path(config.out)
     result_path = run_dir / "result.json"
@@ -205,7 +205,7 @@ def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, ret
     if result_path.is_file():
         result = json.loads(result_path.read_text())
         if same_train_config(result.get("train_config"), wanted):
-            _check_same_build(result, run_dir, manifest_sha256, plan.dataset)
+            _check_same_build(result, run_dir, dataset)
             if retime:
                 network, settings, _ = load_model(run_dir / "best.pt")
                 result["cpu"] = cpu_fps(network, settings, *plan.fps_resolution, plan.fps_frames)
@@ -248,6 +248,7 @@ def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, ret
         "cpu": cpu_fps(network, settings, *plan.fps_resolution, plan.fps_frames),
         "train_config": wanted,
         "dataset_manifest_sha256": payload["dataset_manifest_sha256"],
+        "dataset_build_sha256": payload["dataset_build_sha256"],
         "wall_seconds": time.perf_counter() - started,
     })
     _add_other_scorings(plan, config, run_dir, result, device)
@@ -255,18 +256,19 @@ def run_one(plan: ResultsPlan, run: dict, seed: int, out: Path, device: str, ret
     return result
 
 
-def _check_same_build(result: dict, run_dir: Path, manifest_sha256: str | None, dataset: str) -> None:
-    """Refuse a finished run whose training data was another build of the plan's dataset (the manifest records
-    every file, so a rebuilt set with other images has another hash); older result.json files name it in best.pt."""
-    if manifest_sha256 is None:
+def _check_same_build(result: dict, run_dir: Path, dataset: DatasetIndex | None) -> None:
+    """Refuse a finished run whose training data was another build of the plan's dataset: its manifest or, where
+    result.json or best.pt records it, its build hash (manifest and scene.json files) differs. Runs from before
+    the build hash can only be checked by their manifest."""
+    if dataset is None:
         return
-    trained_on = result.get("dataset_manifest_sha256")
-    if trained_on is None:
-        trained_on = read_checkpoint(run_dir / "best.pt")["dataset_manifest_sha256"]
-    if list(trained_on) != [manifest_sha256]:
+    recorded = result if "dataset_manifest_sha256" in result else read_checkpoint(run_dir / "best.pt")
+    manifest, build = recorded["dataset_manifest_sha256"], recorded.get("dataset_build_sha256")
+    if list(manifest) != [dataset.manifest_sha256] or (build is not None and list(build) != [dataset.build_sha256]):
+        what = "manifest differs" if list(manifest) != [dataset.manifest_sha256] else "scene.json files differ"
         raise MarvisError(
-            f"{run_dir} was trained on another build of {dataset} (manifest {trained_on[0][:16]}, now "
-            f"{manifest_sha256[:16]}); give this plan another --out, or move the old runs away to retrain them"
+            f"{run_dir} was trained on another build of {dataset.root} (its {what}); give this plan "
+            "another --out, or move the old runs away to retrain them"
         )
 
 
@@ -342,7 +344,7 @@ def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", re
     for index, (run, seed) in enumerate(jobs, start=1):
         label = f"[{index}/{len(jobs)}] {run['name']} seed {seed}"
         print(label, file=sys.stderr, flush=True)
-        result = run_one(plan, run, seed, out, device, retime, dataset.manifest_sha256)
+        result = run_one(plan, run, seed, out, device, retime, dataset)
         done[run["name"]].append(result)
         elapsed = time.perf_counter() - started
         remaining = elapsed / index * (len(jobs) - index)
@@ -353,7 +355,7 @@ def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", re
             flush=True,
         )
         summaries = summarize(plan, [seeds for seeds in done.values() if seeds])
-        write_report(plan, dataset.manifest_sha256, summaries, doc, dataset.command, sizes)
+        write_report(plan, dataset.manifest_sha256, summaries, doc, dataset.command, sizes, dataset.build_sha256)
     _write_json(out / f"{doc.stem}.json", summaries)  # docs/results.md: OUT/results.json
     return summaries
 
@@ -606,10 +608,13 @@ def _table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> s
 
 
 def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict], doc: Path,
-                 data_command: str = "", split_sizes: dict[str, tuple[int, int]] | None = None) -> None:
+                 data_command: str = "", split_sizes: dict[str, tuple[int, int]] | None = None,
+                 build_sha256: str = "") -> None:
     """docs/results.md from summarize()'s rows: the table, what produced it, the breakdowns, and a chart.
-    split_sizes: the seen scenes' (frame pairs, sequences) of train and val, as the dataset holds them."""
+    split_sizes: the seen scenes' (frame pairs, sequences) of train and val, as the dataset holds them;
+    build_sha256: DatasetIndex.build_sha256, named beside the manifest's when given."""
     doc.parent.mkdir(parents=True, exist_ok=True)
+    build = f", build `{build_sha256[:16]}` with its scene.json files" if build_sha256 else ""
     chart = doc.parent / "images" / f"{doc.stem}.png"  # docs/results.md: docs/images/results.png
     _plot(summaries, chart)
     first, reference = summaries[0], plan.reference_name()
@@ -677,7 +682,7 @@ def write_report(plan: ResultsPlan, manifest_sha256: str, summaries: list[dict],
 Written by `marvis results --config {plan.path}`; every number below comes from
 the runs under the plan's output directory, and a rerun skips finished runs.
 
-- **Data**: `{plan.dataset}` (manifest sha256 `{manifest_sha256[:16]}`), written by
+- **Data**: `{plan.dataset}` (manifest sha256 `{manifest_sha256[:16]}`{build}), written by
   {made_by}. Every model trains on the train split{size("train")} of
   **{", ".join(plan.seen_scenes)}** and is validated on their val split{size("val")}; the best epoch by val IoU is scored
   **in-domain** on their test split ({first["in_domain_samples"]} frames in {first["in_domain_sequences"]} sequences)

@@ -201,10 +201,12 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
             raise MarvisError(f"--resume: {last_path} does not exist; start without --resume")
         state = read_checkpoint(last_path)
         check_resumable(config, state["train_config"], last_path, RESUMABLE_CHANGES)
-        if state["dataset_manifest_sha256"] != [d.manifest_sha256 for d in datasets]:
+        if state["dataset_manifest_sha256"] != [d.manifest_sha256 for d in datasets] or state.get(
+            "dataset_build_sha256", [d.build_sha256 for d in datasets]
+        ) != [d.build_sha256 for d in datasets]:
             raise MarvisError(
-                f"--resume: the datasets changed since {last_path} was written (their manifests differ); "
-                f"start a new run with another --out"
+                f"--resume: the datasets changed since {last_path} was written (their manifests or scene.json "
+                f"files differ); start a new run with another --out"
             )
         if config.lr_schedule == "cosine" and state["train_config"]["epochs"] != config.epochs:
             raise MarvisError(
@@ -269,7 +271,8 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
                 judged, features, asdict(config), manifest_hashes,
                 epoch=epoch, optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(),
                 rng_torch=torch.get_rng_state(), history=history, best_val_iou=best_iou,
-                trained_resolution=trained_resolution, **averaged,
+                trained_resolution=trained_resolution, dataset_build_sha256=[d.build_sha256 for d in datasets],
+                **averaged,
             )  # fmt: skip
             save_checkpoint(payload, last_path)
             if improved or not best_path.is_file():

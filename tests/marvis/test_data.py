@@ -3,6 +3,7 @@
 import fnmatch
 import hashlib
 import json
+import shutil
 import tomllib
 from pathlib import Path
 
@@ -39,6 +40,11 @@ def test_manifest_is_read_with_splits_cameras_and_its_hash(synthetic_dataset):
     assert [s.environment for s in dataset.sequences] == [("sky", "forest")[seed % 2] for seed in seeds]
     assert [s.pitch_deg for s in dataset.sequences] == [seed % 40 - 20.0 for seed in seeds]  # the placement's own
     assert dataset.manifest_sha256 == hashlib.sha256((synthetic_dataset / "manifest.json").read_bytes()).hexdigest()
+    # The build: the manifest's bytes, then every sequence's scene.json, in the manifest's order.
+    build = hashlib.sha256((synthetic_dataset / "manifest.json").read_bytes())
+    for entry in json.loads((synthetic_dataset / "manifest.json").read_text())["sequences"]:
+        build.update((synthetic_dataset / entry["files"]["scene"]).read_bytes())
+    assert dataset.build_sha256 == build.hexdigest()
 
 
 @pytest.mark.parametrize(
@@ -139,6 +145,16 @@ def test_features_are_cached_read_back_and_rebuilt_for_other_settings(synthetic_
     sample = other[0]
     assert other.cache_path(0).is_file() and sample["input"].shape == (3, 18, 32)
     assert sample["input"][0].abs().max() > 0
+    # A rebuild with the same manifest but other renders (scene.json records the camera's settings): new features.
+    copy = shutil.copytree(synthetic_dataset, tmp_path / "rebuilt")  # the fixture is shared: change a copy
+    scene_json = copy / dataset.sequences[2].frames[0]["cam0"]["rgb"].split("/cam0/")[0] / "scene.json"
+    scene_json.write_text(scene_json.read_text().replace("{", '{"auto_exposure": {"exposure_ev": 2.0}, ', 1))
+    rebuilt, unchanged = read_manifest(copy), MarvisSamples([read_manifest(synthetic_dataset)], "val",
+                                                           FeatureSettings(), tmp_path / "cache")
+    assert rebuilt.manifest_sha256 == dataset.manifest_sha256 and rebuilt.build_sha256 != dataset.build_sha256
+    again = MarvisSamples([rebuilt], "val", FeatureSettings(), tmp_path / "cache")
+    assert unchanged.cache_path(0) == path and again.cache_path(0) != path
+    assert again[0]["input"][0].abs().max() > 0  # computed from the frames, not the zeroed file
 
 
 def test_epipolar_map_is_larger_in_the_water_where_cam1_is_shifted_off_the_epipolar_line(tmp_path):

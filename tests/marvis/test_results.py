@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from scipy.stats import bootstrap
 
+from marvis.checkpoint import read_checkpoint
 from marvis.errors import MarvisError
 from marvis.evaluate import evaluate, finite
 from marvis.metrics import PixelCounts
@@ -142,13 +143,20 @@ def test_results_train_every_run_per_seed_report_mean_std_and_a_rerun_skips_them
     first = out / "marvis" / "seed_0" / "result.json"  # the plan's first job
     older = json.loads(first.read_text())
     assert older.pop("dataset_manifest_sha256") == [hashlib.sha256(manifest_bytes).hexdigest()]
+    assert older.pop("dataset_build_sha256") == read_checkpoint(first.parent / "best.pt")["dataset_build_sha256"]
     first.write_text(json.dumps(older))
     refused = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
     assert refused.stderr.strip().splitlines()[-1] == (
-        f"marvis: error: {out / 'marvis' / 'seed_0'} was trained on another build of {tmp_path / 'data'} (manifest "
-        f"{hashlib.sha256(manifest_bytes).hexdigest()[:16]}, now {hashlib.sha256(manifest.read_bytes()).hexdigest()[:16]}); "
-        "give this plan another --out, or move the old runs away to retrain them")
+        f"marvis: error: {out / 'marvis' / 'seed_0'} was trained on another build of {tmp_path / 'data'} (its "
+        "manifest differs); give this plan another --out, or move the old runs away to retrain them")
+    assert "epoch 1/1" not in refused.stderr
+    # The same manifest over other renders (the camera's settings changed, which scene.json records): refused too.
+    manifest.write_bytes(manifest_bytes)
+    scene_json = next((tmp_path / "data").rglob("scene.json"))
+    scene_json.write_text(scene_json.read_text() + " ")
+    refused = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
+    assert refused.returncode == 2 and "(its scene.json files differ)" in refused.stderr.strip().splitlines()[-1]
     assert "epoch 1/1" not in refused.stderr
 
 

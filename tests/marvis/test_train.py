@@ -103,6 +103,13 @@ def test_resume_after_the_dataset_changed_is_refused(tmp_path):
     dataset = write_dataset(tmp_path / "data", splits=("train", "val"), n_frames=2)
     config = tiny_train_config(dataset, tmp_path / "run", epochs=1)
     train(config)
+    # Re-rendered with the same manifest but another scene.json (another camera exposure): refused too.
+    scene_json = next(dataset.rglob("scene.json"))
+    original = scene_json.read_text()
+    scene_json.write_text(original + "\n")
+    with pytest.raises(MarvisError, match="manifests or scene.json files differ"):
+        train(replace(config, epochs=2, resume=True))
+    scene_json.write_text(original)
     manifest = json.loads((dataset / "manifest.json").read_text())
     manifest["generator"]["command"] = "re-rendered"
     (dataset / "manifest.json").write_text(json.dumps(manifest))
