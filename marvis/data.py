@@ -4,8 +4,8 @@ marvis reads the dataset contract (DATA_CONTRACT.md) itself and never imports aq
 the pair (t-1, t) of cam0 in one sequence: the network sees gray t and the LME of the forward
 flow t-1 -> t; the target is mask t; training adds the EGC map of the stereo pair (cam0 t, cam1 t).
 Flow, LME and EGC cost far more than a training step, so each sample's features are computed
-once, written to a cache directory keyed by the settings that produced them and the manifest's
-hash, and read back by DataLoader workers. The baselines and ablations read the same samples with
+once, written to a cache directory keyed by the settings that produced them and the dataset's
+build (manifest and scene.json files), and read back by DataLoader workers. The baselines and ablations read the same samples with
 RGB instead of gray, or with no LME maps at all (then no flow is computed).
 """
 
