@@ -324,7 +324,8 @@ def test_an_undefined_iou_is_reported_as_undefined_not_as_zero(plan_file, tmp_pa
     write_report(read_plan(plan_file), "0" * 64, summarize(read_plan(plan_file), undefined), doc)
     row = _row_of(doc.read_text(), "MARVIS")
     assert row.split(" | ")[10:12] == ["n/a", "n/a"]  # unseen IoU and F1
-    assert not re.search(r"(?<![\d.])0\.00 ±", doc.read_text())  # no IoU counted as 0
+    # No IoU counted as 0 (a group without virtual pixels gives the share called virtual, which may be 0).
+    assert not re.search(r"(?<![\d.])0\.00 ±", re.sub(r"none virtual: [^|]*% called virtual", "", doc.read_text()))
 
 
 def test_breakdowns_by_wave_height_and_environment_pool_each_groups_pixels_per_seed(plan_file, tmp_path):
