@@ -134,6 +134,7 @@ def read_manifest(root: str | Path) -> DatasetIndex:
         more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
         raise MarvisError(f"{manifest_path}: {problems[0]}{more}; see DATA_CONTRACT.md")
     sequences = []
+    manifest_sha256 = hashlib.sha256(raw).hexdigest()
     build = hashlib.sha256(raw)
     for entry in manifest["sequences"]:
         scene_file = root / entry["files"]["scene"]
@@ -149,7 +150,7 @@ def read_manifest(root: str | Path) -> DatasetIndex:
                 **_conditions(root, entry["files"]["scene"]),
             )
         )
-    return DatasetIndex(root=root, manifest_sha256=hashlib.sha256(raw).hexdigest(), sequences=tuple(sequences),
+    return DatasetIndex(root=root, manifest_sha256=manifest_sha256, sequences=tuple(sequences),
                         command=manifest.get("generator", {}).get("command", ""), build_sha256=build.hexdigest())
 
 

@@ -362,6 +362,7 @@ def train_flow(config: FlowTrainConfig) -> FlowTrainResult:
     last_path, best_path, weights_path = out / "last.pt", out / "best.pt", out / WEIGHTS_NAME
     datasets = [read_manifest(root) for root in config.data]
     manifest_hashes = [dataset.manifest_sha256 for dataset in datasets]
+    build_hashes = [dataset.build_sha256 for dataset in datasets]
     train_pairs = FlowPairs(datasets, "train", config.scenes, config.cameras)
     val_pairs = FlowPairs(datasets, "val", config.scenes, config.cameras)
 
@@ -376,10 +377,13 @@ def train_flow(config: FlowTrainConfig) -> FlowTrainResult:
     if config.resume:
         state = _read_flow_checkpoint(last_path)
         check_resumable(config, state["train_config"], last_path, RESUMABLE_CHANGES)
-        if state["dataset_manifest_sha256"] != manifest_hashes:
+        # A checkpoint older than the build hash is checked by its manifest alone.
+        if (state["dataset_manifest_sha256"], state.get("dataset_build_sha256", build_hashes)) != (
+            manifest_hashes, build_hashes
+        ):
             raise MarvisError(
-                f"--resume: the datasets changed since {last_path} was written (their manifests differ); "
-                f"start a new run with another --out"
+                f"--resume: the datasets changed since {last_path} was written (their manifests or scene.json "
+                f"files differ); start a new run with another --out"
             )
         network.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
@@ -440,6 +444,7 @@ def train_flow(config: FlowTrainConfig) -> FlowTrainResult:
         payload = {
             "format": FLOW_CHECKPOINT_FORMAT, "version": FLOW_CHECKPOINT_VERSION, "architecture": "raft_small",
             "code_version": __version__, "train_config": asdict(config), "dataset_manifest_sha256": manifest_hashes,
+            "dataset_build_sha256": build_hashes,
             "model": network.state_dict(), "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
             "step": step, "rng_torch": torch.get_rng_state(), "history": history, "best_val_epe_real": best_epe,
         }  # fmt: skip

@@ -196,14 +196,17 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     loss_function = MarvisLoss(config.bce_weight, config.dice_weight, config.egc_weight)
     scaler = grad_scaler(device)
     history, best_iou, start_epoch = [], -math.inf, 1
+    manifest_hashes = [d.manifest_sha256 for d in datasets]
+    build_hashes = [d.build_sha256 for d in datasets]
     if config.resume:
         if not last_path.is_file():
             raise MarvisError(f"--resume: {last_path} does not exist; start without --resume")
         state = read_checkpoint(last_path)
         check_resumable(config, state["train_config"], last_path, RESUMABLE_CHANGES)
-        if state["dataset_manifest_sha256"] != [d.manifest_sha256 for d in datasets] or state.get(
-            "dataset_build_sha256", [d.build_sha256 for d in datasets]
-        ) != [d.build_sha256 for d in datasets]:
+        # A checkpoint older than the build hash is checked by its manifest alone.
+        if (state["dataset_manifest_sha256"], state.get("dataset_build_sha256", build_hashes)) != (
+            manifest_hashes, build_hashes
+        ):
             raise MarvisError(
                 f"--resume: the datasets changed since {last_path} was written (their manifests or scene.json "
                 f"files differ); start a new run with another --out"
@@ -227,7 +230,6 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     judged = model if ema is None else ema.module  # the weights validated, saved as "model" and scored
 
     val_shard = Subset(val_samples, range(rank, len(val_samples), world_size))
-    manifest_hashes = [d.manifest_sha256 for d in datasets]
     # (width, height) of the frames the network learned from: what a change of resolution is measured against.
     trained_resolution = list(features.resolution or train_samples.sequence_of(0).resolution)
     writer = _tensorboard_writer(out) if rank == 0 else None
@@ -271,7 +273,7 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
                 judged, features, asdict(config), manifest_hashes,
                 epoch=epoch, optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(),
                 rng_torch=torch.get_rng_state(), history=history, best_val_iou=best_iou,
-                trained_resolution=trained_resolution, dataset_build_sha256=[d.build_sha256 for d in datasets],
+                trained_resolution=trained_resolution, dataset_build_sha256=build_hashes,
                 **averaged,
             )  # fmt: skip
             save_checkpoint(payload, last_path)

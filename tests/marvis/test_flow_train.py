@@ -190,6 +190,17 @@ def test_resume_refuses_a_missing_checkpoint_and_changed_settings(flow_run, tmp_
         train_flow(replace(config, virtual="ignore", resume=True))
 
 
+def test_resume_after_the_dataset_changed_is_refused(tmp_path):
+    dataset = write_dataset(tmp_path / "data", splits=("train", "val"), n_frames=2)
+    config = tiny_flow_config(dataset, tmp_path / "run", iterations=2, stop_at=1, val_every=1)
+    train_flow(config)
+    # Re-rendered with the same manifest but another scene.json (another camera exposure): refused.
+    scene_json = next(dataset.rglob("scene.json"))
+    scene_json.write_text(scene_json.read_text() + "\n")
+    with pytest.raises(MarvisError, match="manifests or scene.json files differ"):
+        train_flow(replace(config, stop_at=None, resume=True))
+
+
 @pytest.mark.parametrize(
     "changes, field",
     [
