@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from marvis.errors import MarvisError
-from marvis.results import COUNT_KEYS, _group_order, _metric, _seed_mean, paired_difference, view_bin, wave_bin
+from marvis.results import COUNT_KEYS, count_metric, group_order, paired_difference, seed_mean, view_bin, wave_bin
 
 PARTS = ("in_domain", "unseen")
 #: Fewer sequences than this give no interval: a bootstrap over one or two sequences only repeats them.
@@ -55,7 +55,7 @@ def compare(seeds: list[dict], baseline: list[dict]) -> list[dict]:
                 "sequences"
             )
         for grouping, group_of in GROUPINGS:
-            groups = sorted({group_of(row) for row in sequence_rows}, key=_group_order)
+            groups = sorted({group_of(row) for row in sequence_rows}, key=group_order)
             for group in groups:
                 members = [i for i, row in enumerate(sequence_rows) if group_of(row) == group]
                 chosen, chosen_baseline = counts[:, members], baseline_counts[:, members]
@@ -82,7 +82,7 @@ def _part(seeds: list[dict], part: str) -> tuple[list[str], np.ndarray, list[dic
 
 
 def _mean_iou(counts: np.ndarray) -> float | None:
-    value = float(_seed_mean(_metric(counts.sum(axis=1), "iou")))
+    value = float(seed_mean(count_metric(counts.sum(axis=1), "iou")))
     return None if np.isnan(value) else value
 
 

@@ -460,14 +460,14 @@ def grouped_iou(seeds: list[dict], part: str, group_of) -> dict:
     A group may hold no virtual pixel at all (views down at the floor from below), where IoU can only be 0 or
     undefined; so each group also says how many virtual pixels its truth has and, per seed, the share of its real
     pixels called virtual (the false-positive rate), which is what such a group measures."""
-    groups = sorted({group_of(row) for row in seeds[0][f"{part}_per_sequence"]}, key=_group_order)
+    groups = sorted({group_of(row) for row in seeds[0][f"{part}_per_sequence"]}, key=group_order)
     statistics = {}
     for group in groups:
         values, false_positive_rates = [], []
         for result in seeds:
             rows = [row for row in result[f"{part}_per_sequence"] if group_of(row) == group]
             counts = np.array([[row[key] for key in COUNT_KEYS] for row in rows], dtype=np.float64).sum(axis=0)
-            iou = float(_metric(counts, "iou"))
+            iou = float(count_metric(counts, "iou"))
             values.append(None if math.isnan(iou) else iou)
             false_positive, true_negative = counts[1], counts[3]
             real = false_positive + true_negative
@@ -478,7 +478,8 @@ def grouped_iou(seeds: list[dict], part: str, group_of) -> dict:
     return statistics
 
 
-def _group_order(name: str) -> tuple[int, str]:
+def group_order(name: str) -> tuple[int, str]:
+    """Sort key of a breakdown group: wave and viewpoint bins in their own order, then other names alphabetically."""
     names = [bin_name for bin_name, _ in WAVE_BINS] + [bin_name for bins in VIEW_BINS.values() for bin_name, _ in bins]
     return (names.index(name), "") if name in names else (len(names), name)
 
@@ -500,15 +501,17 @@ def bootstrap_interval(counts: np.ndarray, metric: str = "iou") -> list[float] |
     counts: (seeds, sequences, 4) pixel counts in COUNT_KEYS order. Per resample, each seed's micro metric comes
     from its counts summed over the drawn sequences; None when the metric is undefined in every resample.
     """
-    return _percentile_interval(_seed_mean(_metric(_resampled(counts), metric)))
+    return _percentile_interval(seed_mean(count_metric(_resampled(counts), metric)))
 
 
 def paired_difference(counts: np.ndarray, reference_counts: np.ndarray, metric: str = "iou") -> dict:
     """The seed-mean `metric` of counts minus that of reference_counts (same sequences, in the same order), and its
     95% interval on the same resampled sequences; `significant` when the interval excludes 0."""
-    point = _seed_mean(_metric(counts.sum(axis=1), metric)) - _seed_mean(_metric(reference_counts.sum(axis=1), metric))
-    differences = _seed_mean(_metric(_resampled(counts), metric)) - _seed_mean(
-        _metric(_resampled(reference_counts), metric)
+    point = seed_mean(count_metric(counts.sum(axis=1), metric)) - seed_mean(
+        count_metric(reference_counts.sum(axis=1), metric)
+    )
+    differences = seed_mean(count_metric(_resampled(counts), metric)) - seed_mean(
+        count_metric(_resampled(reference_counts), metric)
     )
     interval = _percentile_interval(differences)
     return {
@@ -528,7 +531,7 @@ def _resampled(counts: np.ndarray) -> np.ndarray:
     return np.einsum("rj,sjk->srk", multiplicity.astype(np.float64), counts)
 
 
-def _metric(counts: np.ndarray, metric: str) -> np.ndarray:
+def count_metric(counts: np.ndarray, metric: str) -> np.ndarray:
     """IoU or F1 from counts (..., 4), NaN where undefined."""
     true_positive, false_positive, false_negative = counts[..., 0], counts[..., 1], counts[..., 2]
     if metric == "iou":
@@ -541,7 +544,7 @@ def _metric(counts: np.ndarray, metric: str) -> np.ndarray:
         return numerator / denominator
 
 
-def _seed_mean(values: np.ndarray) -> np.ndarray:
+def seed_mean(values: np.ndarray) -> np.ndarray:
     """The mean over axis 0 (seeds) of the defined values; NaN where no seed's is defined."""
     defined = ~np.isnan(values)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -794,7 +797,7 @@ def _condition_table(summaries: list[dict], group: str) -> str:
     columns = [
         (part, name, next(s[f"{part}_{group}"][name]["sequences"] for s in summaries if name in s[f"{part}_{group}"]))
         for part in ("in_domain", "unseen")
-        for name in sorted({name for s in summaries for name in s[f"{part}_{group}"]}, key=_group_order)
+        for name in sorted({name for s in summaries for name in s[f"{part}_{group}"]}, key=group_order)
     ]
     return _table(
         ["Model", *(f"{part.replace('_', '-').capitalize()} {name} ({count})" for part, name, count in columns)],
