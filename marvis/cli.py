@@ -61,6 +61,10 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--egc-weight", type=float, help="weight of the EGC loss term; 0 turns it off (default 0.1)")
     train.add_argument("--scenes", type=_names, help="comma-separated scenes to train and validate on (default all)")
+    train.add_argument(
+        "--train-share", type=float,
+        help="train on this share of each scene's and placement's train sequences, e.g. 0.25 (default 1: all)",
+    )
     train.add_argument("--device", choices=["cpu", "cuda", "auto"], help=DEVICE_HELP)
     train.add_argument("--workers", type=int, help="DataLoader workers per process (default 2)")
     train.add_argument("--threads", type=int, help="torch threads per process (default: one per core)")
@@ -284,6 +288,7 @@ def _train(args) -> int:
         lme_scale=args.lme_scale,
         egc_weight=args.egc_weight,
         scenes=args.scenes,
+        train_share=args.train_share,
         device=_chosen_device(args.device).type if args.device else None,
         workers=args.workers,
         threads=args.threads,

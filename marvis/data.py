@@ -427,6 +427,23 @@ def _write_npz_atomically(path: Path, arrays: dict) -> None:
         np.savez(file, **arrays)
 
 
+def share_of_sequences(sequences: list[SequenceEntry], share: float) -> list[int]:
+    """Positions in `sequences` of `share` of them, taken per scene and camera placement (share * n rounded half
+    up, at least one), so a smaller training set keeps the mix of looks and views. Each group is ordered by the
+    SHA-256 of the ids, not by a training seed: every seed of one share trains on the same sequences, and a
+    smaller share's are a subset of a larger one's (a learning curve over nested sets)."""
+    if not 0.0 < share <= 1.0:
+        raise MarvisError(f"train_share must be in (0, 1] (1 = every training sequence), got {share!r}")
+    groups: dict[tuple[str, str], list[int]] = {}
+    for position, sequence in enumerate(sequences):
+        groups.setdefault((sequence.scene, sequence.camera), []).append(position)
+    kept = []
+    for positions in groups.values():
+        ordered = sorted(positions, key=lambda k: hashlib.sha256(sequences[k].id.encode()).hexdigest())
+        kept += ordered[: max(1, math.floor(share * len(ordered) + 0.5))]
+    return sorted(kept)
+
+
 @dataclass
 class MarvisSamples(torch.utils.data.Dataset):
     """The (t-1, t) cam0 samples of one split over several datasets, with features cached on disk.
@@ -446,6 +463,7 @@ class MarvisSamples(torch.utils.data.Dataset):
     augmentation: Augmentation | None = None
     seed: int = 0
     scenes: tuple[str, ...] = ()
+    share: float = 1.0  # of each scene's and camera placement's sequences (share_of_sequences)
     epoch: int = 0
     items: list[tuple[int, int, int]] = field(init=False)
     settings_key: str = field(init=False)  # settings.key() once: it hashes RAFT weights, a file read per call
@@ -460,12 +478,17 @@ class MarvisSamples(torch.utils.data.Dataset):
         unknown = sorted(set(self.scenes) - known_scenes)
         if unknown:
             raise MarvisError(f"scenes {unknown} are not in the datasets; they hold {sorted(known_scenes)}")
-        self.items = [
-            (dataset_index, sequence_index, t)
+        chosen = [
+            (dataset_index, sequence_index)
             for dataset_index, dataset in enumerate(self.datasets)
             for sequence_index, sequence in enumerate(dataset.sequences)
             if self.split in ("all", sequence.split) and (not self.scenes or sequence.scene in self.scenes)
-            for t in range(1, len(sequence.frames))
+        ]
+        kept = share_of_sequences([self.datasets[d].sequences[k] for d, k in chosen], self.share)
+        self.items = [
+            (dataset_index, sequence_index, t)
+            for dataset_index, sequence_index in (chosen[position] for position in kept)
+            for t in range(1, len(self.datasets[dataset_index].sequences[sequence_index].frames))
         ]
         if not self.items:
             roots = ", ".join(str(d.root) for d in self.datasets)

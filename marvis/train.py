@@ -59,6 +59,7 @@ LR_SCHEDULES = ("exponential", "cosine")
 class TrainConfig:
     data: tuple[str, ...] = ()  # dataset roots (each holds manifest.json)
     scenes: tuple[str, ...] = ()  # train and validate on these scenes' sequences only; () = all
+    train_share: float = 1.0  # of the training sequences, per scene and placement (a learning curve); 1 = all
     out: str = "runs/marvis"
     model: str = "marvis"  # marvis, or a baseline: unet, fpn, pspnet, deeplabv3, pan
     encoder: str = "resnet18"  # the baselines' encoder
@@ -108,6 +109,8 @@ class TrainConfig:
             )
         if self.lr_schedule not in LR_SCHEDULES:
             raise MarvisError(f"lr_schedule {self.lr_schedule!r}: allowed are {', '.join(LR_SCHEDULES)}")
+        if not 0.0 < self.train_share <= 1.0:
+            raise MarvisError(f"train_share must be in (0, 1] (1 = every training sequence), got {self.train_share!r}")
         if not 0.0 <= self.ema_decay < 1.0:
             raise MarvisError(f"ema_decay must be in [0, 1) (0 = no weight averaging), got {self.ema_decay!r}")
         if self.model not in MODELS:
@@ -178,6 +181,7 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
         Augmentation() if config.augment else None,
         config.seed,
         config.scenes,
+        config.train_share,
     )
     val_samples = MarvisSamples(datasets, "val", features, Path(config.cache_dir), scenes=config.scenes)
 

@@ -163,6 +163,9 @@ def test_bad_input_gets_one_line_and_exit_code_2(tmp_path, capsys, trained_run):
     assert "unknown training settings" in one_line_error(
         capsys, ["train", "--config", str(_toml(tmp_path, "lr_max = 1"))]
     )
+    assert "train_share must be in (0, 1]" in one_line_error(
+        capsys, ["train", "--data", str(no_val), "--train-share", "1.5"]
+    )
     assert "not a marvis checkpoint" in one_line_error(
         capsys, ["eval", "--checkpoint", str(_state_dict(tmp_path)), "--data", str(no_val)]
     )

@@ -5,6 +5,7 @@ import hashlib
 import json
 import shutil
 import tomllib
+from collections import Counter
 from pathlib import Path
 
 import cv2
@@ -13,7 +14,7 @@ import OpenEXR
 import pytest
 import torch
 
-from marvis.data import Augmentation, FeatureSettings, MarvisSamples, read_manifest
+from marvis.data import Augmentation, FeatureSettings, MarvisSamples, SequenceEntry, read_manifest, share_of_sequences
 from marvis.errors import MarvisError
 from marvis.lme import LocalMotionEntropy
 from tests.marvis.synthetic_dataset import write_dataset
@@ -271,3 +272,41 @@ def test_the_command_line_offers_every_flow_front_end_the_features_accept():
     from marvis.data import FLOW_FRONT_ENDS
 
     assert CLI_FLOW_FRONT_ENDS == FLOW_FRONT_ENDS
+
+
+def _sequence(sequence_id: str, scene: str, camera: str) -> SequenceEntry:
+    return SequenceEntry(id=sequence_id, scene=scene, split="train", camera=camera, resolution=(64, 36),
+                         calibration={}, frames=())
+
+
+def test_a_share_of_sequences_keeps_every_scene_and_placement_and_nests():
+    sequences = [
+        _sequence(f"{scene}_{camera}_{k:02d}", scene, camera)
+        for scene, count in (("harbor", 8), ("reef", 3))
+        for camera in ("above", "below")
+        for k in range(count)
+    ]
+    chosen = {share: share_of_sequences(sequences, share) for share in (0.1, 0.25, 0.5, 1.0)}
+    for share, positions in chosen.items():
+        for scene, count in (("harbor", 8), ("reef", 3)):
+            for camera in ("above", "below"):
+                kept = [k for k in positions if (sequences[k].scene, sequences[k].camera) == (scene, camera)]
+                assert len(kept) == max(1, int(share * count + 0.5)), (share, scene, camera)
+    assert chosen[1.0] == list(range(len(sequences)))
+    assert set(chosen[0.1]) <= set(chosen[0.25]) <= set(chosen[0.5]) <= set(chosen[1.0])
+    # The choice follows the ids, not their order in the manifest.
+    shuffled = sequences[::-1]
+    assert {shuffled[k].id for k in share_of_sequences(shuffled, 0.5)} == {sequences[k].id for k in chosen[0.5]}
+
+
+def test_samples_of_a_share_come_from_its_sequences_only(tmp_path):
+    root = write_dataset(tmp_path / "data", splits=("train",) * 6 + ("val",), n_frames=3)
+    dataset = read_manifest(root)
+    every = MarvisSamples([dataset], "train", FeatureSettings(), tmp_path / "cache")
+    half = MarvisSamples([dataset], "train", FeatureSettings(), tmp_path / "cache", share=0.5)
+    assert len(every) == 6 * 2
+    ids = [half.sequence_of(i).id for i in range(len(half))]
+    assert len(set(ids)) == 4 and len(half) == 4 * 2  # 2 of the 3 above and 2 of the 3 below, every pair of each
+    assert sorted(Counter(half.sequence_of(i).camera for i in range(len(half))).values()) == [4, 4]
+    with pytest.raises(MarvisError, match=r"train_share must be in \(0, 1\]"):
+        MarvisSamples([dataset], "train", FeatureSettings(), tmp_path / "cache", share=0.0)

@@ -94,8 +94,9 @@ def test_an_ema_run_resumed_matches_an_uninterrupted_one(synthetic_dataset, tmp_
 @pytest.mark.parametrize(
     "change, message",
     [({"lr_schedule": "step"}, "lr_schedule 'step': allowed are exponential, cosine"),
-     ({"ema_decay": 1.0}, r"ema_decay must be in \[0, 1\)"), ({"ema_decay": -0.1}, "ema_decay")],
+     ({"ema_decay": 1.0}, r"ema_decay must be in \[0, 1\)"), ({"ema_decay": -0.1}, "ema_decay"),
+     ({"train_share": 0.0}, r"train_share must be in \(0, 1\]"), ({"train_share": 1.5}, "train_share")],
 )  # fmt: skip
-def test_unknown_schedules_and_decays_outside_0_to_1_are_refused(change, message):
+def test_unknown_schedules_decays_and_shares_outside_their_ranges_are_refused(change, message):
     with pytest.raises(MarvisError, match=message):
         TrainConfig(data=("x",), **change)
