@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -103,6 +103,17 @@ results-val: dataset-randomized
 results-exposure: dataset-randomized
 	$(BIN)/marvis results --config configs/results_exposure.toml --out runs/results_exposure \
 		--doc docs/results_exposure.md
+
+# MARVIS trained 6 and 24 epochs on that set, into the same runs (configs/results_length.toml): docs/results_length.md.
+results-length: dataset-randomized
+	$(BIN)/marvis results --config configs/results_length.toml --out runs/results_exposure \
+		--doc docs/results_length.md
+
+# MARVIS on 10, 20 and 50 training sequences of that set, into the same runs (configs/results_share.toml):
+# docs/results_share.md.
+results-share: dataset-randomized
+	$(BIN)/marvis results --config configs/results_share.toml --out runs/results_exposure \
+		--doc docs/results_share.md
 
 clean:
 	rm -rf $(VENV) data runs
