@@ -9,7 +9,7 @@ pixel (the floor seen from below) has no AUC; its real mean is the false alarm a
 
 Run: .venv/bin/python bench/lme_separability.py --data data/dataset_randomized --scenes pond lake_dusk \
          --flows dis farneback ground_truth --max-pairs 3
-(about a minute for 28 sequences here.) Pixels are those of frame t of each pair (t, t+1), whose flow file
+(28 sequences took 21 s of CPU here at --max-pairs 1 with four front ends.) Pixels are those of frame t of each pair (t, t+1), whose flow file
 is the dataset's forward flow; the ground-truth front end's flow at virtual pixels is the surface's motion.
 """
 
@@ -28,13 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from marvis.data import read_bgr, read_manifest  # noqa: E402
 from marvis.flow import make_flow_front_end  # noqa: E402
+from marvis.flow_eval import pair_starts  # noqa: E402
 from marvis.lme import LocalMotionEntropy, parse_magnitude_scale  # noqa: E402
 from marvis.results import group_order, view_bin  # noqa: E402
-
-
-def pair_starts(frames: int, max_pairs: int) -> list[int]:
-    """`max_pairs` first frames t of pairs (t, t+1), spread evenly over the sequence."""
-    return sorted({int(round(x)) for x in np.linspace(0, frames - 2, min(max_pairs, frames - 1))})
 
 
 def collect(data: Path, scenes: list[str], flows: list[str], max_pairs: int, scale: str) -> dict:

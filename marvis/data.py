@@ -427,13 +427,18 @@ def _write_npz_atomically(path: Path, arrays: dict) -> None:
         np.savez(file, **arrays)
 
 
+def check_share(share: float) -> None:
+    """Refuse a train_share outside (0, 1] in one line."""
+    if not 0.0 < share <= 1.0:
+        raise MarvisError(f"train_share must be in (0, 1] (1 = every training sequence), got {share!r}")
+
+
 def share_of_sequences(sequences: list[SequenceEntry], share: float) -> list[int]:
     """Positions in `sequences` of `share` of them, taken per scene and camera placement (share * n rounded half
     up, at least one), so a smaller training set keeps the mix of looks and views. Each group is ordered by the
     SHA-256 of the ids, not by a training seed: every seed of one share trains on the same sequences, and a
     smaller share's are a subset of a larger one's (a learning curve over nested sets)."""
-    if not 0.0 < share <= 1.0:
-        raise MarvisError(f"train_share must be in (0, 1] (1 = every training sequence), got {share!r}")
+    check_share(share)
     groups: dict[tuple[str, str], list[int]] = {}
     for position, sequence in enumerate(sequences):
         groups.setdefault((sequence.scene, sequence.camera), []).append(position)

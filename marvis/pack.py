@@ -28,8 +28,8 @@ MAX_SHIPPED_BYTES = 4_000_000
 CARD_NAME = "MODEL_CARD.md"
 # TrainConfig fields and the `marvis train` flag that sets each (fields without one come from --config).
 TRAIN_FLAGS = {
-    "data": "--data", "scenes": "--scenes", "train_share": "--train-share", "epochs": "--epochs", "batch_size": "--batch-size", "lr": "--lr",
-    "lr_schedule": "--lr-schedule", "ema_decay": "--ema-decay",
+    "data": "--data", "scenes": "--scenes", "train_share": "--train-share", "epochs": "--epochs",
+    "batch_size": "--batch-size", "lr": "--lr", "lr_schedule": "--lr-schedule", "ema_decay": "--ema-decay",
     "resolution": "--resolution", "flow": "--flow", "model": "--model", "image": "--image",
     "lme_windows": "--lme-windows", "egc_weight": "--egc-weight", "device": "--device", "workers": "--workers",
     "threads": "--threads", "seed": "--seed", "cache_dir": "--cache-dir", "augment": "--no-augment", "out": "--out",

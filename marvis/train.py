@@ -30,7 +30,7 @@ from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from marvis.checkpoint import checkpoint_payload, read_checkpoint, save_checkpoint
 from marvis.config import check_resumable, read_settings_file, settings_with_overrides
-from marvis.data import Augmentation, FeatureSettings, MarvisSamples, loader_workers, read_manifest
+from marvis.data import Augmentation, FeatureSettings, MarvisSamples, check_share, loader_workers, read_manifest
 from marvis.device import (
     autocast,
     grad_scaler,
@@ -109,8 +109,7 @@ class TrainConfig:
             )
         if self.lr_schedule not in LR_SCHEDULES:
             raise MarvisError(f"lr_schedule {self.lr_schedule!r}: allowed are {', '.join(LR_SCHEDULES)}")
-        if not 0.0 < self.train_share <= 1.0:
-            raise MarvisError(f"train_share must be in (0, 1] (1 = every training sequence), got {self.train_share!r}")
+        check_share(self.train_share)
         if not 0.0 <= self.ema_decay < 1.0:
             raise MarvisError(f"ema_decay must be in [0, 1) (0 = no weight averaging), got {self.ema_decay!r}")
         if self.model not in MODELS:
