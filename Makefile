@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized dataset-randomized-short train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share results-short clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -48,6 +48,12 @@ dataset-paper: $(STAMP)
 dataset-randomized: $(STAMP)
 	$(BIN)/aquasim dataset build --config configs/dataset/randomized.toml --out data/dataset_randomized
 	$(BIN)/aquasim validate data/dataset_randomized
+
+# The same randomisation as 252 sequences of 4 frames (configs/dataset/randomized_short.toml, 1008 stereo frames):
+# three times the sequences, for about the same render time.
+dataset-randomized-short: $(STAMP)
+	$(BIN)/aquasim dataset build --config configs/dataset/randomized_short.toml --out data/dataset_randomized_short
+	$(BIN)/aquasim validate data/dataset_randomized_short
 
 # Flow training pairs from the seen scenes only (configs/dataset/flow.toml, about 15 minutes here).
 dataset-flow: $(STAMP)
@@ -114,6 +120,10 @@ results-length: dataset-randomized
 results-share: dataset-randomized
 	$(BIN)/marvis results --config configs/results_share.toml --out runs/results_exposure \
 		--doc docs/results_share.md
+
+# MARVIS, FPN RGB and MARVIS without LME on the short-sequence set (configs/results_short.toml): docs/results_short.md.
+results-short: dataset-randomized-short
+	$(BIN)/marvis results --config configs/results_short.toml --out runs/results_short --doc docs/results_short.md
 
 clean:
 	rm -rf $(VENV) data runs

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import replace
 
 import numpy as np
@@ -24,6 +25,7 @@ from aquasim.scene.spec import (
 from aquasim.sensors.trajectory import camera_poses
 
 RANDOMIZED = CONFIGS_DIR / "randomized.toml"
+RANDOMIZED_SHORT = CONFIGS_DIR / "randomized_short.toml"
 
 
 def test_a_log_range_is_uniform_in_the_log_and_stays_inside_its_ends():
@@ -138,8 +140,9 @@ def test_the_viewpoint_rules_move_no_shipped_scene(scene):
                 "drawn"]["rig"]
 
 
-def test_the_randomized_config_draws_dynamics_and_viewpoints_alike_for_seen_and_unseen_looks():
-    config = load_dataset_config(RANDOMIZED)
+@pytest.mark.parametrize("path", [RANDOMIZED, RANDOMIZED_SHORT], ids=lambda path: path.stem)
+def test_the_randomized_configs_draw_dynamics_and_viewpoints_alike_for_seen_and_unseen_looks(path):
+    config = load_dataset_config(path)
     unseen = {"pond", "lake_dusk"}
     waves = {"seen": [], "unseen": []}
     sources, pitches_below = set(), []
@@ -157,3 +160,19 @@ def test_the_randomized_config_draws_dynamics_and_viewpoints_alike_for_seen_and_
     assert stats.ks_2samp(np.log(seen), np.log(waves["unseen"])).pvalue > 0.05
     assert not sources & {"forest", "courtyard"}  # the held-out photographs
     assert min(pitches_below) < -20 and max(pitches_below) > 20  # looking up at the surface and down at the floor
+
+
+def test_the_short_randomized_config_is_the_long_one_cut_into_more_sequences_with_a_larger_val_split():
+    long, short = load_dataset_config(RANDOMIZED), load_dataset_config(RANDOMIZED_SHORT)
+    assert short.scenes == long.scenes and short.settings == long.settings
+    assert all(short.scene_overrides(scene) == long.scene_overrides(scene) for scene in long.scenes)
+    plans = plan_dataset(short)
+    assert sum(p.n_frames for p in plans) >= sum(p.n_frames for p in plan_dataset(long)) * 0.85
+    unseen = {"pond", "lake_dusk"}
+    seen_splits = Counter(p.split for p in plans if p.scene not in unseen)
+    assert seen_splits == {"train": 120, "val": 30, "test": 30}
+    for scene in long.scenes:  # three val and three test sequences above and below in every look
+        for camera in ("above", "below"):
+            counts = Counter(p.split for p in plans if p.scene == scene and p.camera == camera)
+            assert counts == {"train": 12, "val": 3, "test": 3}
+    assert sum(p.n_frames for p in plans if p.scene in unseen) >= 200
