@@ -11,6 +11,8 @@ Run: .venv/bin/python bench/lme_separability.py --data data/dataset_randomized -
          --flows dis farneback ground_truth --max-pairs 3
 (28 sequences took 21 s of CPU here at --max-pairs 1 with four front ends.) Pixels are those of frame t of each pair (t, t+1), whose flow file
 is the dataset's forward flow; the ground-truth front end's flow at virtual pixels is the surface's motion.
+`--gap G` pairs frame t with t+G instead (the estimators only: the dataset's flow spans one frame), which multiplies
+the motion the histograms see: at 192x108 a frame's motion is mostly under a pixel.
 """
 
 import argparse
@@ -33,12 +35,12 @@ from marvis.lme import LocalMotionEntropy, parse_magnitude_scale  # noqa: E402
 from marvis.results import group_order, view_bin  # noqa: E402
 
 
-def collect(data: Path, scenes: list[str], flows: list[str], max_pairs: int, scale: str) -> dict:
+def collect(data: Path, scenes: list[str], flows: list[str], max_pairs: int, scale: str, gap: int) -> dict:
     """{flow: {group: (lme values, virtual flags)}} over cam0 and cam1 of every chosen sequence."""
     dataset = read_manifest(data)
-    chosen = [s for s in dataset.sequences if (not scenes or s.scene in scenes) and len(s.frames) > 1]
+    chosen = [s for s in dataset.sequences if (not scenes or s.scene in scenes) and len(s.frames) > gap]
     if not chosen:
-        raise SystemExit(f"no sequence of scenes {scenes} with 2 frames or more in {data}")
+        raise SystemExit(f"no sequence of scenes {scenes} with {gap + 1} frames or more in {data}")
     front_ends = {name: make_flow_front_end(name) for name in flows}
     lme = LocalMotionEntropy(windows=(7,), bins=8, magnitude_scale=scale)
     values = {name: defaultdict(list) for name in flows}
@@ -46,9 +48,9 @@ def collect(data: Path, scenes: list[str], flows: list[str], max_pairs: int, sca
     started = time.perf_counter()
     for k, sequence in enumerate(chosen, 1):
         group = view_bin(sequence.camera, sequence.pitch_deg)
-        for t in pair_starts(len(sequence.frames), max_pairs):
+        for t in pair_starts(len(sequence.frames) - gap + 1, max_pairs):
             for camera in ("cam0", "cam1"):
-                files, following = sequence.frames[t][camera], sequence.frames[t + 1][camera]
+                files, following = sequence.frames[t][camera], sequence.frames[t + gap][camera]
                 gray = [cv2.cvtColor(read_bgr(dataset.path(f["rgb"])), cv2.COLOR_BGR2GRAY) for f in (files, following)]
                 mask = cv2.imread(str(dataset.path(files["mask"])), cv2.IMREAD_GRAYSCALE) > 127
                 flags[group].append(mask.ravel())
@@ -83,17 +85,22 @@ def main() -> None:
                         help="flow front ends (marvis.flow.FRONT_ENDS)")
     parser.add_argument("--max-pairs", type=int, default=3, help="pairs per sequence and camera, spread evenly")
     parser.add_argument("--scale", default="max", help="the LME's magnitude scale (marvis.lme: max, p95, px:1, ...)")
+    parser.add_argument("--gap", type=int, default=1, help="frames from the first image of a pair to the second")
     args = parser.parse_args()
     if args.max_pairs < 1:
         raise SystemExit(f"--max-pairs must be >= 1, got {args.max_pairs}")
+    if args.gap < 1:
+        raise SystemExit(f"--gap must be >= 1, got {args.gap}")
+    if args.gap > 1 and "ground_truth" in args.flows:
+        raise SystemExit("--gap above 1 works with estimators only: the dataset's flow (ground_truth) spans one frame")
     try:
         parse_magnitude_scale(args.scale)
     except ValueError as exc:
         raise SystemExit(f"--scale: {exc}") from None
-    by_flow = collect(args.data, args.scenes, args.flows, args.max_pairs, args.scale)
+    by_flow = collect(args.data, args.scenes, args.flows, args.max_pairs, args.scale, args.gap)
     groups = sorted({g for by_group in by_flow.values() for g in by_group}, key=group_order)
     print(f"LME 7x7, 8 bins, scale {args.scale}; {args.data}, scenes {', '.join(args.scenes) or 'all'}, "
-          f"{args.max_pairs} pairs per sequence and camera")
+          f"{args.max_pairs} pairs per sequence and camera, frames t and t+{args.gap}")
     print("cells: ROC AUC of the LME for virtual (mean LME on real / on virtual pixels, bits)\n")
     print("| viewpoint (pixels) | " + " | ".join(args.flows) + " |")
     print("|---|" + "---:|" * len(args.flows))
