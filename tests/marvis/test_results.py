@@ -8,6 +8,7 @@ import re
 import subprocess
 import sys
 from dataclasses import asdict
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -467,3 +468,10 @@ def test_other_scorings_are_added_to_finished_runs_without_training_and_match_ma
     assert "Other scorings of the same trainings" in text
     assert "| MARVIS | 128x72, LME scaled | 128x72 | 15x15 | 1/1 |" in text
     assert "| PSPNet gray | 128x72 | 128x72 | none | 1/1 |" in text
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[2] / "configs").glob("results*.toml")),
+                         ids=lambda path: path.stem)
+def test_every_shipped_plan_reads_with_three_seeds_or_more(path):
+    plan = read_plan(path)  # every run of every seed validated as a TrainConfig, the reference among the runs
+    assert plan.dataset.startswith("data/") and len(plan.seeds) >= 3
