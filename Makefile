@@ -121,7 +121,7 @@ results-share: dataset-randomized
 	$(BIN)/marvis results --config configs/results_share.toml --out runs/results_exposure \
 		--doc docs/results_share.md
 
-# MARVIS, FPN RGB and MARVIS without LME on the short-sequence set (configs/results_short.toml): docs/results_short.md.
+# The same six rows on the short-sequence set (configs/results_short.toml, about an hour here): docs/results_short.md.
 results-short: dataset-randomized-short
 	$(BIN)/marvis results --config configs/results_short.toml --out runs/results_short --doc docs/results_short.md
 
