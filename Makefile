@@ -121,7 +121,8 @@ results-share: dataset-randomized
 	$(BIN)/marvis results --config configs/results_share.toml --out runs/results_exposure \
 		--doc docs/results_share.md
 
-# The same six rows on the short-sequence set (configs/results_short.toml, about an hour here): docs/results_short.md.
+# MARVIS, MARVIS without LME, MARVIS RGB and FPN RGB on the short-sequence set (configs/results_short.toml, about
+# 70 min here): docs/results_short.md.
 results-short: dataset-randomized-short
 	$(BIN)/marvis results --config configs/results_short.toml --out runs/results_short --doc docs/results_short.md
 
