@@ -16,8 +16,6 @@ class ModelContract:
     # Large BatchNorm'd encoders (the baselines) need a gentler rate and more steps to fit one batch.
     fit_learning_rate: float = 1e-2
     fit_steps: int = 30
-    # Parameters whose gradient is zero by construction (a convolution bias that BatchNorm cancels).
-    zero_gradient_by_design: tuple[str, ...] = ()
 
     def make_model(self) -> nn.Module:
         raise NotImplementedError
@@ -49,7 +47,7 @@ class ModelContract:
         still = [
             name
             for name, p in model.named_parameters()
-            if not p.grad.abs().sum() > 0 and name not in self.zero_gradient_by_design
+            if not p.grad.abs().sum() > 0 and name not in biases_cancelled_by_batchnorm(model)
         ]
         assert not still, f"all-zero gradient: {still}"
 
@@ -87,3 +85,17 @@ class ModelContract:
     def test_wrong_channel_count_says_what_to_do(self, model):
         with pytest.raises(ValueError, match=f"{self.in_channels}"):
             model(torch.zeros(1, self.in_channels + 1, 32, 32))
+
+
+def biases_cancelled_by_batchnorm(model: nn.Module) -> set[str]:
+    """Convolution biases that a BatchNorm right after them cancels (smp's ConvBnRelu runs conv, then bn).
+
+    Their gradient is zero in exact arithmetic, so whether it comes out 0 or 1e-9 is rounding: the check for a
+    non-zero gradient would pass or fail by chance on them.
+    """
+    names = set()
+    for name, module in model.named_modules():
+        conv, norm = getattr(module, "conv", None), getattr(module, "bn", None)
+        if isinstance(conv, nn.Conv2d) and conv.bias is not None and isinstance(norm, nn.BatchNorm2d):
+            names.add(f"{name}.conv.bias")
+    return names

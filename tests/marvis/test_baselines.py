@@ -50,7 +50,6 @@ class TestDeepLabV3RGB(BaselineContract):
 
 class TestPANGray(BaselineContract):
     in_channels = 1
-    zero_gradient_by_design = ("network.decoder.fpa.down3.2.conv.bias",)  # smp: a conv bias before BatchNorm
 
     def make_model(self):
         return Baseline(BaselineConfig("pan", in_channels=1))
