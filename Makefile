@@ -50,7 +50,7 @@ dataset-randomized: $(STAMP)
 	$(BIN)/aquasim validate data/dataset_randomized
 
 # The same randomisation as 252 sequences of 4 frames (configs/dataset/randomized_short.toml, 1008 stereo frames):
-# three times the sequences, for about the same render time.
+# 2.6 times the sequences in 41 min here (idle).
 dataset-randomized-short: $(STAMP)
 	$(BIN)/aquasim dataset build --config configs/dataset/randomized_short.toml --out data/dataset_randomized_short
 	$(BIN)/aquasim validate data/dataset_randomized_short

@@ -44,11 +44,8 @@ class ModelContract:
         for name, parameter in model.named_parameters():
             assert parameter.grad is not None, f"{name} gets no gradient"
             assert torch.isfinite(parameter.grad).all(), f"{name} has a non-finite gradient"
-        still = [
-            name
-            for name, p in model.named_parameters()
-            if not p.grad.abs().sum() > 0 and name not in biases_cancelled_by_batchnorm(model)
-        ]
+        cancelled = biases_cancelled_by_batchnorm(model)
+        still = [name for name, p in model.named_parameters() if not p.grad.abs().sum() > 0 and name not in cancelled]
         assert not still, f"all-zero gradient: {still}"
 
     def test_a_few_steps_fit_one_batch(self, model):
