@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized dataset-randomized-short train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share results-short clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized dataset-randomized-short dataset-randomized-horizon train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share results-short clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -54,6 +54,12 @@ dataset-randomized: $(STAMP)
 dataset-randomized-short: $(STAMP)
 	$(BIN)/aquasim dataset build --config configs/dataset/randomized_short.toml --out data/dataset_randomized_short
 	$(BIN)/aquasim validate data/dataset_randomized_short
+
+# The short set with views from above at the horizon as often as looking down (configs/dataset/randomized_horizon.toml,
+# 1008 stereo frames; about 41 min here, as the short set).
+dataset-randomized-horizon: $(STAMP)
+	$(BIN)/aquasim dataset build --config configs/dataset/randomized_horizon.toml --out data/dataset_randomized_horizon
+	$(BIN)/aquasim validate data/dataset_randomized_horizon
 
 # Flow training pairs from the seen scenes only (configs/dataset/flow.toml, about 15 minutes here).
 dataset-flow: $(STAMP)

@@ -1,7 +1,10 @@
 """Dataset configs (configs/dataset/*.toml): which scenes, how many sequences and frames, how they are rendered.
 
 A config is data, checked key by key with one-line errors that name the file,
-the key and what is allowed. Its normalised form (`DatasetConfig.record`) is
+the key and what is allowed. `extends = "other.toml"` (relative to the file) starts from another config and
+replaces what the file gives: tables key by key down to a scene key (overrides.<scene>.<section>.<key>), whose
+value (a number, a range) is replaced whole, as is every other value; name and description are never inherited,
+so a variant states only what it changes. Its normalised form (`DatasetConfig.record`) is
 what a dataset's job.json holds, so a config can be rebuilt from a job.json
 (aquasim.shards does that to check shards against their plan).
 """
@@ -123,7 +126,40 @@ def load_dataset_config(path: Path) -> DatasetConfig:
         raise AquaSimError(f"--config {path}: is a directory, not a TOML file") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise AquaSimError(f"{path}: not valid TOML ({exc})") from None
-    return config_from_dict(raw, str(path), default_name=path.stem)
+    return config_from_dict(resolve_extends(raw, path, ()), str(path), default_name=path.stem)
+
+
+def resolve_extends(raw: dict, path: Path, chain: tuple[Path, ...]) -> dict:
+    """raw over the config it extends (and that one over its own), without the extends key."""
+    if "extends" not in raw:
+        return raw
+    parent = raw["extends"]
+    if not isinstance(parent, str) or not parent.endswith(".toml"):
+        raise AquaSimError(f"{path}: extends = {parent!r} is not allowed; expected the path of a dataset config "
+                           f"(.toml), relative to {path.parent}")
+    parent_path = path.parent / parent
+    if parent_path.resolve() in (*chain, path.resolve()):
+        raise AquaSimError(f"{path}: extends = {parent!r} leads back to itself")
+    try:
+        base = tomllib.loads(parent_path.read_text())
+    except (FileNotFoundError, IsADirectoryError):
+        raise AquaSimError(f"{path}: extends = {parent!r}: no such file ({parent_path})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise AquaSimError(f"{parent_path} (extended by {path}): not valid TOML ({exc})") from None
+    base = resolve_extends(base, parent_path, (*chain, path.resolve()))
+    own = {key: value for key, value in raw.items() if key != "extends"}
+    inherited = {key: value for key, value in base.items() if key not in ("name", "description")}
+    return merge_tables(inherited, own, depth=3)
+
+
+def merge_tables(base: dict, top: dict, depth: int) -> dict:
+    """base with top's keys replacing its own; tables both hold are merged the same way `depth` levels down (a
+    range such as {log = [low, high]} is a table too, and below a scene key it is a value, replaced whole)."""
+    merged = dict(base)
+    for key, value in top.items():
+        both_tables = depth > 0 and isinstance(value, dict) and isinstance(base.get(key), dict)
+        merged[key] = merge_tables(base[key], value, depth - 1) if both_tables else value
+    return merged
 
 
 def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> DatasetConfig:

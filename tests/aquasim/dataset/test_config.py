@@ -238,3 +238,44 @@ def test_a_job_recorded_before_a_render_setting_existed_still_resumes(tmp_path):
     (tmp_path / "job.json").write_text(json.dumps(older))
     with pytest.raises(AquaSimError, match="differs in: config"):
         prepare_output(tmp_path, record, overwrite=False)
+
+
+def _write(path, text: str):
+    path.write_text(text)
+    return path
+
+
+def test_extends_starts_from_another_config_and_replaces_only_what_the_file_gives(tmp_path):
+    _write(tmp_path / "base.toml", 'name = "base"\ndescription = "the base"\nseed = 5\nscenes = ["harbor", "reef"]\n'
+           'sequences_per_scene = 4\nframes_per_sequence = 3\n[render]\nresolution = "64x36"\nsamples = 2\n'
+           '[overrides.all.waves]\nheight_m = { log = [0.01, 0.5] }\nchoppiness = [0.2, 1.0]\n'
+           '[overrides.reef.rig]\nspeed_m_s = 0.0\n')
+    variant = _write(tmp_path / "variant.toml", 'extends = "base.toml"\nsequences_per_scene = 2\n[render]\n'
+                     'samples = 1\n[overrides.all.waves]\nheight_m = { mix = [0.02, [0.1, 0.2]] }\n')
+    config = load_dataset_config(variant)
+    assert (config.name, config.description) == ("variant", "")  # a variant's identity is its own
+    assert (config.seed, config.scenes, config.sequences_per_scene) == (5, ("harbor", "reef"), 2)
+    assert (config.resolution, config.samples) == ((64, 36), 1)
+    # a range is replaced whole, never merged with the one it replaces ({log, mix} would be no range at all)
+    assert config.overrides["all"]["waves"] == {"height_m": {"mix": [0.02, [0.1, 0.2]]}, "choppiness": [0.2, 1.0]}
+    assert config.overrides["reef"] == {"rig": {"speed_m_s": 0.0}}
+    rebuilt = config_from_record(config.record(), "job.json")
+    assert "extends" not in config.record() and plan_dataset(rebuilt) == plan_dataset(config)
+    chained = _write(tmp_path / "chained.toml", 'extends = "variant.toml"\nframes_per_sequence = 2\n')
+    assert load_dataset_config(chained).sequences_per_scene == 2  # a variant of a variant
+
+
+@pytest.mark.parametrize("extends, needles", [
+    ('"nope.toml"', ["extends = 'nope.toml': no such file"]),
+    ("3", ["extends = 3 is not allowed", "(.toml)"]),
+    ('"loop.toml"', ["leads back to itself"]),
+    ('"broken.toml"', ["broken.toml (extended by", "not valid TOML"]),
+])
+def test_a_bad_extends_is_one_line_naming_the_file(tmp_path, extends, needles):
+    _write(tmp_path / "broken.toml", "scenes = [harbor\n")
+    loop = _write(tmp_path / "loop.toml", f"extends = {extends}\n")
+    with pytest.raises(AquaSimError) as error:
+        load_dataset_config(loop)
+    message = str(error.value)
+    assert str(loop) in message and "\n" not in message
+    assert all(needle in message for needle in needles), message

@@ -13,7 +13,7 @@ from scipy import stats
 from aquasim.dataset.build import plan_dataset, scene_digests
 from aquasim.dataset.config import CONFIGS_DIR, config_from_dict, config_from_record, load_dataset_config
 from aquasim.errors import AquaSimError
-from aquasim.scene.ranges import draw_range, range_problem
+from aquasim.scene.ranges import draw_range, range_ends, range_problem
 from aquasim.scene.spec import (
     CLEARANCE_M,
     available_scenes,
@@ -176,3 +176,58 @@ def test_the_short_randomized_config_is_the_long_one_cut_into_more_sequences_wit
             counts = Counter(p.split for p in plans if p.scene == scene and p.camera == camera)
             assert counts == {"train": 12, "val": 3, "test": 3}
     assert sum(p.n_frames for p in plans if p.scene in unseen) >= 200
+
+
+def test_a_mix_draws_each_of_its_ranges_equally_often_and_stays_inside_their_ends():
+    mix = {"mix": [[0.0, 1.0], {"log": [10.0, 100.0]}, 5.0]}
+    rng = np.random.default_rng(4)
+    draws = np.array([draw_range(rng, mix) for _ in range(6000)])
+    parts = [(draws <= 1.0), (draws >= 10.0), (draws == 5.0)]
+    assert all(part.sum() > 1800 for part in parts) and sum(part.sum() for part in parts) == len(draws)
+    assert stats.chisquare([part.sum() for part in parts]).pvalue > 0.01
+    assert stats.kstest(draws[parts[0]], "uniform").pvalue > 0.01  # each part keeps its own law
+    assert stats.kstest(np.log10(draws[parts[1]]) - 1.0, "uniform").pvalue > 0.01
+    assert range_ends(mix) == (0.0, 100.0)
+
+
+@pytest.mark.parametrize("value", [{"mix": []}, {"mix": [[2.0, 1.0]]}, {"mix": [{"mix": [1.0]}]}, {"mix": 1.0},
+                                   {"mix": [1.0], "log": [1.0, 2.0]}])
+def test_bad_mixes_say_what_is_allowed(value):
+    assert range_problem(value)
+    with pytest.raises(AquaSimError, match=r"cfg: overrides\.all\.waves\.height_m = .* expected .*mix"):
+        check_scene_overrides("cfg", "overrides.all.", {"waves": {"height_m": value}})
+
+
+def test_a_mix_reaching_outside_a_keys_bounds_is_refused():
+    with pytest.raises(AquaSimError, match=r"rig\.shutter = .* expected values in 0\.\.1"):
+        check_scene_overrides("cfg", "overrides.all.", {"rig": {"shutter": {"mix": [[0.0, 0.5], [0.5, 2.0]]}}})
+
+
+def _share_above_the_horizon(config) -> float:
+    """Of the seen looks' training pixels from above, the share above the horizon: real by geometry (a reflection
+    never rises above it), from each sequence's drawn pitch and field of view (pinhole, the horizon at infinity)."""
+    width, height = config.resolution
+    shares = []
+    for plan in plan_dataset(config):
+        if plan.camera != "above" or plan.split != "train" or plan.scene in ("pond", "lake_dusk"):
+            continue
+        spec = with_overrides(load_scene(plan.scene), plan.scene_overrides)
+        rig = sample_scene(spec, plan.seed, plan.n_frames, width, height, plan.camera).parameters["drawn"]["rig"]
+        focal = (width / 2) / math.tan(math.radians(rig["fov_deg"]) / 2)
+        horizon_row = (height - 1) / 2 - focal * math.tan(math.radians(rig["above_pitch_deg"]))
+        shares.append(min(max(horizon_row, 0.0), height) / height)
+    return float(np.mean(shares))
+
+
+def test_the_horizon_config_is_the_short_one_with_three_times_its_sky_from_above():
+    short, horizon = load_dataset_config(RANDOMIZED_SHORT), load_dataset_config(CONFIGS_DIR / "randomized_horizon.toml")
+    assert plan_dataset(horizon) == [replace(p, scene_overrides=horizon.scene_overrides(p.scene))
+                                     for p in plan_dataset(short)]  # same sequences, seeds and splits
+    for scene in short.scenes:
+        changed = {k for k, v in horizon.scene_overrides(scene)["rig"].items()
+                   if short.scene_overrides(scene)["rig"].get(k) != v}
+        assert changed == {"above_height_m", "above_pitch_deg"}
+        rest = {section: table for section, table in horizon.scene_overrides(scene).items() if section != "rig"}
+        assert rest == {s: t for s, t in short.scene_overrides(scene).items() if s != "rig"}
+    before, after = _share_above_the_horizon(short), _share_above_the_horizon(horizon)
+    assert before < 0.08 and after > 3 * before, (before, after)  # measured 6.2% and 20.7%
