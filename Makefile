@@ -55,7 +55,7 @@ dataset-randomized-short: $(STAMP)
 	$(BIN)/aquasim dataset build --config configs/dataset/randomized_short.toml --out data/dataset_randomized_short
 	$(BIN)/aquasim validate data/dataset_randomized_short
 
-# The short set with views from above at the horizon as often as looking down (configs/dataset/randomized_horizon.toml,
+# The short set with the scene files' kind of view (a vessel's, an ROV's) drawn half the time (randomized_horizon.toml,
 # 1008 stereo frames; about 41 min here, as the short set).
 dataset-randomized-horizon: $(STAMP)
 	$(BIN)/aquasim dataset build --config configs/dataset/randomized_horizon.toml --out data/dataset_randomized_horizon

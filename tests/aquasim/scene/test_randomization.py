@@ -203,31 +203,35 @@ def test_a_mix_reaching_outside_a_keys_bounds_is_refused():
         check_scene_overrides("cfg", "overrides.all.", {"rig": {"shutter": {"mix": [[0.0, 0.5], [0.5, 2.0]]}}})
 
 
-def _share_above_the_horizon(config) -> float:
-    """Of the seen looks' training pixels from above, the share above the horizon: real by geometry (a reflection
-    never rises above it), from each sequence's drawn pitch and field of view (pinhole, the horizon at infinity)."""
+def _shares_above_the_horizon(config) -> dict[str, float]:
+    """Of the seen looks' training pixels, by camera, the share above the horizon: from above real by geometry
+    (a reflection never rises above it), from below the surface seen from under it. From each sequence's drawn
+    pitch (down positive, above and below alike) and field of view: a pinhole, the horizon at infinity."""
     width, height = config.resolution
-    shares = []
+    shares: dict[str, list[float]] = {"above": [], "below": []}
     for plan in plan_dataset(config):
-        if plan.camera != "above" or plan.split != "train" or plan.scene in ("pond", "lake_dusk"):
+        if plan.split != "train" or plan.scene in ("pond", "lake_dusk"):
             continue
         spec = with_overrides(load_scene(plan.scene), plan.scene_overrides)
         rig = sample_scene(spec, plan.seed, plan.n_frames, width, height, plan.camera).parameters["drawn"]["rig"]
         focal = (width / 2) / math.tan(math.radians(rig["fov_deg"]) / 2)
-        horizon_row = (height - 1) / 2 - focal * math.tan(math.radians(rig["above_pitch_deg"]))
-        shares.append(min(max(horizon_row, 0.0), height) / height)
-    return float(np.mean(shares))
+        horizon_row = (height - 1) / 2 - focal * math.tan(math.radians(rig[f"{plan.camera}_pitch_deg"]))
+        shares[plan.camera].append(min(max(horizon_row, 0.0), height) / height)
+    return {camera: float(np.mean(values)) for camera, values in shares.items()}
 
 
-def test_the_horizon_config_is_the_short_one_with_three_times_its_sky_from_above():
+def test_the_horizon_config_is_the_short_one_with_the_scene_files_views_drawn_more_often():
     short, horizon = load_dataset_config(RANDOMIZED_SHORT), load_dataset_config(CONFIGS_DIR / "randomized_horizon.toml")
     assert plan_dataset(horizon) == [replace(p, scene_overrides=horizon.scene_overrides(p.scene))
                                      for p in plan_dataset(short)]  # same sequences, seeds and splits
     for scene in short.scenes:
         changed = {k for k, v in horizon.scene_overrides(scene)["rig"].items()
                    if short.scene_overrides(scene)["rig"].get(k) != v}
-        assert changed == {"above_height_m", "above_pitch_deg"}
+        assert changed == {"above_height_m", "above_pitch_deg", "below_pitch_deg"}
         rest = {section: table for section, table in horizon.scene_overrides(scene).items() if section != "rig"}
         assert rest == {s: t for s, t in short.scene_overrides(scene).items() if s != "rig"}
-    before, after = _share_above_the_horizon(short), _share_above_the_horizon(horizon)
-    assert before < 0.08 and after > 3 * before, (before, after)  # measured 6.2% and 20.7%
+    before, after = _shares_above_the_horizon(short), _shares_above_the_horizon(horizon)
+    scene_files = _shares_above_the_horizon(load_dataset_config(CONFIGS_DIR / "default.toml"))
+    # measured: above 6.2% -> 20.7% (scene files 32.8%), below 44.9% -> 62.3% (87.1%)
+    assert before["above"] < 0.08 and after["above"] > 3 * before["above"] and scene_files["above"] > 0.3
+    assert before["below"] < 0.5 and after["below"] > before["below"] + 0.1 and scene_files["below"] > 0.8
