@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized dataset-randomized-short dataset-randomized-horizon train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share results-short clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized dataset-randomized-short dataset-randomized-horizon dataset-scene-files train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share results-short clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -60,6 +60,12 @@ dataset-randomized-short: $(STAMP)
 dataset-randomized-horizon: $(STAMP)
 	$(BIN)/aquasim dataset build --config configs/dataset/randomized_horizon.toml --out data/dataset_randomized_horizon
 	$(BIN)/aquasim validate data/dataset_randomized_horizon
+
+# The seen scene files as they are, 12 sequences of 4 frames (configs/dataset/scene_files.toml, about 3 min here):
+# what a candidate for marvis/weights is scored on before it ships (docs/marvis.md).
+dataset-scene-files: $(STAMP)
+	$(BIN)/aquasim dataset build --config configs/dataset/scene_files.toml --out data/dataset_scene_files
+	$(BIN)/aquasim validate data/dataset_scene_files
 
 # Flow training pairs from the seen scenes only (configs/dataset/flow.toml, about 15 minutes here).
 dataset-flow: $(STAMP)

@@ -8,7 +8,13 @@ from collections import Counter
 import pytest
 
 from aquasim.dataset.build import Shard, build_record, frame_counts, plan_dataset, scene_digests
-from aquasim.dataset.config import CONFIGS_DIR, config_from_dict, config_from_record, load_dataset_config
+from aquasim.dataset.config import (
+    CONFIGS_DIR,
+    available_configs,
+    config_from_dict,
+    config_from_record,
+    load_dataset_config,
+)
 from aquasim.dataset.workers import frame_chunks
 from aquasim.errors import AquaSimError
 from aquasim.render.jobs import prepare_output
@@ -279,3 +285,9 @@ def test_a_bad_extends_is_one_line_naming_the_file(tmp_path, extends, needles):
     message = str(error.value)
     assert str(loop) in message and "\n" not in message
     assert all(needle in message for needle in needles), message
+
+
+@pytest.mark.parametrize("name", available_configs())
+def test_every_shipped_config_loads_and_plans(name):
+    config = load_dataset_config(CONFIGS_DIR / f"{name}.toml")
+    assert config.name == name and plan_dataset(config)
