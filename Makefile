@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized dataset-randomized-short dataset-randomized-horizon dataset-scene-files train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share results-short clean
+.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized dataset-randomized-short dataset-randomized-horizon dataset-scene-files train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share results-short results-horizon clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -133,10 +133,15 @@ results-share: dataset-randomized
 	$(BIN)/marvis results --config configs/results_share.toml --out runs/results_exposure \
 		--doc docs/results_share.md
 
-# MARVIS, MARVIS without LME, MARVIS RGB and FPN RGB on the short-sequence set (configs/results_short.toml, about
-# 70 min here): docs/results_short.md.
+# MARVIS, its ablations without LME, without EGC and with RGB, FPN RGB and UNet RGB on the short-sequence set
+# (configs/results_short.toml, about 2 h here): docs/results_short.md.
 results-short: dataset-randomized-short
 	$(BIN)/marvis results --config configs/results_short.toml --out runs/results_short --doc docs/results_short.md
+
+# MARVIS on the short set with the scene files' kind of view drawn half the time (configs/results_horizon.toml,
+# about 15 min here): docs/results_horizon.md.
+results-horizon: dataset-randomized-horizon
+	$(BIN)/marvis results --config configs/results_horizon.toml --out runs/results_horizon --doc docs/results_horizon.md
 
 clean:
 	rm -rf $(VENV) data runs
