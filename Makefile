@@ -86,14 +86,13 @@ train: $(STAMP)
 	$(BIN)/marvis train --data data/dataset --epochs 30 --threads 2 --workers 1 --out runs/marvis_dataset
 	$(BIN)/marvis eval --checkpoint runs/marvis_dataset/best.pt --data data/dataset --split test --json runs/marvis_dataset/test.json
 
-# The shipped model, marvis/weights/ (docs/marvis.md "Shipped weights"): trained on the seen scenes of
-# configs/results.toml (marvis pack refuses any other selection), best.pt chosen on validation, then packed to
-# float16 and scored as shipped, in-domain and on the unseen scenes, into marvis/weights/MODEL_CARD.md.
-weights: dataset
-	$(BIN)/marvis train --data data/dataset --scenes harbor,open_sea,reef --epochs 30 --seed 0 \
-		--threads 1 --workers 1 --cache-dir runs/weights/feature_cache --out runs/weights
-	$(BIN)/marvis pack --checkpoint runs/weights/best.pt --plan configs/results.toml \
-		--out marvis/weights/marvis.pt --cache-dir runs/weights/feature_cache
+# The shipped model, marvis/weights/ (docs/marvis.md "Shipped weights"): seed 0 of `make results-horizon`'s MARVIS,
+# trained on the seen looks of configs/results_horizon.toml (marvis pack refuses any other selection), best.pt chosen
+# on validation, then packed to float16 and scored as shipped, in-domain and on the unseen looks, into
+# marvis/weights/MODEL_CARD.md. The plan trains all three seeds first, so the card's figure has its spread beside it.
+weights: results-horizon
+	$(BIN)/marvis pack --checkpoint runs/results_horizon/marvis/seed_0/best.pt --plan configs/results_horizon.toml \
+		--out marvis/weights/marvis.pt --cache-dir runs/results_horizon/feature_cache
 
 # MARVIS, its ablations and the baselines trained on seen scenes, scored in-domain and on unseen ones
 # (configs/results.toml); writes docs/results.md and docs/images/results.png; rerun to resume.

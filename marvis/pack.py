@@ -117,6 +117,7 @@ def pack(
             f"{checkpoint} was not trained on {plan.dataset} alone as it is now (its manifest hashes differ); "
             f"train on --data {plan.dataset} only"
         )
+    commit = git_commit(Path(__file__).parent)  # before writing: the file being packed is no uncommitted change
     save_checkpoint(shipped_payload(payload), out)
     size = out.stat().st_size
     if size > MAX_SHIPPED_BYTES:
@@ -126,7 +127,7 @@ def pack(
     in_domain = evaluate(out, [plan.dataset], "test", scenes=plan.seen_scenes, **scoring)
     unseen = evaluate(out, [plan.dataset], "all", scenes=plan.unseen_scenes, **scoring)
     card = out.parent / CARD_NAME
-    write_text(card, model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir))
+    write_text(card, model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir, commit))
     return PackResult(out, card, size, in_domain, unseen)
 
 
@@ -140,7 +141,7 @@ def build_config(dataset: DatasetIndex) -> dict | None:
     return record.get("config") if isinstance(record, dict) and record.get("kind") == "aquasim dataset build" else None
 
 
-def model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir) -> str:
+def model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir, commit) -> str:
     """The Markdown card: what the model was trained on, how, and how well it does, seen and unseen."""
     generator = json.loads((dataset.root / "manifest.json").read_text()).get("generator", {})
     data_config = build_config(dataset)
@@ -197,7 +198,7 @@ when no `--checkpoint` is given; loading casts the weights to float32. Packed by
 - then: `marvis pack --checkpoint {Path(config["out"]) / "best.pt"} --plan {plan.path} --out {out} --cache-dir {cache_dir}`
 - Checkpoint: epoch {payload.get("epoch")} of {config["epochs"]}, chosen on validation IoU only (best.pt:
   val IoU {_percent(payload.get("best_val_iou"))}%{_train_iou(best)}).
-- Code: marvis {payload.get("code_version")}, git commit {git_commit(Path(__file__).parent)}.
+- Code: marvis {payload.get("code_version")}, git commit {commit}.
 
 ## Figures (`marvis eval` on this float16 file)
 
