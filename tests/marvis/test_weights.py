@@ -65,7 +65,8 @@ def test_the_shipped_file_is_float16_at_most_4_mb_and_loads_as_float32():
 def rendered_harbor(tmp_path_factory):
     """Three 192x108 frames of a harbor sequence (the shipped model's training size), by the real renderer.
 
-    Seed 7 gives a sequence the shipped model never saw (make dataset's sequences have their own seeds).
+    A harbor sequence as the scene file draws it, seed 7: a view the shipped model never saw (it trained on the
+    randomised set's own sequences).
     """
     root = tmp_path_factory.mktemp("harbor") / "data"
     done = subprocess.run(
@@ -90,8 +91,9 @@ def test_predict_without_a_checkpoint_segments_a_rendered_frame_pair(rendered_ha
     assert len(predicted) == len(truth) == 3
     virtual, true_virtual = np.stack(predicted) > 127, np.stack(truth) > 127
     iou = (virtual & true_virtual).sum() / (virtual | true_virtual).sum()
-    # Measured 0.711 with the shipped model of 2026-12-15 (MODEL_CARD.md). The floor, 0.55, leaves room for a
-    # retrained model and renderer changes, and stays above a mask that calls everything virtual.
+    # Measured 0.711 with the shipped model of 2026-12-15 and 0.691 with that of 2026-12-21 (MODEL_CARD.md). The
+    # floor, 0.55, leaves room for a retrained model and renderer changes, and stays above a mask that calls
+    # everything virtual.
     assert iou > 0.55, iou
     assert iou > true_virtual.mean() + 0.05  # the all-virtual mask's IoU is the virtual share (0.45 here)
 
