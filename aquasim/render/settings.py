@@ -30,6 +30,7 @@ class RenderSettings:
     caustics_reflective: bool = False
     caustics_refractive: bool = False
     persistent_data: bool = True
+    sun_caustics: bool = False  # the floor's sunlit caustic pattern, traced through the waves (render/caustics.py)
     device: str = "auto"
 
     def __post_init__(self) -> None:
@@ -59,15 +60,16 @@ PRESETS = {
                            denoise_quality="balanced", denoise_prefilter="fast"),
     # Caustic paths on, as at final: underwater views get the light that passes the surface (19 to 26 levels
     # brighter) for 0.8 to 1.1x the CPU time on two views from below (a loaded machine; README, Speed and memory).
-    "preview": RenderSettings(width=480, height=270, samples=16, caustics_reflective=True, caustics_refractive=True),
+    "preview": RenderSettings(width=480, height=270, samples=16, caustics_reflective=True, caustics_refractive=True,
+                              sun_caustics=True),
     # Caustics on: without them no indirect ray passes the water (its reflections and refractions light
     # nothing), which darkened the image and cost 5 dB PSNR against a converged one (bench/render_quality.py).
     "final": RenderSettings(width=960, height=540, samples=64, adaptive_threshold=0.02, caustics_reflective=True,
-                            caustics_refractive=True),
+                            caustics_refractive=True, sun_caustics=True),
     # The knee of the measured sample sweep (README): 1024 samples gain 6.9 dB over final (unbiased PSNR) for
     # 8x its time; 2048 add 0.5 dB more, and the defaults' 4096 another 3.8 dB for 3.7x the time again.
     "high": RenderSettings(width=960, height=540, samples=1024, adaptive_threshold=0.02, caustics_reflective=True,
-                           caustics_refractive=True),
+                           caustics_refractive=True, sun_caustics=True),
 }
 
 

@@ -15,7 +15,7 @@ import bpy
 
 from aquasim.contract.output_file import temporary_sibling
 from aquasim.errors import AquaSimError
-from aquasim.render.blender.build import BuiltScene, blender_frame
+from aquasim.render.blender.build import BuiltScene, blender_frame, show_caustics
 from aquasim.render.blender.render import configure_colour_render, use_views
 from aquasim.scene.description import INTERFACE_ID, SceneDescription
 
@@ -38,11 +38,15 @@ def _name_objects(desc: SceneDescription) -> None:
 
 def save_blend(built: BuiltScene, desc: SceneDescription, path: Path) -> None:
     """Write path atomically: colour-render settings, both cameras as the views of one multiview render (as
-    aquasim renders them: the second view's noise depends on it), frame 0 current, 8-bit RGB PNG output."""
+    aquasim renders them: the second view's noise depends on it), frame 0 current, 8-bit RGB PNG output.
+    Sun caustics are frame 0's at every frame: the file holds one caustic map, packed."""
     scene = built.scene
     configure_colour_render(built, desc.seed)
     use_views(built, (0, 1))
     scene.frame_set(blender_frame(0))
+    show_caustics(built, 0)
+    if built.caustic_image is not None:
+        built.caustic_image.pack()  # a generated image would be saved empty
     image = scene.render.image_settings
     image.media_type = "IMAGE"
     image.file_format = "PNG"

@@ -10,7 +10,7 @@ the volume.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import bpy
@@ -19,6 +19,7 @@ from mathutils import Matrix, Vector
 
 from aquasim.errors import AquaSimError
 from aquasim.render.blender.device import select_device
+from aquasim.render.caustics import caustic_map
 from aquasim.render.settings import RenderSettings
 from aquasim.scene.camera import CV_TO_BLENDER_CAMERA
 from aquasim.scene.description import (
@@ -49,6 +50,8 @@ class BuiltScene:
     compute_device: str  # 'CPU' or the Cycles GPU backend in use
     shutter: float = 0.0  # the colour image's motion blur: the fraction of a frame the shutter is open
     exposure_ev: float = 0.0  # the colour image's film exposure, in stops (auto_expose meters it)
+    caustic_maps: list = field(default_factory=list)  # per dataset frame, the sun caustics' factor map (or none)
+    caustic_image: bpy.types.Image | None = None  # the image the interface's shadow rays read them from
 
 
 #: The rig's cameras are CAMERA_BASE_NAME + index: multiview renders find each view's camera by that suffix.
@@ -83,12 +86,60 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     for obj in desc.objects:
         _add_object(scene, obj, object_poses[obj.instance_id])
     cameras = tuple(_add_camera(scene, f"{CAMERA_BASE_NAME}{c}", desc, c) for c in range(2))
+    caustic_maps, caustic_image = [], None
+    if settings.sun_caustics and water is not None and water.modifiers and desc.floor is not None:
+        caustic_maps = _sun_caustic_maps(scene, water, desc, sun)
+        caustic_image = _add_caustic_image(water.data.materials[0], desc.water.size_m, caustic_maps[0].shape)
     volume_scales = [m.node_tree.nodes[VOLUME_SCALE] for m in bpy.data.materials
                      if m.node_tree is not None and VOLUME_SCALE in m.node_tree.nodes]
     ior = desc.water.ior if desc.water is not None else 1.333
-    return BuiltScene(scene=scene, cameras=cameras, settings=settings, volume_scales=volume_scales,
+    built = BuiltScene(scene=scene, cameras=cameras, settings=settings, volume_scales=volume_scales,
                       object_poses=object_poses, virtual_source_material=_virtual_source_material(ior), sun=sun,
-                      compute_device=select_device(settings.device), shutter=desc.shutter)
+                      compute_device=select_device(settings.device), shutter=desc.shutter,
+                      caustic_maps=caustic_maps, caustic_image=caustic_image)
+    show_caustics(built, 0)
+    return built
+
+
+def show_caustics(built: BuiltScene, frame: int) -> None:
+    """Load dataset frame `frame`'s caustic map into the image the interface reads (nothing without caustics)."""
+    if built.caustic_image is None:
+        return
+    factor = built.caustic_maps[frame]
+    rgba = np.ones((*factor.shape, 4), dtype=np.float32)
+    rgba[..., :3] = factor[..., None]
+    built.caustic_image.pixels.foreach_set(rgba.ravel())
+    built.caustic_image.update()
+
+
+def _sun_caustic_maps(scene, water_obj, desc: SceneDescription, sun) -> list[np.ndarray]:
+    """The sun caustics' factor map of every dataset frame, traced through the evaluated (rendered) surface."""
+    to_sun = np.array(_to_sun(desc.light))
+    maps = []
+    for frame in range(desc.n_frames):
+        scene.frame_set(blender_frame(frame))
+        maps.append(caustic_map(_top_grid_points(water_obj), to_sun, desc.water.ior, desc.floor.depth_m,
+                                desc.water.size_m, sun.data.angle))
+    return maps
+
+
+def _add_caustic_image(interface: bpy.types.Material, size_m: float, shape: tuple[int, int]) -> bpy.types.Image:
+    """Shadow rays through the interface pass as much light as the caustic map says where they cross it."""
+    image = bpy.data.images.new("sun_caustics", shape[1], shape[0], float_buffer=True, is_data=True)
+    tree = interface.node_tree
+    coordinates = tree.nodes.new("ShaderNodeTexCoord")
+    to_uv = tree.nodes.new("ShaderNodeMapping")  # object x, y in -size/2 .. size/2 -> image u, v in 0 .. 1
+    to_uv.inputs["Location"].default_value = (0.5, 0.5, 0.0)
+    to_uv.inputs["Scale"].default_value = (1.0 / size_m, 1.0 / size_m, 1.0)
+    texture = tree.nodes.new("ShaderNodeTexImage")
+    texture.image = image
+    texture.interpolation = "Linear"
+    texture.extension = "EXTEND"
+    tree.links.new(coordinates.outputs["Object"], to_uv.inputs["Vector"])
+    tree.links.new(to_uv.outputs["Vector"], texture.inputs["Vector"])
+    through = tree.nodes[SHADOW_THROUGH]
+    tree.links.new(texture.outputs["Color"], through.inputs["Color"])
+    return image
 
 
 def _node_tree(owner):
@@ -215,15 +266,18 @@ def _add_sun(scene, light: Light):
     data.color = light.sun_colour
     data.angle = math.radians(0.6)
     sun = bpy.data.objects.new("sun", data)
-    to_sun = Vector((
-        math.cos(light.sun_elevation_rad) * math.cos(light.sun_azimuth_rad),
-        math.cos(light.sun_elevation_rad) * math.sin(light.sun_azimuth_rad),
-        math.sin(light.sun_elevation_rad),
-    ))
+    to_sun = Vector(_to_sun(light))
     sun.rotation_mode = "QUATERNION"
     sun.rotation_quaternion = (-to_sun).to_track_quat("-Z", "Y")
     scene.collection.objects.link(sun)
     return sun
+
+
+def _to_sun(light: Light) -> tuple[float, float, float]:
+    """Unit vector from the scene towards the sun (z up)."""
+    return (math.cos(light.sun_elevation_rad) * math.cos(light.sun_azimuth_rad),
+            math.cos(light.sun_elevation_rad) * math.sin(light.sun_azimuth_rad),
+            math.sin(light.sun_elevation_rad))
 
 
 def _mix_shader(tree, factor, first, second):
@@ -334,6 +388,10 @@ def _water_volume(tree, water: Water):
     return volume
 
 
+#: The interface's node that shadow rays pass through.
+SHADOW_THROUGH = "shadow_through"
+
+
 def _interface_material(water: Water) -> bpy.types.Material:
     mat = bpy.data.materials.new("water_interface")
     mat.pass_index = INTERFACE_ID
@@ -359,6 +417,7 @@ def _interface_material(water: Water) -> bpy.types.Material:
     # water without caustic paths (which a path tracer converges on very slowly).
     light_path = tree.nodes.new("ShaderNodeLightPath")
     through = tree.nodes.new("ShaderNodeBsdfTransparent")
+    through.name = SHADOW_THROUGH  # sun caustics colour it (_add_caustic_image)
     surface = _mix_shader(tree, light_path.outputs["Is Shadow Ray"], bsdf.outputs["BSDF"], through.outputs["BSDF"])
     output = tree.nodes.new("ShaderNodeOutputMaterial")
     tree.links.new(surface.outputs["Shader"], output.inputs["Surface"])
@@ -461,16 +520,21 @@ def _add_water(scene, water: Water, fps: float, n_frames: int):
     return obj
 
 
-def _top_grid_z(water_obj) -> np.ndarray:
-    """The displaced z of the water's top grid (its first vertices) at the current frame, as a square
-    (row = y, col = x) array."""
+def _top_grid_points(water_obj) -> np.ndarray:
+    """The displaced water's top grid (its first vertices) at the current frame, as a square (row = y, col = x)
+    array of x, y, z."""
     evaluated = water_obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
     mesh = evaluated.to_mesh()
     co = np.empty(len(mesh.vertices) * 3)
     mesh.vertices.foreach_get("co", co)
     evaluated.to_mesh_clear()
     n_top = int(round(math.sqrt(water_obj.data["aquasim_top_vertices"])))
-    return co.reshape(-1, 3)[: n_top * n_top, 2].reshape(n_top, n_top)
+    return co.reshape(-1, 3)[: n_top * n_top].reshape(n_top, n_top, 3)
+
+
+def _top_grid_z(water_obj) -> np.ndarray:
+    """The displaced z of the water's top grid at the current frame (row = y, col = x)."""
+    return _top_grid_points(water_obj)[..., 2]
 
 
 def _ride_the_waves(scene, water_obj, size_m: float, floating, n_frames: int) -> dict:

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from aquasim.contract.files import read_exr
-from aquasim.render.blender.build import CAMERA_BASE_NAME, BuiltScene, blender_frame
+from aquasim.render.blender.build import CAMERA_BASE_NAME, BuiltScene, blender_frame, show_caustics
 from aquasim.render.blender.device import blender_output_to
 from aquasim.render.image_noise import auto_exposure_ev, log_average_luminance
 from aquasim.render.settings import RenderSettings
@@ -181,6 +181,7 @@ def auto_expose(built: BuiltScene, limit_ev: float, seed: int, log_path: Path) -
     scene, settings = built.scene, built.settings
     use_views(built, (0,))
     scene.frame_set(blender_frame(0))
+    show_caustics(built, 0)
     with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, blender_output_to(log_path):
         configure_colour_render(built, seed)
         if settings.engine == "cycles":
@@ -222,6 +223,7 @@ def render_views(built: BuiltScene, cameras: tuple[int, ...], frame: int, seed: 
     scene, settings = built.scene, built.settings
     use_views(built, cameras)
     scene.frame_set(blender_frame(frame))
+    show_caustics(built, frame)
     with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, blender_output_to(log_path):
         layer = scene.view_layers[0]
         configure_colour_render(built, seed, region)

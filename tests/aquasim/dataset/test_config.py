@@ -228,13 +228,13 @@ def test_plan_command_prints_every_sequence_of_a_shard(tmp_path):
 
 
 def test_a_job_recorded_before_a_render_setting_existed_still_resumes(tmp_path):
-    # job.json of an aquasim without glossy_bounces, transparent_bounces, caustics and persistent_data:
+    # job.json of an aquasim without glossy_bounces, transparent_bounces, caustics, persistent_data and sun_caustics:
     # their defaults render what that version hard-coded, so the same config resumes there.
     config = load_dataset_config(CONFIGS_DIR / "default.toml")
     record = build_record(config, scene_digests(config), None)
     older = json.loads(json.dumps(record))
     for name in ("glossy_bounces", "transparent_bounces", "caustics_reflective", "caustics_refractive",
-                 "persistent_data"):
+                 "persistent_data", "sun_caustics"):
         del older["config"]["render_settings"][name]
     (tmp_path / "job.json").write_text(json.dumps(older))
     prepare_output(tmp_path, record, overwrite=False)  # no error: the same job
