@@ -132,8 +132,8 @@ results-share: dataset-randomized
 	$(BIN)/marvis results --config configs/results_share.toml --out runs/results_exposure \
 		--doc docs/results_share.md
 
-# MARVIS, its ablations without LME, without EGC and with RGB, FPN RGB and UNet RGB on the short-sequence set
-# (configs/results_short.toml, about 2 h here): docs/results_short.md.
+# MARVIS, its ablations without LME, without EGC and with RGB, FPN RGB, UNet RGB and FPN on MARVIS's inputs on the
+# short-sequence set (configs/results_short.toml, about 2 h here): docs/results_short.md.
 results-short: dataset-randomized-short
 	$(BIN)/marvis results --config configs/results_short.toml --out runs/results_short --doc docs/results_short.md
 
