@@ -10,7 +10,7 @@ water's is the caustic factor (1 on average, above 1 where crests focus, below w
 The renderer lets shadow rays pass the interface as if it were not there (see build.py); the factor is
 stored where such a straight shadow ray from the floor towards the sun meets the surface, so multiplying
 the shadow ray's transparency by it lights the floor with the caustic pattern. Shadow rays from the
-turbid water's volume pass the same map, which draws light shafts along the sun's direction.
+turbid water's volume pass the same map, but its pattern averages out along camera rays: no light shafts show.
 """
 
 from __future__ import annotations
@@ -23,12 +23,12 @@ import numpy as np
 #: The map's cells per cell of the water's grid along each axis: caustic lines are finer than the waves' grid.
 MAP_CELLS_PER_GRID_CELL = 2
 #: Rays traced per map cell along each axis: the map's density estimate counts RAYS_PER_MAP_CELL**2 per cell.
-RAYS_PER_MAP_CELL = 3
+RAYS_PER_MAP_CELL = 2
 
 
 def caustic_map(points: np.ndarray, to_sun: np.ndarray, ior: float, floor_depth_m: float, size_m: float,
                 sun_angle_rad: float = 0.0) -> np.ndarray:
-    """Caustic factor on a grid MAP_CELLS_PER_GRID_CELL times as fine as the water's rest grid, so (2n + 1) x (2n + 1)
+    """Caustic factor on a grid MAP_CELLS_PER_GRID_CELL times as fine as the water's rest grid, (2n + 1) x (2n + 1)
     points (row = y, col = x) spanning -size/2 .. size/2 on x and y.
 
     points: the displaced top grid, (n + 1) x (n + 1) x 3 in metres, rest position -size/2 .. size/2 on x and y

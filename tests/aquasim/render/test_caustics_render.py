@@ -4,7 +4,7 @@ floor point's shadow ray leaves the water, frame by frame; calm water and the ti
 The scene is lit by an overhead sun only (no sky), seen straight down from under water, so each floor pixel's
 light is the sun's through the interface, and its shadow ray rises vertically: the map is read at the floor
 point's own x, y. Measured (48x27, 16 samples): correlation 0.999 with the map, mean error 0.3 % of the sunlight;
-the other frame's map correlates -0.66.
+the other frame's map correlates -0.65.
 """
 
 from __future__ import annotations
