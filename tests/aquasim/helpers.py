@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -39,3 +40,23 @@ def read_frame(root: Path, seq: str, frame: int = 0, cam: str = "cam0") -> dict:
 
 def intrinsics(width=FAST.width, height=FAST.height, fov_deg=75.0) -> Intrinsics:
     return Intrinsics(width, height, math.radians(fov_deg))
+
+
+def render_linear_rgb(built, seed: int = 1) -> np.ndarray:
+    """Scene-linear colour (H x W x 3) of the built scene's current camera and frame, with the colour render's own
+    settings, read back from a 32-bit EXR: the light itself, before any view transform or 8-bit rounding."""
+    import bpy
+
+    from aquasim.render.blender.render import configure_colour_render
+
+    configure_colour_render(built, seed=seed)
+    bpy.ops.render.render(write_still=False)
+    image = built.scene.render.image_settings
+    image.media_type = "MULTI_LAYER_IMAGE"
+    image.file_format = "OPEN_EXR_MULTILAYER"
+    image.color_depth = "32"
+    with tempfile.TemporaryDirectory() as scratch:
+        path = Path(scratch) / "combined.exr"
+        bpy.data.images["Render Result"].save_render(str(path), scene=built.scene)
+        channels = read_exr(path)
+    return np.stack([channels[f"ViewLayer.Combined.{c}"] for c in "RGB"], axis=-1)

@@ -10,22 +10,19 @@ the other frame's map correlates -0.65.
 from __future__ import annotations
 
 import math
-import tempfile
 from dataclasses import replace
-from pathlib import Path
 
 import bpy
 import numpy as np
 import pytest
 
-from aquasim.contract.files import read_exr
 from aquasim.render.blender import build_scene
 from aquasim.render.blender.blend_file import save_blend
 from aquasim.render.blender.build import show_caustics
-from aquasim.render.blender.render import configure_colour_render, render_views
+from aquasim.render.blender.render import render_views
 from aquasim.render.settings import PRESETS, RenderSettings
 from aquasim.scene.description import Floor, Light, SceneDescription, SurfaceTexture, Water, Waves
-from tests.aquasim.helpers import intrinsics, still
+from tests.aquasim.helpers import intrinsics, render_linear_rgb, still
 
 pytestmark = pytest.mark.render
 
@@ -48,17 +45,7 @@ def _linear_luminance(built, frame: int) -> np.ndarray:
     built.scene.camera = built.cameras[0]
     built.scene.frame_set(frame + 1)
     show_caustics(built, frame)
-    configure_colour_render(built, seed=1)
-    bpy.ops.render.render(write_still=False)
-    image = built.scene.render.image_settings
-    image.media_type = "MULTI_LAYER_IMAGE"
-    image.file_format = "OPEN_EXR_MULTILAYER"
-    image.color_depth = "32"
-    with tempfile.TemporaryDirectory() as scratch:
-        path = Path(scratch) / "combined.exr"
-        bpy.data.images["Render Result"].save_render(str(path), scene=built.scene)
-        channels = read_exr(path)
-    return np.mean([channels[f"ViewLayer.Combined.{c}"] for c in "RGB"], axis=0)
+    return render_linear_rgb(built).mean(axis=-1)
 
 
 def _floor_points(desc: SceneDescription) -> np.ndarray:

@@ -15,20 +15,16 @@ within 0.72 % of that truth, and two render seeds 0.3 % apart; the tolerance is 
 
 from __future__ import annotations
 
-import tempfile
-from pathlib import Path
 
 import bpy
 import numpy as np
 import pytest
 
-from aquasim.contract.files import read_exr
 from aquasim.render.blender import build_scene
-from aquasim.render.blender.render import configure_colour_render
 from aquasim.render.settings import RenderSettings
 from aquasim.scene import jerlov
 from aquasim.scene.description import Light, SceneDescription, SurfaceTexture, Water
-from tests.aquasim.helpers import intrinsics, still
+from tests.aquasim.helpers import intrinsics, render_linear_rgb, still
 
 pytestmark = pytest.mark.render
 
@@ -73,17 +69,7 @@ def _render_emitter(water: Water, distance: float, volume_scale: float = 1.0) ->
         node.outputs["Value"].default_value = volume_scale
     built.scene.camera = built.cameras[0]
     built.scene.frame_set(1)
-    configure_colour_render(built, seed=1)
-    bpy.ops.render.render(write_still=False)
-    image = built.scene.render.image_settings
-    image.media_type = "MULTI_LAYER_IMAGE"
-    image.file_format = "OPEN_EXR_MULTILAYER"
-    image.color_depth = "32"
-    with tempfile.TemporaryDirectory() as scratch:
-        path = Path(scratch) / "combined.exr"
-        bpy.data.images["Render Result"].save_render(str(path), scene=built.scene)
-        channels = read_exr(path)
-    rgb = np.array([channels[f"ViewLayer.Combined.{c}"].mean() for c in "RGB"])
+    rgb = render_linear_rgb(built).reshape(-1, 3).mean(axis=0)
     return rgb, built.cameras[0].data.clip_start
 
 
