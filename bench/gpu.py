@@ -26,8 +26,12 @@ from marvis.losses import MarvisLoss
 from marvis.model import Marvis, MarvisConfig
 from marvis.train import train_step
 
-FULL = {"resolution": (960, 540), "preset": "final", "frames": 21, "train_batch": 8, "train_steps": 10, "compile": True}
-QUICK = {"resolution": (96, 54), "preset": "tiny", "frames": 9, "train_batch": 2, "train_steps": 2, "compile": False}
+# render_frames: the two sequence lengths whose time difference is the per-pair figure. At --quick's tiny size a pair
+# takes about 0.6 s, as much as the render process's start-up varies, so the two lengths lie further apart there.
+FULL = {"resolution": (960, 540), "preset": "final", "frames": 21, "train_batch": 8, "train_steps": 10, "compile": True,
+        "render_frames": (1, 2)}
+QUICK = {"resolution": (96, 54), "preset": "tiny", "frames": 9, "train_batch": 2, "train_steps": 2, "compile": False,
+         "render_frames": (1, 5)}
 NO_CUDA = "skipped: no CUDA device visible to torch"
 BUDGET_S = 480  # the whole script; the renders, last, get what is left of it
 
@@ -50,7 +54,7 @@ def render_seconds(device: str, preset: str, resolution: str, frames: int, scrat
 
 
 def cycles_section(settings: dict, deadline: float) -> None:
-    """Seconds per stereo pair: render 1 and 2 frames; the difference leaves out start-up and scene build.
+    """Seconds per stereo pair: render two sequence lengths; their difference leaves out start-up and scene build.
 
     A render still running at the deadline is stopped and reported as such.
     """
@@ -67,7 +71,8 @@ def cycles_section(settings: dict, deadline: float) -> None:
         for device in ("gpu", "cpu"):
             try:
                 seconds = []
-                for frames in (1, 2):
+                shorter, longer = settings["render_frames"]
+                for frames in (shorter, longer):
                     left = max(deadline - time.perf_counter(), 1.0)
                     seconds.append(render_seconds(device, settings["preset"], resolution, frames, Path(scratch), left))
             except subprocess.TimeoutExpired:
@@ -79,7 +84,8 @@ def cycles_section(settings: dict, deadline: float) -> None:
                 else:
                     print(f"cpu: failed: {exc}")
                 continue
-            print(f"{device}: {seconds[1] - seconds[0]:.2f} s per stereo pair (colour and ground truth)", flush=True)
+            per_pair = (seconds[1] - seconds[0]) / (longer - shorter)
+            print(f"{device}: {per_pair:.2f} s per stereo pair (colour and ground truth)", flush=True)
 
 
 def marvis_device(kind: str) -> torch.device | None:
