@@ -51,13 +51,12 @@ def caustic_map(points: np.ndarray, to_sun: np.ndarray, ior: float, floor_depth_
     # Flat water lands RAYS_PER_MAP_CELL**2 rays of flux to_sun.z on every cell that its shifted grid covers.
     flat_shift = _still_water_landing(to_sun, ior, floor_depth_m) / step
     factor = _landed_flux(points, to_sun, ior, floor_depth_m, size_m) / (RAYS_PER_MAP_CELL**2 * to_sun[2])
-    covered = np.ones(cells + 1, bool), np.ones(cells + 1, bool)
-    for axis, shift in enumerate(flat_shift):  # cells within one of the grid's shifted edge see rays from outside it
-        index = np.arange(cells + 1)
-        covered[axis][:] = (index - shift >= 1) & (index - shift <= cells - 1)
-    factor[~(covered[1][:, None] & covered[0][None, :])] = 1.0
+    # Cells within one of the grid's shifted edge would need rays from outside it: no pattern there.
+    index = np.arange(cells + 1)
+    covered_x, covered_y = ((index - shift >= 1) & (index - shift <= cells - 1) for shift in flat_shift)
+    factor[~(covered_y[:, None] & covered_x[None, :])] = 1.0
     blur_cells = max(floor_depth_m * math.tan(sun_angle_rad / 2) / step, 0.7)
-    return _gaussian_blur(factor, blur_cells).astype(np.float32)
+    return cv2.GaussianBlur(factor.astype(np.float32), (0, 0), blur_cells, borderType=cv2.BORDER_REPLICATE)
 
 
 def _still_water_landing(to_sun: np.ndarray, ior: float, floor_depth_m: float) -> np.ndarray:
@@ -122,16 +121,3 @@ def _bin(positions: np.ndarray, weights: np.ndarray, size: int) -> np.ndarray:
         inside = (cx >= 0) & (cx < size) & (cy >= 0) & (cy < size)
         cells += np.bincount(cy[inside] * size + cx[inside], weights=(share * weights)[inside], minlength=size * size)
     return cells.reshape(size, size)
-
-
-def _gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
-    """Separable Gaussian blur (sigma in cells) that keeps the border's values (edge padding)."""
-    radius = max(1, int(math.ceil(3 * sigma)))
-    offsets = np.arange(-radius, radius + 1)
-    kernel = np.exp(-0.5 * (offsets / sigma) ** 2)
-    kernel /= kernel.sum()
-    for axis in (0, 1):
-        padded = np.pad(image, [(radius, radius) if a == axis else (0, 0) for a in (0, 1)], mode="edge")
-        image = sum(w * np.take(padded, np.arange(image.shape[axis]) + radius + o, axis=axis)
-                    for w, o in zip(kernel, offsets, strict=True))
-    return image
