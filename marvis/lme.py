@@ -98,43 +98,66 @@ def window_entropy(labels: torch.Tensor, bins: int, windows: Sequence[int]) -> t
 
     Returns N x len(windows) x H x W on the labels' device (computed on the CPU).
     H = log2(n) - sum_b c_b log2(c_b) / n with c_b the window's pixels in bin b and n its in-image
-    pixel count. Per plane and bin, OpenCV's unnormalised box filter counts c_b: running sums down
-    the columns and along the rows, so the cost does not grow with the window, in 8-bit integers
-    while a window holds fewer than 256 pixels (k <= 15), and a 256-entry table gives c log2 c.
-    Every intermediate is one H x W plane, small enough to stay in a CPU core's cache.
+    pixel count. OpenCV's unnormalised box filter counts c_b with running sums down the columns and
+    along the rows, so the cost does not grow with the window. While a window holds fewer than 256
+    pixels (k <= 15) and labels are bytes (bins <= 256), a count fits a byte, so one 32-bit box
+    filter counts four bins at once (a table sets byte i of a pixel's word when its label is the
+    group's bin i; no byte carries into the next), the words split into one byte plane per bin and a
+    256-entry table gives c log2 c. Otherwise each bin is counted in float32. Every intermediate is
+    one H x W plane or word plane, small enough to stay in a CPU core's cache.
     """
     planes = np.ascontiguousarray(labels.detach().cpu().numpy())
+    byte_labels = bins <= 256
+    if byte_labels:
+        planes = planes.astype(np.uint8, copy=False)
     count, height, width = planes.shape
     entropy = np.empty((count, len(windows), height, width), dtype=np.float32)
     in_bin = np.empty((height, width), dtype=bool)
+    byte_tables = _bin_byte_tables(bins) if byte_labels else []
     for window_index, window in enumerate(windows):
-        area = _in_image_area((height, width), window)
-        log2_area, inverse_area = np.log2(area), np.reciprocal(area)
-        byte_counts = window * window < 256
+        rows, columns = (_in_window_count(length, window) for length in (height, width))
         for plane, plane_entropy in zip(planes, entropy[:, window_index], strict=True):
             sum_c_log2_c = np.zeros((height, width), dtype=np.float32)
-            for bin_index in range(bins):
-                np.equal(plane, bin_index, out=in_bin)
-                counts = cv2.boxFilter(
-                    in_bin.view(np.uint8), -1 if byte_counts else cv2.CV_32F, (window, window),
-                    normalize=False, borderType=cv2.BORDER_CONSTANT,
-                )  # fmt: skip
-                if byte_counts:
-                    sum_c_log2_c += cv2.LUT(counts, C_LOG2_C_BYTES)
-                else:  # whole numbers below 2**24 are exact in float32
+            if byte_labels and window * window < 256:
+                for table in byte_tables:
+                    words = cv2.boxFilter(
+                        cv2.LUT(plane, table), -1, (window, window), normalize=False, borderType=cv2.BORDER_CONSTANT
+                    )
+                    for counts in cv2.split(words.view(np.uint8).reshape(height, width, 4)):  # unused bytes add 0
+                        sum_c_log2_c += cv2.LUT(counts, C_LOG2_C_BYTES)
+            else:  # whole numbers below 2**24 are exact in float32
+                for bin_index in range(bins):
+                    np.equal(plane, bin_index, out=in_bin)
+                    counts = cv2.boxFilter(
+                        in_bin.view(np.uint8), cv2.CV_32F, (window, window), normalize=False,
+                        borderType=cv2.BORDER_CONSTANT,
+                    )  # fmt: skip
                     sum_c_log2_c += counts * np.log2(np.maximum(counts, 1))
-            np.maximum(log2_area - sum_c_log2_c * inverse_area, 0, out=plane_entropy)
+            # n = rows x columns per pixel, so log2(n) and 1 / n come from the two axes' counts.
+            sum_c_log2_c *= np.reciprocal(rows)[:, None]
+            sum_c_log2_c *= np.reciprocal(columns)[None, :]
+            np.subtract(np.log2(rows)[:, None], sum_c_log2_c, out=plane_entropy)
+            plane_entropy += np.log2(columns)[None, :]
+            np.maximum(plane_entropy, 0, out=plane_entropy)
     return torch.from_numpy(entropy).to(labels.device)
 
 
-def _in_image_area(size: tuple[int, int], window: int) -> np.ndarray:
-    """Number of in-image pixels in the window centred on each pixel, H x W float32."""
+def _bin_byte_tables(bins: int) -> list[np.ndarray]:
+    """Per group of four bins from `first`: a byte label -> int32 table whose word has byte (label - first) set."""
+    tables = []
+    for first in range(0, bins, 4):
+        table = np.zeros(256, dtype=np.uint32)
+        lanes = min(4, bins - first)
+        table[first : first + lanes] = 1 << (8 * np.arange(lanes, dtype=np.uint32))
+        tables.append(table.view(np.int32))
+    return tables
+
+
+def _in_window_count(length: int, window: int) -> np.ndarray:
+    """Along one axis of the given length: how many of a centred window's positions are in the image (float32)."""
     half = window // 2
-    per_axis = []
-    for length in size:
-        position = np.arange(length)
-        per_axis.append(np.minimum(position + half, length - 1) - np.maximum(position - half, 0) + 1)
-    return np.outer(*per_axis).astype(np.float32)
+    position = np.arange(length)
+    return (np.minimum(position + half, length - 1) - np.maximum(position - half, 0) + 1).astype(np.float32)
 
 
 class LocalMotionEntropy(nn.Module):

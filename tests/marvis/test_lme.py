@@ -88,8 +88,9 @@ def previous_window_entropy(labels: torch.Tensor, bins: int, windows) -> torch.T
 
 @pytest.mark.parametrize("seed", range(6))
 def test_packed_running_sums_equal_the_previous_implementation_on_random_flows(seed):
-    # Sizes, bin counts and windows span one-byte lanes (k <= 15), 16-bit lanes (k >= 17) and
-    # several words of lanes (bins > 8), with windows wider than the image.
+    # Sizes, bin counts and windows span byte lanes in 32-bit words (k <= 15), float counts (k >= 17),
+    # groups of fewer than four bins (bins 2, 5, 9, 49) and many words (bins 16, 256), with windows wider
+    # than the image.
     rng = np.random.default_rng(seed)
     height, width = (int(n) for n in rng.integers(3, 70, 2))
     bins = int(rng.choice([2, 5, 8, 9, 16, 49, 256]))
@@ -213,6 +214,14 @@ def test_byte_and_float_counts_and_windows_larger_than_the_image_match_the_doubl
     labels = np.random.default_rng(bins * window + height).integers(0, bins, (height, width))
     ours = window_entropy(torch.from_numpy(labels.astype(np.uint8))[None], bins, (window,))[0, 0].numpy()
     np.testing.assert_allclose(ours, reference_window_entropy(labels, bins, window), atol=2e-6, rtol=0)
+
+
+@pytest.mark.parametrize("window", [3, 7, 17])
+def test_labels_wider_than_a_byte_are_counted_per_bin(window):
+    # More than 256 bins: int32 labels, one float count per bin whatever the window.
+    labels = np.random.default_rng(window).integers(0, 300, (21, 34))
+    ours = window_entropy(torch.from_numpy(labels.astype(np.int32))[None], 300, (window,))[0, 0].numpy()
+    np.testing.assert_allclose(ours, reference_window_entropy(labels, 300, window), atol=2e-6, rtol=0)
 
 
 @pytest.mark.parametrize("label", [0, 7, 15])
