@@ -112,10 +112,24 @@ class TokenizedMLPBlock(nn.Module):
 
 
 class LayerNorm2d(nn.LayerNorm):
-    """LayerNorm over the channels of each pixel (token) of a B x C x H x W map."""
+    """LayerNorm over the channels of each pixel (token) of a B x C x H x W map.
+
+    Eager torch normalises channels-last (one fused kernel); an ONNX export reduces over dim 1
+    instead (channel_layer_norm, the same values), because the permutes there cost OpenVINO two
+    transposes and a reorder per norm.
+    """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if torch.onnx.is_in_onnx_export():
+            return channel_layer_norm(x, self.weight, self.bias, self.eps)
         return super().forward(x.permute(0, 2, 3, 1)).permute(0, 3, 1, 2)
+
+
+def channel_layer_norm(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, eps: float) -> torch.Tensor:
+    """LayerNorm of each pixel's C channels of a B x C x H x W map, reduced over dim 1."""
+    centred = x - x.mean(dim=1, keepdim=True)
+    variance = centred.square().mean(dim=1, keepdim=True)
+    return torch.addcmul(bias[:, None, None], centred * torch.rsqrt(variance + eps), weight[:, None, None])
 
 
 class TokenizedStage(nn.Module):
@@ -181,11 +195,42 @@ class Marvis(nn.Module):
         y = upsample(self.up2(y)) + skip1
         # The 1x1 head and bilinear upsampling are both linear, so heading first gives the same
         # logits as upsampling the features first, at 1/c1 of the upsampling work.
-        return upsample(self.head(self.up1(y)))[..., :height, :width]
+        return self.upsample_logits(self.head(self.up1(y)))[..., :height, :width]
+
+    def upsample_logits(self, logits: torch.Tensor) -> torch.Tensor:
+        """Bilinear x2 upsampling of the head's logits, in an ONNX export as phase_upsample.
+
+        Both give the same values; ONNX Runtime and OpenVINO run phase_upsample about twice as fast as
+        their one-channel full-resolution resize (an eighth of OpenVINO's INT8 network time), where
+        eager torch's own resize is the faster one.
+        """
+        if torch.onnx.is_in_onnx_export():
+            return phase_upsample(logits, self.config.out_channels)
+        return upsample(logits)
 
 
 def upsample(x: torch.Tensor) -> torch.Tensor:
     return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)
+
+
+def phase_upsample(x: torch.Tensor, channels: int) -> torch.Tensor:
+    """upsample(x) for a B x channels x H x W map as a fixed 3x3 convolution to four phases and a pixel shuffle.
+
+    `channels` is passed as a number so that an exported graph knows the kernel's shape.
+    """
+    phases = bilinear_phase_kernels(x.dtype, x.device).repeat(channels, 1, 1).unsqueeze(1)
+    return F.pixel_shuffle(F.conv2d(F.pad(x, (1, 1, 1, 1), mode="replicate"), phases, groups=channels), 2)
+
+
+def bilinear_phase_kernels(dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """Bilinear x2 upsampling (align_corners=False) as four 3x3 kernels, one per output phase (row, column).
+
+    An even output row lies a quarter pixel above its source row (0.25 above + 0.75 own), an odd one a
+    quarter below (0.75 own + 0.25 below); the 2-D kernels are the outer products, in pixel_shuffle's order.
+    """
+    even = torch.tensor([0.25, 0.75, 0.0], dtype=dtype, device=device)
+    odd = even.flip(0)
+    return torch.stack([torch.outer(row, column) for row in (even, odd) for column in (even, odd)])
 
 
 def count_parameters(model: nn.Module) -> int:

@@ -3,10 +3,12 @@
 import dataclasses
 import json
 
+import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
-from marvis.model import Marvis, MarvisConfig, count_parameters, shift_channel_groups
+from marvis.model import Marvis, MarvisConfig, channel_layer_norm, count_parameters, phase_upsample, shift_channel_groups
 from tests.marvis.model_contract import ModelContract
 
 
@@ -66,3 +68,29 @@ def test_shift_moves_each_channel_group_by_its_offset():
             expected[:offset] = row[-offset:]
         torch.testing.assert_close(shifted[0, group, 0], expected)
     torch.testing.assert_close(shift_channel_groups(x.transpose(2, 3), dim=2, groups=5), shifted.transpose(2, 3))
+
+
+@pytest.mark.parametrize("height, width", [(1, 1), (2, 3), (17, 30)])
+@pytest.mark.parametrize("channels", [1, 3])
+def test_phase_upsample_is_torchs_bilinear_resize(height, width, channels):
+    # The exported graph's upsampling must give what torch's own bilinear x2 resize gives, edges included.
+    x = torch.randn(2, channels, height, width, generator=torch.Generator().manual_seed(height * width))
+    expected = F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)
+    torch.testing.assert_close(phase_upsample(x, channels), expected, atol=1e-6, rtol=1e-6)
+
+
+def test_phase_upsample_matches_opencv_resize():
+    # An independent bilinear resize: OpenCV's INTER_LINEAR uses the same half-pixel centres.
+    cv2 = pytest.importorskip("cv2")
+    image = np.random.default_rng(0).normal(size=(23, 41)).astype(np.float32)
+    ours = phase_upsample(torch.from_numpy(image)[None, None], 1)[0, 0].numpy()
+    np.testing.assert_allclose(ours, cv2.resize(image, (82, 46), interpolation=cv2.INTER_LINEAR), atol=1e-5)
+
+
+def test_channel_layer_norm_is_layer_norm_over_each_pixels_channels():
+    # The exported graph's norm must give what torch's LayerNorm gives on the channels-last map.
+    generator = torch.Generator().manual_seed(3)
+    weight, bias = torch.randn(24, generator=generator), torch.randn(24, generator=generator)
+    x = 5 + 3 * torch.randn(2, 24, 7, 9, generator=generator)
+    expected = F.layer_norm(x.permute(0, 2, 3, 1), (24,), weight, bias, 1e-5).permute(0, 3, 1, 2)
+    torch.testing.assert_close(channel_layer_norm(x, weight, bias, 1e-5), expected, atol=1e-5, rtol=1e-5)
