@@ -137,8 +137,8 @@ results-share: dataset-randomized
 results-short: dataset-randomized-short
 	$(BIN)/marvis results --config configs/results_short.toml --out runs/results_short --doc docs/results_short.md
 
-# MARVIS, FPN RGB and MARVIS without LME, with RGB and without EGC on the short set with the scene files' kind of view
-# drawn half the time (configs/results_horizon.toml, about 65 min here): docs/results_horizon.md.
+# MARVIS, FPN RGB, UNet RGB and MARVIS without LME, with RGB and without EGC on the short set with the scene files' kind
+# of view drawn half the time (configs/results_horizon.toml, about two hours here): docs/results_horizon.md.
 results-horizon: dataset-randomized-horizon
 	$(BIN)/marvis results --config configs/results_horizon.toml --out runs/results_horizon --doc docs/results_horizon.md
 
