@@ -115,7 +115,10 @@ def window_entropy(labels: torch.Tensor, bins: int, windows: Sequence[int]) -> t
     in_bin = np.empty((height, width), dtype=bool)
     byte_tables = _bin_byte_tables(bins) if byte_labels else []
     for window_index, window in enumerate(windows):
+        # n = rows x columns per pixel, so log2(n) and 1 / n come from the two axes' counts.
         rows, columns = (_in_window_count(length, window) for length in (height, width))
+        inverse_rows, inverse_columns = np.reciprocal(rows)[:, None], np.reciprocal(columns)[None, :]
+        log2_rows, log2_columns = np.log2(rows)[:, None], np.log2(columns)[None, :]
         for plane, plane_entropy in zip(planes, entropy[:, window_index], strict=True):
             sum_c_log2_c = np.zeros((height, width), dtype=np.float32)
             if byte_labels and window * window < 256:
@@ -133,17 +136,16 @@ def window_entropy(labels: torch.Tensor, bins: int, windows: Sequence[int]) -> t
                         borderType=cv2.BORDER_CONSTANT,
                     )  # fmt: skip
                     sum_c_log2_c += counts * np.log2(np.maximum(counts, 1))
-            # n = rows x columns per pixel, so log2(n) and 1 / n come from the two axes' counts.
-            sum_c_log2_c *= np.reciprocal(rows)[:, None]
-            sum_c_log2_c *= np.reciprocal(columns)[None, :]
-            np.subtract(np.log2(rows)[:, None], sum_c_log2_c, out=plane_entropy)
-            plane_entropy += np.log2(columns)[None, :]
+            sum_c_log2_c *= inverse_rows
+            sum_c_log2_c *= inverse_columns
+            np.subtract(log2_rows, sum_c_log2_c, out=plane_entropy)
+            plane_entropy += log2_columns
             np.maximum(plane_entropy, 0, out=plane_entropy)
     return torch.from_numpy(entropy).to(labels.device)
 
 
 def _bin_byte_tables(bins: int) -> list[np.ndarray]:
-    """Per group of four bins from `first`: a byte label -> int32 table whose word has byte (label - first) set."""
+    """One label -> int32 table per group of four bins: a label in the group sets its own byte of the word."""
     tables = []
     for first in range(0, bins, 4):
         table = np.zeros(256, dtype=np.uint32)

@@ -57,6 +57,21 @@ def test_the_model_is_valid_onnx_of_opset_17_with_dynamic_size(exported):
     assert [d.dim_param or d.dim_value for d in dims] == ["batch", 2, "height", "width"]
 
 
+def test_the_export_writes_the_logits_resize_as_a_pixel_shuffle_and_norms_without_transposes(exported):
+    # The export forms that OpenVINO runs faster (marvis/model.py): the four feature upsamplings stay resizes,
+    # the logits' one becomes a phase convolution and DepthToSpace, and no LayerNorm permutes its input.
+    _, path = exported
+    nodes = onnx.load(str(path)).graph.node
+    operators = [node.op_type for node in nodes]
+    assert operators.count("Resize") == 4
+    assert operators.count("DepthToSpace") == 1
+    assert "LayerNormalization" not in operators
+    # The exporter transposes F.pad's small 1-D pads tensors; a feature map's transpose has a 4-D permutation.
+    transposes = [node for node in nodes if node.op_type == "Transpose"]
+    permutations = [list(onnx.helper.get_attribute_value(a)) for node in transposes for a in node.attribute]
+    assert all(len(permutation) < 4 for permutation in permutations)
+
+
 @pytest.mark.parametrize("width, height", RESOLUTIONS)
 def test_onnxruntime_matches_pytorch_on_random_and_real_inputs(exported, synthetic_dataset, width, height):
     checkpoint, path = exported
