@@ -33,8 +33,10 @@ def _add_sequence_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baseline", type=float, help="stereo baseline in metres (default: scene's, 0.12)")
     parser.add_argument("--fov", type=float, help="horizontal field of view in degrees (default: scene's)")
     parser.add_argument("--fps", type=float, help="frame rate (default: scene's, 30)")
-    parser.add_argument("--camera-offset", help="X,Y,Z: the stereo rig's centre in the IMU frame, metres "
-                                                "(x forward, y left, z up; default 0.05,0,0)")
+    parser.add_argument(
+        "--camera-offset",
+        help="X,Y,Z: the stereo rig's centre in the IMU frame, metres (x forward, y left, z up; default 0.05,0,0)",
+    )
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -48,8 +50,11 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=int, default=0, help="job seed; each sequence derives its own (default 0)")
     render.add_argument("--sequences", type=int, default=1, help="number of sequences (default 1)")
     _add_sequence_options(render)
-    render.add_argument("--virtual-labels", action="store_true",
-                        help="also write virtual_labels: the object each virtual pixel's reflection/refraction shows")
+    render.add_argument(
+        "--virtual-labels",
+        action="store_true",
+        help="also write virtual_labels: the object each virtual pixel's reflection/refraction shows",
+    )
     render.add_argument("--overwrite", action="store_true", help="replace an output made with other parameters")
 
     commands.add_parser("scenes", help="list the available scenes")
@@ -62,8 +67,12 @@ def _build_parser() -> argparse.ArgumentParser:
     preview = commands.add_parser("preview", help="write a contact sheet PNG per sequence of a dataset")
     preview.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
     preview.add_argument("--out", type=Path, help="output directory (default: DATASET/preview)")
-    preview.add_argument("--overview", type=Path, metavar="FILE.png",
-                         help="instead, one PNG with a frame of up to 28 sequences and their viewpoint and waves")
+    preview.add_argument(
+        "--overview",
+        type=Path,
+        metavar="FILE.png",
+        help="instead, one PNG with a frame of up to 28 sequences and their viewpoint and waves",
+    )
 
     view = commands.add_parser("view", help="look at a sequence of a dataset in Rerun (or write a .rrd recording)")
     view.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
@@ -85,7 +94,9 @@ def _build_parser() -> argparse.ArgumentParser:
     blend = formats.add_parser("blend", help="the sequence `aquasim render` draws, as a .blend to open in Blender")
     blend.add_argument("--scene", required=True, help="scene name (see `aquasim scenes`)")
     blend.add_argument("--n", type=int, default=120, help="frames (default 120)")
-    blend.add_argument("--seed", type=int, default=0, help="job seed, as for `aquasim render`: its seq_0000 (default 0)")
+    blend.add_argument(
+        "--seed", type=int, default=0, help="job seed, as for `aquasim render`: its seq_0000 (default 0)"
+    )
     blend.add_argument("--out", type=Path, required=True, help="the .blend file to write")
     _add_sequence_options(blend)
     blend.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
@@ -98,14 +109,22 @@ def _build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--config", type=Path, required=True, help="e.g. configs/dataset/default.toml")
         sub.add_argument("--shard", help="I/N: only shard I of N (I from 0), for array jobs; see `aquasim merge`")
     build.add_argument("--out", type=Path, required=True, help="dataset root directory (one per shard)")
-    build.add_argument("--backend", choices=("local", "ray"), default="local",
-                       help="local: one worker process at a time; ray: sequences in parallel on a Ray cluster")
+    build.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local: one worker process at a time; ray: sequences in parallel on a Ray cluster",
+    )
     build.add_argument("--ray-address", help="HOST:PORT of a running Ray cluster (default: start a local one)")
     build.add_argument("--ray-node-ip", help="this machine's address in the Ray cluster (ray start --node-ip-address)")
     build.add_argument("--workers", type=int, help="CPUs of the local Ray cluster: sequences side by side (default 2)")
     build.add_argument("--cpus-per-task", type=float, help="CPUs Ray reserves per sequence (default 1)")
-    build.add_argument("--frames-per-worker", type=int, default=DEFAULT_FRAMES_PER_WORKER,
-                       help=f"a fresh Blender process after this many frames (default {DEFAULT_FRAMES_PER_WORKER})")
+    build.add_argument(
+        "--frames-per-worker",
+        type=int,
+        default=DEFAULT_FRAMES_PER_WORKER,
+        help=f"a fresh Blender process after this many frames (default {DEFAULT_FRAMES_PER_WORKER})",
+    )
     build.add_argument("--overwrite", action="store_true", help="replace an output made with another config")
 
     validate = commands.add_parser("validate", help="check a dataset against the data contract, list every problem")
@@ -128,16 +147,32 @@ def _render_job(args, sequences: int, virtual_labels: bool = False):
         try:
             offset = [float(v) for v in args.camera_offset.split(",")]
         except ValueError:
-            raise AquaSimError(f"--camera-offset {args.camera_offset!r}: expected X,Y,Z in metres, "
-                               "e.g. 0.05,0,0.1") from None
-    settings = preset(args.preset, engine=args.engine, samples=args.samples, width=width, height=height,
-                      device=args.device)
-    return RenderJob(scene=args.scene, n_frames=args.n, sequences=sequences, seed=args.seed,
-                     preset=args.preset, settings=settings, camera=args.camera,
-                     virtual_labels=virtual_labels,
-                     rig={key: value for key, value in (("baseline_m", args.baseline), ("fov_deg", args.fov),
-                                                        ("fps", args.fps), ("camera_offset_m", offset))
-                          if value is not None})
+            raise AquaSimError(
+                f"--camera-offset {args.camera_offset!r}: expected X,Y,Z in metres, e.g. 0.05,0,0.1"
+            ) from None
+    settings = preset(
+        args.preset, engine=args.engine, samples=args.samples, width=width, height=height, device=args.device
+    )
+    return RenderJob(
+        scene=args.scene,
+        n_frames=args.n,
+        sequences=sequences,
+        seed=args.seed,
+        preset=args.preset,
+        settings=settings,
+        camera=args.camera,
+        virtual_labels=virtual_labels,
+        rig={
+            key: value
+            for key, value in (
+                ("baseline_m", args.baseline),
+                ("fov_deg", args.fov),
+                ("fps", args.fps),
+                ("camera_offset_m", offset),
+            )
+            if value is not None
+        },
+    )
 
 
 def _render(args) -> int:
@@ -147,8 +182,10 @@ def _render(args) -> int:
     command = "aquasim " + shlex.join(sys.argv[1:])
     manifest = render_job(job, args.out, overwrite=args.overwrite, command=command)
     print(f"wrote {manifest}")
-    print(f"look at it: {args.out}/{args.scene}/seq_0000/cam0/rgb/ (colour) and .../cam0/mask/ (virtual = white), "
-          f"or `aquasim preview {args.out}` for a contact sheet")
+    print(
+        f"look at it: {args.out}/{args.scene}/seq_0000/cam0/rgb/ (colour) and .../cam0/mask/ (virtual = white), "
+        f"or `aquasim preview {args.out}` for a contact sheet"
+    )
     return 0
 
 
@@ -170,10 +207,20 @@ def _show(args) -> int:
     desc = sample_scene(load_scene(args.scene), args.seed, n_frames=1, width=960, height=540, camera=args.camera)
     summary = desc.summary()
     shown = {
-        "scene": summary["scene"], "seed": summary["seed"], "parameters": summary["parameters"]["drawn"],
-        "trajectory": summary["trajectory"], "imu": summary["imu"],
-        "objects": [{"id": o.instance_id, "category": o.category, "medium": o.medium,
-                     "position_m": [round(float(v), 3) for v in o.pose(0)[:3, 3]]} for o in desc.objects],
+        "scene": summary["scene"],
+        "seed": summary["seed"],
+        "parameters": summary["parameters"]["drawn"],
+        "trajectory": summary["trajectory"],
+        "imu": summary["imu"],
+        "objects": [
+            {
+                "id": o.instance_id,
+                "category": o.category,
+                "medium": o.medium,
+                "position_m": [round(float(v), 3) for v in o.pose(0)[:3, 3]],
+            }
+            for o in desc.objects
+        ],
     }
     print(json.dumps(shown, indent=2))
     return 0
@@ -230,14 +277,24 @@ def _dataset(args) -> int:
     if args.backend == "ray":
         from aquasim.dataset.ray_backend import ray_backend
 
-        backend = ray_backend(args.ray_address, 2 if args.workers is None else args.workers,
-                              1.0 if args.cpus_per_task is None else args.cpus_per_task, args.ray_node_ip)
+        backend = ray_backend(
+            args.ray_address,
+            2 if args.workers is None else args.workers,
+            1.0 if args.cpus_per_task is None else args.cpus_per_task,
+            args.ray_node_ip,
+        )
     else:
-        for flag, value in (("--ray-address", args.ray_address), ("--ray-node-ip", args.ray_node_ip),
-                            ("--workers", args.workers), ("--cpus-per-task", args.cpus_per_task)):
+        for flag, value in (
+            ("--ray-address", args.ray_address),
+            ("--ray-node-ip", args.ray_node_ip),
+            ("--workers", args.workers),
+            ("--cpus-per-task", args.cpus_per_task),
+        ):
             if value is not None:
-                raise AquaSimError(f"{flag}: only with --backend ray (the local backend renders one sequence at "
-                                   f"a time; Cycles already uses every core)")
+                raise AquaSimError(
+                    f"{flag}: only with --backend ray (the local backend renders one sequence at "
+                    f"a time; Cycles already uses every core)"
+                )
         backend = render_serially
     command = "aquasim " + shlex.join(sys.argv[1:])
     summary = build_dataset(config, args.out, shard, backend, args.frames_per_worker, args.overwrite, command)
@@ -275,9 +332,17 @@ def _merge(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     try:
-        handlers = {"render": _render, "scenes": _scenes, "show": _show, "preview": _preview, "view": _view,
-                    "export": _export,
-                    "dataset": _dataset, "validate": _validate, "merge": _merge}
+        handlers = {
+            "render": _render,
+            "scenes": _scenes,
+            "show": _show,
+            "preview": _preview,
+            "view": _view,
+            "export": _export,
+            "dataset": _dataset,
+            "validate": _validate,
+            "merge": _merge,
+        }
         return handlers[args.command](args)
     except AquaSimError as exc:
         print(f"aquasim: error: {exc}", file=sys.stderr)

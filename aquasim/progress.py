@@ -40,5 +40,6 @@ class Progress:
         bar = "#" * filled + "." * (width - filled)
         eta_text = "--:--" if eta != eta else f"{int(eta // 60):02d}:{int(eta % 60):02d}"
         skipped = f" ({self.skipped} already done)" if self.skipped else ""
-        return (f"{note}[{bar}] {self.label} {self.done}/{self.total}{skipped}  "
-                f"{rate:.2f} {self.label}/s  ETA {eta_text}")
+        return (
+            f"{note}[{bar}] {self.label} {self.done}/{self.total}{skipped}  {rate:.2f} {self.label}/s  ETA {eta_text}"
+        )

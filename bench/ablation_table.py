@@ -18,7 +18,7 @@ import json
 import statistics
 from pathlib import Path
 
-from marvis.evaluate import evaluate
+from marvis.training.evaluate import evaluate
 
 
 def selection_sets(texts: list[str]) -> list[tuple[str, str, tuple[str, ...]]]:

@@ -20,6 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from surroundings import captioned  # bench/, the script's own folder, is first on sys.path
 
 from aquasim.contract.files import read_png, write_png
 from aquasim.render.jobs import render_sequence
@@ -27,20 +28,28 @@ from aquasim.render.settings import PRESETS
 from aquasim.scene.description import ImageNoise
 from aquasim.scene.spec import load_scene, sample_scene
 
-from surroundings import captioned  # bench/, the script's own folder, is first on sys.path
-
-SENSOR = ImageNoise(full_well_e=1500.0, read_noise_e=6.0, row_noise_e=2.0, exposure_ev=-0.4,
-                    white_balance=(1.12, 1.0, 0.86), jpeg_quality=55)
+SENSOR = ImageNoise(
+    full_well_e=1500.0,
+    read_noise_e=6.0,
+    row_noise_e=2.0,
+    exposure_ev=-0.4,
+    white_balance=(1.12, 1.0, 0.86),
+    jpeg_quality=55,
+)
 LENS = (-0.28, 0.07, 0.0005, -0.0004)  # a wide-angle action camera's barrel
 PINHOLE = (0.0, 0.0, 0.0, 0.0)
 
 
 def variants(desc):
     clean = replace(desc, noise=ImageNoise(), shutter=0.0, distortion=(PINHOLE, PINHOLE))
-    return {"clean": clean, "sensor": replace(clean, noise=SENSOR), "motion blur": replace(clean, shutter=0.5),
-            "lens": replace(clean, distortion=(LENS, LENS)),
-            "auto exposure": replace(clean, noise=ImageNoise(auto_exposure_limit_ev=8.0)),
-            "all three": replace(clean, noise=SENSOR, shutter=0.5, distortion=(LENS, LENS))}
+    return {
+        "clean": clean,
+        "sensor": replace(clean, noise=SENSOR),
+        "motion blur": replace(clean, shutter=0.5),
+        "lens": replace(clean, distortion=(LENS, LENS)),
+        "auto exposure": replace(clean, noise=ImageNoise(auto_exposure_limit_ev=8.0)),
+        "all three": replace(clean, noise=SENSOR, shutter=0.5, distortion=(LENS, LENS)),
+    }
 
 
 def main() -> None:
@@ -60,8 +69,11 @@ def main() -> None:
             render_sequence(variant, settings, root, "seq", "train", frames=range(1, 2))
             seconds[name] = time.perf_counter() - start
             tiles.append(captioned(read_png(root / "seq" / "cam0" / "rgb" / "000001.png"), name))
-            print(f"{name:12s} {seconds[name]:7.2f} s per stereo frame (with its scene build)  "
-                  f"{seconds[name] / seconds['clean']:5.2f}x clean", flush=True)
+            print(
+                f"{name:12s} {seconds[name]:7.2f} s per stereo frame (with its scene build)  "
+                f"{seconds[name] / seconds['clean']:5.2f}x clean",
+                flush=True,
+            )
     if args.figure:
         gap = np.full((height, 4, 3), 255, np.uint8)
         write_png(args.figure, np.concatenate([part for tile in tiles for part in (tile, gap)][:-1], axis=1))

@@ -60,8 +60,11 @@ def main() -> None:
                     views = render_stereo(built, 1, 0, log, ground_truth=False)
                     rgb = views[0]["rgb"]
                     render_s = time.process_time() - cpu
-                    print(f"{scene:7s} {look:7s} {name:16s} build {build_s:5.1f} s  render {render_s:6.1f} CPU s  "
-                          f"mean level {rgb.mean():6.1f}  detail {detail(rgb):5.2f}", flush=True)
+                    print(
+                        f"{scene:7s} {look:7s} {name:16s} build {build_s:5.1f} s  render {render_s:6.1f} CPU s  "
+                        f"mean level {rgb.mean():6.1f}  detail {detail(rgb):5.2f}",
+                        flush=True,
+                    )
                     if look == "floor":
                         tiles.append(rgb)
                 if tiles:

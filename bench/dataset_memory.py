@@ -41,9 +41,23 @@ def main() -> None:
         config = Path(scratch) / "memory.toml"
         config.write_text(CONFIG.format(frames=args.frames, resolution=args.resolution))
         start = time.monotonic()
-        build = subprocess.Popen([sys.executable, "-m", "aquasim.cli", "dataset", "build", "--config", str(config),
-                                  "--out", str(Path(scratch) / "out"), "--frames-per-worker",
-                                  str(args.frames_per_worker)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        build = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "aquasim.cli",
+                "dataset",
+                "build",
+                "--config",
+                str(config),
+                "--out",
+                str(Path(scratch) / "out"),
+                "--frames-per-worker",
+                str(args.frames_per_worker),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         parent = psutil.Process(build.pid)
         worker_peaks: dict[int, int] = {}  # pid -> peak RSS, in the order workers appeared
         parent_peak = 0
@@ -60,10 +74,14 @@ def main() -> None:
     if build.returncode != 0:
         sys.exit(f"the build failed with exit code {build.returncode}")
     peaks = [peak * mib for peak in worker_peaks.values()]
-    print(f"{args.frames} stereo frames at {args.resolution}, a fresh worker every {args.frames_per_worker} frames, "
-          f"in {elapsed:.0f} s")
-    print(f"parent peak RSS {parent_peak * mib:.0f} MiB; worker peaks (MiB, in order): "
-          + ", ".join(f"{p:.0f}" for p in peaks))
+    print(
+        f"{args.frames} stereo frames at {args.resolution}, a fresh worker every {args.frames_per_worker} frames, "
+        f"in {elapsed:.0f} s"
+    )
+    print(
+        f"parent peak RSS {parent_peak * mib:.0f} MiB; worker peaks (MiB, in order): "
+        + ", ".join(f"{p:.0f}" for p in peaks)
+    )
 
 
 if __name__ == "__main__":

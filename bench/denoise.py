@@ -28,9 +28,10 @@ REFERENCE_SEED, SEED = 99, 7
 
 
 def settings_rows(base: RenderSettings) -> dict[str, RenderSettings]:
-    return {f"{quality}/{prefilter}": replace(base, denoise_quality=quality, denoise_prefilter=prefilter)
-            for quality, prefilter in (("high", "accurate"), ("balanced", "fast"), ("fast", "fast"),
-                                       ("fast", "none"))} | {"no denoising": replace(base, denoise=False)}
+    return {
+        f"{quality}/{prefilter}": replace(base, denoise_quality=quality, denoise_prefilter=prefilter)
+        for quality, prefilter in (("high", "accurate"), ("balanced", "fast"), ("fast", "fast"), ("fast", "none"))
+    } | {"no denoising": replace(base, denoise=False)}
 
 
 def main() -> None:
@@ -40,8 +41,14 @@ def main() -> None:
     parser.add_argument("--reference-samples", type=int, default=512)
     args = parser.parse_args()
     width, height = (int(v) for v in args.resolution.split("x"))
-    base = replace(PRESETS["tiny"], width=width, height=height, samples=args.samples,
-                   denoise_quality="high", denoise_prefilter="accurate")
+    base = replace(
+        PRESETS["tiny"],
+        width=width,
+        height=height,
+        samples=args.samples,
+        denoise_quality="high",
+        denoise_prefilter="accurate",
+    )
     rows = settings_rows(base)
     psnr = {name: [] for name in rows}
     cpu = dict.fromkeys(rows, 0.0)
@@ -51,8 +58,9 @@ def main() -> None:
             desc = sample_scene(load_scene(scene), seed=seed, n_frames=3, width=width, height=height, camera=camera)
             reference_settings = replace(base, samples=args.reference_samples, adaptive_threshold=0.0, denoise=False)
             built = build_scene(desc, reference_settings)
-            reference = [v["rgb"].astype(float)
-                         for v in render_stereo(built, 1, REFERENCE_SEED, log, ground_truth=False)]
+            reference = [
+                v["rgb"].astype(float) for v in render_stereo(built, 1, REFERENCE_SEED, log, ground_truth=False)
+            ]
             for name, settings in rows.items():
                 row = replace(built, settings=settings)
                 render_stereo(row, 0, SEED, log, ground_truth=False)  # warm-up

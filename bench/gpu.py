@@ -19,19 +19,33 @@ from pathlib import Path
 
 import torch
 
-from marvis.bench import bench
-from marvis.data import FeatureSettings
+from marvis.data.features import FeatureSettings
+from marvis.deploy.bench import bench
 from marvis.device import grad_scaler, prepare_network, to_device
-from marvis.losses import MarvisLoss
-from marvis.model import Marvis, MarvisConfig
-from marvis.train import train_step
+from marvis.nn.losses import MarvisLoss
+from marvis.nn.model import Marvis, MarvisConfig
+from marvis.training.train import train_step
 
 # render_frames: the two sequence lengths whose time difference is the per-pair figure. At --quick's tiny size a pair
 # takes about 0.6 s, as much as the render process's start-up varies, so the two lengths lie further apart there.
-FULL = {"resolution": (960, 540), "preset": "final", "frames": 21, "train_batch": 8, "train_steps": 10, "compile": True,
-        "render_frames": (1, 2)}
-QUICK = {"resolution": (96, 54), "preset": "tiny", "frames": 9, "train_batch": 2, "train_steps": 2, "compile": False,
-         "render_frames": (1, 5)}
+FULL = {
+    "resolution": (960, 540),
+    "preset": "final",
+    "frames": 21,
+    "train_batch": 8,
+    "train_steps": 10,
+    "compile": True,
+    "render_frames": (1, 2),
+}
+QUICK = {
+    "resolution": (96, 54),
+    "preset": "tiny",
+    "frames": 9,
+    "train_batch": 2,
+    "train_steps": 2,
+    "compile": False,
+    "render_frames": (1, 5),
+}
 NO_CUDA = "skipped: no CUDA device visible to torch"
 BUDGET_S = 480  # the whole script; the renders, last, get what is left of it
 

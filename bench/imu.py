@@ -37,8 +37,10 @@ def allan_summary(rate_hz: int = 20, seconds: int = 40_000) -> None:
         arw = gyro_adev[0] * math.sqrt(0.05) * 180 / math.pi * 60
         vrw = accel_adev[0] * math.sqrt(0.05) * 60
         gyro_floor = gyro_adev[1] * 180 / math.pi * 3600
-        print(f"{grade:>4}: ARW {arw:.4g} deg/sqrt(h), gyro ADEV(190 s) {gyro_floor:.3g} deg/h, "
-              f"VRW {vrw:.3g} m/s/sqrt(h), accel ADEV(190 s) {accel_adev[1]:.3g} m/s^2")
+        print(
+            f"{grade:>4}: ARW {arw:.4g} deg/sqrt(h), gyro ADEV(190 s) {gyro_floor:.3g} deg/h, "
+            f"VRW {vrw:.3g} m/s/sqrt(h), accel ADEV(190 s) {accel_adev[1]:.3g} m/s^2"
+        )
 
 
 if __name__ == "__main__":

@@ -35,9 +35,15 @@ def variants(desc):
     yield "free colour", desc
     for water_type in jerlov.TYPES:
         absorption, scattering = jerlov.coefficients_rgb(water_type)
-        yield water_type, replace(desc, water=replace(desc.water, jerlov_type=water_type,
-                                                      absorption_rgb_per_m=absorption,
-                                                      scattering_rgb_per_m=scattering))
+        yield (
+            water_type,
+            replace(
+                desc,
+                water=replace(
+                    desc.water, jerlov_type=water_type, absorption_rgb_per_m=absorption, scattering_rgb_per_m=scattering
+                ),
+            ),
+        )
 
 
 def seconds_per_view(desc, settings, log: Path) -> tuple[float, float, np.ndarray]:
@@ -54,8 +60,9 @@ def _captioned(rgb: np.ndarray, caption: str) -> np.ndarray:
     """The frame with its caption in a white band underneath."""
     band = np.full((24, rgb.shape[1], 3), 255, np.uint8)
     (width, _), _ = cv2.getTextSize(caption, cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)
-    cv2.putText(band, caption, ((rgb.shape[1] - width) // 2, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (20, 20, 20), 1,
-                cv2.LINE_AA)
+    cv2.putText(
+        band, caption, ((rgb.shape[1] - width) // 2, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (20, 20, 20), 1, cv2.LINE_AA
+    )
     return np.vstack([rgb, band])
 
 
@@ -69,8 +76,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--size", default="240x135", help="WIDTHxHEIGHT of each frame")
     parser.add_argument("--seed", type=int, default=3)
-    parser.add_argument("--volume-bounces", type=int, nargs="+", default=[0, 4],
-                        help="one row per value; the preview preset's own is 0")
+    parser.add_argument(
+        "--volume-bounces", type=int, nargs="+", default=[0, 4], help="one row per value; the preview preset's own is 0"
+    )
     parser.add_argument("--figure", type=Path, help="write the frames, each type under its frame, a row per value")
     args = parser.parse_args()
     width, height = parse_resolution(args.size)
@@ -80,8 +88,10 @@ def main() -> None:
         log = Path(scratch) / "blender.log"
         for bounces in args.volume_bounces:
             settings = preset("preview", width=width, height=height, volume_bounces=bounces)
-            print(f"harbor seed {args.seed} from below, preview {width}x{height}, {settings.samples} samples, "
-                  f"volume_bounces {bounces}")
+            print(
+                f"harbor seed {args.seed} from below, preview {width}x{height}, {settings.samples} samples, "
+                f"volume_bounces {bounces}"
+            )
             print(f"{'water':12s} {'CPU s':>7s} {'wall s':>7s} {'CPU vs free':>12s}")
             tiles, free_cpu = [], None
             for caption, variant in variants(desc):

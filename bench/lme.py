@@ -16,7 +16,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the reference lives with the tests
 
-from marvis.lme import LocalMotionEntropy  # noqa: E402
+from marvis.nn.lme import LocalMotionEntropy  # noqa: E402
 from tests.marvis.lme_reference import reference_lme  # noqa: E402
 
 HEIGHT, WIDTH, WINDOW = 540, 960, 7

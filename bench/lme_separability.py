@@ -28,11 +28,12 @@ from sklearn.metrics import roc_auc_score
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from marvis.data import read_bgr, read_manifest  # noqa: E402
-from marvis.flow import make_flow_front_end  # noqa: E402
-from marvis.flow_eval import pair_starts  # noqa: E402
-from marvis.lme import LocalMotionEntropy, parse_magnitude_scale  # noqa: E402
-from marvis.results import group_order, view_bin  # noqa: E402
+from marvis.data.features import read_bgr
+from marvis.data.manifest import read_manifest  # noqa: E402
+from marvis.nn.flow import make_flow_front_end  # noqa: E402
+from marvis.nn.lme import LocalMotionEntropy, parse_magnitude_scale  # noqa: E402
+from marvis.studies.flow_eval import pair_starts  # noqa: E402
+from marvis.studies.results import group_order, view_bin  # noqa: E402
 
 
 def collect(data: Path, scenes: list[str], flows: list[str], max_pairs: int, scale: str, gap: int) -> dict:
@@ -81,10 +82,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, required=True, help="a dataset root (manifest.json)")
     parser.add_argument("--scenes", nargs="*", default=[], help="scene names (default: every scene)")
-    parser.add_argument("--flows", nargs="+", default=["dis", "farneback", "ground_truth"],
-                        help="flow front ends (marvis.flow.FRONT_ENDS)")
+    parser.add_argument(
+        "--flows",
+        nargs="+",
+        default=["dis", "farneback", "ground_truth"],
+        help="flow front ends (marvis.nn.flow.FRONT_ENDS)",
+    )
     parser.add_argument("--max-pairs", type=int, default=3, help="pairs per sequence and camera, spread evenly")
-    parser.add_argument("--scale", default="max", help="the LME's magnitude scale (marvis.lme: max, p95, px:1, ...)")
+    parser.add_argument("--scale", default="max", help="the LME's magnitude scale (marvis.nn.lme: max, p95, px:1, ...)")
     parser.add_argument("--gap", type=int, default=1, help="frames from the first image of a pair to the second")
     args = parser.parse_args()
     if args.max_pairs < 1:
@@ -99,8 +104,10 @@ def main() -> None:
         raise SystemExit(f"--scale: {exc}") from None
     by_flow = collect(args.data, args.scenes, args.flows, args.max_pairs, args.scale, args.gap)
     groups = sorted({g for by_group in by_flow.values() for g in by_group}, key=group_order)
-    print(f"LME 7x7, 8 bins, scale {args.scale}; {args.data}, scenes {', '.join(args.scenes) or 'all'}, "
-          f"{args.max_pairs} pairs per sequence and camera, frames t and t+{args.gap}")
+    print(
+        f"LME 7x7, 8 bins, scale {args.scale}; {args.data}, scenes {', '.join(args.scenes) or 'all'}, "
+        f"{args.max_pairs} pairs per sequence and camera, frames t and t+{args.gap}"
+    )
     print("cells: ROC AUC of the LME for virtual (mean LME on real / on virtual pixels, bits)\n")
     print("| viewpoint (pixels) | " + " | ".join(args.flows) + " |")
     print("|---|" + "---:|" * len(args.flows))

@@ -6,8 +6,8 @@ ONNX Runtime, OpenVINO) times the same synthetic frames in this one run, each li
 to the eager float32 pipeline. The paper reports 8.06 FPS on one i9 core and 43.48 FPS on an
 RTX 4070, with 1.56M parameters (2.56M with RAFT-S). An untrained network times the same as a
 trained one; for a checkpoint use `marvis bench --checkpoint C`. "max |p - p_eager|" is each
-runtime's largest probability difference from eager float32 on the first frame pair. The timing code is marvis/bench.py.
-Then OpenVINO's default precision, float32 and INT8 (marvis/quantize.py, calibrated on the pairs of a
+runtime's largest probability difference from eager float32 on the first frame pair. The timing code is marvis/deploy/bench.py.
+Then OpenVINO's default precision, float32 and INT8 (marvis/deploy/quantize.py, calibrated on the pairs of a
 second synthetic sequence and cached under --int8-cache) take turns on the same frames, each line with
 its network time's ratio to float32's.
 """
@@ -22,12 +22,13 @@ import warnings
 import torch
 from torchvision.models.optical_flow import raft_small
 
-from marvis.bench import bench, format_times, medians, stage_samples, synthetic_sequence
-from marvis.data import FeatureExtractor, FeatureSettings, network_input
-from marvis.export import onnx_bytes
-from marvis.flow import FarnebackFlow, RAFTSmallFlow
-from marvis.model import Marvis, MarvisConfig, count_parameters
-from marvis.runtimes import OpenVinoRuntime, installed_runtimes
+from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
+from marvis.data.synthetic import synthetic_sequence
+from marvis.deploy.bench import bench, format_times, medians, stage_samples
+from marvis.deploy.export import onnx_bytes
+from marvis.deploy.runtimes import OpenVinoRuntime, installed_runtimes
+from marvis.nn.flow import FarnebackFlow, RAFTSmallFlow
+from marvis.nn.model import Marvis, MarvisConfig, count_parameters
 
 HEIGHT, WIDTH = 540, 960
 PAPER_FPS_CPU, PAPER_FPS_GPU = 8.06, 43.48

@@ -29,13 +29,20 @@ def seconds_per_stereo_frame(built, frames: int, log: Path, **layers) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--presets", nargs="+", default=["tiny", "preview", "final"], choices=list(PRESETS),
-                        help="default: tiny preview final (high takes minutes a view)")
+    parser.add_argument(
+        "--presets",
+        nargs="+",
+        default=["tiny", "preview", "final"],
+        choices=list(PRESETS),
+        help="default: tiny preview final (high takes minutes a view)",
+    )
     parser.add_argument("--frames", type=int, default=2)
     args = parser.parse_args()
     spec = load_scene("harbor")
-    print(f"{'preset':8s} {'resolution':>10s} {'samples':>7s} {'colour only':>12s} {'+ ground truth':>15s} "
-          f"{'(adds)':>8s} {'+ virtual labels':>17s} {'(adds)':>8s}")
+    print(
+        f"{'preset':8s} {'resolution':>10s} {'samples':>7s} {'colour only':>12s} {'+ ground truth':>15s} "
+        f"{'(adds)':>8s} {'+ virtual labels':>17s} {'(adds)':>8s}"
+    )
     with tempfile.TemporaryDirectory() as scratch:
         log = Path(scratch) / "blender.log"
         for name in args.presets:
@@ -45,9 +52,12 @@ def main() -> None:
             colour = seconds_per_stereo_frame(built, args.frames, log, ground_truth=False)
             with_gt = seconds_per_stereo_frame(built, args.frames, log)
             with_vl = seconds_per_stereo_frame(built, args.frames, log, virtual_source=True)
-            print(f"{name:8s} {settings.width:>5d}x{settings.height:<4d} {settings.samples:>7d} {colour:>12.2f} "
-                  f"{with_gt:>15.2f} {100 * (with_gt / colour - 1):>7.0f}% {with_vl:>17.2f} "
-                  f"{100 * (with_vl / with_gt - 1):>7.0f}%", flush=True)
+            print(
+                f"{name:8s} {settings.width:>5d}x{settings.height:<4d} {settings.samples:>7d} {colour:>12.2f} "
+                f"{with_gt:>15.2f} {100 * (with_gt / colour - 1):>7.0f}% {with_vl:>17.2f} "
+                f"{100 * (with_vl / with_gt - 1):>7.0f}%",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -42,8 +42,14 @@ def main() -> None:
 
         sampler = threading.Thread(target=sample, daemon=True)
         sampler.start()
-        job = RenderJob(scene="harbor", n_frames=args.frames, sequences=1, seed=0, preset="tiny",
-                        settings=preset("tiny", width=width, height=height, samples=1))
+        job = RenderJob(
+            scene="harbor",
+            n_frames=args.frames,
+            sequences=1,
+            seed=0,
+            preset="tiny",
+            settings=preset("tiny", width=width, height=height, samples=1),
+        )
         start = time.monotonic()
         render_job(job, root)
         elapsed = time.monotonic() - start
@@ -55,8 +61,10 @@ def main() -> None:
     early = [rss for _, rss, frames in samples if frames >= args.frames // 10]
     growth = (samples[-1][1] - early[0]) * mib / max(args.frames - args.frames // 10, 1) * 100
     print(f"{args.frames} stereo frames at {width}x{height} in {elapsed:.0f} s")
-    print(f"peak RSS {peak * mib:.0f} MiB; RSS at frame {args.frames // 10}: {early[0] * mib:.0f} MiB, "
-          f"at the end: {samples[-1][1] * mib:.0f} MiB ({growth:+.1f} MiB per 100 frames)")
+    print(
+        f"peak RSS {peak * mib:.0f} MiB; RSS at frame {args.frames // 10}: {early[0] * mib:.0f} MiB, "
+        f"at the end: {samples[-1][1] * mib:.0f} MiB ({growth:+.1f} MiB per 100 frames)"
+    )
 
 
 if __name__ == "__main__":

@@ -38,10 +38,20 @@ from aquasim.scene.spec import load_scene, sample_scene
 DATASET_TINY = load_dataset_config(CONFIGS_DIR / "default.toml").settings
 
 #: Cycles status message -> stage, first match wins.
-STAGES = (("Synchroniz", "sync"), ("BVH", "BVH build"), ("Loading render kernels", "start"),
-          ("Initializing", "start"), ("Waiting for render", "start"), ("Loading denoising", "start"),
-          ("Updating Images", "images"), ("Updating Lights", "lights"), ("Updating Volume", "volume"),
-          ("Sample", "sampling"), ("Updating", "scene update"), ("Finished", "finish"))
+STAGES = (
+    ("Synchroniz", "sync"),
+    ("BVH", "BVH build"),
+    ("Loading render kernels", "start"),
+    ("Initializing", "start"),
+    ("Waiting for render", "start"),
+    ("Loading denoising", "start"),
+    ("Updating Images", "images"),
+    ("Updating Lights", "lights"),
+    ("Updating Volume", "volume"),
+    ("Sample", "sampling"),
+    ("Updating", "scene update"),
+    ("Finished", "finish"),
+)
 
 
 def stage_of(message: str) -> str:
@@ -53,12 +63,13 @@ class Timeline:
 
     def __init__(self):
         self.events: list[tuple[float, str]] = []
-        self.handlers = {"render_pre": lambda *a: self.events.append((time.perf_counter(), "start")),
-                         "render_stats": lambda stats, *a: self.events.append((time.perf_counter(),
-                                                                               stage_of(str(stats)))),
-                         "render_post": lambda *a: self.events.append((time.perf_counter(), "write")),
-                         "render_write": lambda *a: self.events.append((time.perf_counter(), "python")),
-                         "render_complete": lambda *a: self.events.append((time.perf_counter(), "python"))}
+        self.handlers = {
+            "render_pre": lambda *a: self.events.append((time.perf_counter(), "start")),
+            "render_stats": lambda stats, *a: self.events.append((time.perf_counter(), stage_of(str(stats)))),
+            "render_post": lambda *a: self.events.append((time.perf_counter(), "write")),
+            "render_write": lambda *a: self.events.append((time.perf_counter(), "python")),
+            "render_complete": lambda *a: self.events.append((time.perf_counter(), "python")),
+        }
 
     def __enter__(self):
         for name, handler in self.handlers.items():

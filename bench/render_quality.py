@@ -98,8 +98,10 @@ class Bench:
         self.spec, self.built, self.warm = load_scene("harbor"), None, set()
 
     def scene(self, settings: RenderSettings):
-        if self.built is None or (self.built.settings.width, self.built.settings.height) != (settings.width,
-                                                                                            settings.height):
+        if self.built is None or (self.built.settings.width, self.built.settings.height) != (
+            settings.width,
+            settings.height,
+        ):
             desc = sample_scene(self.spec, seed=0, n_frames=FRAME + 1, width=settings.width, height=settings.height)
             self.built, self.warm = build_scene(desc, settings), set()
         self.built.settings = settings
@@ -115,16 +117,21 @@ class Bench:
             built.settings = settings
             self.warm.add((settings, seed))
         start = time.perf_counter()
-        images = [render_view(built, camera, FRAME, seed, self.log, ground_truth=ground_truth,
-                              region=region if crop else None)["rgb"] for camera in (0, 1)]
+        images = [
+            render_view(
+                built, camera, FRAME, seed, self.log, ground_truth=ground_truth, region=region if crop else None
+            )["rgb"]
+            for camera in (0, 1)
+        ]
         return time.perf_counter() - start, images
 
     def cached_pair(self, settings: RenderSettings, seed: int) -> tuple[float, list[np.ndarray], bool]:
         """(seconds, crops, whether from --cache) of a crop pair too costly to render on every run."""
         path = None
         if self.cache is not None:
-            key = hashlib.sha256(json.dumps([asdict(settings), REGION, FRAME, seed, scene_fingerprint(settings)])
-                                 .encode()).hexdigest()[:16]
+            key = hashlib.sha256(
+                json.dumps([asdict(settings), REGION, FRAME, seed, scene_fingerprint(settings)]).encode()
+            ).hexdigest()[:16]
             path = self.cache / f"crop_pair_{settings.width}x{settings.height}_{key}.npz"
             if path.is_file():
                 stored = np.load(path)
@@ -146,8 +153,13 @@ def rows(quick: bool, sweep: list[int]) -> list[tuple[str, RenderSettings, str]]
     """(name, settings, where its time is measured: 'crop', 'full', 'both', or 'once': the crop in the first
     round alone, kept in --cache, as Blender's defaults take 7 to 35 minutes for one crop pair)."""
     final = PRESETS["final"]
-    table = [("Blender defaults", factory_settings(final), "once"), ("final (before tuning)", FINAL_BEFORE, "both"),
-             ("final", final, "crop"), ("preview", PRESETS["preview"], "full"), ("tiny", PRESETS["tiny"], "full")]
+    table = [
+        ("Blender defaults", factory_settings(final), "once"),
+        ("final (before tuning)", FINAL_BEFORE, "both"),
+        ("final", final, "crop"),
+        ("preview", PRESETS["preview"], "full"),
+        ("tiny", PRESETS["tiny"], "full"),
+    ]
     if quick:
         table = [(name, replace(s, width=64, height=36, samples=min(s.samples, 4)), where) for name, s, where in table]
     final = table[2][1]
@@ -158,8 +170,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3, help="rounds of alternating measurements (median)")
     parser.add_argument("--cache", type=Path, help="directory that keeps the reference crops between runs")
-    parser.add_argument("--sweep", type=int, nargs="*", default=[], metavar="SAMPLES",
-                        help="also time the final preset's crop at these sample counts")
+    parser.add_argument(
+        "--sweep",
+        type=int,
+        nargs="*",
+        default=[],
+        metavar="SAMPLES",
+        help="also time the final preset's crop at these sample counts",
+    )
     parser.add_argument("--quick", action="store_true", help="64x36, a few samples: checks the bench runs")
     args = parser.parse_args()
     if any(n < 1 for n in args.sweep):
@@ -172,7 +190,7 @@ def main() -> None:
         gt_colour, gt_total = [], []
         gt_probe = replace(table[2][1], samples=1, denoise=False)
         for round_ in range(args.repeats):
-            for name, settings, where in table[round_ % len(table):] + table[: round_ % len(table)]:
+            for name, settings, where in table[round_ % len(table) :] + table[: round_ % len(table)]:
                 if where == "once" and round_ == 0:
                     seconds, images[name], factory_cached = bench.cached_pair(settings, SEED)
                     crop_s[name] = [seconds]
@@ -205,32 +223,46 @@ def main() -> None:
         if where in ("once", "crop"):
             full[name] = crop[name] * full[before] / crop[before]
     x0, y0, x1, y1 = region_pixels(table[0][1].width, table[0][1].height)
-    print(f"harbor scene, frame {FRAME}, both cameras; median of {args.repeats} alternating rounds "
-          f"(the machine may be shared: other jobs skew absolute times)")
-    print(f"PSNR: 8-bit RGB in the crop x {x0}..{x1}, y {y0}..{y1} of {table[0][1].width}x{table[0][1].height} "
-          f"(same fractions at other sizes, "
-          f"less a {MARGIN * 100:.2g}%-of-width margin), against {reference_samples} samples, no adaptive "
-          f"sampling, no denoising, factory bounces and caustics")
-    print(f"{'row':22s} {'resolution':>10s} {'samples':>7s} {'adaptive':>8s} {'s/pair':>8s} {'crop s/pair':>11s} "
-          f"{'speed-up':>8s} {'PSNR dB':>7s} {'unbiased':>8s}")
+    print(
+        f"harbor scene, frame {FRAME}, both cameras; median of {args.repeats} alternating rounds "
+        f"(the machine may be shared: other jobs skew absolute times)"
+    )
+    print(
+        f"PSNR: 8-bit RGB in the crop x {x0}..{x1}, y {y0}..{y1} of {table[0][1].width}x{table[0][1].height} "
+        f"(same fractions at other sizes, "
+        f"less a {MARGIN * 100:.2g}%-of-width margin), against {reference_samples} samples, no adaptive "
+        f"sampling, no denoising, factory bounces and caustics"
+    )
+    print(
+        f"{'row':22s} {'resolution':>10s} {'samples':>7s} {'adaptive':>8s} {'s/pair':>8s} {'crop s/pair':>11s} "
+        f"{'speed-up':>8s} {'PSNR dB':>7s} {'unbiased':>8s}"
+    )
     for name, settings, _ in table:
         seconds = ("" if name in full_s else "~") + f"{full[name]:.2f}"
         ratio = f"{crop[factory] / crop[name]:8.1f}" if name in crop else f"{'-':>8s}"
         crop_text = f"{crop[name]:11.2f}" if name in crop else f"{'-':>11s}"
-        print(f"{name:22s} {settings.width:>5d}x{settings.height:<4d} {settings.samples:>7d} "
-              f"{settings.adaptive_threshold:>8.3g} {seconds:>8s} {crop_text} {ratio} {quality[name]:7.2f} "
-              f"{unbiased[name]:8.2f}")
-    print(f"~ extrapolated: crop time x the full/crop time ratio of {before!r}; speed-up: ratio of crop times; "
-          f"{factory!r}: one crop pair, {'read from --cache (an earlier run)' if factory_cached else 'this run'}")
+        print(
+            f"{name:22s} {settings.width:>5d}x{settings.height:<4d} {settings.samples:>7d} "
+            f"{settings.adaptive_threshold:>8.3g} {seconds:>8s} {crop_text} {ratio} {quality[name]:7.2f} "
+            f"{unbiased[name]:8.2f}"
+        )
+    print(
+        f"~ extrapolated: crop time x the full/crop time ratio of {before!r}; speed-up: ratio of crop times; "
+        f"{factory!r}: one crop pair, {'read from --cache (an earlier run)' if factory_cached else 'this run'}"
+    )
     final_settings = table[2][1]
-    print(f"unbiased: PSNR against the noise-free image, estimated by taking the reference's own noise (half the "
-          f"mean squared difference of two references with independent seeds) out of the error; the reference "
-          f"itself is {psnr_of(reference_noise[final_settings.width]):.2f} dB at "
-          f"{final_settings.width}x{final_settings.height}, so plain PSNR saturates near that")
+    print(
+        f"unbiased: PSNR against the noise-free image, estimated by taking the reference's own noise (half the "
+        f"mean squared difference of two references with independent seeds) out of the error; the reference "
+        f"itself is {psnr_of(reference_noise[final_settings.width]):.2f} dB at "
+        f"{final_settings.width}x{final_settings.height}, so plain PSNR saturates near that"
+    )
     gt_added = statistics.median(t - c for t, c in zip(gt_total, gt_colour)) / 2
     final = table[2][0]
-    print(f"ground-truth pass at {table[2][1].width}x{table[2][1].height}: +{gt_added:.2f} s per view = "
-          f"{100 * gt_added / (full[final] / 2):.1f}% of a {final!r} view's colour render")
+    print(
+        f"ground-truth pass at {table[2][1].width}x{table[2][1].height}: +{gt_added:.2f} s per view = "
+        f"{100 * gt_added / (full[final] / 2):.1f}% of a {final!r} view's colour render"
+    )
 
 
 if __name__ == "__main__":

@@ -42,13 +42,31 @@ def variants(desc):
 
     yield "plain", plain
     yield "clouds 0.5", replace(plain, environment=Environment(cloud_coverage=0.5))
-    yield "bank + 30 trees", with_shore(Shore(kind="bank", distance_m=22.0, span_rad=math.radians(160.0),
-                                              bearing_rad=heading, trees=30, seed=1))
-    yield "quay + 10 buildings", with_shore(Shore(kind="quay", distance_m=22.0, span_rad=math.radians(160.0),
-                                                  bearing_rad=heading, height_m=1.5, buildings=10, seed=1))
+    yield (
+        "bank + 30 trees",
+        with_shore(
+            Shore(kind="bank", distance_m=22.0, span_rad=math.radians(160.0), bearing_rad=heading, trees=30, seed=1)
+        ),
+    )
+    yield (
+        "quay + 10 buildings",
+        with_shore(
+            Shore(
+                kind="quay",
+                distance_m=22.0,
+                span_rad=math.radians(160.0),
+                bearing_rad=heading,
+                height_m=1.5,
+                buildings=10,
+                seed=1,
+            )
+        ),
+    )
     for name in BUNDLED_HDRIS:
-        yield f"hdri {name}", replace(plain, environment=Environment(source=name), light=replace(desc.light,
-                                                                                                sun_strength=0.0))
+        yield (
+            f"hdri {name}",
+            replace(plain, environment=Environment(source=name), light=replace(desc.light, sun_strength=0.0)),
+        )
 
 
 def seconds_per_stereo_frame(desc, settings, frames: int, log: Path) -> tuple[float, np.ndarray]:
@@ -74,8 +92,9 @@ def main() -> None:
     parser.add_argument("--figure", type=Path, help="write a contact sheet of the first view under each row")
     args = parser.parse_args()
     settings = PRESETS["preview"]
-    desc = sample_scene(load_scene("harbor"), args.seed, args.frames + 1, settings.width, settings.height,
-                        camera="above")
+    desc = sample_scene(
+        load_scene("harbor"), args.seed, args.frames + 1, settings.width, settings.height, camera="above"
+    )
     print(f"harbor seed {args.seed}, preview {settings.width}x{settings.height}, {settings.samples} samples")
     print(f"{'surroundings':22s} {'s/stereo frame':>15s} {'vs plain':>9s}")
     tiles, plain_seconds = [], None
@@ -89,10 +108,11 @@ def main() -> None:
     if args.figure:
         columns = 4
         tiles += [np.full_like(tiles[0], 255)] * (-len(tiles) % columns)
-        rows = [np.hstack(tiles[i:i + columns]) for i in range(0, len(tiles), columns)]
+        rows = [np.hstack(tiles[i : i + columns]) for i in range(0, len(tiles), columns)]
         sheet = np.vstack(rows)
-        write_png(args.figure, cv2.resize(sheet, (sheet.shape[1] // 2, sheet.shape[0] // 2),
-                                          interpolation=cv2.INTER_AREA))
+        write_png(
+            args.figure, cv2.resize(sheet, (sheet.shape[1] // 2, sheet.shape[0] // 2), interpolation=cv2.INTER_AREA)
+        )
         print(f"wrote {args.figure}")
 
 

@@ -32,8 +32,11 @@ import numpy as np
 
 from aquasim.contract.files import read_exr
 
-SETTINGS = {"dataset": ["--preset", "tiny", "--resolution", "192x108", "--samples", "4"],
-            "preview": ["--preset", "preview"], "final": ["--preset", "final"]}
+SETTINGS = {
+    "dataset": ["--preset", "tiny", "--resolution", "192x108", "--samples", "4"],
+    "preview": ["--preset", "preview"],
+    "final": ["--preset", "final"],
+}
 HERE = Path(__file__).resolve().parents[1]
 LAYERS = ("labels", "mask", "depth", "flow", "virtual_labels")
 
@@ -41,8 +44,23 @@ LAYERS = ("labels", "mask", "depth", "flow", "virtual_labels")
 def render(tree: Path, scene: str, n: int, settings: str, out: Path, seed: int = 0) -> tuple[float, float]:
     """(CPU seconds, wall seconds) of one `aquasim render` job run from the given source tree."""
     code = f"import sys; sys.path.insert(0, {str(tree)!r}); from aquasim.cli import main; sys.exit(main())"
-    command = [sys.executable, "-c", code, "render", "--scene", scene, "--n", str(n), "--out", str(out),
-               "--seed", str(seed), "--virtual-labels", "--overwrite", *SETTINGS[settings]]
+    command = [
+        sys.executable,
+        "-c",
+        code,
+        "render",
+        "--scene",
+        scene,
+        "--n",
+        str(n),
+        "--out",
+        str(out),
+        "--seed",
+        str(seed),
+        "--virtual-labels",
+        "--overwrite",
+        *SETTINGS[settings],
+    ]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tree)
@@ -85,12 +103,19 @@ def noise_floor(scene: str, settings: str, log: Path) -> float:
     from aquasim.render.settings import PRESETS
     from aquasim.scene.spec import load_scene, sample_scene
 
-    render_settings = (load_dataset_config(CONFIGS_DIR / "default.toml").settings if settings == "dataset"
-                       else PRESETS[settings])
+    render_settings = (
+        load_dataset_config(CONFIGS_DIR / "default.toml").settings if settings == "dataset" else PRESETS[settings]
+    )
     desc = sample_scene(load_scene(scene), 0, 3, render_settings.width, render_settings.height)
     built = build_scene(desc, render_settings)
-    return float(np.median([psnr(*(render_view(built, camera, 1, seed, log, ground_truth=False)["rgb"]
-                                   for seed in (0, 1))) for camera in (0, 1)]))
+    return float(
+        np.median(
+            [
+                psnr(*(render_view(built, camera, 1, seed, log, ground_truth=False)["rgb"] for seed in (0, 1)))
+                for camera in (0, 1)
+            ]
+        )
+    )
 
 
 def main() -> None:
@@ -107,23 +132,30 @@ def main() -> None:
         for settings in args.settings:
             cpu, wall = defaultdict(float), defaultdict(float)
             for round_ in range(args.rounds):
-                for name in (("before", "after") if round_ % 2 == 0 else ("after", "before")):
+                for name in ("before", "after") if round_ % 2 == 0 else ("after", "before"):
                     for scene in args.scenes:
                         c, w = render(trees[name], scene, args.n, settings, root / settings / name / scene)
                         cpu[name] += c
                         wall[name] += w
             frames = args.rounds * len(args.scenes) * args.n
-            print(f"\n{settings} ({' '.join(SETTINGS[settings])}), scenes {' '.join(args.scenes)}, "
-                  f"{frames} stereo frames each, with virtual labels")
+            print(
+                f"\n{settings} ({' '.join(SETTINGS[settings])}), scenes {' '.join(args.scenes)}, "
+                f"{frames} stereo frames each, with virtual labels"
+            )
             for name in trees:
-                print(f"  {name:6s} {3600 * frames / cpu[name]:8.0f} frames per CPU-hour   "
-                      f"{cpu[name] / frames:6.2f} CPU s and {wall[name] / frames:6.2f} wall s per stereo frame")
-            print(f"  ratio  {cpu['before'] / cpu['after']:8.2f}x frames per CPU-hour, "
-                  f"{wall['before'] / wall['after']:.2f}x per wall-clock hour")
+                print(
+                    f"  {name:6s} {3600 * frames / cpu[name]:8.0f} frames per CPU-hour   "
+                    f"{cpu[name] / frames:6.2f} CPU s and {wall[name] / frames:6.2f} wall s per stereo frame"
+                )
+            print(
+                f"  ratio  {cpu['before'] / cpu['after']:8.2f}x frames per CPU-hour, "
+                f"{wall['before'] / wall['after']:.2f}x per wall-clock hour"
+            )
             same, colour = defaultdict(lambda: [0, 0]), []
             for scene in args.scenes:
-                scene_same, scene_colour = compare(root / settings / "before" / scene,
-                                                   root / settings / "after" / scene)
+                scene_same, scene_colour = compare(
+                    root / settings / "before" / scene, root / settings / "after" / scene
+                )
                 for layer, (equal, total) in scene_same.items():
                     same[layer][0] += equal
                     same[layer][1] += total
@@ -131,9 +163,12 @@ def main() -> None:
             print("  identical: " + ", ".join(f"{layer} {e}/{t}" for layer, (e, t) in same.items()))
             floor = noise_floor(args.scenes[0], settings, root / "blender.log")
             changed = [p for p in colour if np.isfinite(p)]
-            print(f"  colour: {len(colour) - len(changed)}/{len(colour)} images identical; the others' PSNR after vs "
-                  f"before: median {np.median(changed) if changed else float('inf'):.1f} dB; "
-                  f"noise floor ({args.scenes[0]}, one view, two sampling seeds): {floor:.1f} dB", flush=True)
+            print(
+                f"  colour: {len(colour) - len(changed)}/{len(colour)} images identical; the others' PSNR after vs "
+                f"before: median {np.median(changed) if changed else float('inf'):.1f} dB; "
+                f"noise floor ({args.scenes[0]}, one view, two sampling seeds): {floor:.1f} dB",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

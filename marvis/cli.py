@@ -8,11 +8,11 @@ from pathlib import Path
 
 from marvis.errors import MarvisError
 
-MODELS = ("marvis", "unet", "fpn", "pspnet", "deeplabv3", "pan")  # marvis.networks.MODELS, without importing torch
-# marvis.data.FLOW_FRONT_ENDS, without importing torch
+MODELS = ("marvis", "unet", "fpn", "pspnet", "deeplabv3", "pan")  # marvis.nn.networks.MODELS, without importing torch
+# marvis.data.features.FLOW_FRONT_ENDS, without importing torch
 FLOW_FRONT_ENDS = ("dis", "farneback", "deepflow", "dualtvl1", "rlof", "pcaflow", "raft_small", "ground_truth")
-RUNTIMES = ("torch", "onnxruntime", "openvino")  # marvis.runtimes.RUNTIMES, without importing torch
-OPENVINO_PRECISIONS = ("default", "f32", "bf16", "int8")  # marvis.runtimes.OPENVINO_PRECISIONS, likewise
+RUNTIMES = ("torch", "onnxruntime", "openvino")  # marvis.deploy.runtimes.RUNTIMES, without importing torch
+OPENVINO_PRECISIONS = ("default", "f32", "bf16", "int8")  # marvis.deploy.runtimes.OPENVINO_PRECISIONS, likewise
 
 DEVICE_HELP = "cpu, cuda, or auto: CUDA when torch sees a device, else the CPU (default cpu)"
 CHECKPOINT_HELP = "a checkpoint from marvis train (default: the shipped model, marvis/weights/marvis.pt)"
@@ -37,16 +37,17 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--batch-size", type=int, help="samples per step and process (default 8)")
     train.add_argument("--lr", type=float, help="initial AdamW learning rate (default 1e-3)")
     train.add_argument(
-        "--lr-schedule", choices=["exponential", "cosine"],
+        "--lr-schedule",
+        choices=["exponential", "cosine"],
         help="exponential: times 0.9 per epoch (default, the paper's); cosine: to 0 over the run's steps",
     )
     train.add_argument(
-        "--ema-decay", type=float, help="validate and save an EMA of the weights with this decay per step (default 0: off)"
+        "--ema-decay",
+        type=float,
+        help="validate and save an EMA of the weights with this decay per step (default 0: off)",
     )
     train.add_argument("--resolution", help="WIDTHxHEIGHT to train at, e.g. 480x270 (default: as rendered)")
-    train.add_argument(
-        "--flow", choices=FLOW_FRONT_ENDS, help="flow front end (default dis; docs/flow.md)"
-    )
+    train.add_argument("--flow", choices=FLOW_FRONT_ENDS, help="flow front end (default dis; docs/flow.md)")
     train.add_argument("--flow-weights", help="RAFT-small state_dict for --flow raft_small (marvis train-flow's)")
     train.add_argument(
         "--model", choices=MODELS, help="marvis (default) or a baseline from segmentation_models_pytorch"
@@ -62,7 +63,8 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--egc-weight", type=float, help="weight of the EGC loss term; 0 turns it off (default 0.1)")
     train.add_argument("--scenes", type=_names, help="comma-separated scenes to train and validate on (default all)")
     train.add_argument(
-        "--train-share", type=float,
+        "--train-share",
+        type=float,
         help="train on this share of each scene's and placement's train sequences, e.g. 0.25 (default 1: all)",
     )
     train.add_argument("--device", choices=["cpu", "cuda", "auto"], help=DEVICE_HELP)
@@ -137,7 +139,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "--resolution", help="WIDTHxHEIGHT to score at (default: the checkpoint's training resolution)"
     )
     evaluate.add_argument(
-        "--scale-lme-windows", action="store_true",
+        "--scale-lme-windows",
+        action="store_true",
         help="scale the LME windows by the change from the training width (default: fixed in pixels)",
     )
     evaluate.add_argument("--json", type=Path, help="also write the report as JSON to this file")
@@ -210,7 +213,9 @@ def _build_parser() -> argparse.ArgumentParser:
 
     results = commands.add_parser("results", help="train and score MARVIS, ablations and baselines; write the table")
     results.add_argument("--config", type=Path, default=Path("configs/results.toml"), help="the plan")
-    results.add_argument("--out", type=Path, default=Path("runs/results"), help="one directory per run and seed (NAME/seed_N)")
+    results.add_argument(
+        "--out", type=Path, default=Path("runs/results"), help="one directory per run and seed (NAME/seed_N)"
+    )
     results.add_argument("--doc", type=Path, default=Path("docs/results.md"), help="the Markdown report")
     results.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
     results.add_argument("--retime", action="store_true", help="measure the CPU speed of finished runs again")
@@ -266,8 +271,8 @@ def _chosen_device(kind: str):
 
 
 def _train(args) -> int:
-    from marvis.data import parse_resolution
-    from marvis.train import config_with_overrides, read_config_file, train
+    from marvis.data.manifest import parse_resolution
+    from marvis.training.train import config_with_overrides, read_config_file, train
 
     base = read_config_file(args.config) if args.config else {}
     config = config_with_overrides(
@@ -305,8 +310,8 @@ def _train(args) -> int:
 
 
 def _train_flow(args) -> int:
-    from marvis.data import parse_resolution
-    from marvis.flow_train import flow_config_with_overrides, read_flow_config_file, train_flow
+    from marvis.data.manifest import parse_resolution
+    from marvis.training.flow_train import flow_config_with_overrides, read_flow_config_file, train_flow
 
     base = read_flow_config_file(args.config) if args.config else {}
     config = flow_config_with_overrides(
@@ -331,9 +336,13 @@ def _train_flow(args) -> int:
 
 
 def _flow_eval(args) -> int:
-    from marvis.data import parse_resolution
-    from marvis.flow_eval import (
-        default_estimators, evaluate_flow, format_flow_report, time_estimators, write_flow_report,
+    from marvis.data.manifest import parse_resolution
+    from marvis.studies.flow_eval import (
+        default_estimators,
+        evaluate_flow,
+        format_flow_report,
+        time_estimators,
+        write_flow_report,
     )  # fmt: skip
 
     if not args.data and not args.time:
@@ -358,8 +367,8 @@ def _flow_eval(args) -> int:
 
 
 def _eval(args) -> int:
-    from marvis.data import parse_resolution
-    from marvis.evaluate import evaluate, format_table, report_json
+    from marvis.data.manifest import parse_resolution
+    from marvis.training.evaluate import evaluate, format_table, report_json
 
     device = _chosen_device(args.device).type
     report = evaluate(
@@ -388,8 +397,8 @@ def _predict(args) -> int:
     import cv2
     import torch
 
-    from marvis.data import parse_resolution
-    from marvis.predict import predict
+    from marvis.data.manifest import parse_resolution
+    from marvis.deploy.predict import predict
 
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
@@ -407,8 +416,8 @@ def _predict(args) -> int:
 
 
 def _export(args) -> int:
-    from marvis.checkpoint import checkpoint_or_shipped
-    from marvis.export import export_onnx
+    from marvis.deploy.export import export_onnx
+    from marvis.training.checkpoint import checkpoint_or_shipped
 
     model_path, sidecar_path = export_onnx(checkpoint_or_shipped(args.checkpoint), args.out, args.opset)
     print(f"wrote {model_path} and {sidecar_path}")
@@ -416,10 +425,10 @@ def _export(args) -> int:
 
 
 def _bench(args) -> int:
-    from marvis.bench import bench
-    from marvis.checkpoint import checkpoint_or_shipped, load_model
-    from marvis.data import parse_resolution
-    from marvis.model import count_parameters
+    from marvis.data.manifest import parse_resolution
+    from marvis.deploy.bench import bench
+    from marvis.nn.model import count_parameters
+    from marvis.training.checkpoint import checkpoint_or_shipped, load_model
 
     if args.threads < 1 or args.batch < 1 or args.frames < args.batch + 1:
         raise MarvisError(
@@ -450,7 +459,7 @@ def _bench(args) -> int:
 
 
 def _pack(args) -> int:
-    from marvis.pack import pack
+    from marvis.studies.pack import pack
 
     result = pack(args.checkpoint, args.plan, args.out, args.cache_dir, args.workers, _chosen_device(args.device).type)
     print(
@@ -461,7 +470,7 @@ def _pack(args) -> int:
 
 
 def _results(args) -> int:
-    from marvis.results import read_plan, run_results
+    from marvis.studies.results import read_plan, run_results
 
     plan = read_plan(args.config)
     results = run_results(plan, args.out, args.doc, _chosen_device(args.device).type, args.retime)
@@ -470,13 +479,15 @@ def _results(args) -> int:
 
 
 def _compare(args) -> int:
-    from marvis.compare import compare, comparison_table, run_seeds
+    from marvis.studies.compare import compare, comparison_table, run_seeds
 
     seeds = run_seeds(args.report, args.run)
     baseline = run_seeds(args.baseline, args.baseline_run or args.run)
-    print(f"{args.run} in {args.report} ({len(seeds)} seeds) against {args.baseline_run or args.run} in "
-          f"{args.baseline} ({len(baseline)} seeds): seed means of micro IoU (%), the difference with its 95% "
-          "bootstrap interval over test sequences, n.s. where it holds 0")
+    print(
+        f"{args.run} in {args.report} ({len(seeds)} seeds) against {args.baseline_run or args.run} in "
+        f"{args.baseline} ({len(baseline)} seeds): seed means of micro IoU (%), the difference with its 95% "
+        "bootstrap interval over test sequences, n.s. where it holds 0"
+    )
     print(comparison_table(compare(seeds, baseline)))
     return 0
 

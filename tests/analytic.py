@@ -95,8 +95,9 @@ def fresnel_reflectance(cos_i: np.ndarray, n1: float | np.ndarray, n2: float | n
     return np.where(sin_t >= 1, 1.0, (rs + rp) / 2)
 
 
-def virtual_source_labels(K, T_world_cam, width, height, interface: HorizontalRect, surfaces,
-                          ior: float = 1.333) -> np.ndarray:
+def virtual_source_labels(
+    K, T_world_cam, width, height, interface: HorizontalRect, surfaces, ior: float = 1.333
+) -> np.ndarray:
     """At pixels whose ray first meets the calm interface, the label that the reflected ray (where Fresnel
     reflectance exceeds 1/2) or else the refracted ray reaches next; 0 elsewhere and where nothing is hit."""
     origin, d = pixel_rays(K, T_world_cam, width, height)

@@ -104,11 +104,7 @@ def read_exr_stored(path: Path) -> dict[str, np.ndarray]:
     """Every channel of an EXR in the type it is stored in (float32, float16 or uint32), for checking files."""
     try:
         with OpenEXR.File(str(path), separate_channels=True) as exr:
-            channels = {
-                name: np.array(channel.pixels)
-                for part in exr.parts
-                for name, channel in part.channels.items()
-            }
+            channels = {name: np.array(channel.pixels) for part in exr.parts for name, channel in part.channels.items()}
     except Exception as exc:
         raise AquaSimError(f"{path}: missing or not a readable EXR ({exc})") from None
     if not channels:  # OpenEXR reads a truncated file's header, warns, and returns no channels instead of failing

@@ -29,8 +29,10 @@ def frame_files(sequence: str, frame: int, optional: tuple[str, ...] = ()) -> di
     """Relative POSIX paths of every file of one frame, per camera and layer (None: optional layer not written)."""
     layers = LAYERS | {name: ext if name in optional else None for name, ext in OPTIONAL_LAYERS.items()}
     return {
-        cam: {layer: None if ext is None else f"{sequence}/{cam}/{layer}/{frame:06d}.{ext}"
-              for layer, ext in layers.items()}
+        cam: {
+            layer: None if ext is None else f"{sequence}/{cam}/{layer}/{frame:06d}.{ext}"
+            for layer, ext in layers.items()
+        }
         for cam in CAMERAS
     }
 

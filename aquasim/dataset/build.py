@@ -56,7 +56,7 @@ def frame_counts(low: int, high: int, count: int, total: int | None, seed: int) 
             movable = [i for i in order if low <= lengths[i] + step <= high]
             if not movable:
                 raise ValueError(f"{count} sequences of {low}..{high} frames cannot add up to {total}")
-            for i in movable[:abs(gap)]:
+            for i in movable[: abs(gap)]:
                 lengths[i] += step
     return [int(n) for n in lengths]
 
@@ -66,17 +66,29 @@ def plan_dataset(config: DatasetConfig) -> list[SequencePlan]:
     count = config.n_sequences
     seeds = sequence_seeds(config.seed, count)
     lengths = frame_counts(*config.frames_per_sequence, count, config.total_frames, config.seed)
-    places = [(scene, {"alternate": ("above", "below")[k % 2], "scene": None}.get(config.camera, config.camera))
-              for scene in config.scenes for k in range(config.sequences_per_scene)]
+    places = [
+        (scene, {"alternate": ("above", "below")[k % 2], "scene": None}.get(config.camera, config.camera))
+        for scene in config.scenes
+        for k in range(config.sequences_per_scene)
+    ]
     splits = stratified_splits(places, config)
     plans = []
     for s, scene in enumerate(config.scenes):
         for k in range(config.sequences_per_scene):
             i = s * config.sequences_per_scene + k
-            plans.append(SequencePlan(index=i, scene=scene, seq_id=sequence_id(scene, k), seed=seeds[i],
-                                      n_frames=lengths[i], camera=places[i][1], split=splits[i],
-                                      virtual_labels=config.virtual_labels,
-                                      scene_overrides=config.scene_overrides(scene)))
+            plans.append(
+                SequencePlan(
+                    index=i,
+                    scene=scene,
+                    seq_id=sequence_id(scene, k),
+                    seed=seeds[i],
+                    n_frames=lengths[i],
+                    camera=places[i][1],
+                    split=splits[i],
+                    virtual_labels=config.virtual_labels,
+                    scene_overrides=config.scene_overrides(scene),
+                )
+            )
     return plans
 
 
@@ -106,16 +118,17 @@ class Shard:
     def parse(cls, text: str) -> Shard:
         parts = text.split("/")
         if len(parts) != 2 or not all(p.isdigit() for p in parts) or not int(parts[0]) < int(parts[1]):
-            raise AquaSimError(f"--shard {text!r}: expected I/N with 0 <= I < N, e.g. 0/4 (I counts from 0, "
-                               f"like SLURM_ARRAY_TASK_ID and JOB_COMPLETION_INDEX)")
+            raise AquaSimError(
+                f"--shard {text!r}: expected I/N with 0 <= I < N, e.g. 0/4 (I counts from 0, "
+                f"like SLURM_ARRAY_TASK_ID and JOB_COMPLETION_INDEX)"
+            )
         return cls(int(parts[0]), int(parts[1]))
 
     def select(self, plans: list[SequencePlan]) -> list[SequencePlan]:
         """Every count-th sequence from the index-th on: deterministic, and it spreads each scene over shards."""
         if self.count > len(plans):
-            raise AquaSimError(f"--shard {self}: the config has {len(plans)} sequences, so at most {len(plans)} "
-                               f"shards")
-        return plans[self.index::self.count]
+            raise AquaSimError(f"--shard {self}: the config has {len(plans)} sequences, so at most {len(plans)} shards")
+        return plans[self.index :: self.count]
 
     def __str__(self) -> str:
         return f"{self.index}/{self.count}"
@@ -126,8 +139,10 @@ def scene_digests(config: DatasetConfig) -> dict[str, str]:
     refuses a resume after a change."""
     missing = [s for s in config.scenes if not (SCENES_DIR / f"{s}.toml").is_file()]
     if missing:
-        raise AquaSimError(f"scenes {', '.join(missing)}: no scene file in {SCENES_DIR} (known: "
-                           f"{', '.join(available_scenes())}); add them or remove them from the config")
+        raise AquaSimError(
+            f"scenes {', '.join(missing)}: no scene file in {SCENES_DIR} (known: "
+            f"{', '.join(available_scenes())}); add them or remove them from the config"
+        )
     digests = {}
     for scene in config.scenes:
         spec = with_overrides(load_scene(scene), config.scene_overrides(scene))
@@ -138,8 +153,12 @@ def scene_digests(config: DatasetConfig) -> dict[str, str]:
 
 def build_record(config: DatasetConfig, scenes: dict[str, str], shard: Shard | None) -> dict:
     """job.json of a build: shards of one job differ only in shard."""
-    return {"kind": RECORD_KIND, "config": config.record(), "scenes_sha256": scenes,
-            "shard": None if shard is None else [shard.index, shard.count]}
+    return {
+        "kind": RECORD_KIND,
+        "config": config.record(),
+        "scenes_sha256": scenes,
+        "shard": None if shard is None else [shard.index, shard.count],
+    }
 
 
 class _JobProgress:
@@ -158,12 +177,12 @@ class _JobProgress:
         self.done_of[seq_id] += n
         if self.done_of[seq_id] == self.frames_of[seq_id]:
             self.sequences_done += 1
-        self.bar.advance(n, skipped=skipped,
-                         note=f"sequences {self.sequences_done}/{len(self.frames_of)} {seq_id} ")
+        self.bar.advance(n, skipped=skipped, note=f"sequences {self.sequences_done}/{len(self.frames_of)} {seq_id} ")
 
 
-def render_serially(plans: list[SequencePlan], settings: RenderSettings, root: Path, frames_per_worker: int,
-                    on_frames: FrameCallback) -> int:
+def render_serially(
+    plans: list[SequencePlan], settings: RenderSettings, root: Path, frames_per_worker: int, on_frames: FrameCallback
+) -> int:
     """The local backend: one worker process at a time (Cycles already uses every core), each rendering
     consecutive sequences until it has frames_per_worker frames."""
     return render_planned_sequences(plans, settings, root, frames_per_worker, on_frames)
@@ -195,14 +214,18 @@ class BuildSummary:
         minutes, seconds = divmod(int(round(self.seconds)), 60)
         split_text = ", ".join(f"{name} {self.splits.get(name, 0)}" for name in SPLITS)
         width = max([12, *map(len, self.scenes)])  # the scene column fits its longest name
-        lines = [f"{self.root}: {sum(s.sequences for s in self.scenes.values())} sequences ({split_text}), "
-                 f"{self.frames} stereo frames ({self.rendered} rendered now, {self.skipped} already done) "
-                 f"in {minutes}m{seconds:02d}s, {self.workers} worker processes",
-                 f"{'scene':{width}s} {'sequences':>9s} {'cameras':>18s} {'frames':>7s} {'virtual':>8s}"]
+        lines = [
+            f"{self.root}: {sum(s.sequences for s in self.scenes.values())} sequences ({split_text}), "
+            f"{self.frames} stereo frames ({self.rendered} rendered now, {self.skipped} already done) "
+            f"in {minutes}m{seconds:02d}s, {self.workers} worker processes",
+            f"{'scene':{width}s} {'sequences':>9s} {'cameras':>18s} {'frames':>7s} {'virtual':>8s}",
+        ]
         for name, s in self.scenes.items():
             cameras = ", ".join(f"{n} {c}" for c, n in sorted(s.cameras.items()))
-            lines.append(f"{name:{width}s} {s.sequences:9d} {cameras:>18s} {s.frames:7d} "
-                         f"{100 * s.virtual_pixels / max(s.pixels, 1):7.1f}%")
+            lines.append(
+                f"{name:{width}s} {s.sequences:9d} {cameras:>18s} {s.frames:7d} "
+                f"{100 * s.virtual_pixels / max(s.pixels, 1):7.1f}%"
+            )
         lines.append(f"disk used {self.disk_bytes / 2**20:.1f} MiB; manifest {self.manifest}")
         return "\n".join(lines)
 
@@ -239,14 +262,22 @@ def blender_version_of(root: Path, entries: list[dict]) -> str:
         versions.setdefault(scene.get("blender", "unknown"), entry["id"])
     if len(versions) > 1:
         mixed = ", ".join(f"{v} ({seq} and others)" for v, seq in versions.items())
-        raise AquaSimError(f"{root}: sequences were rendered by different Blender versions: {mixed}; "
-                           f"rerender into a new --out")
+        raise AquaSimError(
+            f"{root}: sequences were rendered by different Blender versions: {mixed}; rerender into a new --out"
+        )
     return next(iter(versions), "unknown")
 
 
-def build_dataset(config: DatasetConfig, root: Path, shard: Shard | None = None, backend: Backend = render_serially,
-                  frames_per_worker: int = DEFAULT_FRAMES_PER_WORKER, overwrite: bool = False, command: str = "",
-                  stream=sys.stderr) -> BuildSummary:
+def build_dataset(
+    config: DatasetConfig,
+    root: Path,
+    shard: Shard | None = None,
+    backend: Backend = render_serially,
+    frames_per_worker: int = DEFAULT_FRAMES_PER_WORKER,
+    overwrite: bool = False,
+    command: str = "",
+    stream=sys.stderr,
+) -> BuildSummary:
     """Render the config's sequences (or a shard's share) into root, then write manifest.json; resumable."""
     if frames_per_worker < 1:
         raise AquaSimError(f"--frames-per-worker {frames_per_worker}: must be at least 1")
@@ -264,19 +295,36 @@ def build_dataset(config: DatasetConfig, root: Path, shard: Shard | None = None,
         complete = sum(progress.done_of.values())
         free = shutil.disk_usage(root).free
         disk = f" (only {free / 2**20:.0f} MiB free on {root}'s file system)" if free < LOW_DISK_BYTES else ""
-        raise AquaSimError(f"stopped: {exc}{disk}; {complete} of {progress.bar.total} frames are complete and "
-                           f"kept; rerun the same command to resume") from None
+        raise AquaSimError(
+            f"stopped: {exc}{disk}; {complete} of {progress.bar.total} frames are complete and "
+            f"kept; rerun the same command to resume"
+        ) from None
     specs = {scene: with_overrides(load_scene(scene), config.scene_overrides(scene)) for scene in config.scenes}
-    entries = [sequence_entry(sample_scene(specs[p.scene], p.seed, p.n_frames, settings.width, settings.height,
-                                           p.camera), p.seq_id, p.split, optional_layers(p.virtual_labels))
-               for p in plans]
-    manifest_path = write_manifest(root, entries, command=command, blender=blender_version_of(root, entries),
-                                   aquasim=__version__)
+    entries = [
+        sequence_entry(
+            sample_scene(specs[p.scene], p.seed, p.n_frames, settings.width, settings.height, p.camera),
+            p.seq_id,
+            p.split,
+            optional_layers(p.virtual_labels),
+        )
+        for p in plans
+    ]
+    manifest_path = write_manifest(
+        root, entries, command=command, blender=blender_version_of(root, entries), aquasim=__version__
+    )
     scenes, splits = summarize(root, json.loads(manifest_path.read_text()))
-    return BuildSummary(root=root, manifest=manifest_path, frames=progress.bar.total,
-                        rendered=progress.bar.done - progress.bar.skipped, skipped=progress.bar.skipped,
-                        workers=workers, seconds=time.monotonic() - start, disk_bytes=disk_usage_bytes(root),
-                        splits=splits, scenes=scenes)
+    return BuildSummary(
+        root=root,
+        manifest=manifest_path,
+        frames=progress.bar.total,
+        rendered=progress.bar.done - progress.bar.skipped,
+        skipped=progress.bar.skipped,
+        workers=workers,
+        seconds=time.monotonic() - start,
+        disk_bytes=disk_usage_bytes(root),
+        splits=splits,
+        scenes=scenes,
+    )
 
 
 def plan_text(config: DatasetConfig, shard: Shard | None = None) -> str:
@@ -284,10 +332,12 @@ def plan_text(config: DatasetConfig, shard: Shard | None = None) -> str:
     plans = plan_dataset(config)
     chosen = shard.select(plans) if shard else plans
     width, height = config.resolution
-    lines = [f"{config.name}: {len(chosen)} of {len(plans)} sequences, {sum(p.n_frames for p in chosen)} stereo "
-             f"frames at {width}x{height}, preset {config.preset}, {config.samples} samples, {config.engine}"
-             + (f", shard {shard}" if shard else ""),
-             f"{'index':>5s}  {'sequence':22s} {'frames':>6s} {'camera':7s} {'split':5s} seed"]
+    lines = [
+        f"{config.name}: {len(chosen)} of {len(plans)} sequences, {sum(p.n_frames for p in chosen)} stereo "
+        f"frames at {width}x{height}, preset {config.preset}, {config.samples} samples, {config.engine}"
+        + (f", shard {shard}" if shard else ""),
+        f"{'index':>5s}  {'sequence':22s} {'frames':>6s} {'camera':7s} {'split':5s} seed",
+    ]
     for p in chosen:
         lines.append(f"{p.index:5d}  {p.seq_id:22s} {p.n_frames:6d} {p.camera or 'scene':7s} {p.split:5s} {p.seed}")
     return "\n".join(lines)

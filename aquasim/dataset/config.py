@@ -25,8 +25,19 @@ from aquasim.scene.spec import check_keys, check_scene_overrides
 CONFIGS_DIR = Path(__file__).resolve().parents[2] / "configs" / "dataset"
 #: alternate: above, below, above, ... within each scene; scene: the scene file's rig.camera.
 CAMERA_MODES = ("alternate", "above", "below", "scene")
-TOP_KEYS = {"name", "description", "seed", "scenes", "sequences_per_scene", "frames_per_sequence", "total_frames",
-            "camera", "splits", "render", "overrides"}
+TOP_KEYS = {
+    "name",
+    "description",
+    "seed",
+    "scenes",
+    "sequences_per_scene",
+    "frames_per_sequence",
+    "total_frames",
+    "camera",
+    "splits",
+    "render",
+    "overrides",
+}
 #: overrides.all applies to every scene of the config, overrides.<scene> to that scene after it.
 ALL_SCENES = "all"
 REQUIRED = ("scenes", "sequences_per_scene", "frames_per_sequence")
@@ -76,8 +87,9 @@ class DatasetConfig:
     @property
     def settings(self) -> RenderSettings:
         width, height = self.resolution
-        return preset(self.preset, engine=self.engine, samples=self.samples, width=width, height=height,
-                      device=self.device)
+        return preset(
+            self.preset, engine=self.engine, samples=self.samples, width=width, height=height, device=self.device
+        )
 
     def record(self) -> dict:
         """Everything that decides the output bytes, in the config file's own schema (name and description aside)."""
@@ -88,9 +100,14 @@ class DatasetConfig:
             "sequences_per_scene": self.sequences_per_scene,
             "frames_per_sequence": low if low == high else [low, high],
             "camera": self.camera,
-            "render": {"preset": self.preset, "resolution": f"{self.resolution[0]}x{self.resolution[1]}",
-                       "samples": self.samples, "engine": self.engine, "device": self.device,
-                       "virtual_labels": self.virtual_labels},
+            "render": {
+                "preset": self.preset,
+                "resolution": f"{self.resolution[0]}x{self.resolution[1]}",
+                "samples": self.samples,
+                "engine": self.engine,
+                "device": self.device,
+                "virtual_labels": self.virtual_labels,
+            },
             "render_settings": asdict(self.settings),
         }
         if self.total_frames is not None:
@@ -135,8 +152,10 @@ def resolve_extends(raw: dict, path: Path, chain: tuple[Path, ...]) -> dict:
         return raw
     parent = raw["extends"]
     if not isinstance(parent, str) or not parent.endswith(".toml"):
-        raise AquaSimError(f"{path}: extends = {parent!r} is not allowed; expected the path of a dataset config "
-                           f"(.toml), relative to {path.parent}")
+        raise AquaSimError(
+            f"{path}: extends = {parent!r} is not allowed; expected the path of a dataset config "
+            f"(.toml), relative to {path.parent}"
+        )
     parent_path = path.parent / parent
     if parent_path.resolve() in (*chain, path.resolve()):
         raise AquaSimError(f"{path}: extends = {parent!r} leads back to itself")
@@ -181,16 +200,20 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
 
     seed = whole("seed", raw.get("seed", 0), low=0)
     scenes = raw["scenes"]
-    if not (isinstance(scenes, list) and scenes and all(isinstance(s, str) and _SCENE_NAME.fullmatch(s)
-                                                        for s in scenes)):
-        bad("scenes", scenes, "a non-empty list of scene names (lower case, digits, _), e.g. [\"harbor\"]")
+    if not (
+        isinstance(scenes, list) and scenes and all(isinstance(s, str) and _SCENE_NAME.fullmatch(s) for s in scenes)
+    ):
+        bad("scenes", scenes, 'a non-empty list of scene names (lower case, digits, _), e.g. ["harbor"]')
     if len(set(scenes)) != len(scenes):
         bad("scenes", scenes, "each scene once (raise sequences_per_scene for more of one scene)")
     per_scene = whole("sequences_per_scene", raw["sequences_per_scene"])
     frames = raw["frames_per_sequence"]
     if isinstance(frames, list):
-        if not (len(frames) == 2 and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in frames)
-                and frames[0] <= frames[1]):
+        if not (
+            len(frames) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in frames)
+            and frames[0] <= frames[1]
+        ):
             bad("frames_per_sequence", frames, "a whole number >= 1 or a range [low, high] with 1 <= low <= high")
         low, high = frames
     else:
@@ -200,14 +223,18 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
     if total is not None:
         whole("total_frames", total)
         if not n_sequences * low <= total <= n_sequences * high:
-            bad("total_frames", total, f"a total that {n_sequences} sequences of {low} to {high} frames can reach "
-                                       f"({n_sequences * low} to {n_sequences * high})")
+            bad(
+                "total_frames",
+                total,
+                f"a total that {n_sequences} sequences of {low} to {high} frames can reach "
+                f"({n_sequences * low} to {n_sequences * high})",
+            )
     camera = raw.get("camera", "alternate")
     if camera not in CAMERA_MODES:
         bad("camera", camera, "one of " + ", ".join(CAMERA_MODES))
     split_ratios, split_stratify = parse_splits(raw.get("splits", {}), bad, source)
     if "camera" in split_stratify and camera == "scene":
-        bad("splits.stratify", list(split_stratify), "no camera with camera = \"scene\" (the scene files set it)")
+        bad("splits.stratify", list(split_stratify), 'no camera with camera = "scene" (the scene files set it)')
     preset_name = render.get("preset", "tiny")
     if preset_name not in PRESETS:
         bad("render.preset", preset_name, "one of " + ", ".join(PRESETS))
@@ -218,7 +245,7 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
     except AquaSimError:
         resolution = None
     if resolution is None:
-        bad("render.resolution", resolution_text, "\"WIDTHxHEIGHT\", each 8 to 8192 pixels, e.g. \"960x540\"")
+        bad("render.resolution", resolution_text, '"WIDTHxHEIGHT", each 8 to 8192 pixels, e.g. "960x540"')
     samples = whole("render.samples", render.get("samples", base.samples))
     engine = render.get("engine", base.engine)
     if engine not in ENGINES:
@@ -240,11 +267,25 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
     for key, value in (("name", name), ("description", description)):
         if not isinstance(value, str):
             bad(key, value, "a string")
-    return DatasetConfig(name=name, description=description, seed=seed, scenes=tuple(scenes),
-                         sequences_per_scene=per_scene, frames_per_sequence=(low, high), total_frames=total,
-                         camera=camera, preset=preset_name, resolution=resolution, samples=samples, engine=engine,
-                         device=device, virtual_labels=virtual_labels, split_ratios=split_ratios,
-                         split_stratify=split_stratify, overrides=overrides)
+    return DatasetConfig(
+        name=name,
+        description=description,
+        seed=seed,
+        scenes=tuple(scenes),
+        sequences_per_scene=per_scene,
+        frames_per_sequence=(low, high),
+        total_frames=total,
+        camera=camera,
+        preset=preset_name,
+        resolution=resolution,
+        samples=samples,
+        engine=engine,
+        device=device,
+        virtual_labels=virtual_labels,
+        split_ratios=split_ratios,
+        split_stratify=split_stratify,
+        overrides=overrides,
+    )
 
 
 def parse_splits(table, bad, source: str) -> tuple[tuple[float, float, float], tuple[str, ...]]:
@@ -266,10 +307,16 @@ def parse_splits(table, bad, source: str) -> tuple[tuple[float, float, float], t
         if abs(sum(ratios) - 1) > 1e-9:
             bad("splits", {name: table[name] for name in SPLITS}, "train + val + test = 1")
     stratify = table.get("stratify", [])
-    if not (isinstance(stratify, list) and all(field in STRATIFY_FIELDS for field in stratify)
-            and len(set(stratify)) == len(stratify)):
-        bad("splits.stratify", stratify, "a list of distinct fields from " + ", ".join(STRATIFY_FIELDS)
-            + ", e.g. [\"scene\", \"camera\"]")
+    if not (
+        isinstance(stratify, list)
+        and all(field in STRATIFY_FIELDS for field in stratify)
+        and len(set(stratify)) == len(stratify)
+    ):
+        bad(
+            "splits.stratify",
+            stratify,
+            "a list of distinct fields from " + ", ".join(STRATIFY_FIELDS) + ', e.g. ["scene", "camera"]',
+        )
     return ratios, tuple(f for f in STRATIFY_FIELDS if f in stratify)
 
 
@@ -278,7 +325,8 @@ def config_from_record(record: dict, source: str) -> DatasetConfig:
     raw = {k: v for k, v in record.items() if k != "render_settings"}
     config = config_from_dict(raw, source)
     if asdict(config.settings) != with_added_fields(record.get("render_settings") or {}):
-        raise AquaSimError(f"{source}: render_settings differ from what this aquasim makes of the same preset; "
-                           f"it was written by another aquasim version")
+        raise AquaSimError(
+            f"{source}: render_settings differ from what this aquasim makes of the same preset; "
+            f"it was written by another aquasim version"
+        )
     return config
-

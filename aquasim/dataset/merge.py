@@ -42,12 +42,18 @@ def _read_shard(root: Path) -> _ShardOutput:
     if not isinstance(record, dict) or record.get("kind") != RECORD_KIND:
         raise AquaSimError(f"{job}: not the job of `aquasim dataset build` (an `aquasim render` output?)")
     shard = record.get("shard")
-    if not (isinstance(shard, list) and len(shard) == 2 and all(isinstance(v, int) for v in shard)
-            and 0 <= shard[0] < shard[1]):
+    if not (
+        isinstance(shard, list)
+        and len(shard) == 2
+        and all(isinstance(v, int) for v in shard)
+        and 0 <= shard[0] < shard[1]
+    ):
         raise AquaSimError(f"{job}: shard is {shard!r}; only outputs of `dataset build --shard I/N` can be merged")
     if not (root / "manifest.json").is_file():
-        raise AquaSimError(f"{root}: no manifest.json, so shard {shard[0]}/{shard[1]} is not finished; rerun its "
-                           f"`aquasim dataset build --shard {shard[0]}/{shard[1]}` command, which resumes")
+        raise AquaSimError(
+            f"{root}: no manifest.json, so shard {shard[0]}/{shard[1]} is not finished; rerun its "
+            f"`aquasim dataset build --shard {shard[0]}/{shard[1]}` command, which resumes"
+        )
     return _ShardOutput(root, record, Shard(*shard), read_manifest(root))
 
 
@@ -58,16 +64,20 @@ def _check_together(outputs: list[_ShardOutput]) -> None:
         theirs = {k: v for k, v in other.record.items() if k != "shard"}
         if theirs != job_of:
             changed = sorted(k for k in set(job_of) | set(theirs) if job_of.get(k) != theirs.get(k))
-            raise AquaSimError(f"{first.root} and {other.root} are shards of different jobs (their {JOB_FILE} "
-                               f"differ in: {', '.join(changed)})")
+            raise AquaSimError(
+                f"{first.root} and {other.root} are shards of different jobs (their {JOB_FILE} "
+                f"differ in: {', '.join(changed)})"
+            )
         if other.shard.count != first.shard.count:
-            raise AquaSimError(f"{first.root} is shard {first.shard} but {other.root} is shard {other.shard}: "
-                               f"shard counts differ")
+            raise AquaSimError(
+                f"{first.root} is shard {first.shard} but {other.root} is shard {other.shard}: shard counts differ"
+            )
     by_index: dict[int, Path] = {}
     for output in outputs:
         if output.shard.index in by_index:
-            raise AquaSimError(f"overlapping shards: {by_index[output.shard.index]} and {output.root} are both "
-                               f"shard {output.shard}")
+            raise AquaSimError(
+                f"overlapping shards: {by_index[output.shard.index]} and {output.root} are both shard {output.shard}"
+            )
         by_index[output.shard.index] = output.root
     missing = [f"{i}/{first.shard.count}" for i in range(first.shard.count) if i not in by_index]
     if missing:
@@ -78,8 +88,9 @@ def _check_together(outputs: list[_ShardOutput]) -> None:
             if seq["id"] in seen:
                 raise AquaSimError(f"overlapping shards: {seq['id']} is in both {seen[seq['id']]} and {output.root}")
             seen[seq["id"]] = output.root
-    versions = {(o.manifest["generator"].get("aquasim"), o.manifest["generator"].get("blender")): o.root
-                for o in outputs}
+    versions = {
+        (o.manifest["generator"].get("aquasim"), o.manifest["generator"].get("blender")): o.root for o in outputs
+    }
     if len(versions) > 1:
         described = "; ".join(f"{root}: aquasim {a}, Blender {b}" for (a, b), root in versions.items())
         raise AquaSimError(f"inconsistent shards, made by different versions: {described}")
@@ -94,8 +105,9 @@ def _check_against_plan(outputs: list[_ShardOutput]) -> list:
         if held != expected:
             wrong = next((h for h, e in zip(held, expected) if h != e), None)
             detail = f"first difference: {wrong[0]}" if wrong else f"{len(held)} sequences, planned {len(expected)}"
-            raise AquaSimError(f"{output.root}/manifest.json: does not hold what its job plans for shard "
-                               f"{output.shard} ({detail})")
+            raise AquaSimError(
+                f"{output.root}/manifest.json: does not hold what its job plans for shard {output.shard} ({detail})"
+            )
     return plans
 
 
@@ -132,5 +144,10 @@ def merge_shards(shard_roots: list[Path], out: Path, command: str = "", overwrit
                     _link_or_copy(source, Path(out) / source.relative_to(output.root))
             entries[seq["id"]] = seq
     generator = outputs[0].manifest["generator"]
-    return write_manifest(Path(out), [entries[p.seq_id] for p in plans], command=command,
-                          blender=generator.get("blender", "unknown"), aquasim=generator.get("aquasim", "unknown"))
+    return write_manifest(
+        Path(out),
+        [entries[p.seq_id] for p in plans],
+        command=command,
+        blender=generator.get("blender", "unknown"),
+        aquasim=generator.get("aquasim", "unknown"),
+    )

@@ -44,17 +44,22 @@ def _margin_text(scene: dict, height: int) -> np.ndarray:
     if water.get("jerlov"):  # a Jerlov type replaces the free colour and turbidity
         lines += [f"Jerlov type {water['jerlov']}", f"floor {water.get('floor_depth_m', 0):.1f} m"]
     elif water:
-        lines += ["water rgb " + " ".join(f"{c:.2f}" for c in water.get("colour", [])),
-                  f"turbidity {water.get('turbidity_per_m', 0):.3f}/m", f"floor {water.get('floor_depth_m', 0):.1f} m"]
+        lines += [
+            "water rgb " + " ".join(f"{c:.2f}" for c in water.get("colour", [])),
+            f"turbidity {water.get('turbidity_per_m', 0):.3f}/m",
+            f"floor {water.get('floor_depth_m', 0):.1f} m",
+        ]
     if waves:
         lines += [f"waves {waves.get('height_m', 0):.2f} m", f"spectrum {waves.get('spectrum', '')}"]
     environment = scene.get("environment") or {}
     if environment.get("source", "sky") != "sky":
         lines.append(f"environment {Path(environment['source']).stem}")
     elif light:
-        lines += [f"sun elevation {light.get('sun_elevation_deg', 0):.0f} deg",
-                  f"sun {light.get('sun_strength', 0):.1f} W/m2",
-                  f"clouds {environment.get('cloud_coverage', 0):.0%}"]
+        lines += [
+            f"sun elevation {light.get('sun_elevation_deg', 0):.0f} deg",
+            f"sun {light.get('sun_strength', 0):.1f} W/m2",
+            f"clouds {environment.get('cloud_coverage', 0):.0%}",
+        ]
     shore = drawn.get("shore", {})
     if shore.get("kind", "none") != "none":
         lines.append(f"shore {shore['kind']} at {shore.get('distance_m', 0):.0f} m")
@@ -116,7 +121,7 @@ def overview_sheet(root: Path, columns: int = 7, limit: int = 28) -> np.ndarray:
             cv2.putText(caption, line, (4, 13 + 15 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.36, (20, 20, 20), 1, cv2.LINE_AA)
         tiles.append(np.concatenate([tile, caption], axis=0))
     tiles += [np.full_like(tiles[0], 255)] * (-len(tiles) % columns)
-    return np.concatenate([np.concatenate(tiles[i:i + columns], axis=1) for i in range(0, len(tiles), columns)])
+    return np.concatenate([np.concatenate(tiles[i : i + columns], axis=1) for i in range(0, len(tiles), columns)])
 
 
 def write_previews(root: Path, out: Path | None = None) -> list[Path]:

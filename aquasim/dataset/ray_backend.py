@@ -23,21 +23,24 @@ from aquasim.render.settings import RenderSettings
 POLL_S = 0.5
 
 
-def _render_sequence_task(plan: dict, settings: dict, root: str, frames_per_worker: int,
-                          events) -> tuple[int, str]:
+def _render_sequence_task(plan: dict, settings: dict, root: str, frames_per_worker: int, events) -> tuple[int, str]:
     """Runs on a Ray worker: the same render_planned_sequence as the local backend, reporting into events.
 
     Returns the number of worker processes it started and the id of the node it ran on.
     """
     import ray
 
-    started = render_planned_sequence(SequencePlan(**plan), RenderSettings(**settings), Path(root),
-                                      frames_per_worker, lambda seq_id, n, skipped: events.put((seq_id, n, skipped)))
+    started = render_planned_sequence(
+        SequencePlan(**plan),
+        RenderSettings(**settings),
+        Path(root),
+        frames_per_worker,
+        lambda seq_id, n, skipped: events.put((seq_id, n, skipped)),
+    )
     return started, ray.get_runtime_context().get_node_id()
 
 
-def ray_backend(address: str | None = None, workers: int = 2, cpus_per_task: float = 1.0,
-                node_ip: str | None = None):
+def ray_backend(address: str | None = None, workers: int = 2, cpus_per_task: float = 1.0, node_ip: str | None = None):
     """A backend for build_dataset: connect to the cluster at address, or start a local one with `workers` CPUs.
 
     node_ip is this machine's address in the cluster (ray start's --node-ip-address); a
@@ -48,17 +51,31 @@ def ray_backend(address: str | None = None, workers: int = 2, cpus_per_task: flo
     if cpus_per_task <= 0:
         raise AquaSimError(f"--cpus-per-task {cpus_per_task}: must be more than 0")
 
-    def render(plans: list[SequencePlan], settings: RenderSettings, root: Path, frames_per_worker: int,
-               on_frames: FrameCallback) -> int:
-        return render_with_ray(plans, settings, root, frames_per_worker, on_frames, address, workers, cpus_per_task,
-                               node_ip)
+    def render(
+        plans: list[SequencePlan],
+        settings: RenderSettings,
+        root: Path,
+        frames_per_worker: int,
+        on_frames: FrameCallback,
+    ) -> int:
+        return render_with_ray(
+            plans, settings, root, frames_per_worker, on_frames, address, workers, cpus_per_task, node_ip
+        )
 
     return render
 
 
-def render_with_ray(plans: list[SequencePlan], settings: RenderSettings, root: Path, frames_per_worker: int,
-                    on_frames: FrameCallback, address: str | None, workers: int, cpus_per_task: float,
-                    node_ip: str | None) -> int:
+def render_with_ray(
+    plans: list[SequencePlan],
+    settings: RenderSettings,
+    root: Path,
+    frames_per_worker: int,
+    on_frames: FrameCallback,
+    address: str | None,
+    workers: int,
+    cpus_per_task: float,
+    node_ip: str | None,
+) -> int:
     try:
         import ray
         from ray.util.queue import Queue
@@ -68,16 +85,24 @@ def render_with_ray(plans: list[SequencePlan], settings: RenderSettings, root: P
         if address:
             ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False, _node_ip_address=node_ip)
         else:
-            ray.init(address="local", num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING,
-                     log_to_driver=False, _node_ip_address=node_ip or "127.0.0.1")  # a new one, even beside another
+            ray.init(
+                address="local",
+                num_cpus=workers,
+                include_dashboard=False,
+                logging_level=logging.WARNING,
+                log_to_driver=False,
+                _node_ip_address=node_ip or "127.0.0.1",
+            )  # a new one, even beside another
     except (ConnectionError, ValueError, RuntimeError) as exc:
         where = f"--ray-address {address}" if address else "--backend ray"
         raise AquaSimError(f"{where}: cannot start or reach Ray ({str(exc).splitlines()[0]})") from None
     try:
         events = Queue(actor_options={"num_cpus": 0})
         task = ray.remote(num_cpus=cpus_per_task, max_retries=2)(_render_sequence_task)
-        owner = {task.remote(asdict(p), asdict(settings), str(Path(root).resolve()), frames_per_worker, events): p
-                 for p in plans}
+        owner = {
+            task.remote(asdict(p), asdict(settings), str(Path(root).resolve()), frames_per_worker, events): p
+            for p in plans
+        }
         pending, started, nodes = list(owner), 0, set()
         try:
             while pending:

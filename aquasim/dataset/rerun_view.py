@@ -58,9 +58,13 @@ def _label_names(root: Path, entry: dict, manifest: dict) -> dict[int, str]:
 
 def _quaternion_matrix(q_wxyz: np.ndarray) -> np.ndarray:
     w, x, y, z = q_wxyz / np.linalg.norm(q_wxyz)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def camera_poses(truth, calib: dict, frame_ns: list[int]) -> dict[str, np.ndarray]:
@@ -85,10 +89,21 @@ def _annotation_context(rr, classes: list[tuple[int, str, tuple[int, int, int] |
     import pyarrow as pa
 
     batch = rr.components.AnnotationContextBatch
-    items = [{"class_id": i, "class_description": {
-        "info": {"id": i, "label": label, "color": None if colour is None else (int.from_bytes(bytes(colour), "big")
-                                                                                << 8) | 0xFF},
-        "keypoint_annotations": [], "keypoint_connections": []}} for i, label, colour in classes]
+    items = [
+        {
+            "class_id": i,
+            "class_description": {
+                "info": {
+                    "id": i,
+                    "label": label,
+                    "color": None if colour is None else (int.from_bytes(bytes(colour), "big") << 8) | 0xFF,
+                },
+                "keypoint_annotations": [],
+                "keypoint_connections": [],
+            },
+        }
+        for i, label, colour in classes
+    ]
     return rr.AnnotationContext.from_fields(context=pa.array([items], type=batch._ARROW_DATATYPE))
 
 
@@ -100,17 +115,25 @@ def _log_static(rec, rr, calib: dict, names: dict[int, str], truth) -> None:
     for cam in CAMERAS:
         fx, fy, cx, cy = (float(v) for v in calib[cam]["intrinsics"])
         width, height = (int(v) for v in calib[cam]["resolution"])
-        rec.log(f"world/{cam}", rr.Pinhole(image_from_camera=[[fx, 0, cx], [0, fy, cy], [0, 0, 1]],
-                                           resolution=[width, height], camera_xyz=rr.ViewCoordinates.RDF),
-                static=True)
+        rec.log(
+            f"world/{cam}",
+            rr.Pinhole(
+                image_from_camera=[[fx, 0, cx], [0, fy, cy], [0, 0, 1]],
+                resolution=[width, height],
+                camera_xyz=rr.ViewCoordinates.RDF,
+            ),
+            static=True,
+        )
         rec.log(f"world/{cam}/mask", _annotation_context(rr, list(MASK_CLASSES)), static=True)
 
 
 def _log_imu(rec, rr, root: Path, entry: dict) -> None:
     for key, kind in (("imu", "noisy"), ("imu_gt", "true")):
         samples = read_imu_csv(root / entry["files"][key])
-        indexes = [rr.TimeColumn("time", duration=samples.timestamps_ns.astype("timedelta64[ns]")),
-                   rr.TimeColumn("imu_sample", sequence=np.arange(len(samples.timestamps_ns)))]
+        indexes = [
+            rr.TimeColumn("time", duration=samples.timestamps_ns.astype("timedelta64[ns]")),
+            rr.TimeColumn("imu_sample", sequence=np.arange(len(samples.timestamps_ns))),
+        ]
         for channel, values, unit in (("gyroscope", samples.gyro, "rad/s"), ("accelerometer", samples.accel, "m/s²")):
             path = f"imu/{channel}/{kind}"
             rec.log(path, rr.SeriesLines(names=[f"{axis} [{unit}]" for axis in "xyz"]), static=True)
@@ -138,8 +161,9 @@ def _log_frames(rec, rr, root: Path, entry: dict, poses: dict | None) -> None:
         progress.advance(note=f"{entry['id']} ")
 
 
-def view_sequence(dataset: Path, sequence: str | None = None, out: Path | None = None,
-                  overwrite: bool = False) -> Path | None:
+def view_sequence(
+    dataset: Path, sequence: str | None = None, out: Path | None = None, overwrite: bool = False
+) -> Path | None:
     """Log one sequence to a new Rerun viewer, or (with out) to the recording file out; return out."""
     try:
         import rerun as rr
@@ -166,9 +190,10 @@ def view_sequence(dataset: Path, sequence: str | None = None, out: Path | None =
             rec.spawn()
         except RuntimeError as exc:  # no viewer binary, or it could not start
             reason = str(exc).strip().splitlines()[0].rstrip(".") if str(exc).strip() else type(exc).__name__
-            raise AquaSimError(f"the Rerun viewer cannot start here ({reason}; it comes with rerun-sdk as `rerun`, "
-                               "which must be on PATH); or pass --out FILE.rrd and open that with `rerun FILE.rrd`"
-                               ) from None
+            raise AquaSimError(
+                f"the Rerun viewer cannot start here ({reason}; it comes with rerun-sdk as `rerun`, "
+                "which must be on PATH); or pass --out FILE.rrd and open that with `rerun FILE.rrd`"
+            ) from None
     else:
         tmp = temporary_sibling(out)
         rec.save(tmp)

@@ -26,8 +26,13 @@ from aquasim.scene.description import INTERFACE_ID
 
 REQUIRED_FILES = ("scene", "calib")
 CSV_COLUMNS = {"imu": 7, "imu_gt": 7, "groundtruth": 17}  # EuRoC imu0 and state_groundtruth_estimate0
-IMU_YAML_KEYS = ("accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
-                 "gyroscope_random_walk", "update_rate")
+IMU_YAML_KEYS = (
+    "accelerometer_noise_density",
+    "accelerometer_random_walk",
+    "gyroscope_noise_density",
+    "gyroscope_random_walk",
+    "update_rate",
+)
 EXR_CHANNELS = {"depth": ("Z",), "flow": ("u", "v")}
 CALIBRATION_TOLERANCE = 1e-9  # calib.yaml and the manifest are written from the same floats
 QUATERNION_NORM_TOLERANCE = 1e-6  # groundtruth.csv keeps 12 significant digits
@@ -74,8 +79,9 @@ def validate_dataset(root: Path, stream=None) -> ValidationReport:
     if None in broken:  # the manifest as a whole is malformed: no sequence can be trusted
         return report
     sequences = [seq for position, seq in enumerate(manifest["sequences"]) if position not in broken]
-    progress = Progress(total=sum(len(s["frames"]) for s in sequences), label="frames",
-                        stream=stream) if stream else None
+    progress = (
+        Progress(total=sum(len(s["frames"]) for s in sequences), label="frames", stream=stream) if stream else None
+    )
     checker = _Checker(root, report)
     for seq in sequences:
         checker.sequence(seq, progress)
@@ -137,8 +143,11 @@ class _Checker:
         for key in REQUIRED_FILES:
             if not files.get(key):
                 self.problem(self.manifest, f"sequence {seq_id}: files.{key} is missing")
-        paths = {key: path for key, rel in files.items()
-                 if rel is not None and (path := self.existing(rel, f"{seq_id} files.{key}")) is not None}
+        paths = {
+            key: path
+            for key, rel in files.items()
+            if rel is not None and (path := self.existing(rel, f"{seq_id} files.{key}")) is not None
+        }
         scene, imu_rate, stamps = None, None, {}
         for key, path in paths.items():
             try:
@@ -164,8 +173,10 @@ class _Checker:
             if key in scene and scene[key] != expected:
                 self.problem(path, f"{key} {scene[key]!r} differs from the manifest's {expected!r}")
         objects = scene.get("objects", [])
-        if not (isinstance(objects, list) and all(isinstance(o, dict) and isinstance(o.get("id"), int)
-                                                  and o["id"] > INTERFACE_ID for o in objects)):
+        if not (
+            isinstance(objects, list)
+            and all(isinstance(o, dict) and isinstance(o.get("id"), int) and o["id"] > INTERFACE_ID for o in objects)
+        ):
             self.problem(path, f"objects is not a list of objects with integer ids > {INTERFACE_ID}")
             return None
         return scene
@@ -180,24 +191,35 @@ class _Checker:
                 self.problem(path, f"no {cam} camera")
                 continue
             K = np.asarray(calibration[f"K{number}"], dtype=float)
-            expected = {"intrinsics": [K[0, 0], K[1, 1], K[0, 2], K[1, 2]],
-                        "distortion_coeffs": calibration.get(f"D{number}", [0.0, 0.0, 0.0, 0.0]),
-                        "resolution": seq["resolution"]}
+            expected = {
+                "intrinsics": [K[0, 0], K[1, 1], K[0, 2], K[1, 2]],
+                "distortion_coeffs": calibration.get(f"D{number}", [0.0, 0.0, 0.0, 0.0]),
+                "resolution": seq["resolution"],
+            }
             if entry.get("camera_model") != "pinhole" or entry.get("distortion_model") != "radtan":
-                self.problem(path, f"{cam} is {entry.get('camera_model')!r}/{entry.get('distortion_model')!r}, "
-                                   f"expected 'pinhole'/'radtan'")
+                self.problem(
+                    path,
+                    f"{cam} is {entry.get('camera_model')!r}/{entry.get('distortion_model')!r}, "
+                    f"expected 'pinhole'/'radtan'",
+                )
             for key, value in expected.items():
                 if not _close(entry.get(key), value):
-                    self.problem(path, f"{cam} {key} {entry.get(key)!r} differs from the manifest's "
-                                       f"{np.asarray(value).tolist()!r}")
+                    self.problem(
+                        path,
+                        f"{cam} {key} {entry.get(key)!r} differs from the manifest's {np.asarray(value).tolist()!r}",
+                    )
             if not _is_rigid(entry.get("T_cam_imu")):
                 self.problem(path, f"{cam} T_cam_imu is not a finite 4x4 rigid transform")
         cam0, cam1 = (content.get(cam) if isinstance(content, dict) else None for cam in CAMERAS)
         if isinstance(cam1, dict):
             if not _close(cam1.get("T_cn_cnm1"), calibration["T_cam1_cam0"]):
                 self.problem(path, "cam1 T_cn_cnm1 differs from the manifest's T_cam1_cam0")
-            elif isinstance(cam0, dict) and _is_rigid(cam0.get("T_cam_imu")) and _is_rigid(cam1.get("T_cam_imu")) \
-                    and not _close(cam1["T_cam_imu"], np.asarray(cam1["T_cn_cnm1"]) @ np.asarray(cam0["T_cam_imu"])):
+            elif (
+                isinstance(cam0, dict)
+                and _is_rigid(cam0.get("T_cam_imu"))
+                and _is_rigid(cam1.get("T_cam_imu"))
+                and not _close(cam1["T_cam_imu"], np.asarray(cam1["T_cn_cnm1"]) @ np.asarray(cam0["T_cam_imu"]))
+            ):
                 self.problem(path, "cam1 T_cam_imu is not T_cn_cnm1 times cam0 T_cam_imu")
 
     def imu_yaml(self, path: Path) -> float | None:
@@ -208,11 +230,15 @@ class _Checker:
         if absent:
             self.problem(path, f"missing {', '.join(absent)}")
             return None
-        wrong = [k for k in IMU_YAML_KEYS if not (isinstance(content[k], int | float) and np.isfinite(content[k])
-                                                  and content[k] >= 0)]
+        wrong = [
+            k
+            for k in IMU_YAML_KEYS
+            if not (isinstance(content[k], int | float) and np.isfinite(content[k]) and content[k] >= 0)
+        ]
         if wrong or content["update_rate"] <= 0:
-            self.problem(path, f"{', '.join(wrong or ['update_rate'])} must be finite and non-negative "
-                               f"(update_rate positive)")
+            self.problem(
+                path, f"{', '.join(wrong or ['update_rate'])} must be finite and non-negative (update_rate positive)"
+            )
             return None
         return float(content["update_rate"])
 
@@ -245,20 +271,27 @@ class _Checker:
             if rate is not None and len(stamps["imu"]) > 1:
                 step = float(np.median(np.diff(stamps["imu"])))
                 if abs(step - 1e9 / rate) > 1 + 1e-6 * step:  # timestamps are rounded to whole nanoseconds
-                    self.problem(paths["imu"], f"samples every {step:.0f} ns, but imu.yaml's update_rate {rate:g} Hz "
-                                               f"means {1e9 / rate:.0f} ns")
+                    self.problem(
+                        paths["imu"],
+                        f"samples every {step:.0f} ns, but imu.yaml's update_rate {rate:g} Hz "
+                        f"means {1e9 / rate:.0f} ns",
+                    )
 
     def frames_in_order(self, seq: dict) -> None:
         indices = [f["index"] for f in seq["frames"]]
         if indices != list(range(indices[0], indices[0] + len(indices))):
-            self.problem(self.manifest, f"sequence {seq['id']}: frames are not consecutive (indices {indices[:8]}"
-                                        f"{' ...' if len(indices) > 8 else ''})")
+            self.problem(
+                self.manifest,
+                f"sequence {seq['id']}: frames are not consecutive (indices {indices[:8]}"
+                f"{' ...' if len(indices) > 8 else ''})",
+            )
         stamps = [f["timestamp_ns"] for f in seq["frames"]]
         if any(b <= a for a, b in itertools.pairwise(stamps)):
             self.problem(self.manifest, f"sequence {seq['id']}: timestamps are not increasing")
 
-    def view(self, seq_id: str, index: int, cam: str, files: dict, shape: tuple[int, int],
-             object_ids: set[int] | None) -> None:
+    def view(
+        self, seq_id: str, index: int, cam: str, files: dict, shape: tuple[int, int], object_ids: set[int] | None
+    ) -> None:
         """The five layers of one camera at one frame: decode, size, dtype, values, and mask == (labels == 1)."""
         named_by = f"{seq_id} frame {index} {cam}"
         arrays = {}
@@ -279,24 +312,29 @@ class _Checker:
         if mask is not None and labels is not None:
             wrong = np.count_nonzero((mask == 255) != (labels == INTERFACE_ID))
             if wrong:
-                self.problem(self.root / files["mask"], f"differs from labels == {INTERFACE_ID} at {wrong} pixels "
-                                                        f"(mask must be 255 exactly where labels == 1)")
+                self.problem(
+                    self.root / files["mask"],
+                    f"differs from labels == {INTERFACE_ID} at {wrong} pixels "
+                    f"(mask must be 255 exactly where labels == 1)",
+                )
         if labels is not None and object_ids is not None:
             unknown = sorted(set(np.unique(labels).tolist()) - {0, INTERFACE_ID} - object_ids)
             if unknown:
-                self.problem(self.root / files["labels"], f"instance ids {unknown[:8]} are not objects of "
-                                                          f"scene.json")
+                self.problem(self.root / files["labels"], f"instance ids {unknown[:8]} are not objects of scene.json")
         sources = arrays.get("virtual_labels")
         if sources is not None and labels is not None:
             outside = np.count_nonzero(sources[labels != INTERFACE_ID])
             if outside:
-                self.problem(self.root / files["virtual_labels"], f"non-zero at {outside} real pixels (only "
-                                                                  f"virtual pixels name an object)")
+                self.problem(
+                    self.root / files["virtual_labels"],
+                    f"non-zero at {outside} real pixels (only virtual pixels name an object)",
+                )
         if sources is not None and object_ids is not None:
             unknown = sorted(set(np.unique(sources).tolist()) - {0} - object_ids)
             if unknown:
-                self.problem(self.root / files["virtual_labels"], f"instance ids {unknown[:8]} are not objects "
-                                                                  f"of scene.json")
+                self.problem(
+                    self.root / files["virtual_labels"], f"instance ids {unknown[:8]} are not objects of scene.json"
+                )
 
     def png(self, path: Path, shape: tuple[int, int], dtype, channels: int) -> np.ndarray | None:
         image = read_png(path)
@@ -347,8 +385,14 @@ class _Checker:
         self.exr(path, shape, "flow")
 
 
-_LAYER_CHECKS = {"rgb": _Checker.rgb, "mask": _Checker.mask, "labels": _Checker.labels, "depth": _Checker.depth,
-                 "flow": _Checker.flow, "virtual_labels": _Checker.virtual_labels}
+_LAYER_CHECKS = {
+    "rgb": _Checker.rgb,
+    "mask": _Checker.mask,
+    "labels": _Checker.labels,
+    "depth": _Checker.depth,
+    "flow": _Checker.flow,
+    "virtual_labels": _Checker.virtual_labels,
+}
 
 
 def _close(value, expected) -> bool:
@@ -358,8 +402,9 @@ def _close(value, expected) -> bool:
     except (TypeError, ValueError):
         return False
     expected = np.asarray(expected, dtype=float)
-    return array.shape == expected.shape and bool(np.allclose(array, expected, rtol=CALIBRATION_TOLERANCE,
-                                                              atol=CALIBRATION_TOLERANCE))
+    return array.shape == expected.shape and bool(
+        np.allclose(array, expected, rtol=CALIBRATION_TOLERANCE, atol=CALIBRATION_TOLERANCE)
+    )
 
 
 def _is_rigid(value) -> bool:
@@ -367,5 +412,9 @@ def _is_rigid(value) -> bool:
         T = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         return False
-    return (T.shape == (4, 4) and bool(np.isfinite(T).all()) and np.allclose(T[3], [0, 0, 0, 1])
-            and np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6))
+    return (
+        T.shape == (4, 4)
+        and bool(np.isfinite(T).all())
+        and np.allclose(T[3], [0, 0, 0, 1])
+        and np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6)
+    )

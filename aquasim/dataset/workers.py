@@ -83,8 +83,9 @@ def frame_chunks(todo: list[int], frames_per_worker: int) -> list[range]:
     return chunks
 
 
-def pending_chunks(plans: list[SequencePlan], root: Path, frames_per_worker: int,
-                   on_frames: FrameCallback) -> list[Chunk]:
+def pending_chunks(
+    plans: list[SequencePlan], root: Path, frames_per_worker: int, on_frames: FrameCallback
+) -> list[Chunk]:
     """The frames of plans not yet on disk, as chunks in plan order; frames already there are reported skipped."""
     chunks = []
     for plan in plans:
@@ -109,8 +110,9 @@ def worker_batches(chunks: list[Chunk], frames_per_worker: int) -> list[list[Chu
     return batches
 
 
-def render_planned_sequences(plans: list[SequencePlan], settings: RenderSettings, root: Path, frames_per_worker: int,
-                             on_frames: FrameCallback) -> int:
+def render_planned_sequences(
+    plans: list[SequencePlan], settings: RenderSettings, root: Path, frames_per_worker: int, on_frames: FrameCallback
+) -> int:
     """Render the frames of plans not yet on disk, in fresh worker processes; returns how many were started.
 
     Workers run one after another, never side by side: a worker clears a
@@ -122,27 +124,36 @@ def render_planned_sequences(plans: list[SequencePlan], settings: RenderSettings
     return len(batches)
 
 
-def render_planned_sequence(plan: SequencePlan, settings: RenderSettings, root: Path, frames_per_worker: int,
-                            on_frames: FrameCallback) -> int:
+def render_planned_sequence(
+    plan: SequencePlan, settings: RenderSettings, root: Path, frames_per_worker: int, on_frames: FrameCallback
+) -> int:
     """render_planned_sequences of one plan (a Ray task renders one sequence)."""
     return render_planned_sequences([plan], settings, root, frames_per_worker, on_frames)
 
 
 def _run_worker(batch: list[Chunk], settings: RenderSettings, root: Path, on_frames: FrameCallback) -> None:
-    task = {"settings": asdict(settings), "root": str(Path(root).resolve()),
-            "chunks": [{"plan": asdict(c.plan), "frames": [c.frames.start, c.frames.stop]} for c in batch]}
+    task = {
+        "settings": asdict(settings),
+        "root": str(Path(root).resolve()),
+        "chunks": [{"plan": asdict(c.plan), "frames": [c.frames.start, c.frames.stop]} for c in batch],
+    }
     parent = os.getpid()
-    process = subprocess.Popen([sys.executable, "-m", "aquasim.dataset.workers"],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.PIPE,
-                               text=True, bufsize=1,
-                               preexec_fn=(lambda: _die_with_parent(parent)) if sys.platform == "linux" else None)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "aquasim.dataset.workers"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.PIPE,
+        text=True,
+        bufsize=1,
+        preexec_fn=(lambda: _die_with_parent(parent)) if sys.platform == "linux" else None,
+    )
     last_lines: deque[str] = deque(maxlen=5)
     reported = 0  # frames of the batch reported so far: the worker renders its chunks in order
     try:
         _send(process.stdin, json.dumps(task))
         for line in process.stdout:
             if line.startswith(REPORT_PREFIX):
-                report = json.loads(line[len(REPORT_PREFIX):])
+                report = json.loads(line[len(REPORT_PREFIX) :])
                 on_frames(report["seq_id"], report["frames"], report["skipped"])
                 reported += report["frames"]
             elif line.strip():
@@ -161,8 +172,11 @@ def _run_worker(batch: list[Chunk], settings: RenderSettings, root: Path, on_fra
             why = f"killed by signal {signal.Signals(-code).name}" + (" (out of memory?)" if code == -9 else "")
         else:
             errors = [line for line in last_lines if line.startswith(ERROR_PREFIX)]
-            why = errors[-1].removeprefix(ERROR_PREFIX) if errors else (
-                f"exit code {code}: {last_lines[-1] if last_lines else 'no output'}")
+            why = (
+                errors[-1].removeprefix(ERROR_PREFIX)
+                if errors
+                else (f"exit code {code}: {last_lines[-1] if last_lines else 'no output'}")
+            )
         raise WorkerFailed(f"worker for {where} failed: {why}")
 
 
@@ -209,9 +223,16 @@ def worker_main(task: dict) -> int:
             plan = SequencePlan(**chunk["plan"])
             spec = with_overrides(load_scene(plan.scene), plan.scene_overrides)
             desc = sample_scene(spec, plan.seed, plan.n_frames, settings.width, settings.height, plan.camera)
-            render_sequence(desc, settings, Path(task["root"]), plan.seq_id, plan.split,
-                            progress=_ReportToParent(plan.seq_id), frames=range(*chunk["frames"]),
-                            virtual_labels=plan.virtual_labels)
+            render_sequence(
+                desc,
+                settings,
+                Path(task["root"]),
+                plan.seq_id,
+                plan.split,
+                progress=_ReportToParent(plan.seq_id),
+                frames=range(*chunk["frames"]),
+                virtual_labels=plan.virtual_labels,
+            )
     except AquaSimError as exc:
         print(f"{ERROR_PREFIX}{exc}", file=sys.stderr, flush=True)
         return 2

@@ -26,8 +26,9 @@ MAP_CELLS_PER_GRID_CELL = 2
 RAYS_PER_MAP_CELL = 2
 
 
-def caustic_map(points: np.ndarray, to_sun: np.ndarray, ior: float, floor_depth_m: float, size_m: float,
-                sun_angle_rad: float = 0.0) -> np.ndarray:
+def caustic_map(
+    points: np.ndarray, to_sun: np.ndarray, ior: float, floor_depth_m: float, size_m: float, sun_angle_rad: float = 0.0
+) -> np.ndarray:
     """Caustic factor on a grid MAP_CELLS_PER_GRID_CELL times as fine as the water's rest grid, (2n + 1) x (2n + 1)
     points (row = y, col = x) spanning -size/2 .. size/2 on x and y.
 
@@ -65,8 +66,7 @@ def _still_water_landing(to_sun: np.ndarray, ior: float, floor_depth_m: float) -
     return floor_depth_m * (direction[:2] / -direction[2] + to_sun[:2] / to_sun[2])
 
 
-def _landed_flux(points: np.ndarray, to_sun: np.ndarray, ior: float, floor_depth_m: float,
-                 size_m: float) -> np.ndarray:
+def _landed_flux(points: np.ndarray, to_sun: np.ndarray, ior: float, floor_depth_m: float, size_m: float) -> np.ndarray:
     """Sunlight landed on the floor, binned where its straight shadow ray meets still water (cells of the map)."""
     grid_cells = points.shape[0] - 1
     step = size_m / grid_cells

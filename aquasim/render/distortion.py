@@ -85,7 +85,8 @@ def _undistorted_grid(intrinsics: Intrinsics, D, camera: str) -> np.ndarray:
             f"[rig] lens of {camera} [k1, k2, p1, p2] = {[float(v) for v in D]}: not invertible across a "
             f"{width}x{height} image at {math.degrees(intrinsics.horizontal_fov_rad):.4g} deg field of view (it "
             "folds the image over, or OpenCV's iterative undistortion does not converge there); allowed: "
-            "smaller |k1|, |k2|, or a narrower field of view")
+            "smaller |k1|, |k2|, or a narrower field of view"
+        )
     return normalised
 
 
@@ -107,9 +108,9 @@ def lens_remaps(intrinsics: Intrinsics, distortion) -> tuple[Intrinsics, tuple[L
     render = Intrinsics(width, height, 2.0 * math.atan(width / (2.0 * f)), intrinsics.sensor_width_mm)
     K_render = render.K
     remaps = tuple(
-        LensRemap(K=intrinsics.K, D=np.asarray(D, float), K_render=K_render,
-                  source=normalised * f + K_render[:2, 2])
-        for D, normalised in zip(distortion, grids))
+        LensRemap(K=intrinsics.K, D=np.asarray(D, float), K_render=K_render, source=normalised * f + K_render[:2, 2])
+        for D, normalised in zip(distortion, grids)
+    )
     return render, remaps
 
 
@@ -136,20 +137,22 @@ def distort_flow(flow: np.ndarray, remap: LensRemap) -> np.ndarray:
 def distorted_view(rendered: dict[str, np.ndarray], remap: LensRemap) -> dict[str, np.ndarray]:
     """render_view's arrays of the pinhole render -> the same view through the lens, with 'flow' (forward flow
     in OpenCV pixels) in place of Blender's 'vector' pass."""
-    out = {"rgb": distort_colour(rendered["rgb"], remap),
-           "flow": distort_flow(passes.forward_flow(rendered["vector"]), remap)}
+    out = {
+        "rgb": distort_colour(rendered["rgb"], remap),
+        "flow": distort_flow(passes.forward_flow(rendered["vector"]), remap),
+    }
     for name in ("depth", "object_index", "virtual_source"):
         if name in rendered:
             out[name] = distort_nearest(rendered[name], remap)
     return out
 
 
-def lens_render_setup(desc: SceneDescription, settings: RenderSettings
-                      ) -> tuple[SceneDescription, RenderSettings, tuple[LensRemap, ...] | None]:
+def lens_render_setup(
+    desc: SceneDescription, settings: RenderSettings
+) -> tuple[SceneDescription, RenderSettings, tuple[LensRemap, ...] | None]:
     """What Blender renders for a sequence: the sequence itself for pinholes, else the overscanned pinhole
     (desc and settings with its intrinsics and size) and each camera's remap into the distorted image."""
     if not any(any(D) for D in desc.distortion):
         return desc, settings, None
     render, remaps = lens_remaps(desc.intrinsics, desc.distortion)
-    return (replace(desc, intrinsics=render), replace(settings, width=render.width, height=render.height),
-            remaps)
+    return (replace(desc, intrinsics=render), replace(settings, width=render.width, height=render.height), remaps)

@@ -52,7 +52,7 @@ def add_image_noise(rgb: np.ndarray, noise: ImageNoise, rng: np.random.Generator
     if noise == IDENTITY:
         return rgb
     image = rgb.astype(np.float64)
-    gains = 2.0 ** noise.exposure_ev * np.asarray(noise.white_balance, float)
+    gains = 2.0**noise.exposure_ev * np.asarray(noise.white_balance, float)
     if noise.full_well_e > 0 or np.any(gains != 1.0):
         linear = srgb_to_linear(image / 255.0) * gains
         if noise.full_well_e > 0:
@@ -68,7 +68,8 @@ def add_image_noise(rgb: np.ndarray, noise: ImageNoise, rng: np.random.Generator
         image += rng.uniform(-noise.uniform_amplitude, noise.uniform_amplitude, size=rgb.shape)
     out = np.clip(np.rint(image), 0, 255).astype(np.uint8)
     if noise.jpeg_quality > 0:
-        ok, encoded = cv2.imencode(".jpg", np.ascontiguousarray(out[..., ::-1]),
-                                   [cv2.IMWRITE_JPEG_QUALITY, int(noise.jpeg_quality)])
+        ok, encoded = cv2.imencode(
+            ".jpg", np.ascontiguousarray(out[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(noise.jpeg_quality)]
+        )
         out = cv2.imdecode(encoded, cv2.IMREAD_COLOR)[..., ::-1].copy()
     return out

@@ -91,8 +91,10 @@ def prepare_output(root: Path, record: dict, overwrite: bool) -> None:
         if previous != record:
             if not overwrite:
                 changed = sorted(k for k in set(previous) | set(record) if previous.get(k) != record.get(k))
-                raise AquaSimError(f"--out {root}: holds a render made with other parameters (differs in: "
-                                   f"{', '.join(changed)}); pass --overwrite to replace it, or choose another --out")
+                raise AquaSimError(
+                    f"--out {root}: holds a render made with other parameters (differs in: "
+                    f"{', '.join(changed)}); pass --overwrite to replace it, or choose another --out"
+                )
             for child in root.iterdir():
                 shutil.rmtree(child) if child.is_dir() else child.unlink()
     try:
@@ -115,8 +117,17 @@ def render_job(job: RenderJob, root: Path, overwrite: bool = False, command: str
     entries = []
     for index, seed in enumerate(sequence_seeds(job.seed, job.sequences)):
         desc = sample_scene(spec, seed, job.n_frames, job.settings.width, job.settings.height, job.camera)
-        entries.append(render_sequence(desc, job.settings, root, sequence_id(job.scene, index), splits[index],
-                                       progress, virtual_labels=job.virtual_labels))
+        entries.append(
+            render_sequence(
+                desc,
+                job.settings,
+                root,
+                sequence_id(job.scene, index),
+                splits[index],
+                progress,
+                virtual_labels=job.virtual_labels,
+            )
+        )
     return write_manifest(root, entries, command=command, blender=_blender_version(), aquasim=__version__)
 
 
@@ -148,8 +159,10 @@ def calibration_yaml(rig: StereoRig, T_cam0_imu: np.ndarray) -> str:
             "rostopic": topic,
         }
 
-    chain = {"cam0": camera(T_cam0_imu, "/cam0/image_raw", rig.distortion[0]),
-             "cam1": camera(T_cam1_imu, "/cam1/image_raw", rig.distortion[1])}
+    chain = {
+        "cam0": camera(T_cam0_imu, "/cam0/image_raw", rig.distortion[0]),
+        "cam1": camera(T_cam1_imu, "/cam1/image_raw", rig.distortion[1]),
+    }
     chain["cam1"]["T_cn_cnm1"] = [[float(v) for v in row] for row in rig.T_cam1_cam0]
     return yaml.safe_dump(chain, default_flow_style=None, sort_keys=False)
 
@@ -159,14 +172,23 @@ def frame_done(root: Path, files: dict) -> bool:
 
 
 def _stereo_rig(desc: SceneDescription) -> StereoRig:
-    return StereoRig(desc.intrinsics, baseline_m=float(np.linalg.norm(desc.cam_poses[1, 0, :3, 3]
-                                                                      - desc.cam_poses[0, 0, :3, 3])),
-                     distortion=desc.distortion)
+    return StereoRig(
+        desc.intrinsics,
+        baseline_m=float(np.linalg.norm(desc.cam_poses[1, 0, :3, 3] - desc.cam_poses[0, 0, :3, 3])),
+        distortion=desc.distortion,
+    )
 
 
-def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path, seq_id: str, split: str,
-                    progress: Progress | None = None, frames: range | None = None,
-                    virtual_labels: bool = False) -> dict:
+def render_sequence(
+    desc: SceneDescription,
+    settings: RenderSettings,
+    root: Path,
+    seq_id: str,
+    split: str,
+    progress: Progress | None = None,
+    frames: range | None = None,
+    virtual_labels: bool = False,
+) -> dict:
     """Render (or finish rendering) one sequence and return its manifest entry.
 
     frames limits the work to a slice of the sequence, so a worker process can
@@ -187,10 +209,14 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
             stale.unlink()
         pinhole_desc, pinhole_settings, lenses = lens_render_setup(desc, settings)  # lenses: None for pinholes
         built = build_scene(pinhole_desc, pinhole_settings)
-        as_built = replace(desc, objects=tuple(replace(o, poses=built.object_poses[o.instance_id])
-                                               for o in desc.objects))
-        summary = as_built.summary() | {"aquasim": __version__, "blender": blender_version(),
-                                        "render_settings": asdict(settings)}
+        as_built = replace(
+            desc, objects=tuple(replace(o, poses=built.object_poses[o.instance_id]) for o in desc.objects)
+        )
+        summary = as_built.summary() | {
+            "aquasim": __version__,
+            "blender": blender_version(),
+            "render_settings": asdict(settings),
+        }
         if desc.noise.auto_exposure_limit_ev > 0:  # metered on frame 0 by every worker alike: Cycles is seeded
             luminance = auto_expose(built, desc.noise.auto_exposure_limit_ev, desc.seed, seq_dir / "blender.log")
             summary["auto_exposure"] = {"metered_luminance": luminance, "exposure_ev": built.exposure_ev}
@@ -203,8 +229,9 @@ def render_sequence(desc: SceneDescription, settings: RenderSettings, root: Path
                     progress.advance(skipped=True, note=f"{seq_id} ")
                 continue
             files = frame_files(seq_id, i, optional)
-            views = render_stereo(built, i, seed=desc.seed, log_path=seq_dir / "blender.log",
-                                  virtual_source=virtual_labels)
+            views = render_stereo(
+                built, i, seed=desc.seed, log_path=seq_dir / "blender.log", virtual_source=virtual_labels
+            )
             for c, (cam, out) in enumerate(zip(CAMERAS, views)):
                 if lenses is not None:
                     out = distorted_view(out, lenses[c])

@@ -41,8 +41,9 @@ class RenderSettings:
         if self.denoise_quality not in DENOISE_QUALITIES:
             raise AquaSimError(f"denoise_quality {self.denoise_quality!r}: allowed are {', '.join(DENOISE_QUALITIES)}")
         if self.denoise_prefilter not in DENOISE_PREFILTERS:
-            raise AquaSimError(f"denoise_prefilter {self.denoise_prefilter!r}: allowed are "
-                               f"{', '.join(DENOISE_PREFILTERS)}")
+            raise AquaSimError(
+                f"denoise_prefilter {self.denoise_prefilter!r}: allowed are {', '.join(DENOISE_PREFILTERS)}"
+            )
         if self.samples < 1:
             raise AquaSimError(f"--samples {self.samples}: must be at least 1")
         if self.adaptive_threshold < 0:
@@ -56,20 +57,42 @@ PRESETS = {
     # A balanced denoiser with fast guide prefiltering: at make dataset's 192x108 and 4 samples it costs no
     # more CPU than none (the accurate prefilter cost 0.7 s per stereo pair, a quarter of its colour time)
     # and loses 0.5 dB PSNR against Blender's best denoising (31.0 against 31.5; bench/denoise.py).
-    "tiny": RenderSettings(width=128, height=72, samples=4, max_bounces=4, transmission_bounces=4,
-                           denoise_quality="balanced", denoise_prefilter="fast"),
+    "tiny": RenderSettings(
+        width=128,
+        height=72,
+        samples=4,
+        max_bounces=4,
+        transmission_bounces=4,
+        denoise_quality="balanced",
+        denoise_prefilter="fast",
+    ),
     # Caustic paths on, as at final: underwater views get the light that passes the surface (19 to 26 levels
     # brighter) for 0.8 to 1.1x the CPU time on two views from below (a loaded machine; README, Speed and memory).
-    "preview": RenderSettings(width=480, height=270, samples=16, caustics_reflective=True, caustics_refractive=True,
-                              sun_caustics=True),
+    "preview": RenderSettings(
+        width=480, height=270, samples=16, caustics_reflective=True, caustics_refractive=True, sun_caustics=True
+    ),
     # Caustics on: without them no indirect ray passes the water (its reflections and refractions light
     # nothing), which darkened the image and cost 5 dB PSNR against a converged one (bench/render_quality.py).
-    "final": RenderSettings(width=960, height=540, samples=64, adaptive_threshold=0.02, caustics_reflective=True,
-                            caustics_refractive=True, sun_caustics=True),
+    "final": RenderSettings(
+        width=960,
+        height=540,
+        samples=64,
+        adaptive_threshold=0.02,
+        caustics_reflective=True,
+        caustics_refractive=True,
+        sun_caustics=True,
+    ),
     # The knee of the measured sample sweep (README): 1024 samples gain 6.9 dB over final (unbiased PSNR) for
     # 8x its time; 2048 add 0.5 dB more, and the defaults' 4096 another 3.8 dB for 3.7x the time again.
-    "high": RenderSettings(width=960, height=540, samples=1024, adaptive_threshold=0.02, caustics_reflective=True,
-                           caustics_refractive=True, sun_caustics=True),
+    "high": RenderSettings(
+        width=960,
+        height=540,
+        samples=1024,
+        adaptive_threshold=0.02,
+        caustics_reflective=True,
+        caustics_refractive=True,
+        sun_caustics=True,
+    ),
 }
 
 

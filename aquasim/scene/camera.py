@@ -51,9 +51,7 @@ class Intrinsics:
     def K(self) -> np.ndarray:
         """3x3 intrinsic matrix; the principal point is the image centre in OpenCV's pixel-centre convention."""
         f = self.fx
-        return np.array(
-            [[f, 0.0, (self.width - 1) / 2.0], [0.0, f, (self.height - 1) / 2.0], [0.0, 0.0, 1.0]]
-        )
+        return np.array([[f, 0.0, (self.width - 1) / 2.0], [0.0, f, (self.height - 1) / 2.0], [0.0, 0.0, 1.0]])
 
 
 @dataclass(frozen=True)
@@ -71,9 +69,12 @@ class StereoRig:
         if not self.baseline_m > 0.0:
             raise AquaSimError(f"baseline {self.baseline_m} m: must be positive")
         if len(self.distortion) != 2 or not all(
-                len(d) == 4 and all(isinstance(v, float) and math.isfinite(v) for v in d) for d in self.distortion):
-            raise AquaSimError(f"lens distortion {self.distortion!r}: expected two lists of four finite "
-                               "floats [k1, k2, p1, p2], one per camera")
+            len(d) == 4 and all(isinstance(v, float) and math.isfinite(v) for v in d) for d in self.distortion
+        ):
+            raise AquaSimError(
+                f"lens distortion {self.distortion!r}: expected two lists of four finite "
+                "floats [k1, k2, p1, p2], one per camera"
+            )
 
     @property
     def T_cam1_cam0(self) -> np.ndarray:

@@ -79,13 +79,19 @@ def load_index(directory: Path = ASSETS_DIR) -> dict[str, CatalogueEntry]:
     entries = {}
     for category, table in raw.items():
         try:
-            entry = CatalogueEntry(category=category, file=path.parent / table["file"],
-                                   size_m=tuple(float(v) for v in table["size_m"]), medium=table["medium"],
-                                   description=table["description"], paint=tuple(table.get("paint", ())),
-                                   smooth=bool(table.get("smooth", False)))
+            entry = CatalogueEntry(
+                category=category,
+                file=path.parent / table["file"],
+                size_m=tuple(float(v) for v in table["size_m"]),
+                medium=table["medium"],
+                description=table["description"],
+                paint=tuple(table.get("paint", ())),
+                smooth=bool(table.get("smooth", False)),
+            )
         except (KeyError, TypeError, ValueError) as exc:
-            raise AquaSimError(f"{path}: [{category}] needs file, size_m = [x, y, z], medium and description"
-                               f" ({exc!r})") from None
+            raise AquaSimError(
+                f"{path}: [{category}] needs file, size_m = [x, y, z], medium and description ({exc!r})"
+            ) from None
         if entry.medium not in MEDIA:
             raise AquaSimError(f"{path}: [{category}] medium = {entry.medium!r}; allowed: {', '.join(MEDIA)}")
         entries[category] = entry
@@ -134,11 +140,14 @@ def _face_materials_of(geometry: trimesh.Trimesh, fallback_name: str) -> tuple[n
         colours, inverse = np.unique(face_colours, axis=0, return_inverse=True)
         if len(colours) > MAX_COLOUR_MATERIALS:
             mean = _srgb_to_linear(face_colours / 255.0).mean(axis=0)
-            return np.zeros(len(geometry.faces), np.int64), [Material(fallback_name, tuple(round(float(c), 4)
-                                                                                         for c in mean))]
+            return np.zeros(len(geometry.faces), np.int64), [
+                Material(fallback_name, tuple(round(float(c), 4) for c in mean))
+            ]
         linear = _srgb_to_linear(colours / 255.0)
-        materials = [Material(f"{fallback_name}_{''.join(f'{c:02x}' for c in rgb)}",
-                              tuple(round(float(c), 4) for c in lin)) for rgb, lin in zip(colours, linear)]
+        materials = [
+            Material(f"{fallback_name}_{''.join(f'{c:02x}' for c in rgb)}", tuple(round(float(c), 4) for c in lin))
+            for rgb, lin in zip(colours, linear)
+        ]
         return inverse.reshape(-1).astype(np.int64), materials
     return np.zeros(len(geometry.faces), np.int64), [Material(fallback_name, GREY)]
 
@@ -158,8 +167,10 @@ def load_mesh(path: Path | str, limits: MeshLimits = MeshLimits(), up: str | Non
     if not path.is_file():
         raise AquaSimError(f"{path}: no such mesh file")
     if path.stat().st_size > limits.max_file_bytes:
-        raise AquaSimError(f"{path}: {path.stat().st_size / 2**20:.0f} MiB is more than the"
-                           f" {limits.max_file_bytes / 2**20:.0f} MiB a scene object may have")
+        raise AquaSimError(
+            f"{path}: {path.stat().st_size / 2**20:.0f} MiB is more than the"
+            f" {limits.max_file_bytes / 2**20:.0f} MiB a scene object may have"
+        )
     try:
         scene = trimesh.load(path, force="scene")
     except Exception as exc:  # a malformed file makes trimesh's parsers raise anything from IndexError up
@@ -188,10 +199,16 @@ def load_mesh(path: Path | str, limits: MeshLimits = MeshLimits(), up: str | Non
         vertices = vertices @ Y_UP_TO_Z_UP.T
     extent = float(np.ptp(vertices, axis=0).max())
     if extent > limits.max_extent_m:
-        raise AquaSimError(f"{path}: {extent:.0f} m across is more than the {limits.max_extent_m:.0f} m a scene"
-                           " object may span (units in millimetres? scale it)")
-    return Mesh(vertices=vertices, faces=np.concatenate(faces), face_materials=np.concatenate(face_materials),
-                materials=tuple(materials))
+        raise AquaSimError(
+            f"{path}: {extent:.0f} m across is more than the {limits.max_extent_m:.0f} m a scene"
+            " object may span (units in millimetres? scale it)"
+        )
+    return Mesh(
+        vertices=vertices,
+        faces=np.concatenate(faces),
+        face_materials=np.concatenate(face_materials),
+        materials=tuple(materials),
+    )
 
 
 def repaint(material: Material, rng: np.random.Generator) -> Material:
@@ -204,9 +221,11 @@ def repaint(material: Material, rng: np.random.Generator) -> Material:
 
 
 #: A material's default pattern, by a word in its name: wood shows grain, steel rusts, paint wears.
-PATTERN_WORDS = (("grain", ("wood", "teak", "plank", "oar", "deck", "bench")),
-                 ("rust", ("steel", "iron", "chain", "anchor", "wire", "metal", "rail")),
-                 ("wear", ("paint", "hull", "cabin", "stripe", "board", "body", "accent", "drums", "pontoon")))
+PATTERN_WORDS = (
+    ("grain", ("wood", "teak", "plank", "oar", "deck", "bench")),
+    ("rust", ("steel", "iron", "chain", "anchor", "wire", "metal", "rail")),
+    ("wear", ("paint", "hull", "cabin", "stripe", "board", "body", "accent", "drums", "pontoon")),
+)
 
 
 def default_pattern(material: Material) -> str:
@@ -220,20 +239,35 @@ def vary_material(material: Material, rng: np.random.Generator, ranges: dict) ->
 
     ranges holds [materials] values of a scene file (aquasim.scene.ranges); absent keys change nothing.
     """
+
     def draw(key, default):
         return float(draw_range(rng, ranges.get(key, default)))
 
     value = draw("value_jitter", 1.0)
     colour = tuple(round(float(np.clip(c * value, 0.0, 1.0)), 4) for c in material.base_color)
     roughness = round(float(np.clip(material.roughness + draw("roughness_jitter", 0.0), 0.02, 1.0)), 4)
-    return replace(material, base_color=colour, roughness=roughness, pattern=default_pattern(material),
-                   pattern_strength=round(draw("pattern_strength", 0.0), 4),
-                   pattern_scale_m=round(draw("pattern_scale_m", 0.5), 4))
+    return replace(
+        material,
+        base_color=colour,
+        roughness=roughness,
+        pattern=default_pattern(material),
+        pattern_strength=round(draw("pattern_strength", 0.0), 4),
+        pattern_scale_m=round(draw("pattern_scale_m", 0.5), 4),
+    )
 
 
-def load_mesh_object(path: Path | str, instance_id: int, category: str, medium: str, poses: np.ndarray,
-                     rng: np.random.Generator, scale=(1.0, 1.0, 1.0), paint: tuple[str, ...] = (),
-                     smooth: bool = False, up: str | None = None) -> SceneObject:
+def load_mesh_object(
+    path: Path | str,
+    instance_id: int,
+    category: str,
+    medium: str,
+    poses: np.ndarray,
+    rng: np.random.Generator,
+    scale=(1.0, 1.0, 1.0),
+    paint: tuple[str, ...] = (),
+    smooth: bool = False,
+    up: str | None = None,
+) -> SceneObject:
     """A SceneObject from a mesh file; the materials named in paint get a new colour drawn from rng."""
     mesh = load_mesh(path, up=up)
     materials = tuple(repaint(m, rng) if m.name in paint else m for m in mesh.materials)
@@ -262,18 +296,26 @@ CATALOGUE = MappingProxyType(load_index())
 CATEGORIES = PRIMITIVES + tuple(CATALOGUE)
 
 
-def make_object(category: str, instance_id: int, medium: str, poses: np.ndarray,
-                rng: np.random.Generator, scale=(1.0, 1.0, 1.0)) -> SceneObject:
+def make_object(
+    category: str, instance_id: int, medium: str, poses: np.ndarray, rng: np.random.Generator, scale=(1.0, 1.0, 1.0)
+) -> SceneObject:
     """A SceneObject of the category, scaled per axis, with per-frame poses (k, 4, 4)."""
     if category in PRIMITIVES:
         mesh, smooth = _primitive(category)
-        return SceneObject(instance_id=instance_id, category=category, medium=medium,
-                           vertices=mesh.vertices * np.asarray(scale, float), faces=np.asarray(mesh.faces, np.int64),
-                           face_materials=np.zeros(len(mesh.faces), np.int64),
-                           materials=(Material("grey", GREY),), poses=np.asarray(poses, float).reshape(-1, 4, 4),
-                           smooth=smooth)
+        return SceneObject(
+            instance_id=instance_id,
+            category=category,
+            medium=medium,
+            vertices=mesh.vertices * np.asarray(scale, float),
+            faces=np.asarray(mesh.faces, np.int64),
+            face_materials=np.zeros(len(mesh.faces), np.int64),
+            materials=(Material("grey", GREY),),
+            poses=np.asarray(poses, float).reshape(-1, 4, 4),
+            smooth=smooth,
+        )
     if category not in CATALOGUE:
         raise AquaSimError(f"object category {category!r}: allowed are {', '.join(CATEGORIES)}")
     entry = CATALOGUE[category]
-    return load_mesh_object(entry.file, instance_id, category, medium, poses, rng, scale=scale, paint=entry.paint,
-                            smooth=entry.smooth)
+    return load_mesh_object(
+        entry.file, instance_id, category, medium, poses, rng, scale=scale, paint=entry.paint, smooth=entry.smooth
+    )

@@ -44,8 +44,10 @@ def simple_range_problem(value) -> str | None:
         if isinstance(ends, list) and len(ends) == 2 and all(is_number(v) for v in ends) and 0 < ends[0] <= ends[1]:
             return None
         return "{log = [low, high]} with 0 < low <= high"
-    return ("a number, a range [low, high] with low <= high, {log = [low, high]} with 0 < low <= high, "
-            "or {mix = [range, ...]}")
+    return (
+        "a number, a range [low, high] with low <= high, {log = [low, high]} with 0 < low <= high, "
+        "or {mix = [range, ...]}"
+    )
 
 
 def range_ends(value) -> tuple[float, float]:

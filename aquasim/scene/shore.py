@@ -24,8 +24,12 @@ GROUNDS = {
     "mud": Material("mud", (0.10, 0.08, 0.05), 0.6),
     "rock": Material("rock", (0.16, 0.15, 0.14), 0.8),
 }
-WET = {"grass": Material("wet_earth", (0.06, 0.05, 0.03), 0.5), "sand": Material("wet_sand", (0.22, 0.18, 0.11), 0.4),
-       "mud": Material("wet_mud", (0.05, 0.04, 0.03), 0.3), "rock": Material("wet_rock", (0.07, 0.07, 0.06), 0.4)}
+WET = {
+    "grass": Material("wet_earth", (0.06, 0.05, 0.03), 0.5),
+    "sand": Material("wet_sand", (0.22, 0.18, 0.11), 0.4),
+    "mud": Material("wet_mud", (0.05, 0.04, 0.03), 0.3),
+    "rock": Material("wet_rock", (0.07, 0.07, 0.06), 0.4),
+}
 CONCRETE = Material("concrete", (0.35, 0.34, 0.32), 0.85)
 PAVING = Material("paving", (0.25, 0.24, 0.23), 0.9)
 BARK = Material("bark", (0.08, 0.05, 0.03), 0.9)
@@ -71,13 +75,18 @@ class _Land:
         self.shore, self.depth = shore, floor_depth_m + 0.3  # the front reaches just below the floor
         self.closed = shore.span_rad >= 2 * math.pi - 1e-9
         count = max(12, int(math.degrees(shore.span_rad) / 2.5)) + (0 if self.closed else 1)  # 2.5 degree steps
-        self.angles = shore.bearing_rad + np.linspace(-shore.span_rad / 2, shore.span_rad / 2, count,
-                                                      endpoint=not self.closed)
+        self.angles = shore.bearing_rad + np.linspace(
+            -shore.span_rad / 2, shore.span_rad / 2, count, endpoint=not self.closed
+        )
         # Waves of a few wavelengths along the arc: the waterline wanders, the land rolls (whole turns when closed).
-        self.wobble = [(int(rng.integers(1, 7)), float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0.2, 1.0)))
-                       for _ in range(4)]
-        self.roll = [(int(rng.integers(2, 12)), float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0.05, 0.35)))
-                     for _ in range(3)]
+        self.wobble = [
+            (int(rng.integers(1, 7)), float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0.2, 1.0)))
+            for _ in range(4)
+        ]
+        self.roll = [
+            (int(rng.integers(2, 12)), float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0.05, 0.35)))
+            for _ in range(3)
+        ]
 
     def _series(self, terms, angle):
         """A sum of sines along the arc, scaled into -1..1."""
@@ -117,8 +126,11 @@ class _Land:
         vertices = np.stack([radius * np.cos(a), radius * np.sin(a), z], axis=-1).reshape(-1, 3)
         n_a, n_r = radius.shape
         rows = n_a if self.closed else n_a - 1
-        quads = [(i * n_r + j, ((i + 1) % n_a) * n_r + j, ((i + 1) % n_a) * n_r + j + 1, i * n_r + j + 1)
-                 for i in range(rows) for j in range(n_r - 1)]
+        quads = [
+            (i * n_r + j, ((i + 1) % n_a) * n_r + j, ((i + 1) % n_a) * n_r + j + 1, i * n_r + j + 1)
+            for i in range(rows)
+            for j in range(n_r - 1)
+        ]
         faces = np.array([f for q in quads for f in ((q[0], q[1], q[2]), (q[0], q[2], q[3]))])
         if not self.closed:  # close both ends of the arc down to below the floor: a cut, not a paper-thin edge
             faces, vertices = _close_ends(faces, vertices, n_a, n_r, -self.depth)
@@ -129,7 +141,7 @@ class _Land:
 def _close_ends(faces, vertices, n_a, n_r, bottom):
     extra, extra_faces = [], []
     for i in (0, n_a - 1):
-        ring = vertices[i * n_r:(i + 1) * n_r]
+        ring = vertices[i * n_r : (i + 1) * n_r]
         base = len(vertices) + len(extra)
         extra.extend(np.column_stack([ring[:, :2], np.full(n_r, bottom)]))
         for j in range(n_r - 1):
@@ -147,8 +159,9 @@ def _by_material(surface: trimesh.Trimesh, shore: Shore) -> list[tuple[trimesh.T
     else:
         wet = (centres[:, 2] < 0.25) & ~steep
         groups = [(wet, WET[shore.ground]), (steep, GROUNDS["rock"]), (~wet & ~steep, GROUNDS[shore.ground])]
-    return [(surface.submesh([np.flatnonzero(mask)], append=True), material) for mask, material in groups
-            if np.any(mask)]
+    return [
+        (surface.submesh([np.flatnonzero(mask)], append=True), material) for mask, material in groups if np.any(mask)
+    ]
 
 
 def _on_land(shore: Shore, land: _Land, rng, count: int, margin: float):
@@ -169,14 +182,18 @@ def _skyline(shore: Shore, land: _Land, rng) -> list[tuple[trimesh.Trimesh, Mate
         roof.apply_translation((radius + depth / 2, 0.0, ground + height + 0.2))
         roof.apply_transform(trimesh.transformations.rotation_matrix(angle, (0, 0, 1)))
         colour = np.asarray(FACADES[int(rng.integers(0, len(FACADES)))]) * rng.uniform(0.8, 1.1)
-        parts += [(block, Material(f"facade_{len(parts) // 2}", tuple(np.round(np.clip(colour, 0, 1), 4)), 0.8)),
-                  (roof, ROOF)]
+        parts += [
+            (block, Material(f"facade_{len(parts) // 2}", tuple(np.round(np.clip(colour, 0, 1), 4)), 0.8)),
+            (roof, ROOF),
+        ]
     return parts
 
 
 def _tree_line(shore: Shore, land: _Land, rng) -> list[tuple[trimesh.Trimesh, Material]]:
-    greens = [Material(f"foliage_{i}", tuple(np.round(c, 4)), 0.85) for i, c in
-              enumerate(rng.uniform((0.02, 0.06, 0.01), (0.08, 0.16, 0.05), (3, 3)))]
+    greens = [
+        Material(f"foliage_{i}", tuple(np.round(c, 4)), 0.85)
+        for i, c in enumerate(rng.uniform((0.02, 0.06, 0.01), (0.08, 0.16, 0.05), (3, 3)))
+    ]
     parts = []
     for angle, radius, ground in zip(*_on_land(shore, land, rng, shore.trees, 1.5)):
         x, y = radius * math.cos(angle), radius * math.sin(angle)
@@ -204,6 +221,14 @@ def _scene_object(instance_id: int, category: str, pieces) -> SceneObject:
         faces.append(np.asarray(mesh.faces, np.int64) + offset)
         face_materials.append(np.full(len(mesh.faces), materials.index(material), np.int64))
         offset += len(mesh.vertices)
-    return SceneObject(instance_id=instance_id, category=category, medium="above", vertices=np.vstack(vertices),
-                       faces=np.vstack(faces), face_materials=np.concatenate(face_materials),
-                       materials=tuple(materials), poses=np.eye(4)[None], smooth=category != "skyline")
+    return SceneObject(
+        instance_id=instance_id,
+        category=category,
+        medium="above",
+        vertices=np.vstack(vertices),
+        faces=np.vstack(faces),
+        face_materials=np.concatenate(face_materials),
+        materials=tuple(materials),
+        poses=np.eye(4)[None],
+        smooth=category != "skyline",
+    )

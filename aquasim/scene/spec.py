@@ -50,43 +50,127 @@ SPECTRA = ("PHILLIPS", "PIERSON_MOSKOWITZ", "JONSWAP", "TEXEL_MARSEN_ARSLOE")
 # "environment" (a source or a list of sources to draw from), or a tuple of allowed strings (one of them, or a
 # list of them to draw from).
 SCHEMA: dict[str, dict[str, object]] = {
-    "water": {"size_m": "range", "grid_step_m": "range", "floor_depth_m": "range", "colour": "colour",
-              "absorption_per_m": "range", "turbidity_per_m": "range", "roughness": "range", "ior": "range",
-              "jerlov": JERLOV_TYPES},
-    "waves": {"height_m": "range", "direction_deg": "range", "choppiness": "range", "alignment": "range",
-              "spectrum": SPECTRA, "spatial_size_m": "int", "time_scale": "range"},
-    "texture": {"scale": "range", "detail": "range", "dimension": "range", "lacunarity": "range",
-                "strength": "range", "metallic": "range"},
-    "light": {"sun_elevation_deg": "range", "sun_azimuth_deg": "range", "sun_strength": "range",
-              "sun_colour": "colour", "sky_strength": "range"},
-    "environment": {"source": "environment", "rotation_deg": "range", "exposure_ev": "range", "saturation": "range",
-                    "cloud_coverage": "range", "cloud_height_m": "range", "cloud_scale_m": "range"},
-    "shore": {"kind": SHORE_KINDS, "distance_m": "range", "span_deg": "range", "bearing_deg": "range",
-              "height_m": "range", "slope": "range", "width_m": "range", "ground": tuple(GROUNDS), "trees": "count",
-              "buildings": "count"},
-    "materials": {"value_jitter": "range", "roughness_jitter": "range", "pattern_strength": "range",
-                  "pattern_scale_m": "range"},
-    "noise": {"gaussian_sigma": "range", "uniform_amplitude": "range", "full_well_e": "range", "read_noise_e": "range",
-              "row_noise_e": "range", "exposure_ev": "range", "auto_exposure_limit_ev": "range",
-              "white_balance": "gains", "jpeg_quality": "count"},
+    "water": {
+        "size_m": "range",
+        "grid_step_m": "range",
+        "floor_depth_m": "range",
+        "colour": "colour",
+        "absorption_per_m": "range",
+        "turbidity_per_m": "range",
+        "roughness": "range",
+        "ior": "range",
+        "jerlov": JERLOV_TYPES,
+    },
+    "waves": {
+        "height_m": "range",
+        "direction_deg": "range",
+        "choppiness": "range",
+        "alignment": "range",
+        "spectrum": SPECTRA,
+        "spatial_size_m": "int",
+        "time_scale": "range",
+    },
+    "texture": {
+        "scale": "range",
+        "detail": "range",
+        "dimension": "range",
+        "lacunarity": "range",
+        "strength": "range",
+        "metallic": "range",
+    },
+    "light": {
+        "sun_elevation_deg": "range",
+        "sun_azimuth_deg": "range",
+        "sun_strength": "range",
+        "sun_colour": "colour",
+        "sky_strength": "range",
+    },
+    "environment": {
+        "source": "environment",
+        "rotation_deg": "range",
+        "exposure_ev": "range",
+        "saturation": "range",
+        "cloud_coverage": "range",
+        "cloud_height_m": "range",
+        "cloud_scale_m": "range",
+    },
+    "shore": {
+        "kind": SHORE_KINDS,
+        "distance_m": "range",
+        "span_deg": "range",
+        "bearing_deg": "range",
+        "height_m": "range",
+        "slope": "range",
+        "width_m": "range",
+        "ground": tuple(GROUNDS),
+        "trees": "count",
+        "buildings": "count",
+    },
+    "materials": {
+        "value_jitter": "range",
+        "roughness_jitter": "range",
+        "pattern_strength": "range",
+        "pattern_scale_m": "range",
+    },
+    "noise": {
+        "gaussian_sigma": "range",
+        "uniform_amplitude": "range",
+        "full_well_e": "range",
+        "read_noise_e": "range",
+        "row_noise_e": "range",
+        "exposure_ev": "range",
+        "auto_exposure_limit_ev": "range",
+        "white_balance": "gains",
+        "jpeg_quality": "count",
+    },
     "imu": {"grade": tuple(GRADES), "rate_hz": "int"},
-    "rig": {"camera": SCENE_CAMERA_CHOICES, "fov_deg": "range", "baseline_m": "range", "fps": "range",
-            "above_height_m": "range", "above_pitch_deg": "range", "below_depth_m": "range",
-            "below_pitch_deg": "range", "speed_m_s": "range", "camera_offset_m": "vector", "shutter": "range",
-            "k1": "range", "k2": "range", "p1": "range", "p2": "range"},
+    "rig": {
+        "camera": SCENE_CAMERA_CHOICES,
+        "fov_deg": "range",
+        "baseline_m": "range",
+        "fps": "range",
+        "above_height_m": "range",
+        "above_pitch_deg": "range",
+        "below_depth_m": "range",
+        "below_pitch_deg": "range",
+        "speed_m_s": "range",
+        "camera_offset_m": "vector",
+        "shutter": "range",
+        "k1": "range",
+        "k2": "range",
+        "p1": "range",
+        "p2": "range",
+    },
 }
 # Keys whose values (every end of a range) must lie in [low, high].
-BOUNDS = {("environment", "exposure_ev"): (-10.0, 10.0), ("environment", "saturation"): (0.0, 4.0),
-          ("environment", "cloud_coverage"): (0.0, 1.0), ("environment", "cloud_height_m"): (10.0, 20000.0),
-          ("environment", "cloud_scale_m"): (1.0, 20000.0), ("shore", "distance_m"): (1.0, 10000.0),
-    ("shore", "span_deg"): (1.0, 360.0), ("shore", "bearing_deg"): (-360.0, 360.0), ("shore", "height_m"): (0.1, 100.0),
-    ("shore", "slope"): (0.02, 5.0), ("shore", "width_m"): (1.0, 1000.0),
-    ("materials", "value_jitter"): (0.0, 4.0), ("materials", "roughness_jitter"): (-1.0, 1.0),
-    ("materials", "pattern_strength"): (0.0, 1.0), ("materials", "pattern_scale_m"): (0.001, 100.0),
-    ("noise", "full_well_e"): (0.0, 1e7), ("noise", "read_noise_e"): (0.0, 1e4), ("noise", "row_noise_e"): (0.0, 1e4),
-    ("noise", "exposure_ev"): (-10.0, 10.0), ("noise", "auto_exposure_limit_ev"): (0.0, 16.0),
-    ("noise", "jpeg_quality"): (0, 100), ("rig", "shutter"): (0.0, 1.0),
-    ("rig", "k1"): (-1.0, 1.0), ("rig", "k2"): (-1.0, 1.0), ("rig", "p1"): (-0.05, 0.05), ("rig", "p2"): (-0.05, 0.05)}
+BOUNDS = {
+    ("environment", "exposure_ev"): (-10.0, 10.0),
+    ("environment", "saturation"): (0.0, 4.0),
+    ("environment", "cloud_coverage"): (0.0, 1.0),
+    ("environment", "cloud_height_m"): (10.0, 20000.0),
+    ("environment", "cloud_scale_m"): (1.0, 20000.0),
+    ("shore", "distance_m"): (1.0, 10000.0),
+    ("shore", "span_deg"): (1.0, 360.0),
+    ("shore", "bearing_deg"): (-360.0, 360.0),
+    ("shore", "height_m"): (0.1, 100.0),
+    ("shore", "slope"): (0.02, 5.0),
+    ("shore", "width_m"): (1.0, 1000.0),
+    ("materials", "value_jitter"): (0.0, 4.0),
+    ("materials", "roughness_jitter"): (-1.0, 1.0),
+    ("materials", "pattern_strength"): (0.0, 1.0),
+    ("materials", "pattern_scale_m"): (0.001, 100.0),
+    ("noise", "full_well_e"): (0.0, 1e7),
+    ("noise", "read_noise_e"): (0.0, 1e4),
+    ("noise", "row_noise_e"): (0.0, 1e4),
+    ("noise", "exposure_ev"): (-10.0, 10.0),
+    ("noise", "auto_exposure_limit_ev"): (0.0, 16.0),
+    ("noise", "jpeg_quality"): (0, 100),
+    ("rig", "shutter"): (0.0, 1.0),
+    ("rig", "k1"): (-1.0, 1.0),
+    ("rig", "k2"): (-1.0, 1.0),
+    ("rig", "p1"): (-0.05, 0.05),
+    ("rig", "p2"): (-0.05, 0.05),
+}
 #: The [rig] keys of the lens: OpenCV's radial-tangential coefficients, in calib.yaml's order.
 LENS_KEYS = ("k1", "k2", "p1", "p2")
 OBJECT_SCHEMA = {"category": CATEGORIES, "count": "count", "medium": MEDIA, "distance_m": "range", "mesh": "mesh"}
@@ -111,8 +195,13 @@ def available_scenes(directory: Path = SCENES_DIR) -> list[str]:
 def load_scene(name: str, directory: Path = SCENES_DIR) -> SceneSpec:
     """The validated scene, with what it `extends` merged in (its own tables override key by key)."""
     raw, path = _load_raw(name, directory, chain=())
-    return SceneSpec(name=raw.get("name", name), description=raw.get("description", ""), path=path,
-                     sections={s: dict(raw.get(s, {})) for s in SCHEMA}, objects=tuple(raw.get("objects", [])))
+    return SceneSpec(
+        name=raw.get("name", name),
+        description=raw.get("description", ""),
+        path=path,
+        sections={s: dict(raw.get(s, {})) for s in SCHEMA},
+        objects=tuple(raw.get("objects", [])),
+    )
 
 
 def _load_raw(name: str, directory: Path, chain: tuple[str, ...]) -> tuple[dict, Path]:
@@ -168,8 +257,10 @@ def _validate(path: Path, raw: dict) -> None:
     water = raw.get("water", {})
     if isinstance(water, dict) and "jerlov" in water and any(k in water for k in FREE_OPTICS_KEYS):
         given = ", ".join(f"water.{k}" for k in FREE_OPTICS_KEYS if k in water)
-        raise AquaSimError(f"{path}: water.jerlov and {given} are both given; a Jerlov type sets the water's "
-                           f"absorption and scattering, so give one or the other")
+        raise AquaSimError(
+            f"{path}: water.jerlov and {given} are both given; a Jerlov type sets the water's "
+            f"absorption and scattering, so give one or the other"
+        )
     if "extends" in raw and not isinstance(raw["extends"], str):
         raise AquaSimError(f"{path}: extends = {raw['extends']!r} is not allowed; expected a scene name")
     _validate_sections(path, "", raw)
@@ -197,8 +288,10 @@ def _validate_sections(path, prefix: str, raw: dict) -> None:
             if (section, key) in BOUNDS:
                 low, high = BOUNDS[section, key]
                 if not all(low <= v <= high for v in range_ends(value)):
-                    raise AquaSimError(f"{path}: {prefix}{section}.{key} = {value!r} is not allowed; expected "
-                                       f"values in {low:g}..{high:g}")
+                    raise AquaSimError(
+                        f"{path}: {prefix}{section}.{key} = {value!r} is not allowed; expected "
+                        f"values in {low:g}..{high:g}"
+                    )
 
 
 def check_scene_overrides(source, prefix: str, overrides: dict) -> None:
@@ -206,8 +299,10 @@ def check_scene_overrides(source, prefix: str, overrides: dict) -> None:
     check_keys(source, prefix, overrides, SCHEMA)
     water = overrides.get("water", {})
     if isinstance(water, dict) and "jerlov" in water and any(k in water for k in FREE_OPTICS_KEYS):
-        raise AquaSimError(f"{source}: {prefix}water gives both jerlov and free optics "
-                           f"({', '.join(k for k in FREE_OPTICS_KEYS if k in water)}); give one or the other")
+        raise AquaSimError(
+            f"{source}: {prefix}water gives both jerlov and free optics "
+            f"({', '.join(k for k in FREE_OPTICS_KEYS if k in water)}); give one or the other"
+        )
     _validate_sections(source, prefix, overrides)
 
 
@@ -254,12 +349,17 @@ def _check_value(path: Path, key: str, value, kind) -> None:
             bad("a source or a non-empty list of sources")
         for source in sources:
             if not isinstance(source, str) or not (source in ENVIRONMENT_NAMES or _is_map_file(path.parent / source)):
-                raise AquaSimError(f"{path}: {key} = {source!r} is not allowed; expected one of "
-                                   f"{', '.join(ENVIRONMENT_NAMES)}, or an .exr/.hdr file relative to {path.parent}")
+                raise AquaSimError(
+                    f"{path}: {key} = {source!r} is not allowed; expected one of "
+                    f"{', '.join(ENVIRONMENT_NAMES)}, or an .exr/.hdr file relative to {path.parent}"
+                )
     elif kind == "count":
         ok = (isinstance(value, int) and not isinstance(value, bool) and value >= 0) or (
-            isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) for v in value)
-            and 0 <= value[0] <= value[1])
+            isinstance(value, list)
+            and len(value) == 2
+            and all(isinstance(v, int) for v in value)
+            and 0 <= value[0] <= value[1]
+        )
         if not ok:
             bad("a count >= 0 or a range [low, high] of counts")
     elif kind == "range":
@@ -313,8 +413,9 @@ class _Sampler:
         return draw_range(self.rng, value)
 
 
-def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: int,
-                 camera: str | None = None) -> SceneDescription:
+def sample_scene(
+    spec: SceneSpec, seed: int, n_frames: int, width: int, height: int, camera: str | None = None
+) -> SceneDescription:
     """The SceneDescription of one sequence; the same (spec, seed, ...) always gives the same one."""
     rng = np.random.default_rng(seed)
     draw = _Sampler(spec, rng)
@@ -334,8 +435,12 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
         turbidity_per_m=draw("water", "turbidity_per_m", 0.03),
         ior=draw("water", "ior", 1.333),
         roughness=draw("water", "roughness", 0.03),
-        texture=SurfaceTexture(**{k: draw("texture", k, getattr(SurfaceTexture(), k))
-                                  for k in ("scale", "detail", "dimension", "lacunarity", "strength", "metallic")}),
+        texture=SurfaceTexture(
+            **{
+                k: draw("texture", k, getattr(SurfaceTexture(), k))
+                for k in ("scale", "detail", "dimension", "lacunarity", "strength", "metallic")
+            }
+        ),
         waves=Waves(
             height_m=draw("waves", "height_m", 0.1),
             direction_rad=math.radians(draw("waves", "direction_deg", 0.0)),
@@ -354,8 +459,9 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
         sun_colour=tuple(draw("light", "sun_colour", [1.0, 1.0, 1.0])),
         sky_strength=draw("light", "sky_strength", 0.8),
     )
-    noise = ImageNoise(gaussian_sigma=draw("noise", "gaussian_sigma", 0.0),
-                       uniform_amplitude=draw("noise", "uniform_amplitude", 0.0))
+    noise = ImageNoise(
+        gaussian_sigma=draw("noise", "gaussian_sigma", 0.0), uniform_amplitude=draw("noise", "uniform_amplitude", 0.0)
+    )
     fps = draw("rig", "fps", 30.0)
     intrinsics = Intrinsics(width, height, math.radians(draw("rig", "fov_deg", 75.0)))
     baseline = draw("rig", "baseline_m", 0.12)
@@ -387,8 +493,17 @@ def sample_scene(spec: SceneSpec, seed: int, n_frames: int, width: int, height: 
     if "jerlov" in spec.sections["water"]:  # drawn last, so that a scene without one samples what it did before
         water = _jerlov_water(draw, water)
     return SceneDescription(
-        name=spec.name, seed=seed, fps=fps, intrinsics=intrinsics, cam_poses=cam_poses, light=light,
-        environment=environment, water=water, shutter=shutter, floor=Floor(depth_m=floor_depth), objects=objects,
+        name=spec.name,
+        seed=seed,
+        fps=fps,
+        intrinsics=intrinsics,
+        cam_poses=cam_poses,
+        light=light,
+        environment=environment,
+        water=water,
+        shutter=shutter,
+        floor=Floor(depth_m=floor_depth),
+        objects=objects,
         noise=noise,
         parameters={"drawn": draw.drawn, "T_cam0_imu": T_cam0_imu.tolist(), "T_cam1_imu": T_cam1_imu.tolist()},
         trajectory=trajectory,
@@ -422,8 +537,10 @@ def _below_viewpoint(draw, water: Water, floor_depth: float) -> tuple[float, flo
     shallowest = water.waves.height_m + RovParams.heave_amplitude_m + CLEARANCE_M
     deepest = floor_depth - 2.0 * CLEARANCE_M
     if shallowest > deepest:
-        raise AquaSimError(f"water.floor_depth_m {floor_depth:.3g} m is too shallow for waves.height_m "
-                           f"{water.waves.height_m:.3g} m: an ROV needs {shallowest + 2 * CLEARANCE_M:.3g} m")
+        raise AquaSimError(
+            f"water.floor_depth_m {floor_depth:.3g} m is too shallow for waves.height_m "
+            f"{water.waves.height_m:.3g} m: an ROV needs {shallowest + 2 * CLEARANCE_M:.3g} m"
+        )
     used = (min(max(depth, shallowest), deepest), pitch)
     return _record_limited(draw, ("below_depth_m", "below_pitch_deg"), (depth, pitch), used)
 
@@ -479,7 +596,8 @@ def _sensor(draw, noise: ImageNoise) -> ImageNoise:
     """The camera's exposure, white balance, sensor noise and compression on top of the paper's noise."""
     defaults = ImageNoise()
     return replace(
-        noise, full_well_e=draw("noise", "full_well_e", defaults.full_well_e),
+        noise,
+        full_well_e=draw("noise", "full_well_e", defaults.full_well_e),
         read_noise_e=draw("noise", "read_noise_e", defaults.read_noise_e),
         row_noise_e=draw("noise", "row_noise_e", defaults.row_noise_e),
         exposure_ev=draw("noise", "exposure_ev", defaults.exposure_ev),
@@ -513,8 +631,7 @@ def default_imu_rate(fps: float) -> int:
     return int(math.ceil(200.0 / fps) * fps)
 
 
-def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsics: Intrinsics,
-                   floor_depth: float):
+def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsics: Intrinsics, floor_depth: float):
     """Objects ahead of the rig, inside its field of view, with non-overlapping footprints."""
     placed, footprints = [], []
     half_fov = intrinsics.horizontal_fov_rad / 2 * 0.8
@@ -527,26 +644,38 @@ def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsic
             object_rng = np.random.default_rng(int(rng.integers(0, 2**63 - 1)))
             yaw = float(rng.uniform(0, 2 * math.pi))
             if "mesh" in group:
-                shape = load_mesh_object(spec.path.parent / group["mesh"], FIRST_OBJECT_ID, group["category"],
-                                         group["medium"], np.eye(4)[None], object_rng)
+                shape = load_mesh_object(
+                    spec.path.parent / group["mesh"],
+                    FIRST_OBJECT_ID,
+                    group["category"],
+                    group["medium"],
+                    np.eye(4)[None],
+                    object_rng,
+                )
             else:
                 shape = make_object(group["category"], FIRST_OBJECT_ID, group["medium"], np.eye(4)[None], object_rng)
             if spec.sections["materials"]:  # drawn from the object's own generator: the rest is unchanged
-                shape = replace(shape, materials=tuple(vary_material(m, object_rng, spec.sections["materials"])
-                                                       for m in shape.materials))
+                shape = replace(
+                    shape,
+                    materials=tuple(vary_material(m, object_rng, spec.sections["materials"]) for m in shape.materials),
+                )
             radius = 0.5 * float(np.hypot(*np.ptp(shape.vertices[:, :2], axis=0)))
             for _attempt in range(100):
                 # a fixed distance still takes a draw, as it always has: the scenes' streams stay as they were
-                distance = (draw_range(rng, distance_range) if isinstance(distance_range, dict)
-                            else float(rng.uniform(*range_ends(distance_range))))
+                distance = (
+                    draw_range(rng, distance_range)
+                    if isinstance(distance_range, dict)
+                    else float(rng.uniform(*range_ends(distance_range)))
+                )
                 bearing = heading + float(rng.uniform(-half_fov, half_fov))
                 xy = origin + distance * np.array([math.cos(bearing), math.sin(bearing)])
                 if all(np.linalg.norm(xy - c) > radius + r + 0.3 for c, r in footprints):
                     break
             else:
                 continue  # no free spot: leave this instance out rather than let objects interpenetrate
-            z = {"floating": 0.0, "above": 0.0, "below": -floor_depth / 2, "floor": -floor_depth,
-                 "flying": 3.0}[group["medium"]]
+            z = {"floating": 0.0, "above": 0.0, "below": -floor_depth / 2, "floor": -floor_depth, "flying": 3.0}[
+                group["medium"]
+            ]
             pose = np.eye(4)
             pose[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
             pose[:3, 3] = [xy[0], xy[1], z]

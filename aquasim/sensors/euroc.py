@@ -55,8 +55,10 @@ def calibrated_camera(calib: dict, name: str, path: Path) -> dict:
     }
     for key, ok in checks.items():
         if not ok:
-            raise AquaSimError(f"{path}: {name}.{key}={cam.get(key)!r} is invalid; allowed: "
-                               "pinhole, [fx, fy, cx, cy], [W, H], radtan or equidistant, a 4x4 T_cam_imu")
+            raise AquaSimError(
+                f"{path}: {name}.{key}={cam.get(key)!r} is invalid; allowed: "
+                "pinhole, [fx, fy, cx, cy], [W, H], radtan or equidistant, a 4x4 T_cam_imu"
+            )
     return cam
 
 
@@ -64,8 +66,10 @@ def _frames(sequence_dir: Path, name: str) -> list[Path]:
     frames = sorted((sequence_dir / name / "rgb").glob("*.png"))
     indices = [int(p.stem) if p.stem.isdigit() else -1 for p in frames]
     if not frames or indices != list(range(len(frames))):
-        raise AquaSimError(f"{sequence_dir / name / 'rgb'} frames {[p.name for p in frames[:3]]}... are invalid; "
-                           "allowed: 000000.png, 000001.png, ... without gaps")
+        raise AquaSimError(
+            f"{sequence_dir / name / 'rgb'} frames {[p.name for p in frames[:3]]}... are invalid; "
+            "allowed: 000000.png, 000001.png, ... without gaps"
+        )
     return frames
 
 
@@ -94,19 +98,27 @@ def read_sequence(sequence_dir: Path) -> RecordedSequence:
     calib_path = sequence_dir / "calib.yaml"
     frames = {name: _frames(sequence_dir, name) for name in CAMERAS}
     if len(frames["cam0"]) != len(frames["cam1"]):
-        raise AquaSimError(f"{sequence_dir}: cam1 has {len(frames['cam1'])} frames; allowed: as many as cam0 "
-                           f"({len(frames['cam0'])})")
+        raise AquaSimError(
+            f"{sequence_dir}: cam1 has {len(frames['cam1'])} frames; allowed: as many as cam0 ({len(frames['cam0'])})"
+        )
     return RecordedSequence(
-        fps=scene["fps"], calib=_read_yaml(calib_path), calib_path=calib_path,
+        fps=scene["fps"],
+        calib=_read_yaml(calib_path),
+        calib_path=calib_path,
         imu=read_imu_csv(sequence_dir / SENSOR_FILES["imu"]),
         truth=read_groundtruth_csv(sequence_dir / SENSOR_FILES["groundtruth"]),
-        imu_noise=read_imu_yaml(sequence_dir / SENSOR_FILES["imu_calib"]), frames=frames,
-        timestamps_ns=frame_timestamps_ns(len(frames["cam0"]), scene["fps"]))
+        imu_noise=read_imu_yaml(sequence_dir / SENSOR_FILES["imu_calib"]),
+        frames=frames,
+        timestamps_ns=frame_timestamps_ns(len(frames["cam0"]), scene["fps"]),
+    )
 
 
 def _sensor_yaml(sensor_type: str, comment: str, T_BS: np.ndarray, fields: dict) -> bytes:
-    head = {"sensor_type": sensor_type, "comment": comment,
-            "T_BS": {"cols": 4, "rows": 4, "data": [float(v) + 0.0 for v in np.asarray(T_BS).reshape(-1)]}}
+    head = {
+        "sensor_type": sensor_type,
+        "comment": comment,
+        "T_BS": {"cols": 4, "rows": 4, "data": [float(v) + 0.0 for v in np.asarray(T_BS).reshape(-1)]},
+    }
     return yaml.safe_dump(head | fields, sort_keys=False, default_flow_style=None).encode()
 
 
@@ -147,14 +159,22 @@ def export_euroc(sequence_dir: Path, out_dir: Path, grayscale: bool = True) -> P
             "distortion_model": DISTORTION_NAMES[cam["distortion_model"]],
             "distortion_coefficients": [float(v) for v in cam.get("distortion_coeffs", [])],
         }
-        write_bytes(mav0 / name / "sensor.yaml",
-                           _sensor_yaml("camera", f"AquaSim {name}, simulated pinhole camera", T_BS, fields))
+        write_bytes(
+            mav0 / name / "sensor.yaml",
+            _sensor_yaml("camera", f"AquaSim {name}, simulated pinhole camera", T_BS, fields),
+        )
 
     (mav0 / "imu0").mkdir(parents=True, exist_ok=True)
     write_imu_csv(mav0 / "imu0" / "data.csv", sequence.imu)
     imu_fields = {"rate_hz": float(noise["update_rate"])} | {
-        key: float(noise[key]) for key in ("gyroscope_noise_density", "gyroscope_random_walk",
-                                           "accelerometer_noise_density", "accelerometer_random_walk")}
+        key: float(noise[key])
+        for key in (
+            "gyroscope_noise_density",
+            "gyroscope_random_walk",
+            "accelerometer_noise_density",
+            "accelerometer_random_walk",
+        )
+    }
     imu_yaml = _sensor_yaml("imu", "AquaSim simulated IMU", np.eye(4), imu_fields)
     write_bytes(mav0 / "imu0" / "sensor.yaml", imu_yaml)
 

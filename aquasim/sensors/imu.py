@@ -28,8 +28,12 @@ Vector3 = tuple[float, float, float]
 
 
 def _is_vector3(value: object, minimum: float | None = None) -> bool:
-    return (isinstance(value, tuple) and len(value) == 3 and all(is_finite_number(v) for v in value)
-            and (minimum is None or all(v >= minimum for v in value)))
+    return (
+        isinstance(value, tuple)
+        and len(value) == 3
+        and all(is_finite_number(v) for v in value)
+        and (minimum is None or all(v >= minimum for v in value))
+    )
 
 
 @dataclass(frozen=True)
@@ -53,10 +57,15 @@ class SineVibration:
     frequency_hz: float
 
     def __post_init__(self) -> None:
-        check_field(_is_vector3(self.amplitude, 0.0), "vibration amplitude", self.amplitude,
-                    "three finite numbers >= 0")
-        check_field(is_finite_number(self.frequency_hz) and self.frequency_hz > 0, "vibration frequency_hz",
-                    self.frequency_hz, "a finite number > 0")
+        check_field(
+            _is_vector3(self.amplitude, 0.0), "vibration amplitude", self.amplitude, "three finite numbers >= 0"
+        )
+        check_field(
+            is_finite_number(self.frequency_hz) and self.frequency_hz > 0,
+            "vibration frequency_hz",
+            self.frequency_hz,
+            "a finite number > 0",
+        )
 
     def highest_frequency_hz(self) -> float:
         return self.frequency_hz
@@ -79,14 +88,24 @@ class PsdVibration:
     table: tuple[tuple[float, float, float, float], ...]
 
     def __post_init__(self) -> None:
-        rows_ok = (isinstance(self.table, tuple) and len(self.table) >= 2
-                   and all(isinstance(r, tuple) and len(r) == 4 and all(is_finite_number(v) and v >= 0 for v in r)
-                           for r in self.table))
-        check_field(rows_ok, "vibration psd table", self.table,
-                    "at least two rows (frequency_hz, x, y, z) of finite numbers >= 0")
+        rows_ok = (
+            isinstance(self.table, tuple)
+            and len(self.table) >= 2
+            and all(
+                isinstance(r, tuple) and len(r) == 4 and all(is_finite_number(v) and v >= 0 for v in r)
+                for r in self.table
+            )
+        )
+        check_field(
+            rows_ok,
+            "vibration psd table",
+            self.table,
+            "at least two rows (frequency_hz, x, y, z) of finite numbers >= 0",
+        )
         freqs = [r[0] for r in self.table]
-        check_field(all(b > a for a, b in zip(freqs, freqs[1:])), "vibration psd frequencies", freqs,
-                    "strictly increasing")
+        check_field(
+            all(b > a for a, b in zip(freqs, freqs[1:])), "vibration psd frequencies", freqs, "strictly increasing"
+        )
 
     def highest_frequency_hz(self) -> float:
         return self.table[-1][0]
@@ -118,15 +137,31 @@ class SensorErrors:
     vibration: Vibration | None = None
 
     def __post_init__(self) -> None:
-        check_field(is_finite_number(self.noise_density) and self.noise_density >= 0, "noise_density",
-                    self.noise_density, "a finite number >= 0")
-        check_field(is_finite_number(self.bias_instability) and self.bias_instability >= 0, "bias_instability",
-                    self.bias_instability, "a finite number >= 0")
-        check_field(is_finite_number(self.correlation_time_s) and self.correlation_time_s > 0, "correlation_time_s",
-                    self.correlation_time_s, "a finite number > 0")
+        check_field(
+            is_finite_number(self.noise_density) and self.noise_density >= 0,
+            "noise_density",
+            self.noise_density,
+            "a finite number >= 0",
+        )
+        check_field(
+            is_finite_number(self.bias_instability) and self.bias_instability >= 0,
+            "bias_instability",
+            self.bias_instability,
+            "a finite number >= 0",
+        )
+        check_field(
+            is_finite_number(self.correlation_time_s) and self.correlation_time_s > 0,
+            "correlation_time_s",
+            self.correlation_time_s,
+            "a finite number > 0",
+        )
         check_field(_is_vector3(self.constant_bias), "constant_bias", self.constant_bias, "three finite numbers")
-        check_field(self.vibration is None or isinstance(self.vibration, (WhiteVibration, SineVibration, PsdVibration)),
-                    "vibration", self.vibration, "None, WhiteVibration, SineVibration or PsdVibration")
+        check_field(
+            self.vibration is None or isinstance(self.vibration, (WhiteVibration, SineVibration, PsdVibration)),
+            "vibration",
+            self.vibration,
+            "None, WhiteVibration, SineVibration or PsdVibration",
+        )
 
     def kalibr_random_walk(self) -> float:
         """Bias random walk [unit/s/sqrt(Hz)] matching the drift for times much shorter than its correlation time."""
@@ -143,8 +178,12 @@ class ImuConfig:
     grade: str = "custom"
 
     def __post_init__(self) -> None:
-        check_field(isinstance(self.rate_hz, int) and not isinstance(self.rate_hz, bool) and self.rate_hz > 0,
-                    "imu rate_hz", self.rate_hz, "a whole number of Hz > 0")
+        check_field(
+            isinstance(self.rate_hz, int) and not isinstance(self.rate_hz, bool) and self.rate_hz > 0,
+            "imu rate_hz",
+            self.rate_hz,
+            "a whole number of Hz > 0",
+        )
         nyquist = self.rate_hz / 2.0
         for name, errors in (("gyro", self.gyro), ("accel", self.accel)):
             check_field(isinstance(errors, SensorErrors), name, errors, "SensorErrors")
@@ -152,9 +191,12 @@ class ImuConfig:
             if isinstance(vib, (SineVibration, PsdVibration)):
                 top = vib.highest_frequency_hz()
                 sine = isinstance(vib, SineVibration)
-                check_field(top < nyquist if sine else top <= nyquist, f"{name} vibration frequency_hz", top,
-                            f"{'below' if sine else 'at most'} the Nyquist frequency {nyquist:g} Hz"
-                            f" of rate_hz={self.rate_hz}")
+                check_field(
+                    top < nyquist if sine else top <= nyquist,
+                    f"{name} vibration frequency_hz",
+                    top,
+                    f"{'below' if sine else 'at most'} the Nyquist frequency {nyquist:g} Hz of rate_hz={self.rate_hz}",
+                )
 
 
 _DEG = math.pi / 180.0
@@ -186,8 +228,12 @@ def _as_tuple(value: object) -> object:
 
 
 def _vibration_from_mapping(spec: object, where: str) -> Vibration:
-    check_field(isinstance(spec, Mapping) and spec.get("kind") in ("white", "sine", "psd"), f"{where}.kind",
-                spec.get("kind") if isinstance(spec, Mapping) else spec, "white, sine or psd")
+    check_field(
+        isinstance(spec, Mapping) and spec.get("kind") in ("white", "sine", "psd"),
+        f"{where}.kind",
+        spec.get("kind") if isinstance(spec, Mapping) else spec,
+        "white, sine or psd",
+    )
     fields = {"white": {"std"}, "sine": {"amplitude", "frequency_hz"}, "psd": {"table"}}[spec["kind"]]
     given = set(spec) - {"kind"}
     check_field(given == fields, f"{where} keys", sorted(given), ", ".join(sorted(fields)))
@@ -212,8 +258,12 @@ def _sensor_from_mapping(base: SensorErrors | None, spec: object, where: str) ->
         values["vibration"] = _vibration_from_mapping(values["vibration"], f"{where}.vibration")
     if base is None:
         missing = sorted({"noise_density", "bias_instability"} - set(values))
-        check_field(not missing, f"{where} custom parameter", missing[0] if missing else None,
-                    "noise_density and bias_instability are required for grade custom")
+        check_field(
+            not missing,
+            f"{where} custom parameter",
+            missing[0] if missing else None,
+            "noise_density and bias_instability are required for grade custom",
+        )
         return SensorErrors(**values)
     return dataclasses.replace(base, **values)
 
@@ -269,8 +319,9 @@ class ImuReadings:
     accel_bias: np.ndarray
 
 
-def _corrupt(errors: SensorErrors, truth: np.ndarray, rate_hz: int,
-             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def _corrupt(
+    errors: SensorErrors, truth: np.ndarray, rate_hz: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     n = truth.shape[0]
     drift = gauss_markov(n, errors.bias_instability, errors.correlation_time_s, rate_hz, rng)
     bias = np.asarray(errors.constant_bias) + drift
@@ -280,12 +331,17 @@ def _corrupt(errors: SensorErrors, truth: np.ndarray, rate_hz: int,
     return measured, bias
 
 
-def simulate_imu(config: ImuConfig, true_gyro: np.ndarray, true_accel: np.ndarray,
-                 rng: np.random.Generator) -> ImuReadings:
+def simulate_imu(
+    config: ImuConfig, true_gyro: np.ndarray, true_accel: np.ndarray, rng: np.random.Generator
+) -> ImuReadings:
     """Corrupt true readings sampled at config.rate_hz with the configured errors."""
     true_gyro, true_accel = np.asarray(true_gyro, dtype=float), np.asarray(true_accel, dtype=float)
-    check_field(true_gyro.ndim == 2 and true_gyro.shape[1] == 3 and true_gyro.shape == true_accel.shape,
-                "true readings shape", (true_gyro.shape, true_accel.shape), "two equal (N, 3) arrays")
+    check_field(
+        true_gyro.ndim == 2 and true_gyro.shape[1] == 3 and true_gyro.shape == true_accel.shape,
+        "true readings shape",
+        (true_gyro.shape, true_accel.shape),
+        "two equal (N, 3) arrays",
+    )
     gyro, gyro_bias = _corrupt(config.gyro, true_gyro, config.rate_hz, rng)
     accel, accel_bias = _corrupt(config.accel, true_accel, config.rate_hz, rng)
     return ImuReadings(gyro=gyro, accel=accel, gyro_bias=gyro_bias, accel_bias=accel_bias)

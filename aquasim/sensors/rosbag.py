@@ -46,17 +46,23 @@ def camera_info_matrices(calib: dict, name: str, path: Path) -> dict[str, list[f
     if name != "cam0":
         T_cam1_cam0 = np.asarray(cam.get("T_cn_cnm1", np.eye(4)), dtype=float)
         if not (np.allclose(T_cam1_cam0[:3, :3], np.eye(3), atol=1e-9) and np.allclose(T_cam1_cam0[1:3, 3], 0.0)):
-            raise AquaSimError(f"{path}: {name}.T_cn_cnm1 is not a rectified stereo pair; allowed: a pure shift "
-                               "along cam0's x axis")
+            raise AquaSimError(
+                f"{path}: {name}.T_cn_cnm1 is not a rectified stereo pair; allowed: a pure shift along cam0's x axis"
+            )
         tx = fx * float(T_cam1_cam0[0, 3])
     coefficients = [float(v) for v in cam.get("distortion_coeffs", [])]
     if cam["distortion_model"] != "radtan" or len(coefficients) > 4:
-        raise AquaSimError(f"{path}: {name}.distortion_model {cam['distortion_model']!r}: allowed: radtan "
-                           "(k1, k2, p1, p2; ROS's plumb_bob)")
+        raise AquaSimError(
+            f"{path}: {name}.distortion_model {cam['distortion_model']!r}: allowed: radtan "
+            "(k1, k2, p1, p2; ROS's plumb_bob)"
+        )
     distortion = coefficients + [0.0] * (5 - len(coefficients))  # plumb_bob: k1, k2, p1, p2, k3
-    return {"k": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0], "d": distortion,
-            "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            "p": [fx, 0.0, cx, tx, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]}
+    return {
+        "k": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        "d": distortion,
+        "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        "p": [fx, 0.0, cx, tx, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    }
 
 
 def _check_out(out: Path, overwrite: bool) -> None:
@@ -80,8 +86,9 @@ class _BagMessages:
         self.types = self.typestore.types
 
     def header(self, stamp_ns: int, frame_id: str):
-        stamp = self.types["builtin_interfaces/msg/Time"](sec=int(stamp_ns // NS_PER_S),
-                                                          nanosec=int(stamp_ns % NS_PER_S))
+        stamp = self.types["builtin_interfaces/msg/Time"](
+            sec=int(stamp_ns // NS_PER_S), nanosec=int(stamp_ns % NS_PER_S)
+        )
         return self.types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
 
     def image(self, stamp_ns: int, frame_id: str, pixels: np.ndarray):
@@ -90,16 +97,32 @@ class _BagMessages:
             raise AquaSimError(f"{frame_id} image of {pixels.dtype}: allowed: 8-bit RGB or gray PNGs")
         height, width = pixels.shape[:2]
         return self.types["sensor_msgs/msg/Image"](
-            header=self.header(stamp_ns, frame_id), height=height, width=width, encoding=encoding, is_bigendian=0,
-            step=int(pixels.strides[0]), data=np.ascontiguousarray(pixels).reshape(-1))
+            header=self.header(stamp_ns, frame_id),
+            height=height,
+            width=width,
+            encoding=encoding,
+            is_bigendian=0,
+            step=int(pixels.strides[0]),
+            data=np.ascontiguousarray(pixels).reshape(-1),
+        )
 
     def camera_info(self, stamp_ns: int, frame_id: str, width: int, height: int, matrices: dict):
-        roi = self.types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
-                                                            do_rectify=False)
+        roi = self.types["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
         return self.types["sensor_msgs/msg/CameraInfo"](
-            header=self.header(stamp_ns, frame_id), height=height, width=width, distortion_model="plumb_bob",
-            d=np.asarray(matrices["d"]), k=np.asarray(matrices["k"]), r=np.asarray(matrices["r"]),
-            p=np.asarray(matrices["p"]), binning_x=0, binning_y=0, roi=roi)
+            header=self.header(stamp_ns, frame_id),
+            height=height,
+            width=width,
+            distortion_model="plumb_bob",
+            d=np.asarray(matrices["d"]),
+            k=np.asarray(matrices["k"]),
+            r=np.asarray(matrices["r"]),
+            p=np.asarray(matrices["p"]),
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
 
     def vector(self, values):
         return self.types["geometry_msgs/msg/Vector3"](x=float(values[0]), y=float(values[1]), z=float(values[2]))
@@ -109,18 +132,23 @@ class _BagMessages:
         orientation_covariance = np.zeros(9)
         orientation_covariance[0] = -1.0  # REP 145: this IMU reports no orientation
         return self.types["sensor_msgs/msg/Imu"](
-            header=self.header(stamp_ns, IMU_FRAME), orientation=unknown,
-            orientation_covariance=orientation_covariance, angular_velocity=self.vector(gyro),
+            header=self.header(stamp_ns, IMU_FRAME),
+            orientation=unknown,
+            orientation_covariance=orientation_covariance,
+            angular_velocity=self.vector(gyro),
             angular_velocity_covariance=np.diag([gyro_variance] * 3).reshape(-1),
             linear_acceleration=self.vector(accel),
-            linear_acceleration_covariance=np.diag([accel_variance] * 3).reshape(-1))
+            linear_acceleration_covariance=np.diag([accel_variance] * 3).reshape(-1),
+        )
 
     def pose(self, stamp_ns: int, position, quaternion_wxyz):
         w, x, y, z = (float(v) for v in quaternion_wxyz)
         pose = self.types["geometry_msgs/msg/Pose"](
-            position=self.types["geometry_msgs/msg/Point"](x=float(position[0]), y=float(position[1]),
-                                                           z=float(position[2])),
-            orientation=self.types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))
+            position=self.types["geometry_msgs/msg/Point"](
+                x=float(position[0]), y=float(position[1]), z=float(position[2])
+            ),
+            orientation=self.types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+        )
         return self.types["geometry_msgs/msg/PoseStamped"](header=self.header(stamp_ns, WORLD_FRAME), pose=pose)
 
 
@@ -158,6 +186,7 @@ def export_rosbag(sequence_dir: Path, out: Path, mask: bool = False, overwrite: 
     progress = Progress(total=len(timestamps), label="frames")
     try:
         with Writer(tmp, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as writer:
+
             def connection(topic, msgtype):
                 return writer.add_connection(topic, msgtype, typestore=messages.typestore)
 
@@ -170,9 +199,11 @@ def export_rosbag(sequence_dir: Path, out: Path, mask: bool = False, overwrite: 
             imu_topic = connection("/imu0", "sensor_msgs/msg/Imu")
             pose_topic = connection("/groundtruth/pose", "geometry_msgs/msg/PoseStamped")
             # In time order (at one stamp: IMU, ground truth, then the images), as a player replays them.
-            events = sorted([(int(t), 0, k) for k, t in enumerate(imu.timestamps_ns)]
-                            + [(int(t), 1, k) for k, t in enumerate(truth.timestamps_ns)]
-                            + [(int(t), 2, i) for i, t in enumerate(timestamps)])
+            events = sorted(
+                [(int(t), 0, k) for k, t in enumerate(imu.timestamps_ns)]
+                + [(int(t), 1, k) for k, t in enumerate(truth.timestamps_ns)]
+                + [(int(t), 2, i) for i, t in enumerate(timestamps)]
+            )
             for t, kind, k in events:
                 if kind == 0:
                     write(imu_topic, t, messages.imu(t, imu.gyro[k], imu.accel[k], gyro_variance, accel_variance))

@@ -78,8 +78,12 @@ def imu_timestamps_ns(frame_count: int, fps: float, rate_hz: int) -> np.ndarray:
     fps = _whole_number(fps, "fps")
     frame_count = _whole_number(frame_count, "frame_count")
     example = fps * math.ceil(200 / fps)
-    check_field(rate_hz % fps == 0, "imu rate_hz", rate_hz,
-                f"a whole multiple of fps={fps} so that every frame has an IMU sample (e.g. {example})")
+    check_field(
+        rate_hz % fps == 0,
+        "imu rate_hz",
+        rate_hz,
+        f"a whole multiple of fps={fps} so that every frame has an IMU sample (e.g. {example})",
+    )
     count = frame_count * (rate_hz // fps) + 1
     return _round_div(np.arange(count, dtype=np.int64) * NS_PER_S, rate_hz)
 
@@ -178,8 +182,9 @@ def write_sensor_streams(
     sequence_dir.mkdir(parents=True, exist_ok=True)
     write_imu_csv(sequence_dir / SENSOR_FILES["imu"], ImuSamples(timestamps, readings.gyro, readings.accel))
     write_imu_csv(sequence_dir / SENSOR_FILES["imu_gt"], ImuSamples(timestamps, gyro, accel))
-    truth = GroundTruth(timestamps, state.position, state.quaternion, state.velocity,
-                        readings.gyro_bias, readings.accel_bias)
+    truth = GroundTruth(
+        timestamps, state.position, state.quaternion, state.velocity, readings.gyro_bias, readings.accel_bias
+    )
     write_groundtruth_csv(sequence_dir / SENSOR_FILES["groundtruth"], truth)
     write_imu_yaml(sequence_dir / SENSOR_FILES["imu_calib"], imu_config)
     return dict(SENSOR_FILES)

@@ -41,10 +41,15 @@ class Oscillation:
     phase_rad: float = 0.0
 
     def __post_init__(self) -> None:
-        check_field(is_finite_number(self.amplitude) and self.amplitude >= 0, "amplitude", self.amplitude,
-                    "a finite number >= 0")
-        check_field(is_finite_number(self.period_s) and self.period_s > 0, "period_s", self.period_s,
-                    "a finite number > 0")
+        check_field(
+            is_finite_number(self.amplitude) and self.amplitude >= 0,
+            "amplitude",
+            self.amplitude,
+            "a finite number >= 0",
+        )
+        check_field(
+            is_finite_number(self.period_s) and self.period_s > 0, "period_s", self.period_s, "a finite number > 0"
+        )
         check_field(is_finite_number(self.phase_rad), "phase_rad", self.phase_rad, "a finite number")
 
     def derivatives(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -169,8 +174,12 @@ class VesselParams:
 
     def __post_init__(self) -> None:
         _check_common(self)
-        check_field(self.height_m > self.heave_amplitude_m, "height_m", self.height_m,
-                    f"a height above the heave amplitude {self.heave_amplitude_m} m (the rig stays above water)")
+        check_field(
+            self.height_m > self.heave_amplitude_m,
+            "height_m",
+            self.height_m,
+            f"a height above the heave amplitude {self.heave_amplitude_m} m (the rig stays above water)",
+        )
 
 
 @dataclass(frozen=True)
@@ -195,8 +204,12 @@ class RovParams:
 
     def __post_init__(self) -> None:
         _check_common(self)
-        check_field(self.depth_m > self.heave_amplitude_m, "depth_m", self.depth_m,
-                    f"a depth below the heave amplitude {self.heave_amplitude_m} m (the rig stays under water)")
+        check_field(
+            self.depth_m > self.heave_amplitude_m,
+            "depth_m",
+            self.depth_m,
+            f"a depth below the heave amplitude {self.heave_amplitude_m} m (the rig stays under water)",
+        )
 
 
 @dataclass(frozen=True)
@@ -223,8 +236,12 @@ class BobbingParams:
 
     def __post_init__(self) -> None:
         _check_common(self)
-        check_field(self.height_m > self.heave_amplitude_m, "height_m", self.height_m,
-                    f"a height above the heave amplitude {self.heave_amplitude_m} m (the rig stays above water)")
+        check_field(
+            self.height_m > self.heave_amplitude_m,
+            "height_m",
+            self.height_m,
+            f"a height above the heave amplitude {self.heave_amplitude_m} m (the rig stays above water)",
+        )
 
 
 TrajectoryParams = VesselParams | RovParams | BobbingParams
@@ -234,8 +251,12 @@ def _check_common(p: TrajectoryParams) -> None:
     for f in dataclasses.fields(p):
         value = getattr(p, f.name)
         if f.name == "start_xy":
-            check_field(isinstance(value, tuple) and len(value) == 2 and all(is_finite_number(v) for v in value),
-                        f.name, value, "two finite numbers (x, y) in metres")
+            check_field(
+                isinstance(value, tuple) and len(value) == 2 and all(is_finite_number(v) for v in value),
+                f.name,
+                value,
+                "two finite numbers (x, y) in metres",
+            )
             continue
         check_field(is_finite_number(value), f.name, value, "a finite number")
         if f.name.endswith("_period_s"):
@@ -245,8 +266,12 @@ def _check_common(p: TrajectoryParams) -> None:
     for axis in ("roll", "pitch"):
         mean = p.pitch_rad if axis == "pitch" else 0.0
         amplitude = getattr(p, f"{axis}_amplitude_rad")
-        check_field(abs(mean) + amplitude <= MAX_TILT_RAD, f"{axis}_amplitude_rad", amplitude,
-                    f"|mean| + amplitude <= {MAX_TILT_RAD:.4f} rad (60 deg)")
+        check_field(
+            abs(mean) + amplitude <= MAX_TILT_RAD,
+            f"{axis}_amplitude_rad",
+            amplitude,
+            f"|mean| + amplitude <= {MAX_TILT_RAD:.4f} rad (60 deg)",
+        )
 
 
 def _phase(rng: np.random.Generator | None) -> float:
@@ -319,14 +344,19 @@ def make_trajectory(
     elif isinstance(params, Mapping):
         names = {f.name for f in dataclasses.fields(params_type)}
         unknown = sorted(set(params) - names)
-        check_field(not unknown, f"{kind} trajectory parameter", unknown[0] if unknown else None,
-                    ", ".join(sorted(names)))
+        check_field(
+            not unknown, f"{kind} trajectory parameter", unknown[0] if unknown else None, ", ".join(sorted(names))
+        )
         values = dict(params)
         if "start_xy" in values and isinstance(values["start_xy"], (list, tuple)):
             values["start_xy"] = tuple(values["start_xy"])
         params = params_type(**values)
-    check_field(isinstance(params, params_type), f"{kind} trajectory params", type(params).__name__,
-                f"{params_type.__name__}, a mapping of its fields, or None")
+    check_field(
+        isinstance(params, params_type),
+        f"{kind} trajectory params",
+        type(params).__name__,
+        f"{params_type.__name__}, a mapping of its fields, or None",
+    )
     return build(params, rng)
 
 
@@ -340,8 +370,12 @@ def default_T_cam0_imu(baseline_m: float = 0.12, camera_offset_m=(0.05, 0.0, 0.0
     """
     check_field(is_finite_number(baseline_m) and baseline_m > 0, "baseline_m", baseline_m, "a finite number > 0")
     offset = np.asarray(camera_offset_m, dtype=float)
-    check_field(offset.shape == (3,) and bool(np.all(np.isfinite(offset))), "camera_offset_m",
-                camera_offset_m, "three finite numbers (x forward, y left, z up) in metres")
+    check_field(
+        offset.shape == (3,) and bool(np.all(np.isfinite(offset))),
+        "camera_offset_m",
+        camera_offset_m,
+        "three finite numbers (x forward, y left, z up) in metres",
+    )
     R_imu_cam = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
     T_imu_cam0 = pose_matrix(R_imu_cam, offset + np.array([0.0, baseline_m / 2.0, 0.0]))
     return invert_transform(T_imu_cam0)
@@ -352,8 +386,16 @@ def camera_poses(trajectory: WaveTrajectory, T_cam_imu: np.ndarray, timestamps_s
     T_cam_imu = np.asarray(T_cam_imu, dtype=float)
     check_field(T_cam_imu.shape == (4, 4), "T_cam_imu shape", T_cam_imu.shape, "(4, 4)")
     R = T_cam_imu[:3, :3]
-    rigid = (np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0
-             and np.allclose(T_cam_imu[3], [0.0, 0.0, 0.0, 1.0]) and np.all(np.isfinite(T_cam_imu)))
-    check_field(bool(rigid), "T_cam_imu", T_cam_imu.tolist(),
-                "a rigid transform (orthonormal rotation, det +1, last row 0 0 0 1)")
+    rigid = (
+        np.allclose(R @ R.T, np.eye(3), atol=1e-6)
+        and np.linalg.det(R) > 0
+        and np.allclose(T_cam_imu[3], [0.0, 0.0, 0.0, 1.0])
+        and np.all(np.isfinite(T_cam_imu))
+    )
+    check_field(
+        bool(rigid),
+        "T_cam_imu",
+        T_cam_imu.tolist(),
+        "a rigid transform (orthonormal rotation, det +1, last row 0 0 0 1)",
+    )
     return trajectory.poses(timestamps_s) @ invert_transform(T_cam_imu)

@@ -16,8 +16,9 @@ def render_scene(tmp_path):
     """Render a SceneDescription through the real pipeline and return (entry, root)."""
 
     def render(desc: SceneDescription, settings: RenderSettings = FAST, virtual_labels: bool = False):
-        entry = render_sequence(desc, settings, tmp_path, f"{desc.name}/seq_0000", "test",
-                                virtual_labels=virtual_labels)
+        entry = render_sequence(
+            desc, settings, tmp_path, f"{desc.name}/seq_0000", "test", virtual_labels=virtual_labels
+        )
         return entry, tmp_path
 
     return render

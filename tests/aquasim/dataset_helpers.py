@@ -30,8 +30,9 @@ def write_tiny_config(directory: Path, seed: int = 3) -> Path:
 
 
 def aquasim(*args, check: bool = True, timeout: float = 600) -> subprocess.CompletedProcess:
-    result = subprocess.run([sys.executable, "-m", "aquasim.cli", *map(str, args)], capture_output=True, text=True,
-                            timeout=timeout)
+    result = subprocess.run(
+        [sys.executable, "-m", "aquasim.cli", *map(str, args)], capture_output=True, text=True, timeout=timeout
+    )
     if check and result.returncode != 0:
         raise AssertionError(f"aquasim {' '.join(map(str, args))} failed ({result.returncode}):\n{result.stderr}")
     return result
@@ -39,8 +40,11 @@ def aquasim(*args, check: bool = True, timeout: float = 600) -> subprocess.Compl
 
 def dataset_files(root: Path) -> dict[str, bytes]:
     """Every file's bytes but Blender's own log and the manifest (whose command line differs by design)."""
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(Path(root).rglob("*"))
-            if p.is_file() and p.name not in ("blender.log", "manifest.json")}
+    return {
+        str(p.relative_to(root)): p.read_bytes()
+        for p in sorted(Path(root).rglob("*"))
+        if p.is_file() and p.name not in ("blender.log", "manifest.json")
+    }
 
 
 def manifest_without_command(root: Path) -> dict:

@@ -27,8 +27,26 @@ FRAMES = 3
 def rendered(tmp_path_factory):
     """One harbor sequence of 3 frames at 32x18, one sample, with virtual_labels, rendered through the CLI."""
     root = tmp_path_factory.mktemp("cli_verbs") / "data"
-    aquasim("render", "--scene", "harbor", "--n", FRAMES, "--sequences", 1, "--preset", "tiny", "--resolution",
-            "32x18", "--samples", 1, "--seed", 5, "--virtual-labels", "--out", root)
+    aquasim(
+        "render",
+        "--scene",
+        "harbor",
+        "--n",
+        FRAMES,
+        "--sequences",
+        1,
+        "--preset",
+        "tiny",
+        "--resolution",
+        "32x18",
+        "--samples",
+        1,
+        "--seed",
+        5,
+        "--virtual-labels",
+        "--out",
+        root,
+    )
     manifest = json.loads((root / "manifest.json").read_text())
     return root, manifest["sequences"][0]
 
@@ -48,11 +66,12 @@ def test_show_prints_the_parameters_the_render_drew_for_that_seed(rendered):
     drawn = scene["parameters"]["drawn"]
     assert shown["seed"] == scene["seed"] and set(shown["parameters"]) == set(drawn)
     # The tiny preset renders without sensor noise and motion blur; everything else is what `show` drew.
-    assert {k: v for k, v in shown["parameters"].items() if k != "noise"} == {k: v for k, v in drawn.items()
-                                                                              if k != "noise"} | {
-        "rig": drawn["rig"] | {"shutter": shown["parameters"]["rig"]["shutter"]}}
+    assert {k: v for k, v in shown["parameters"].items() if k != "noise"} == {
+        k: v for k, v in drawn.items() if k != "noise"
+    } | {"rig": drawn["rig"] | {"shutter": shown["parameters"]["rig"]["shutter"]}}
     assert [(o["id"], o["category"], o["medium"]) for o in shown["objects"]] == [
-        (o["id"], o["category"], o["medium"]) for o in scene["objects"]]
+        (o["id"], o["category"], o["medium"]) for o in scene["objects"]
+    ]
     other = json.loads(aquasim("show", "--scene", "harbor", "--seed", scene["seed"] + 1).stdout)
     assert other["parameters"]["water"] != drawn["water"]
 
@@ -69,7 +88,7 @@ def test_preview_draws_each_frame_its_mask_and_labels(rendered, tmp_path):
     for column, frame in enumerate(sequence["frames"]):
         rgb, mask = (read_png(root / frame["cam0"][layer]) for layer in ("rgb", "mask"))
         x = margin + column * tile_w
-        colour, overlay = sheet[:tile_h, x:x + tile_w], sheet[tile_h:2 * tile_h, x:x + tile_w]
+        colour, overlay = sheet[:tile_h, x : x + tile_w], sheet[tile_h : 2 * tile_h, x : x + tile_w]
         np.testing.assert_allclose(colour.reshape(-1, 3).mean(axis=0), rgb.reshape(-1, 3).mean(axis=0), atol=2.0)
         tinted = np.any(colour != overlay, axis=-1).mean()  # the magenta tint marks the virtual pixels
         assert tinted == pytest.approx((mask == 255).mean(), abs=0.03), (tinted, (mask == 255).mean())
@@ -122,10 +141,13 @@ def test_export_euroc_of_a_rendered_sequence(rendered, tmp_path):
         np.testing.assert_allclose(T_BS @ np.asarray(calib[cam]["T_cam_imu"]), np.eye(4), atol=1e-9)
         assert sensor["intrinsics"] == calib[cam]["intrinsics"] and sensor["resolution"] == [32, 18]
     for ours, theirs in (("imu0.csv", "imu0/data.csv"), ("groundtruth.csv", "state_groundtruth_estimate0/data.csv")):
-        np.testing.assert_allclose(np.array(_rows(mav0 / theirs), float), np.array(_rows(sequence_dir / ours), float),
-                                   rtol=1e-9)
-    assert yaml.safe_load((mav0 / "imu0" / "sensor.yaml").read_text())["rate_hz"] == yaml.safe_load(
-        (sequence_dir / "imu.yaml").read_text())["update_rate"]
+        np.testing.assert_allclose(
+            np.array(_rows(mav0 / theirs), float), np.array(_rows(sequence_dir / ours), float), rtol=1e-9
+        )
+    assert (
+        yaml.safe_load((mav0 / "imu0" / "sensor.yaml").read_text())["rate_hz"]
+        == yaml.safe_load((sequence_dir / "imu.yaml").read_text())["update_rate"]
+    )
 
 
 def _virtual_labels_hold_objects_at_virtual_pixels_only(root, sequence):

@@ -9,8 +9,17 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 # Lowest first. errors, progress and the package's version are shared by every layer.
-LAYERS = ("aquasim", "aquasim.errors", "aquasim.progress", "aquasim.contract", "aquasim.sensors", "aquasim.scene",
-          "aquasim.render", "aquasim.dataset", "aquasim.cli")
+LAYERS = (
+    "aquasim",
+    "aquasim.errors",
+    "aquasim.progress",
+    "aquasim.contract",
+    "aquasim.sensors",
+    "aquasim.scene",
+    "aquasim.render",
+    "aquasim.dataset",
+    "aquasim.cli",
+)
 SHARED = {"aquasim", "aquasim.errors", "aquasim.progress"}
 
 

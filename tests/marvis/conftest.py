@@ -3,7 +3,8 @@
 import pytest
 import torch
 
-from marvis.train import TrainConfig, train
+from marvis.training.train import train
+from tests.marvis.helpers import tiny_train_config
 from tests.marvis.synthetic_dataset import write_dataset
 
 
@@ -20,20 +21,6 @@ def one_torch_thread():
 def synthetic_dataset(tmp_path_factory):
     """Four 64x36 sequences of 4 frames in the contract layout: two train, one val, one test."""
     return write_dataset(tmp_path_factory.mktemp("synthetic"))
-
-
-def tiny_train_config(dataset, out, **changes) -> TrainConfig:
-    settings = dict(
-        data=(str(dataset),),
-        out=str(out),
-        epochs=2,
-        batch_size=2,
-        workers=0,
-        threads=1,
-        cache_dir=str(out.parent / "feature_cache"),
-        progress=False,
-    )
-    return TrainConfig(**{**settings, **changes})
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,7 @@ import numpy as np
 
 
 def reference_scale(magnitude: np.ndarray, magnitude_scale: str) -> float:
-    """The magnitude that maps to 1, straight from the rule in marvis/lme.py's docstring."""
+    """The magnitude that maps to 1, straight from the rule in marvis/nn/lme.py's docstring."""
     width = magnitude.shape[1]
     if magnitude_scale == "max":
         return magnitude.max()

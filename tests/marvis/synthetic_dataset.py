@@ -68,8 +68,11 @@ def write_sequence(
             entry[camera_name] = names
         frames.append(entry)
     sequence_dir.mkdir(parents=True, exist_ok=True)
-    drawn = {"rig": {"camera": camera, f"{camera}_pitch_deg": seed % 40 - 20.0}, "waves": {"height_m": 0.01 * (seed + 1)},
-             "environment": {"source": ("sky", "maps/forest.exr")[seed % 2]}}
+    drawn = {
+        "rig": {"camera": camera, f"{camera}_pitch_deg": seed % 40 - 20.0},
+        "waves": {"height_m": 0.01 * (seed + 1)},
+        "environment": {"source": ("sky", "maps/forest.exr")[seed % 2]},
+    }
     (sequence_dir / "scene.json").write_text(json.dumps({"parameters": {"drawn": drawn}}))
     return {
         "id": sequence_id,

@@ -11,9 +11,10 @@ import pytest
 import torch
 from sklearn.metrics import f1_score, jaccard_score, precision_score, recall_score
 
-from marvis.checkpoint import load_model
 from marvis.cli import main
-from marvis.data import MarvisSamples, read_manifest
+from marvis.data.manifest import read_manifest
+from marvis.data.samples import MarvisSamples
+from marvis.training.checkpoint import load_model
 from tests.marvis.synthetic_dataset import write_dataset
 
 
@@ -178,7 +179,7 @@ def test_usage_errors_are_one_line_with_exit_code_2():
 
 
 def test_a_config_file_sets_training_and_the_command_line_wins(tmp_path, synthetic_dataset):
-    from marvis.train import config_with_overrides, read_config_file
+    from marvis.training.train import config_with_overrides, read_config_file
 
     config_file = _toml(tmp_path, f'data = ["{synthetic_dataset}"]\nepochs = 5\nbatch_size = 3\nresolution = [32, 18]')
     config = config_with_overrides(read_config_file(config_file), epochs=2)

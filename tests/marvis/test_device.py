@@ -9,9 +9,9 @@ import torch
 from marvis.cli import main
 from marvis.device import autocast, grad_scaler, mixed_precision_dtype
 from marvis.errors import MarvisError
-from marvis.evaluate import evaluate
-from marvis.model import Marvis, MarvisConfig
-from marvis.train import TrainConfig
+from marvis.nn.model import Marvis, MarvisConfig
+from marvis.training.evaluate import evaluate
+from marvis.training.train import TrainConfig
 from tests.marvis.test_cli import one_line_error
 
 no_cuda = pytest.mark.skipif(torch.cuda.is_available(), reason="checks the behaviour of a machine without CUDA")

@@ -92,8 +92,18 @@ def test_render_train_eval_predict(tmp_path):
     manifest = json.loads((data / "manifest.json").read_text())
     test_sequence = next(s for s in manifest["sequences"] if s["split"] == "test")
     frames_dir = data / test_sequence["id"] / "cam0" / "rgb"
-    run(*marvis, "predict", "--checkpoint", run_dir / "best.pt", "--input", frames_dir, "--out", tmp_path / "pred",
-        "--overlay", tmp_path / "pred" / "overlay.mp4")
+    run(
+        *marvis,
+        "predict",
+        "--checkpoint",
+        run_dir / "best.pt",
+        "--input",
+        frames_dir,
+        "--out",
+        tmp_path / "pred",
+        "--overlay",
+        tmp_path / "pred" / "overlay.mp4",
+    )
     masks = sorted((tmp_path / "pred" / "masks").glob("*.png"))
     assert len(masks) == len(test_sequence["frames"])
     assert all(cv2.imread(str(m), cv2.IMREAD_UNCHANGED).shape == (36, 64) for m in masks)

@@ -60,8 +60,13 @@ with atomic_path(Path(sys.argv[1])) as temporary, open(temporary, "wb") as file:
 def test_a_writer_killed_mid_write_leaves_the_previous_file_whole(tmp_path):
     path = tmp_path / "last.pt"
     write_bytes(path, b"epoch 1")
-    writer = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                              text=True, cwd=os.getcwd())
+    writer = subprocess.Popen(
+        [sys.executable, "-c", WRITER, str(path)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=os.getcwd(),
+    )
     assert writer.stdout.readline().strip() == "written"
     os.kill(writer.pid, signal.SIGKILL)
     writer.wait(timeout=30)
@@ -77,4 +82,6 @@ def test_files_get_the_permissions_of_any_other_file(tmp_path):
     plain = tmp_path / "plain.txt"
     plain.write_text("x")
     write_text(tmp_path / "atomic.txt", "x")
-    assert stat.S_IMODE((tmp_path / "atomic.txt").stat().st_mode) == stat.S_IMODE(plain.stat().st_mode) == 0o666 & ~umask
+    assert (
+        stat.S_IMODE((tmp_path / "atomic.txt").stat().st_mode) == stat.S_IMODE(plain.stat().st_mode) == 0o666 & ~umask
+    )

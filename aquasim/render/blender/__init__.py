@@ -19,5 +19,12 @@ from aquasim.render.blender.build import BuiltScene, build_scene  # noqa: E402
 from aquasim.render.blender.device import select_device  # noqa: E402
 from aquasim.render.blender.render import auto_expose, blender_version, render_stereo, render_view  # noqa: E402
 
-__all__ = ["BuiltScene", "auto_expose", "build_scene", "render_stereo", "render_view", "blender_version",
-           "select_device"]
+__all__ = [
+    "BuiltScene",
+    "auto_expose",
+    "build_scene",
+    "render_stereo",
+    "render_view",
+    "blender_version",
+    "select_device",
+]

@@ -61,8 +61,9 @@ def save_blend(built: BuiltScene, desc: SceneDescription, path: Path) -> None:
     path = Path(path).resolve()
     tmp = temporary_sibling(path)
     try:
-        result = bpy.ops.wm.save_as_mainfile(filepath=str(tmp), check_existing=False, relative_remap=True,
-                                             compress=True)
+        result = bpy.ops.wm.save_as_mainfile(
+            filepath=str(tmp), check_existing=False, relative_remap=True, compress=True
+        )
     except RuntimeError as exc:
         tmp.unlink(missing_ok=True)
         raise AquaSimError(f"--out {path}: Blender could not save there ({exc})") from None

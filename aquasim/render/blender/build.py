@@ -90,13 +90,25 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     if settings.sun_caustics and water is not None and water.modifiers and desc.floor is not None:
         caustic_maps = _sun_caustic_maps(scene, water, desc, sun)
         caustic_image = _add_caustic_image(water.data.materials[0], desc.water.size_m, caustic_maps[0].shape)
-    volume_scales = [m.node_tree.nodes[VOLUME_SCALE] for m in bpy.data.materials
-                     if m.node_tree is not None and VOLUME_SCALE in m.node_tree.nodes]
+    volume_scales = [
+        m.node_tree.nodes[VOLUME_SCALE]
+        for m in bpy.data.materials
+        if m.node_tree is not None and VOLUME_SCALE in m.node_tree.nodes
+    ]
     ior = desc.water.ior if desc.water is not None else 1.333
-    built = BuiltScene(scene=scene, cameras=cameras, settings=settings, volume_scales=volume_scales,
-                      object_poses=object_poses, virtual_source_material=_virtual_source_material(ior), sun=sun,
-                      compute_device=select_device(settings.device), shutter=desc.shutter,
-                      caustic_maps=caustic_maps, caustic_image=caustic_image)
+    built = BuiltScene(
+        scene=scene,
+        cameras=cameras,
+        settings=settings,
+        volume_scales=volume_scales,
+        object_poses=object_poses,
+        virtual_source_material=_virtual_source_material(ior),
+        sun=sun,
+        compute_device=select_device(settings.device),
+        shutter=desc.shutter,
+        caustic_maps=caustic_maps,
+        caustic_image=caustic_image,
+    )
     show_caustics(built, 0)
     return built
 
@@ -118,8 +130,16 @@ def _sun_caustic_maps(scene, water_obj, desc: SceneDescription, sun) -> list[np.
     maps = []
     for frame in range(desc.n_frames):
         scene.frame_set(blender_frame(frame))
-        maps.append(caustic_map(_top_grid_points(water_obj), to_sun, desc.water.ior, desc.floor.depth_m,
-                                desc.water.size_m, sun.data.angle))
+        maps.append(
+            caustic_map(
+                _top_grid_points(water_obj),
+                to_sun,
+                desc.water.ior,
+                desc.floor.depth_m,
+                desc.water.size_m,
+                sun.data.angle,
+            )
+        )
     return maps
 
 
@@ -162,7 +182,7 @@ def _add_world(scene, light: Light, environment: Environment) -> None:
     background = tree.nodes.new("ShaderNodeBackground")
     if environment.is_hdri:
         colour = _photographed_environment(tree, environment)
-        background.inputs["Strength"].default_value = 2.0 ** environment.exposure_ev
+        background.inputs["Strength"].default_value = 2.0**environment.exposure_ev
     else:
         colour = _procedural_sky(tree, light, environment)
         background.inputs["Strength"].default_value = light.sky_strength
@@ -275,9 +295,11 @@ def _add_sun(scene, light: Light):
 
 def _to_sun(light: Light) -> tuple[float, float, float]:
     """Unit vector from the scene towards the sun (z up)."""
-    return (math.cos(light.sun_elevation_rad) * math.cos(light.sun_azimuth_rad),
-            math.cos(light.sun_elevation_rad) * math.sin(light.sun_azimuth_rad),
-            math.sin(light.sun_elevation_rad))
+    return (
+        math.cos(light.sun_elevation_rad) * math.cos(light.sun_azimuth_rad),
+        math.cos(light.sun_elevation_rad) * math.sin(light.sun_azimuth_rad),
+        math.sin(light.sun_elevation_rad),
+    )
 
 
 def _mix_shader(tree, factor, first, second):
@@ -317,8 +339,12 @@ def _surface_material(material: Material) -> bpy.types.Material:
 
 
 #: What a pattern blends in where it shows: (colour, or None for the base colour darkened; roughness added).
-PATTERN_LOOKS = {"noise": (None, 0.1), "wear": ((0.30, 0.30, 0.29), 0.3), "grain": (None, 0.05),
-                 "rust": ((0.23, 0.08, 0.03), 0.45)}
+PATTERN_LOOKS = {
+    "noise": (None, 0.1),
+    "wear": ((0.30, 0.30, 0.29), 0.3),
+    "grain": (None, 0.05),
+    "rust": ((0.23, 0.08, 0.03), 0.45),
+}
 
 
 def _add_pattern(tree, bsdf, material: Material) -> None:
@@ -465,13 +491,16 @@ def _virtual_source_material(ior: float) -> bpy.types.Material:
     mirror.inputs["Roughness"].default_value = 0.0
     for lobe in (refraction, mirror):  # white: a bounce must not scale the id the ray carries
         lobe.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
-    interface = _mix_shader(tree, mostly_reflected.outputs["Value"], refraction.outputs["BSDF"],
-                            mirror.outputs["BSDF"])
+    interface = _mix_shader(tree, mostly_reflected.outputs["Value"], refraction.outputs["BSDF"], mirror.outputs["BSDF"])
     closing = tree.nodes.new("ShaderNodeAttribute")
     closing.attribute_type = "GEOMETRY"
     closing.attribute_name = CLOSING_ATTRIBUTE
-    water = _mix_shader(tree, closing.outputs["Fac"], interface.outputs["Shader"],
-                        tree.nodes.new("ShaderNodeBsdfTransparent").outputs["BSDF"])
+    water = _mix_shader(
+        tree,
+        closing.outputs["Fac"],
+        interface.outputs["Shader"],
+        tree.nodes.new("ShaderNodeBsdfTransparent").outputs["BSDF"],
+    )
     is_water = tree.nodes.new("ShaderNodeMath")
     is_water.operation = "COMPARE"
     is_water.inputs[1].default_value = float(INTERFACE_ID)
@@ -559,8 +588,11 @@ def _wave_scale_for_height(scene, obj, height_m: float) -> float:
 def _add_floor(scene, depth_m: float, size_m: float, colour) -> None:
     half = size_m / 2 - 0.01
     mesh = bpy.data.meshes.new("floor")
-    mesh.from_pydata([(-half, -half, -depth_m), (half, -half, -depth_m), (half, half, -depth_m),
-                      (-half, half, -depth_m)], [], [(0, 1, 2, 3)])
+    mesh.from_pydata(
+        [(-half, -half, -depth_m), (half, -half, -depth_m), (half, half, -depth_m), (-half, half, -depth_m)],
+        [],
+        [(0, 1, 2, 3)],
+    )
     mat = bpy.data.materials.new("floor_sand")
     tree = _node_tree(mat)
     bsdf = _principled(tree, Material("sand", tuple(colour), roughness=0.9))

@@ -55,6 +55,7 @@ def select_device(kind: str) -> str:
                     device.use = device.type == backend
                 return backend
     if kind == "gpu":
-        raise AquaSimError(f"--device gpu: Blender sees no {'/'.join(GPU_BACKENDS)} device here; "
-                           "use --device cpu or --device auto")
+        raise AquaSimError(
+            f"--device gpu: Blender sees no {'/'.join(GPU_BACKENDS)} device here; use --device cpu or --device auto"
+        )
     return "CPU"

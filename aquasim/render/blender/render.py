@@ -43,8 +43,9 @@ def blender_version() -> str:
     return bpy.app.version_string
 
 
-def _configure_cycles(scene, settings: RenderSettings, samples: int, denoise: bool, max_bounces: int,
-                      device: str = "CPU") -> None:
+def _configure_cycles(
+    scene, settings: RenderSettings, samples: int, denoise: bool, max_bounces: int, device: str = "CPU"
+) -> None:
     """The settings of one render, all set before every render so no state carries over (the limits and
     samples left alone, such as diffuse_bounces, keep Blender's factory values: `factory_settings` needs no more)."""
     scene.render.engine = "CYCLES"
@@ -71,16 +72,21 @@ def factory_settings(settings: RenderSettings) -> RenderSettings:
     cycles = bpy.types.Scene.bl_rna.properties["cycles"].fixed_type.properties
     render = bpy.types.RenderSettings.bl_rna.properties
     return replace(
-        settings, samples=cycles["samples"].default,
+        settings,
+        samples=cycles["samples"].default,
         adaptive_threshold=cycles["adaptive_threshold"].default if cycles["use_adaptive_sampling"].default else 0.0,
-        denoise=cycles["use_denoising"].default, denoise_quality=cycles["denoising_quality"].default.lower(),
-        denoise_prefilter=cycles["denoising_prefilter"].default.lower(), max_bounces=cycles["max_bounces"].default,
+        denoise=cycles["use_denoising"].default,
+        denoise_quality=cycles["denoising_quality"].default.lower(),
+        denoise_prefilter=cycles["denoising_prefilter"].default.lower(),
+        max_bounces=cycles["max_bounces"].default,
         glossy_bounces=cycles["glossy_bounces"].default,
-        transmission_bounces=cycles["transmission_bounces"].default, volume_bounces=cycles["volume_bounces"].default,
+        transmission_bounces=cycles["transmission_bounces"].default,
+        volume_bounces=cycles["volume_bounces"].default,
         transparent_bounces=cycles["transparent_max_bounces"].default,
         caustics_reflective=cycles["caustics_reflective"].default,
         caustics_refractive=cycles["caustics_refractive"].default,
-        persistent_data=render["use_persistent_data"].default)
+        persistent_data=render["use_persistent_data"].default,
+    )
 
 
 def _configure_common(built: BuiltScene, seed: int, region: tuple[int, int, int, int] | None) -> None:
@@ -128,7 +134,7 @@ def use_views(built: BuiltScene, cameras: tuple[int, ...]) -> None:
 def _view_suffix(camera_name: str) -> str:
     if not camera_name.startswith(CAMERA_BASE_NAME):
         raise ValueError(f"camera {camera_name!r}: a rig camera's name is {CAMERA_BASE_NAME!r} and its index")
-    return camera_name[len(CAMERA_BASE_NAME):]
+    return camera_name[len(CAMERA_BASE_NAME) :]
 
 
 def _render_stills(built: BuiltScene, cameras: tuple[int, ...], base: Path, kind: str) -> list[Path]:
@@ -160,8 +166,9 @@ def configure_colour_render(built: BuiltScene, seed: int, region: tuple[int, int
     _configure_common(built, seed, region)
     _enable_ground_truth_passes(scene.view_layers[0], False)
     if settings.engine == "cycles":
-        _configure_cycles(scene, settings, settings.samples, settings.denoise, settings.max_bounces,
-                          built.compute_device)
+        _configure_cycles(
+            scene, settings, settings.samples, settings.denoise, settings.max_bounces, built.compute_device
+        )
     else:
         scene.render.engine = "BLENDER_EEVEE"
         scene.eevee.taa_render_samples = settings.samples
@@ -198,9 +205,16 @@ def auto_expose(built: BuiltScene, limit_ev: float, seed: int, log_path: Path) -
     return luminance
 
 
-def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path: Path,
-                ground_truth: bool = True, virtual_source: bool = False,
-                region: tuple[int, int, int, int] | None = None) -> dict[str, np.ndarray]:
+def render_view(
+    built: BuiltScene,
+    camera: int,
+    frame: int,
+    seed: int,
+    log_path: Path,
+    ground_truth: bool = True,
+    virtual_source: bool = False,
+    region: tuple[int, int, int, int] | None = None,
+) -> dict[str, np.ndarray]:
     """{'rgb': uint8 (H,W,3), 'depth': (H,W), 'vector': (H,W,4), 'object_index': (H,W)} of one view,
     plus 'virtual_source' (H,W): the id each pixel's reflected or refracted ray reaches, when asked for.
 
@@ -210,15 +224,23 @@ def render_view(built: BuiltScene, camera: int, frame: int, seed: int, log_path:
     return render_views(built, (camera,), frame, seed, log_path, ground_truth, virtual_source, region)[0]
 
 
-def render_stereo(built: BuiltScene, frame: int, seed: int, log_path: Path, ground_truth: bool = True,
-                  virtual_source: bool = False) -> list[dict[str, np.ndarray]]:
+def render_stereo(
+    built: BuiltScene, frame: int, seed: int, log_path: Path, ground_truth: bool = True, virtual_source: bool = False
+) -> list[dict[str, np.ndarray]]:
     """render_view's arrays for both cameras of the rig, from one multiview render per pass."""
     return render_views(built, (0, 1), frame, seed, log_path, ground_truth, virtual_source)
 
 
-def render_views(built: BuiltScene, cameras: tuple[int, ...], frame: int, seed: int, log_path: Path,
-                 ground_truth: bool = True, virtual_source: bool = False,
-                 region: tuple[int, int, int, int] | None = None) -> list[dict[str, np.ndarray]]:
+def render_views(
+    built: BuiltScene,
+    cameras: tuple[int, ...],
+    frame: int,
+    seed: int,
+    log_path: Path,
+    ground_truth: bool = True,
+    virtual_source: bool = False,
+    region: tuple[int, int, int, int] | None = None,
+) -> list[dict[str, np.ndarray]]:
     """render_view's arrays for each of the cameras, in their order."""
     scene, settings = built.scene, built.settings
     use_views(built, cameras)
@@ -243,8 +265,11 @@ def render_views(built: BuiltScene, cameras: tuple[int, ...], frame: int, seed: 
         for out, exr in zip(outs, exrs):
             channels = read_exr(exr)
             passes = {name: np.stack([channels[c] for c in names], axis=-1) for name, names in PASS_CHANNELS.items()}
-            out |= {"depth": passes["depth"][..., 0], "vector": passes["vector"],
-                    "object_index": passes["object_index"][..., 0]}
+            out |= {
+                "depth": passes["depth"][..., 0],
+                "vector": passes["vector"],
+                "object_index": passes["object_index"][..., 0],
+            }
         if virtual_source:
             for out, source in zip(outs, _render_virtual_source(built, cameras, Path(scratch) / "source")):
                 out["virtual_source"] = source

@@ -16,10 +16,10 @@ same bytes and a test can hold the committed files to this code.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Callable
 
 import numpy as np
 import trimesh
@@ -47,54 +47,86 @@ class Design:
     smooth: bool = True  # curved parts dominate: shade smooth (sharp edges kept by angle)
 
 
-DESIGNS = MappingProxyType({
-    "kayak": Design(boats.kayak, "floating", "sit-in sea kayak with cockpit, deck lines and a paddle", ("hull",)),
-    "canoe": Design(boats.canoe, "floating", "open canoe with raised stems and three thwarts", ("hull",)),
-    "rowboat": Design(boats.rowboat, "floating", "wooden-seated dinghy with a transom and two oars", ("hull",)),
-    "paddleboard": Design(boats.paddleboard, "floating", "stand-up paddleboard with deck pad and paddle", ("board",)),
-    "raft": Design(boats.raft, "floating", "inflatable raft: tube ring, floor, two thwart tubes, lifeline", ("tube",)),
-    "surfboard": Design(boats.surfboard, "floating", "pointed shortboard with stringer and three fins",
-                        ("board", "stripe")),
-    "jet_ski": Design(boats.jet_ski, "floating", "sit-down personal watercraft with seat and handlebar", ("body",)),
-    "sailboat": Design(boats.sailboat, "floating", "7.5 m sloop: fin keel, cabin, mast, mainsail and jib"),
-    "fishing_boat": Design(boats.fishing_boat, "floating", "small trawler with wheelhouse, mast, net drum, gantry",
-                           ("hull", "gear")),
-    "beach_ball": Design(buoys.beach_ball, "floating", "inflatable ball of six coloured gores",
-                         ("red", "blue", "yellow", "green")),
-    "dock": Design(structures.dock, "above", "wooden pier on piles reaching to the bottom, with a ladder", smooth=False),
-    "buoy": Design(buoys.buoy, "floating", "red lateral buoy: float, tripod tower, can topmark, lamp"),
-    "water_skier": Design(life.water_skier, "floating", "skier on two skis leaning back on a tow handle",
-                          ("life_vest", "ski")),
-    "seaplane": Design(boats.seaplane, "floating", "high-wing floatplane on two floats", ("accent",)),
-    "diver": Design(life.diver, "below", "scuba diver swimming level, tank on the back, fins", ("tank", "fins")),
-    "lifebuoy": Design(buoys.lifebuoy, "floating", "red and white ring buoy with a grab line"),
-    "water_bike": Design(boats.water_bike, "floating", "pedal water bike: a bicycle frame on two pontoons",
-                         ("pontoons",)),
-    "windsurfer": Design(life.windsurfer, "floating", "sailor on a board holding the boom of a raked sail",
-                         ("sail", "harness")),
-    "floating_platform": Design(structures.floating_platform, "floating",
-                                "4 m swim platform on four drums, with a ladder",
-                                ("drums",), smooth=False),
-    "floating_restaurant": Design(structures.floating_restaurant, "floating",
-                                  "barge with a glazed dining house, pitched roof, rails and terrace",
-                                  ("walls", "umbrella"), smooth=False),
-    "speedboat": Design(boats.speedboat, "floating", "deep-V open speedboat with windscreen, stripe and outboard",
-                        ("stripe",)),
-    "motorboat": Design(boats.motorboat, "floating", "small cuddy-cabin motorboat with canopy and outboard",
-                        ("cabin", "canopy")),
-    "submarine": Design(boats.submarine, "below", "small tourist submarine with sail, viewports, cross fins", ("hull",)),
-    "yacht": Design(boats.yacht, "floating", "16 m motor yacht with deckhouse, flybridge and bow rail",
-                    ("boot_stripe",)),
-    "pedal_boat": Design(boats.pedal_boat, "floating", "swan pedal boat with a bench seat", ("seat",)),
-    "anchor": Design(seafloor.anchor, "floor", "stocked anchor with folded stock and chain, lying on the bottom"),
-    "lighthouse": Design(structures.lighthouse, "above", "banded lighthouse with gallery and lantern on a rock"),
-    "crab_trap": Design(seafloor.crab_trap, "floor", "wire crab pot with bait box and bridle", ("wire_mesh",),
-                        smooth=False),
-    "oyster_bed": Design(seafloor.oyster_bed, "floor", "clumps of oysters on a low bed of shell hash"),
-    "coral_reef": Design(seafloor.coral_reef, "floor", "reef patch: brain, staghorn, table and fan corals, sponges",
-                         ("staghorn", "sea_fan", "tube_sponge")),
-    "seagull": Design(life.seagull, "flying", "gliding gull, grey wings with black tips"),
-})
+DESIGNS = MappingProxyType(
+    {
+        "kayak": Design(boats.kayak, "floating", "sit-in sea kayak with cockpit, deck lines and a paddle", ("hull",)),
+        "canoe": Design(boats.canoe, "floating", "open canoe with raised stems and three thwarts", ("hull",)),
+        "rowboat": Design(boats.rowboat, "floating", "wooden-seated dinghy with a transom and two oars", ("hull",)),
+        "paddleboard": Design(
+            boats.paddleboard, "floating", "stand-up paddleboard with deck pad and paddle", ("board",)
+        ),
+        "raft": Design(
+            boats.raft, "floating", "inflatable raft: tube ring, floor, two thwart tubes, lifeline", ("tube",)
+        ),
+        "surfboard": Design(
+            boats.surfboard, "floating", "pointed shortboard with stringer and three fins", ("board", "stripe")
+        ),
+        "jet_ski": Design(boats.jet_ski, "floating", "sit-down personal watercraft with seat and handlebar", ("body",)),
+        "sailboat": Design(boats.sailboat, "floating", "7.5 m sloop: fin keel, cabin, mast, mainsail and jib"),
+        "fishing_boat": Design(
+            boats.fishing_boat, "floating", "small trawler with wheelhouse, mast, net drum, gantry", ("hull", "gear")
+        ),
+        "beach_ball": Design(
+            buoys.beach_ball, "floating", "inflatable ball of six coloured gores", ("red", "blue", "yellow", "green")
+        ),
+        "dock": Design(
+            structures.dock, "above", "wooden pier on piles reaching to the bottom, with a ladder", smooth=False
+        ),
+        "buoy": Design(buoys.buoy, "floating", "red lateral buoy: float, tripod tower, can topmark, lamp"),
+        "water_skier": Design(
+            life.water_skier, "floating", "skier on two skis leaning back on a tow handle", ("life_vest", "ski")
+        ),
+        "seaplane": Design(boats.seaplane, "floating", "high-wing floatplane on two floats", ("accent",)),
+        "diver": Design(life.diver, "below", "scuba diver swimming level, tank on the back, fins", ("tank", "fins")),
+        "lifebuoy": Design(buoys.lifebuoy, "floating", "red and white ring buoy with a grab line"),
+        "water_bike": Design(
+            boats.water_bike, "floating", "pedal water bike: a bicycle frame on two pontoons", ("pontoons",)
+        ),
+        "windsurfer": Design(
+            life.windsurfer, "floating", "sailor on a board holding the boom of a raked sail", ("sail", "harness")
+        ),
+        "floating_platform": Design(
+            structures.floating_platform,
+            "floating",
+            "4 m swim platform on four drums, with a ladder",
+            ("drums",),
+            smooth=False,
+        ),
+        "floating_restaurant": Design(
+            structures.floating_restaurant,
+            "floating",
+            "barge with a glazed dining house, pitched roof, rails and terrace",
+            ("walls", "umbrella"),
+            smooth=False,
+        ),
+        "speedboat": Design(
+            boats.speedboat, "floating", "deep-V open speedboat with windscreen, stripe and outboard", ("stripe",)
+        ),
+        "motorboat": Design(
+            boats.motorboat, "floating", "small cuddy-cabin motorboat with canopy and outboard", ("cabin", "canopy")
+        ),
+        "submarine": Design(
+            boats.submarine, "below", "small tourist submarine with sail, viewports, cross fins", ("hull",)
+        ),
+        "yacht": Design(
+            boats.yacht, "floating", "16 m motor yacht with deckhouse, flybridge and bow rail", ("boot_stripe",)
+        ),
+        "pedal_boat": Design(boats.pedal_boat, "floating", "swan pedal boat with a bench seat", ("seat",)),
+        "anchor": Design(seafloor.anchor, "floor", "stocked anchor with folded stock and chain, lying on the bottom"),
+        "lighthouse": Design(structures.lighthouse, "above", "banded lighthouse with gallery and lantern on a rock"),
+        "crab_trap": Design(
+            seafloor.crab_trap, "floor", "wire crab pot with bait box and bridle", ("wire_mesh",), smooth=False
+        ),
+        "oyster_bed": Design(seafloor.oyster_bed, "floor", "clumps of oysters on a low bed of shell hash"),
+        "coral_reef": Design(
+            seafloor.coral_reef,
+            "floor",
+            "reef patch: brain, staghorn, table and fan corals, sponges",
+            ("staghorn", "sea_fan", "tube_sponge"),
+        ),
+        "seagull": Design(life.seagull, "flying", "gliding gull, grey wings with black tips"),
+    }
+)
 
 
 def build_parts(category: str) -> list[tuple[trimesh.Trimesh, Material]]:
@@ -108,8 +140,7 @@ def build_parts(category: str) -> list[tuple[trimesh.Trimesh, Material]]:
     low, high = vertices.min(axis=0), vertices.max(axis=0)
     shift = {"floor": (0.0, 0.0, -low[2]), "below": -(low + high) / 2, "flying": -(low + high) / 2}
     offset = np.asarray(shift.get(design.medium, (0.0, 0.0, 0.0)), float)
-    return [(trimesh.Trimesh(mesh.vertices + offset, mesh.faces, process=False), material)
-            for mesh, material in merged]
+    return [(trimesh.Trimesh(mesh.vertices + offset, mesh.faces, process=False), material) for mesh, material in merged]
 
 
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # glTF is y up: (x, y, z) -> (x, z, -y)
@@ -120,9 +151,14 @@ def glb_bytes(parts: list[tuple[trimesh.Trimesh, Material]]) -> bytes:
     scene = trimesh.Scene()
     for index, (part, material) in enumerate(parts):
         mesh = trimesh.Trimesh(part.vertices @ Z_UP_TO_Y_UP.T, part.faces, process=False)
-        mesh.visual = trimesh.visual.TextureVisuals(material=PBRMaterial(
-            name=material.name, baseColorFactor=(*material.base_color, 1.0), roughnessFactor=material.roughness,
-            metallicFactor=material.metallic))
+        mesh.visual = trimesh.visual.TextureVisuals(
+            material=PBRMaterial(
+                name=material.name,
+                baseColorFactor=(*material.base_color, 1.0),
+                roughnessFactor=material.roughness,
+                metallicFactor=material.metallic,
+            )
+        )
         name = f"{index:02d}_{material.name}"  # the loader reads nodes sorted by name: build order
         scene.add_geometry(mesh, geom_name=name, node_name=name)
     return scene.export(file_type="glb")
@@ -140,13 +176,22 @@ def _toml_value(value) -> str:
 
 def index_text(sizes: dict[str, tuple[float, float, float]]) -> str:
     """assets/index.toml: per category its file, size, typical medium, description, paint and shading."""
-    lines = ["# The object catalogue, written by `python -m aquasim.scene.catalogue`"
-             " (edit aquasim/scene/catalogue/, not this file).",
-             "# size_m: extent along x (length, bow forward), y (beam) and z (height) in metres.",
-             "# medium: where it typically is; paint: materials recoloured per instance; smooth: shade smooth.", ""]
+    lines = [
+        "# The object catalogue, written by `python -m aquasim.scene.catalogue`"
+        " (edit aquasim/scene/catalogue/, not this file).",
+        "# size_m: extent along x (length, bow forward), y (beam) and z (height) in metres.",
+        "# medium: where it typically is; paint: materials recoloured per instance; smooth: shade smooth.",
+        "",
+    ]
     for category, design in DESIGNS.items():
-        fields = {"file": category + ".glb", "size_m": sizes[category], "medium": design.medium,
-                  "description": design.description, "paint": design.paint, "smooth": design.smooth}
+        fields = {
+            "file": category + ".glb",
+            "size_m": sizes[category],
+            "medium": design.medium,
+            "description": design.description,
+            "paint": design.paint,
+            "smooth": design.smooth,
+        }
         lines += [f"[{category}]"] + [f"{key} = {_toml_value(value)}" for key, value in fields.items()] + [""]
     return "\n".join(lines)
 
@@ -180,6 +225,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.command == "sheet":
         # Imported here: the loader reads the index at import, which a first build has yet to write.
         from aquasim.scene.catalogue.sheet import write_contact_sheet
+
         write_contact_sheet(args.assets, args.out)
         print(f"wrote {args.out}")
         return

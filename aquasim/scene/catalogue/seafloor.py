@@ -26,17 +26,28 @@ from aquasim.scene.catalogue.shapes import (
 
 def anchor() -> Parts:
     iron = mat("anchor_iron", "#2c2e30", 0.6, 0.7)
-    parts: Parts = [(rod((0.05, 0, 0.05), (1.32, 0, 0.05), 0.05, 10), iron), (ball(0.075, (0, 0, 0.075)), iron),
-                    (moved(tc.torus(major_radius=0.11, minor_radius=0.025, major_sections=16, minor_sections=6),
-                           at((1.45, 0, 0.025))), iron)]
+    parts: Parts = [
+        (rod((0.05, 0, 0.05), (1.32, 0, 0.05), 0.05, 10), iron),
+        (ball(0.075, (0, 0, 0.075)), iron),
+        (
+            moved(
+                tc.torus(major_radius=0.11, minor_radius=0.025, major_sections=16, minor_sections=6),
+                at((1.45, 0, 0.025)),
+            ),
+            iron,
+        ),
+    ]
     for side in (-1, 1):
         crown = arc((0.62, 0, 0.045), 0.62, 180, 180 - side * 65, 10)
         parts.append((tube(crown, 0.045, 8), iron))
         tangent = (crown[-1] - crown[-2]) / np.linalg.norm(crown[-1] - crown[-2])
         normal = np.array([-tangent[1], tangent[0], 0.0])
         end = crown[-1, :2]
-        outline = [end + tangent[:2] * 0.2, end - tangent[:2] * 0.12 + normal[:2] * 0.14,
-                   end - tangent[:2] * 0.12 - normal[:2] * 0.14]
+        outline = [
+            end + tangent[:2] * 0.2,
+            end - tangent[:2] * 0.12 + normal[:2] * 0.14,
+            end - tangent[:2] * 0.12 - normal[:2] * 0.14,
+        ]
         parts.append((frustum(outline, outline, 0.0, 0.04), iron))
     parts += [(rod((0.55, 0.13, 0.035), (1.45, 0.13, 0.035), 0.035, 8), iron)]
     parts += [(ball(0.05, (x, 0.13, 0.05), count=(6, 8)), iron) for x in (0.55, 1.45)]
@@ -71,11 +82,18 @@ def crab_trap() -> Parts:
     edges += [box((0.025, sy + 0.02, 0.025), (x, 0, z)) for x in (-sx / 2, sx / 2) for z in (0.0125, sz)]
     edges += [box((0.025, 0.025, sz), (x, y, sz / 2)) for x in (-sx / 2, sx / 2) for y in (-sy / 2, sy / 2)]
     bridle = [rod((x, y, sz), (0, 0, sz + 0.3), 0.008, 4) for x in (-sx / 2, sx / 2) for y in (-sy / 2, sy / 2)]
-    ring = moved(tc.torus(major_radius=0.04, minor_radius=0.008, major_sections=10, minor_sections=4),
-                 turn(90, (1, 0, 0)), at((0, 0, sz + 0.33)))
+    ring = moved(
+        tc.torus(major_radius=0.04, minor_radius=0.008, major_sections=10, minor_sections=4),
+        turn(90, (1, 0, 0)),
+        at((0, 0, sz + 0.33)),
+    )
     bait = box((0.14, 0.14, 0.14), (0, 0, 0.09))
-    return ([(b, wire) for b in bars] + [(e, frame) for e in edges] + [(b, ROPE) for b in bridle]
-            + [(ring, frame), (bait, mat("bait_box", "#d8d8d0", 0.6))])
+    return (
+        [(b, wire) for b in bars]
+        + [(e, frame) for e in edges]
+        + [(b, ROPE) for b in bridle]
+        + [(ring, frame), (bait, mat("bait_box", "#d8d8d0", 0.6))]
+    )
 
 
 def oyster_bed() -> Parts:
@@ -83,8 +101,11 @@ def oyster_bed() -> Parts:
     angle = np.sort(rng.uniform(0, 2 * np.pi, 14))
     outline = np.column_stack([0.7 * np.cos(angle), 0.5 * np.sin(angle)]) * rng.uniform(0.85, 1.0, (14, 1))
     mound = frustum(outline, outline * 0.85, 0.0, 0.04)
-    shells = [mat("shell_grey", "#8c8a80", 0.9), mat("shell_brown", "#80705a", 0.9),
-              mat("shell_light", "#bab2a2", 0.85)]
+    shells = [
+        mat("shell_grey", "#8c8a80", 0.9),
+        mat("shell_brown", "#80705a", 0.9),
+        mat("shell_light", "#bab2a2", 0.85),
+    ]
     parts: Parts = [(mound, mat("shell_hash", "#6a6252", 0.95))]
     clumps = rng.uniform(-1, 1, (7, 2)) * (0.45, 0.3)
     for k in range(48):  # oysters grow in clumps, leaning on each other
@@ -123,12 +144,17 @@ def coral_reef() -> Parts:
     table = mat("table_coral", "#8a9a5a", 0.8)
     parts += [(disc(0.06, 0.3, 0.7, (0.7, 0.35), 8), table), (disc(0.45, 0.68, 0.73, (0.7, 0.35), 16), table)]
     around = np.linspace(0, 2 * np.pi, 14, endpoint=False)
-    fan_plate = plate(np.column_stack([0.35 * np.cos(around), 0.62 + 0.3 * np.sin(around)]), 0.02,
-                      at((-0.1, -0.45, 0)) @ turn(-55, (0, 0, 1)))
+    fan_plate = plate(
+        np.column_stack([0.35 * np.cos(around), 0.62 + 0.3 * np.sin(around)]),
+        0.02,
+        at((-0.1, -0.45, 0)) @ turn(-55, (0, 0, 1)),
+    )
     fan_plate.apply_translation((0, 0, -0.08))
     sea_fan = mat("sea_fan", "#9a3c9a", 0.8)
     parts += [(fan_plate, sea_fan), (rod((-0.1, -0.45, 0.1), (-0.1, -0.45, 0.3), 0.025, 6), sea_fan)]
     sponge = mat("tube_sponge", "#e8c830", 0.8)
-    parts += [(disc(r, 0.25, 0.25 + h, (x, y), 10), sponge)
-              for x, y, r, h in ((0.95, -0.2, 0.07, 0.45), (1.05, -0.05, 0.055, 0.32), (0.85, -0.02, 0.06, 0.38))]
+    parts += [
+        (disc(r, 0.25, 0.25 + h, (x, y), 10), sponge)
+        for x, y, r, h in ((0.95, -0.2, 0.07, 0.45), (1.05, -0.05, 0.055, 0.32), (0.85, -0.02, 0.06, 0.38))
+    ]
     return parts

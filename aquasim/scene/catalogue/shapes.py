@@ -21,7 +21,7 @@ Parts = list[tuple[trimesh.Trimesh, Material]]
 
 def srgb(hex_colour: str) -> tuple[float, float, float]:
     """A colour picked in sRGB (as on a screen), as the linear RGB that materials hold."""
-    encoded = np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)]) / 255.0
+    encoded = np.array([int(hex_colour[i : i + 2], 16) for i in (1, 3, 5)]) / 255.0
     linear = np.where(encoded <= 0.04045, encoded / 12.92, ((encoded + 0.055) / 1.055) ** 2.4)
     return tuple(round(float(c), 4) for c in linear)
 
@@ -134,8 +134,9 @@ def plate(outline, thickness: float, transform=None) -> trimesh.Trimesh:
     """A flat convex plate: outline (u, v) points in the x-z plane, thickness along y, then transformed."""
     outline = np.asarray(outline, float)
     half = thickness / 2
-    points = np.concatenate([np.column_stack([outline[:, 0], np.full(len(outline), y), outline[:, 1]])
-                             for y in (-half, half)])
+    points = np.concatenate(
+        [np.column_stack([outline[:, 0], np.full(len(outline), y), outline[:, 1]]) for y in (-half, half)]
+    )
     mesh = trimesh.convex.convex_hull(points)
     return mesh if transform is None else moved(mesh, transform)
 
@@ -150,15 +151,26 @@ def hull_of(points) -> trimesh.Trimesh:
 def frustum(bottom_xy, top_xy, z0: float, z1: float) -> trimesh.Trimesh:
     """The convex solid between a bottom outline at z0 and a top outline at z1 (deckhouses, roofs)."""
     bottom, top = np.asarray(bottom_xy, float), np.asarray(top_xy, float)
-    return hull_of(np.concatenate([np.column_stack([bottom, np.full(len(bottom), z0)]),
-                                   np.column_stack([top, np.full(len(top), z1)])]))
+    return hull_of(
+        np.concatenate(
+            [np.column_stack([bottom, np.full(len(bottom), z0)]), np.column_stack([top, np.full(len(top), z1)])]
+        )
+    )
 
 
 def rect(length: float, width: float, x: float = 0.0, chamfer: float = 0.0) -> np.ndarray:
     """A rectangle's outline centred on (x, 0), its front corners cut by chamfer."""
     hl, hw = length / 2, width / 2
-    return np.array([(x - hl, -hw), (x + hl - chamfer, -hw), (x + hl, -hw + chamfer), (x + hl, hw - chamfer),
-                     (x + hl - chamfer, hw), (x - hl, hw)])
+    return np.array(
+        [
+            (x - hl, -hw),
+            (x + hl - chamfer, -hw),
+            (x + hl, -hw + chamfer),
+            (x + hl, hw - chamfer),
+            (x + hl - chamfer, hw),
+            (x - hl, hw),
+        ]
+    )
 
 
 def band(bottom_xy, top_xy, z0: float, z1: float, za: float, zb: float, grow: float = 0.02) -> trimesh.Trimesh:
@@ -180,9 +192,17 @@ def loft_faces(n_rings: int, n_points: int, closed: bool = False) -> np.ndarray:
     i = np.arange(n_points)
     j = (i + 1) % n_points
     pairs = [(k, k + 1) for k in range(n_rings - 1)] + ([(n_rings - 1, 0)] if closed else [])
-    return np.concatenate([np.concatenate([np.column_stack([index[a, i], index[a, j], index[b, j]]),
-                                           np.column_stack([index[a, i], index[b, j], index[b, i]])])
-                           for a, b in pairs])
+    return np.concatenate(
+        [
+            np.concatenate(
+                [
+                    np.column_stack([index[a, i], index[a, j], index[b, j]]),
+                    np.column_stack([index[a, i], index[b, j], index[b, i]]),
+                ]
+            )
+            for a, b in pairs
+        ]
+    )
 
 
 def fan(ring_indices, centre_index: int) -> np.ndarray:
@@ -196,8 +216,9 @@ def loft(rings) -> trimesh.Trimesh:
     n_rings, n_points = rings.shape[:2]
     vertices = np.concatenate([rings.reshape(-1, 3), rings[0].mean(axis=0)[None], rings[-1].mean(axis=0)[None]])
     last = np.arange((n_rings - 1) * n_points, n_rings * n_points)
-    faces = np.concatenate([loft_faces(n_rings, n_points), fan(np.arange(n_points), len(vertices) - 2),
-                            fan(last, len(vertices) - 1)])
+    faces = np.concatenate(
+        [loft_faces(n_rings, n_points), fan(np.arange(n_points), len(vertices) - 2), fan(last, len(vertices) - 1)]
+    )
     return clean(vertices, faces)
 
 
@@ -220,8 +241,9 @@ def tube(path, radius, sections: int = 8, closed: bool = False) -> trimesh.Trime
     normals = np.array(normals)
     binormals = np.cross(tangents, normals)
     theta = np.linspace(0.0, 2.0 * np.pi, sections, endpoint=False)
-    rings = path[:, None] + radius[:, None, None] * (np.cos(theta)[None, :, None] * normals[:, None]
-                                                    + np.sin(theta)[None, :, None] * binormals[:, None])
+    rings = path[:, None] + radius[:, None, None] * (
+        np.cos(theta)[None, :, None] * normals[:, None] + np.sin(theta)[None, :, None] * binormals[:, None]
+    )
     if not closed:
         return loft(rings)
     return clean(rings.reshape(-1, 3), loft_faces(len(path), sections, closed=True))
@@ -270,8 +292,9 @@ def section(half_beam: float, keel: float, top: float, exponent: float, n: int, 
     return y, z
 
 
-def closed_hull(length: float, table: dict, exponent: float = 2.0, crown: float = 0.0, stations: int = 14,
-                n: int = 6, levels=()) -> trimesh.Trimesh:
+def closed_hull(
+    length: float, table: dict, exponent: float = 2.0, crown: float = 0.0, stations: int = 14, n: int = 6, levels=()
+) -> trimesh.Trimesh:
     """A decked hull lofted through stations: keel, bilge and a cambered deck; pointed where beam is 0."""
     s = station_table(length, table, stations)
     rings = []
@@ -285,8 +308,9 @@ def closed_hull(length: float, table: dict, exponent: float = 2.0, crown: float 
     return loft(rings)
 
 
-def open_hull(length: float, table: dict, thickness: float, exponent: float = 2.0, stations: int = 14,
-              n: int = 6) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+def open_hull(
+    length: float, table: dict, thickness: float, exponent: float = 2.0, stations: int = 14, n: int = 6
+) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
     """An open boat's shell lofted through stations: (outside and gunwale, inside) as two meshes."""
     s = station_table(length, table, stations)
     rings = []
@@ -324,12 +348,14 @@ def open_hull(length: float, table: dict, thickness: float, exponent: float = 2.
 def split_by_height(mesh: trimesh.Trimesh, levels) -> list[trimesh.Trimesh]:
     """The mesh's faces in bands between increasing z levels (face centroid decides)."""
     level = np.searchsorted(np.asarray(levels, float), mesh.triangles_center[:, 2])
-    return [mesh.submesh([np.flatnonzero(level == k)], append=True) for k in range(len(levels) + 1)
-            if np.any(level == k)]
+    return [
+        mesh.submesh([np.flatnonzero(level == k)], append=True) for k in range(len(levels) + 1) if np.any(level == k)
+    ]
 
 
-def shaped_board(length: float, width: float, thickness: float, draft: float, nose_lift: float, tail: float,
-                 stations: int = 16) -> trimesh.Trimesh:
+def shaped_board(
+    length: float, width: float, thickness: float, draft: float, nose_lift: float, tail: float, stations: int = 16
+) -> trimesh.Trimesh:
     """A board (paddle, surf, windsurf) lofted through lens sections, pointed or round nose, cut tail."""
     u = np.linspace(-1.0, 1.0, stations)
     half = 0.5 * width * np.clip(1 - ((u - 0.1) / 1.1) ** 2, 0, None) ** 0.5 * (1 - 0.6 * np.clip(u, 0, 1) ** 3)
@@ -351,14 +377,18 @@ def person(joints: dict[str, tuple], suit: Material, top: Material, skin: Materi
     """A person from joint positions: capsule limbs, a widened torso, a head."""
     j = {k: np.asarray(v, float) for k, v in joints.items()}
     shoulders = j["shoulder_l"] - j["shoulder_r"]
-    parts: Parts = [(limb(j["pelvis"], j["neck"], 0.13, widen=1.35, side=shoulders), top),
-                    (ball(0.105, j["head"], count=(8, 10)), skin)]
+    parts: Parts = [
+        (limb(j["pelvis"], j["neck"], 0.13, widen=1.35, side=shoulders), top),
+        (ball(0.105, j["head"], count=(8, 10)), skin),
+    ]
     for side in ("l", "r"):
-        parts += [(limb(j["shoulder_" + side], j["elbow_" + side], 0.045), top),
-                  (limb(j["elbow_" + side], j["hand_" + side], 0.038), suit),
-                  (limb(j["hip_" + side], j["knee_" + side], 0.065), suit),
-                  (limb(j["knee_" + side], j["ankle_" + side], 0.05), suit),
-                  (limb(j["ankle_" + side], j["toe_" + side], 0.04), suit)]
+        parts += [
+            (limb(j["shoulder_" + side], j["elbow_" + side], 0.045), top),
+            (limb(j["elbow_" + side], j["hand_" + side], 0.038), suit),
+            (limb(j["hip_" + side], j["knee_" + side], 0.065), suit),
+            (limb(j["knee_" + side], j["ankle_" + side], 0.05), suit),
+            (limb(j["ankle_" + side], j["toe_" + side], 0.04), suit),
+        ]
     return parts
 
 

@@ -29,8 +29,14 @@ def _view(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
     return np.stack([right, np.cross(towards, right), towards])
 
 
-def _rasterise(image: np.ndarray, pixels: np.ndarray, depth: np.ndarray, height_m: np.ndarray, faces: np.ndarray,
-               colours: np.ndarray) -> None:
+def _rasterise(
+    image: np.ndarray,
+    pixels: np.ndarray,
+    depth: np.ndarray,
+    height_m: np.ndarray,
+    faces: np.ndarray,
+    colours: np.ndarray,
+) -> None:
     """Fill triangles into image with a depth buffer (larger depth = nearer), tinted where below z = 0."""
     rows, width = image.shape[:2]
     nearest = np.full((rows, width), -np.inf)
@@ -54,8 +60,9 @@ def _rasterise(image: np.ndarray, pixels: np.ndarray, depth: np.ndarray, height_
         image[top:bottom, left:right][visible & wet] = 0.55 * colour + 0.45 * WATER_BGR
 
 
-def draw_mesh(mesh: Mesh, size: int, azimuth_deg: float = 35.0, elevation_deg: float = 22.0,
-              supersample: int = 2) -> np.ndarray:
+def draw_mesh(
+    mesh: Mesh, size: int, azimuth_deg: float = 35.0, elevation_deg: float = 22.0, supersample: int = 2
+) -> np.ndarray:
     """A size x size BGR image of the mesh, scaled to fit, depth-buffered, Lambert-shaded, back faces culled."""
     full = size * supersample
     image = np.full((full, full, 3), BACKGROUND, np.uint8)
@@ -64,8 +71,9 @@ def draw_mesh(mesh: Mesh, size: int, azimuth_deg: float = 35.0, elevation_deg: f
     low, high = camera.min(axis=0), camera.max(axis=0)
     scale = 0.76 * full / max(high[0] - low[0], high[1] - low[1])
     centre = (low + high) / 2
-    pixels = np.column_stack([(camera[:, 0] - centre[0]) * scale + full / 2,
-                              0.51 * full - (camera[:, 1] - centre[1]) * scale])  # room for the labels
+    pixels = np.column_stack(
+        [(camera[:, 0] - centre[0]) * scale + full / 2, 0.51 * full - (camera[:, 1] - centre[1]) * scale]
+    )  # room for the labels
     triangles = mesh.vertices[mesh.faces]
     normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
@@ -90,7 +98,7 @@ def contact_sheet(directory: Path = ASSETS_DIR, cell: int = 150, columns: int = 
         for text, y, font_scale in ((entry.category, 13, 0.42), (size, cell - 6, 0.36)):
             cv2.putText(tile, text, (4, y), cv2.FONT_HERSHEY_SIMPLEX, font_scale, (40, 40, 40), 1, cv2.LINE_AA)
         row, column = divmod(k, columns)
-        sheet[row * cell:(row + 1) * cell, column * cell:(column + 1) * cell] = tile
+        sheet[row * cell : (row + 1) * cell, column * cell : (column + 1) * cell] = tile
     return sheet
 
 

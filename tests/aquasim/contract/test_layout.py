@@ -22,9 +22,17 @@ def test_splits_are_80_5_15_per_sequence_and_nonempty_from_three(n):
 
 
 def _manifest(tmp_path, **changes):
-    manifest = {"format": "aquasim.dataset", "version": 1, "sequences": [
-        {"id": "s", "files": {"scene": "s/scene.json"},
-         "frames": [{"index": 0, "cam0": {"rgb": "s/cam0/rgb/000000.png"}, "cam1": {"rgb": "s/x.png"}}]}]}
+    manifest = {
+        "format": "aquasim.dataset",
+        "version": 1,
+        "sequences": [
+            {
+                "id": "s",
+                "files": {"scene": "s/scene.json"},
+                "frames": [{"index": 0, "cam0": {"rgb": "s/cam0/rgb/000000.png"}, "cam1": {"rgb": "s/x.png"}}],
+            }
+        ],
+    }
     manifest.update(changes)
     (tmp_path / "manifest.json").write_text(json.dumps(manifest))
     return manifest

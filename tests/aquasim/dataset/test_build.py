@@ -36,8 +36,10 @@ def test_build_writes_a_valid_dataset_with_every_split_and_both_cameras(tiny_dat
     manifest = json.loads((root / "manifest.json").read_text())
     assert [s["id"] for s in manifest["sequences"]] == [f"harbor/seq_{k:04d}" for k in range(3)]
     assert sorted(s["split"] for s in manifest["sequences"]) == ["test", "train", "val"]
-    cameras = [json.loads((root / s["files"]["scene"]).read_text())["parameters"]["drawn"]["rig"]["camera"]
-               for s in manifest["sequences"]]
+    cameras = [
+        json.loads((root / s["files"]["scene"]).read_text())["parameters"]["drawn"]["rig"]["camera"]
+        for s in manifest["sequences"]
+    ]
     assert cameras == ["above", "below", "above"]
     assert all(s["resolution"] == [32, 18] and len(s["frames"]) == 2 for s in manifest["sequences"])
     assert manifest["generator"]["command"].startswith("aquasim dataset build --config")
@@ -47,8 +49,12 @@ def test_build_writes_a_valid_dataset_with_every_split_and_both_cameras(tiny_dat
     assert "1 worker processes" in summary  # the three 2-frame sequences fit one worker's 50 frames
     assert "2 above, 1 below" in summary and "disk used" in summary
     virtual = float(summary.split("harbor")[1].split("%")[0].split()[-1])
-    masks = [read_png(root / frame[cam]["mask"]) for seq in manifest["sequences"] for frame in seq["frames"]
-             for cam in ("cam0", "cam1")]
+    masks = [
+        read_png(root / frame[cam]["mask"])
+        for seq in manifest["sequences"]
+        for frame in seq["frames"]
+        for cam in ("cam0", "cam1")
+    ]
     assert virtual == pytest.approx(100 * sum((m == 255).sum() for m in masks) / sum(m.size for m in masks), abs=0.05)
 
 
@@ -61,8 +67,12 @@ def test_a_rerun_resumes_without_rendering_and_another_config_is_refused(tiny_da
     assert "0 rendered now, 6 already done" in rerun.stdout and "0 worker processes" in rerun.stdout
     assert dataset_files(root) == before
     other = write_tiny_config(tmp_path, seed=4)
-    one_line_error(aquasim("dataset", "build", "--config", other, "--out", root, check=False),
-                   "other parameters", "config", "--overwrite")
+    one_line_error(
+        aquasim("dataset", "build", "--config", other, "--out", root, check=False),
+        "other parameters",
+        "config",
+        "--overwrite",
+    )
     assert dataset_files(root) == before
 
 
@@ -71,8 +81,9 @@ def shard_outputs(tiny_dataset, tmp_path_factory):
     """The tiny job as two shards; shard 0 recycles its worker after every frame."""
     config = tiny_dataset[0]
     base = tmp_path_factory.mktemp("shards")
-    first = aquasim("dataset", "build", "--config", config, "--out", base / "s0", "--shard", "0/2",
-                    "--frames-per-worker", "1")
+    first = aquasim(
+        "dataset", "build", "--config", config, "--out", base / "s0", "--shard", "0/2", "--frames-per-worker", "1"
+    )
     second = aquasim("dataset", "build", "--config", config, "--out", base / "s1", "--shard", "1/2")
     return base / "s0", base / "s1", first, second
 
@@ -126,8 +137,11 @@ def test_merge_refuses_overlapping_missing_unfinished_and_foreign_shards(shard_o
 
 def _workers_of(pid: int) -> list[psutil.Process]:
     with contextlib.suppress(psutil.NoSuchProcess):
-        return [p for p in psutil.Process(pid).children(recursive=True)
-                if "aquasim.dataset.workers" in " ".join(p.cmdline())]
+        return [
+            p
+            for p in psutil.Process(pid).children(recursive=True)
+            if "aquasim.dataset.workers" in " ".join(p.cmdline())
+        ]
     return []
 
 
@@ -166,8 +180,9 @@ def _small_file_system(path, size: str, read_only: bool = False):
     """A tmpfs of the given size mounted at path (root only); skips the test where mounting is not allowed."""
     path.mkdir(parents=True, exist_ok=True)
     options = f"size={size}" + (",ro" if read_only else "")
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True,
-                             text=True)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True, text=True
+    )
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a small tmpfs here to fill it up ({mounted.stderr.strip()}); needs root")
     try:
@@ -210,9 +225,12 @@ def test_an_unwritable_output_directory_is_refused_in_one_line(tiny_dataset, tmp
         (tmp_path / "readonly").chmod(0o555)
         context = contextlib.nullcontext(tmp_path / "readonly")
     with context as readonly:
-        one_line_error(aquasim("dataset", "build", "--config", config, "--out", readonly / "out", check=False),
-                       f"--out {readonly / 'out'}: cannot write there")
-        line = one_line_error(aquasim("dataset", "build", "--config", config, "--out", readonly, check=False),
-                              str(readonly))
+        one_line_error(
+            aquasim("dataset", "build", "--config", config, "--out", readonly / "out", check=False),
+            f"--out {readonly / 'out'}: cannot write there",
+        )
+        line = one_line_error(
+            aquasim("dataset", "build", "--config", config, "--out", readonly, check=False), str(readonly)
+        )
         assert "cannot write there" in line or "could not write" in line, line
         assert not any(readonly.iterdir())

@@ -57,14 +57,16 @@ def test_plans_are_deterministic_with_distinct_seeds_that_follow_the_config_seed
 
 @pytest.mark.parametrize("per_scene", [1, 2, 3, 5])
 def test_every_split_is_non_empty_from_three_sequences_on(per_scene):
-    config = config_from_dict(BASE | {"scenes": ["harbor", "pond", "reef"], "sequences_per_scene": per_scene},
-                              "test")
+    config = config_from_dict(BASE | {"scenes": ["harbor", "pond", "reef"], "sequences_per_scene": per_scene}, "test")
     assert set(Counter(p.split for p in plan_dataset(config))) == {"train", "val", "test"}
 
 
 def test_split_ratios_set_each_splits_share_over_the_whole_job():
-    config = config_from_dict(BASE | {"scenes": ["harbor", "pond"], "sequences_per_scene": 10,
-                                      "splits": {"train": 0.5, "val": 0.3, "test": 0.2}}, "test")
+    config = config_from_dict(
+        BASE
+        | {"scenes": ["harbor", "pond"], "sequences_per_scene": 10, "splits": {"train": 0.5, "val": 0.3, "test": 0.2}},
+        "test",
+    )
     assert Counter(p.split for p in plan_dataset(config)) == {"train": 10, "val": 6, "test": 4}
     no_val = config_from_dict(BASE | {"splits": {"train": 0.8, "val": 0, "test": 0.2}}, "test")
     assert "val" not in Counter(p.split for p in plan_dataset(no_val))  # a zero share stays empty
@@ -73,8 +75,11 @@ def test_split_ratios_set_each_splits_share_over_the_whole_job():
 def test_stratified_splits_put_every_scene_and_camera_in_every_split_at_the_ratios():
     scenes = ["harbor", "open_sea", "reef", "pond", "lake_dusk"]
     table = {"train": 0.7, "val": 0.15, "test": 0.15}
-    config = config_from_dict(BASE | {"scenes": scenes, "sequences_per_scene": 14, "seed": 3,
-                                      "splits": table | {"stratify": ["camera", "scene"]}}, "test")
+    config = config_from_dict(
+        BASE
+        | {"scenes": scenes, "sequences_per_scene": 14, "seed": 3, "splits": table | {"stratify": ["camera", "scene"]}},
+        "test",
+    )
     assert config.split_stratify == ("scene", "camera")
     plans = plan_dataset(config)
     for scene in scenes:
@@ -82,19 +87,25 @@ def test_stratified_splits_put_every_scene_and_camera_in_every_split_at_the_rati
             group = [p.split for p in plans if p.scene == scene and p.camera == camera]
             assert Counter(group) == {"train": 5, "val": 1, "test": 1}
     assert len({tuple(p.split for p in plans if p.scene == scene) for scene in scenes}) > 1  # shuffled per group
-    by_scene = plan_dataset(config_from_dict(BASE | {"scenes": scenes, "sequences_per_scene": 14, "seed": 3,
-                                                     "splits": table | {"stratify": ["scene"]}}, "test"))
+    by_scene = plan_dataset(
+        config_from_dict(
+            BASE | {"scenes": scenes, "sequences_per_scene": 14, "seed": 3, "splits": table | {"stratify": ["scene"]}},
+            "test",
+        )
+    )
     for scene in scenes:  # floor(14 x 0.15) = 2
         assert Counter(p.split for p in by_scene if p.scene == scene) == {"train": 10, "val": 2, "test": 2}
-    over_job = plan_dataset(config_from_dict(BASE | {"scenes": scenes, "sequences_per_scene": 14, "seed": 3,
-                                                     "splits": table}, "test"))
+    over_job = plan_dataset(
+        config_from_dict(BASE | {"scenes": scenes, "sequences_per_scene": 14, "seed": 3, "splits": table}, "test")
+    )
     assert Counter(p.split for p in over_job) == {"train": 50, "val": 10, "test": 10}
     assert [(p.seed, p.camera) for p in over_job] == [(p.seed, p.camera) for p in plans]  # only splits change
     assert config_from_record(config.record(), "job.json") == config
     default = config_from_dict(BASE, "test")
     assert "splits" not in default.record()  # job.json of a config without [splits] reads as before the key
-    assert config_from_dict(BASE | {"splits": {"train": 0.8, "val": 0.05, "test": 0.15}}, "t").record() == \
-        default.record()
+    assert (
+        config_from_dict(BASE | {"splits": {"train": 0.8, "val": 0.05, "test": 0.15}}, "t").record() == default.record()
+    )
 
 
 def test_camera_modes():
@@ -102,14 +113,22 @@ def test_camera_modes():
         plans = plan_dataset(config_from_dict(BASE | {"scenes": ["harbor", "pond"], "camera": mode}, "test"))
         return [(p.scene, p.camera) for p in plans]
 
-    assert cameras("alternate") == [("harbor", "above"), ("harbor", "below"), ("harbor", "above"),
-                                    ("pond", "above"), ("pond", "below"), ("pond", "above")]
+    assert cameras("alternate") == [
+        ("harbor", "above"),
+        ("harbor", "below"),
+        ("harbor", "above"),
+        ("pond", "above"),
+        ("pond", "below"),
+        ("pond", "above"),
+    ]
     assert {c for _, c in cameras("below")} == {"below"}
     assert {c for _, c in cameras("scene")} == {None}  # sample_scene then uses the scene file's rig.camera
 
 
-@pytest.mark.parametrize("low,high,count,total", [(60, 120, 40, 3012), (60, 120, 40, 2400), (60, 120, 40, 4800),
-                                                  (5, 9, 7, 50), (3, 3, 4, 12)])
+@pytest.mark.parametrize(
+    "low,high,count,total",
+    [(60, 120, 40, 3012), (60, 120, 40, 2400), (60, 120, 40, 4800), (5, 9, 7, 50), (3, 3, 4, 12)],
+)
 def test_frame_counts_stay_in_range_and_add_up_to_the_total(low, high, count, total):
     for seed in range(5):
         lengths = frame_counts(low, high, count, total, seed)
@@ -154,33 +173,36 @@ def test_worker_chunks_cover_exactly_the_missing_frames():
     assert frame_chunks([3], 50) == [range(3, 4)] and frame_chunks([], 5) == []
 
 
-@pytest.mark.parametrize("change,needles", [
-    ({"sequences": 3}, ["unknown key sequences", "did you mean 'sequences_per_scene'"]),
-    ({"scenes": []}, ["scenes = []", "non-empty list"]),
-    ({"scenes": ["Harbor Bay"]}, ["scenes", "lower case"]),
-    ({"scenes": ["harbor", "harbor"]}, ["scenes", "each scene once"]),
-    ({"sequences_per_scene": 0}, ["sequences_per_scene = 0", ">= 1"]),
-    ({"frames_per_sequence": [10, 5]}, ["frames_per_sequence = [10, 5]", "low <= high"]),
-    ({"frames_per_sequence": [5, 10], "total_frames": 100}, ["total_frames = 100", "15 to 30"]),
-    ({"camera": "sideways"}, ["camera = 'sideways'", "alternate, above, below, scene"]),
-    ({"render": {"preset": "ultra"}}, ["render.preset = 'ultra'", "tiny, preview, final"]),
-    ({"render": {"resolution": "100"}}, ["render.resolution = '100'", "WIDTHxHEIGHT"]),
-    ({"render": {"samples": 0}}, ["render.samples = 0", ">= 1"]),
-    ({"render": {"engine": "povray"}}, ["render.engine = 'povray'", "cycles, eevee"]),
-    ({"render": {"sample": 4}}, ["unknown key render.sample", "did you mean 'samples'"]),
-    ({"render": {"virtual_labels": "yes"}}, ["render.virtual_labels", "true or false"]),
-    ({"render": {"device": "tpu"}}, ["render.device = 'tpu'", "auto, cpu, gpu"]),
-    ({"seed": -1}, ["seed = -1", ">= 0"]),
-    ({"splits": {"train": 0.8, "val": 0.1}}, ["splits.test missing", "train, val and test together"]),
-    ({"splits": {"train": 0.8, "val": 0.1, "test": 0.2}}, ["splits = ", "train + val + test = 1"]),
-    ({"splits": {"train": 1.2, "val": -0.1, "test": -0.1}}, ["splits.train = 1.2", "fraction from 0 to 1"]),
-    ({"splits": {"train": 0.8, "val": "a", "test": 0.1}}, ["splits.val = 'a'", "fraction from 0 to 1"]),
-    ({"splits": {"stratify": ["scene", "look"]}}, ["splits.stratify = ['scene', 'look']", "scene, camera"]),
-    ({"splits": {"stratify": "scene"}}, ["splits.stratify = 'scene'", "a list of distinct fields"]),
-    ({"camera": "scene", "splits": {"stratify": ["camera"]}}, ["splits.stratify = ['camera']", "camera = \"scene\""]),
-    ({"splits": {"validation": 0.1}}, ["unknown key splits.validation"]),
-    ({"splits": 0.8}, ["splits = 0.8", "a table"]),
-])
+@pytest.mark.parametrize(
+    "change,needles",
+    [
+        ({"sequences": 3}, ["unknown key sequences", "did you mean 'sequences_per_scene'"]),
+        ({"scenes": []}, ["scenes = []", "non-empty list"]),
+        ({"scenes": ["Harbor Bay"]}, ["scenes", "lower case"]),
+        ({"scenes": ["harbor", "harbor"]}, ["scenes", "each scene once"]),
+        ({"sequences_per_scene": 0}, ["sequences_per_scene = 0", ">= 1"]),
+        ({"frames_per_sequence": [10, 5]}, ["frames_per_sequence = [10, 5]", "low <= high"]),
+        ({"frames_per_sequence": [5, 10], "total_frames": 100}, ["total_frames = 100", "15 to 30"]),
+        ({"camera": "sideways"}, ["camera = 'sideways'", "alternate, above, below, scene"]),
+        ({"render": {"preset": "ultra"}}, ["render.preset = 'ultra'", "tiny, preview, final"]),
+        ({"render": {"resolution": "100"}}, ["render.resolution = '100'", "WIDTHxHEIGHT"]),
+        ({"render": {"samples": 0}}, ["render.samples = 0", ">= 1"]),
+        ({"render": {"engine": "povray"}}, ["render.engine = 'povray'", "cycles, eevee"]),
+        ({"render": {"sample": 4}}, ["unknown key render.sample", "did you mean 'samples'"]),
+        ({"render": {"virtual_labels": "yes"}}, ["render.virtual_labels", "true or false"]),
+        ({"render": {"device": "tpu"}}, ["render.device = 'tpu'", "auto, cpu, gpu"]),
+        ({"seed": -1}, ["seed = -1", ">= 0"]),
+        ({"splits": {"train": 0.8, "val": 0.1}}, ["splits.test missing", "train, val and test together"]),
+        ({"splits": {"train": 0.8, "val": 0.1, "test": 0.2}}, ["splits = ", "train + val + test = 1"]),
+        ({"splits": {"train": 1.2, "val": -0.1, "test": -0.1}}, ["splits.train = 1.2", "fraction from 0 to 1"]),
+        ({"splits": {"train": 0.8, "val": "a", "test": 0.1}}, ["splits.val = 'a'", "fraction from 0 to 1"]),
+        ({"splits": {"stratify": ["scene", "look"]}}, ["splits.stratify = ['scene', 'look']", "scene, camera"]),
+        ({"splits": {"stratify": "scene"}}, ["splits.stratify = 'scene'", "a list of distinct fields"]),
+        ({"camera": "scene", "splits": {"stratify": ["camera"]}}, ["splits.stratify = ['camera']", 'camera = "scene"']),
+        ({"splits": {"validation": 0.1}}, ["unknown key splits.validation"]),
+        ({"splits": 0.8}, ["splits = 0.8", "a table"]),
+    ],
+)
 def test_bad_configs_name_the_file_the_key_and_what_is_allowed(change, needles):
     with pytest.raises(AquaSimError) as caught:
         config_from_dict(BASE | change, "configs/dataset/x.toml")
@@ -202,12 +224,41 @@ def test_cli_refuses_bad_configs_in_one_line(tmp_path):
     syntax = tmp_path / "syntax.toml"
     syntax.write_text("scenes = [harbor\n")
     one_line_error(aquasim("dataset", "plan", "--config", syntax, check=False), str(syntax), "not valid TOML")
-    one_line_error(aquasim("dataset", "plan", "--config", tmp_path / "nope.toml", check=False),
-                   "no such file", "default.toml", "paper.toml")
-    one_line_error(aquasim("dataset", "build", "--config", CONFIGS_DIR / "default.toml", "--out", tmp_path / "o",
-                           "--shard", "2/2", check=False), "--shard '2/2'")
-    one_line_error(aquasim("dataset", "build", "--config", CONFIGS_DIR / "default.toml", "--out", tmp_path / "o",
-                           "--workers", "3", check=False), "--workers", "--backend ray")
+    one_line_error(
+        aquasim("dataset", "plan", "--config", tmp_path / "nope.toml", check=False),
+        "no such file",
+        "default.toml",
+        "paper.toml",
+    )
+    one_line_error(
+        aquasim(
+            "dataset",
+            "build",
+            "--config",
+            CONFIGS_DIR / "default.toml",
+            "--out",
+            tmp_path / "o",
+            "--shard",
+            "2/2",
+            check=False,
+        ),
+        "--shard '2/2'",
+    )
+    one_line_error(
+        aquasim(
+            "dataset",
+            "build",
+            "--config",
+            CONFIGS_DIR / "default.toml",
+            "--out",
+            tmp_path / "o",
+            "--workers",
+            "3",
+            check=False,
+        ),
+        "--workers",
+        "--backend ray",
+    )
     assert not (tmp_path / "o").exists()
 
 
@@ -215,8 +266,9 @@ def test_missing_scenes_are_named_before_anything_is_written(tmp_path):
     config = tmp_path / "atlantis.toml"
     config.write_text(TINY_CONFIG.format(seed=1).replace('scenes = ["harbor"]', 'scenes = ["harbor", "atlantis"]'))
     out = tmp_path / "out"
-    one_line_error(aquasim("dataset", "build", "--config", config, "--out", out, check=False),
-                   "atlantis", "known: ", "harbor")
+    one_line_error(
+        aquasim("dataset", "build", "--config", config, "--out", out, check=False), "atlantis", "known: ", "harbor"
+    )
     assert not out.exists()
 
 
@@ -233,8 +285,14 @@ def test_a_job_recorded_before_a_render_setting_existed_still_resumes(tmp_path):
     config = load_dataset_config(CONFIGS_DIR / "default.toml")
     record = build_record(config, scene_digests(config), None)
     older = json.loads(json.dumps(record))
-    for name in ("glossy_bounces", "transparent_bounces", "caustics_reflective", "caustics_refractive",
-                 "persistent_data", "sun_caustics"):
+    for name in (
+        "glossy_bounces",
+        "transparent_bounces",
+        "caustics_reflective",
+        "caustics_refractive",
+        "persistent_data",
+        "sun_caustics",
+    ):
         del older["config"]["render_settings"][name]
     (tmp_path / "job.json").write_text(json.dumps(older))
     prepare_output(tmp_path, record, overwrite=False)  # no error: the same job
@@ -252,12 +310,18 @@ def _write(path, text: str):
 
 
 def test_extends_starts_from_another_config_and_replaces_only_what_the_file_gives(tmp_path):
-    _write(tmp_path / "base.toml", 'name = "base"\ndescription = "the base"\nseed = 5\nscenes = ["harbor", "reef"]\n'
-           'sequences_per_scene = 4\nframes_per_sequence = 3\n[render]\nresolution = "64x36"\nsamples = 2\n'
-           '[overrides.all.waves]\nheight_m = { log = [0.01, 0.5] }\nchoppiness = [0.2, 1.0]\n'
-           '[overrides.reef.rig]\nspeed_m_s = 0.0\n')
-    variant = _write(tmp_path / "variant.toml", 'extends = "base.toml"\nsequences_per_scene = 2\n[render]\n'
-                     'samples = 1\n[overrides.all.waves]\nheight_m = { mix = [0.02, [0.1, 0.2]] }\n')
+    _write(
+        tmp_path / "base.toml",
+        'name = "base"\ndescription = "the base"\nseed = 5\nscenes = ["harbor", "reef"]\n'
+        'sequences_per_scene = 4\nframes_per_sequence = 3\n[render]\nresolution = "64x36"\nsamples = 2\n'
+        "[overrides.all.waves]\nheight_m = { log = [0.01, 0.5] }\nchoppiness = [0.2, 1.0]\n"
+        "[overrides.reef.rig]\nspeed_m_s = 0.0\n",
+    )
+    variant = _write(
+        tmp_path / "variant.toml",
+        'extends = "base.toml"\nsequences_per_scene = 2\n[render]\n'
+        "samples = 1\n[overrides.all.waves]\nheight_m = { mix = [0.02, [0.1, 0.2]] }\n",
+    )
     config = load_dataset_config(variant)
     assert (config.name, config.description) == ("variant", "")  # a variant's identity is its own
     assert (config.seed, config.scenes, config.sequences_per_scene) == (5, ("harbor", "reef"), 2)
@@ -271,12 +335,15 @@ def test_extends_starts_from_another_config_and_replaces_only_what_the_file_give
     assert load_dataset_config(chained).sequences_per_scene == 2  # a variant of a variant
 
 
-@pytest.mark.parametrize("extends, needles", [
-    ('"nope.toml"', ["extends = 'nope.toml': no such file"]),
-    ("3", ["extends = 3 is not allowed", "(.toml)"]),
-    ('"loop.toml"', ["leads back to itself"]),
-    ('"broken.toml"', ["broken.toml (extended by", "not valid TOML"]),
-])
+@pytest.mark.parametrize(
+    "extends, needles",
+    [
+        ('"nope.toml"', ["extends = 'nope.toml': no such file"]),
+        ("3", ["extends = 3 is not allowed", "(.toml)"]),
+        ('"loop.toml"', ["leads back to itself"]),
+        ('"broken.toml"', ["broken.toml (extended by", "not valid TOML"]),
+    ],
+)
 def test_a_bad_extends_is_one_line_naming_the_file(tmp_path, extends, needles):
     _write(tmp_path / "broken.toml", "scenes = [harbor\n")
     loop = _write(tmp_path / "loop.toml", f"extends = {extends}\n")

@@ -19,8 +19,9 @@ LOOPBACK = "127.0.0.2"
 
 @pytest.fixture(scope="module")
 def ray_cluster():
-    cluster = Cluster(initialize_head=True,
-                      head_node_args={"num_cpus": 0, "include_dashboard": False, "node_ip_address": LOOPBACK})
+    cluster = Cluster(
+        initialize_head=True, head_node_args={"num_cpus": 0, "include_dashboard": False, "node_ip_address": LOOPBACK}
+    )
     for _ in range(2):  # two worker nodes of one CPU each: the two tasks run on different raylets
         cluster.add_node(num_cpus=1, node_ip_address=LOOPBACK)
     cluster.wait_for_nodes()
@@ -31,8 +32,20 @@ def ray_cluster():
 def test_ray_cluster_with_two_workers_renders_the_serial_bytes(tiny_dataset, ray_cluster, tmp_path):
     config, reference, _ = tiny_dataset
     root = tmp_path / "ray"
-    result = aquasim("dataset", "build", "--config", config, "--out", root, "--backend", "ray",
-                     "--ray-address", ray_cluster, "--ray-node-ip", LOOPBACK)
+    result = aquasim(
+        "dataset",
+        "build",
+        "--config",
+        config,
+        "--out",
+        root,
+        "--backend",
+        "ray",
+        "--ray-address",
+        ray_cluster,
+        "--ray-node-ip",
+        LOOPBACK,
+    )
     assert "sequences 3/3" in result.stderr and "frames 6/6" in result.stderr  # progress came back through Ray
     assert "3 worker processes" in result.stdout
     assert "ray: 3 sequences ran on 2 nodes" in result.stderr
@@ -42,17 +55,30 @@ def test_ray_cluster_with_two_workers_renders_the_serial_bytes(tiny_dataset, ray
 
 
 def test_an_unreachable_cluster_is_a_one_line_error(tmp_path, tiny_dataset):
-    result = aquasim("dataset", "build", "--config", tiny_dataset[0], "--out", tmp_path / "out", "--backend", "ray",
-                     "--ray-address", "not-an-address", check=False)
+    result = aquasim(
+        "dataset",
+        "build",
+        "--config",
+        tiny_dataset[0],
+        "--out",
+        tmp_path / "out",
+        "--backend",
+        "ray",
+        "--ray-address",
+        "not-an-address",
+        check=False,
+    )
     assert result.returncode == 2 and "--ray-address not-an-address" in result.stderr.strip().splitlines()[-1]
 
 
 def test_without_an_address_ray_starts_a_local_cluster(tiny_dataset, tmp_path):
     config, reference, _ = tiny_dataset
     root = tmp_path / "local"
-    result = aquasim("dataset", "build", "--config", config, "--out", root, "--backend", "ray", "--workers", "2",
-                     "--shard", "1/3")
+    result = aquasim(
+        "dataset", "build", "--config", config, "--out", root, "--backend", "ray", "--workers", "2", "--shard", "1/3"
+    )
     assert "ray: 1 sequences ran on 1 nodes" in result.stderr
     rendered = {k: v for k, v in dataset_files(root).items() if k.startswith("harbor/")}
-    assert rendered and rendered == {k: v for k, v in dataset_files(reference).items()
-                                     if k.startswith("harbor/seq_0001/")}
+    assert rendered and rendered == {
+        k: v for k, v in dataset_files(reference).items() if k.startswith("harbor/seq_0001/")
+    }

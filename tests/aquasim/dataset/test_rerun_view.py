@@ -36,21 +36,30 @@ def _table(recording, index: str, contents: str) -> pa.Table:
 
 
 def _csv(path):
-    return (np.loadtxt(path, delimiter=",", comments="#", dtype=np.int64, usecols=0),
-            np.loadtxt(path, delimiter=",", comments="#")[:, 1:])
+    return (
+        np.loadtxt(path, delimiter=",", comments="#", dtype=np.int64, usecols=0),
+        np.loadtxt(path, delimiter=",", comments="#")[:, 1:],
+    )
 
 
 def _quaternion_matrix(w, x, y, z) -> np.ndarray:
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def test_entity_paths_and_frames_per_entity(recording):
     _, entry, rec = recording
     frames = _table(rec, "frame", "/world/**")
-    entities = {frames.schema.field(name).metadata[b"rerun.entity_path"].decode() for name in frames.column_names
-                if frames.schema.field(name).metadata.get(b"rerun.kind") == b"data"}
+    entities = {
+        frames.schema.field(name).metadata[b"rerun.entity_path"].decode()
+        for name in frames.column_names
+        if frames.schema.field(name).metadata.get(b"rerun.kind") == b"data"
+    }
     cameras = {f"/world/{cam}" for cam in ("cam0", "cam1")}
     expected = {"/world", "/world/trajectory"} | cameras | {f"{c}/{layer}" for c in cameras for layer in IMAGE_LAYERS}
     assert entities == expected
@@ -133,8 +142,12 @@ def test_camera_frusta_follow_groundtruth(recording):
 
 def test_bad_input_is_one_line_and_exit_2(recording, tmp_path):
     root, _, _ = recording
-    one_line_error(aquasim("view", root, "--sequence", "harbor/seq_0099", "--out", tmp_path / "a.rrd", check=False),
-                   "--sequence", "harbor/seq_0099", "harbor/seq_0000")
+    one_line_error(
+        aquasim("view", root, "--sequence", "harbor/seq_0099", "--out", tmp_path / "a.rrd", check=False),
+        "--sequence",
+        "harbor/seq_0099",
+        "harbor/seq_0000",
+    )
     one_line_error(aquasim("view", tmp_path / "nothing", "--out", tmp_path / "a.rrd", check=False), "manifest.json")
     one_line_error(aquasim("view", root, "--out", tmp_path / "a.txt", check=False), ".rrd")
     (tmp_path / "taken.rrd").write_bytes(b"mine")

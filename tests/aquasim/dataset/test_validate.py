@@ -38,8 +38,10 @@ def _edit_manifest(root, edit):
 
 
 def _problems(root):
-    return [(p.path.relative_to(root) if p.path.is_relative_to(root) else p.path, p.message)
-            for p in validate_dataset(root).problems]
+    return [
+        (p.path.relative_to(root) if p.path.is_relative_to(root) else p.path, p.message)
+        for p in validate_dataset(root).problems
+    ]
 
 
 def _truncate(path):
@@ -97,8 +99,9 @@ def test_a_mask_with_other_values_than_0_and_255_is_named(dataset):
     real = np.argwhere(mask == 0)[0]
     mask[tuple(real)] = 128  # not virtual either: labels == 1 still matches mask == 255
     _write_png(path, mask)
-    assert _problems(dataset) == [(path.relative_to(dataset), ("holds [128]; a mask holds only 0 (real) and 255 "
-                                                             "(virtual)"))]
+    assert _problems(dataset) == [
+        (path.relative_to(dataset), ("holds [128]; a mask holds only 0 (real) and 255 (virtual)"))
+    ]
 
 
 def test_a_mask_that_disagrees_with_the_labels_is_named(dataset):
@@ -148,14 +151,19 @@ def test_a_sequence_in_two_splits_is_named(dataset):
 
 def test_an_unknown_split_is_named(dataset):
     _edit_manifest(dataset, lambda m: m["sequences"][0].update(split="holdout"))
-    assert _problems(dataset) == [(Path("manifest.json"), ("sequences[0] (harbor/seq_0000).split: 'holdout' is not "
-                                                          "one of ['train', 'val', 'test']"))]
+    assert _problems(dataset) == [
+        (
+            Path("manifest.json"),
+            ("sequences[0] (harbor/seq_0000).split: 'holdout' is not one of ['train', 'val', 'test']"),
+        )
+    ]
 
 
 def test_malformed_entries_are_named_by_the_schema_and_the_other_sequences_still_checked(dataset):
     _edit_manifest(dataset, lambda m: m["sequences"][1]["frames"][1].pop("timestamp_ns"))
-    assert _problems(dataset) == [(Path("manifest.json"), ("sequences[1] (harbor/seq_0001).frames[1]: 'timestamp_ns' "
-                                                          "is a required property"))]
+    assert _problems(dataset) == [
+        (Path("manifest.json"), ("sequences[1] (harbor/seq_0001).frames[1]: 'timestamp_ns' is a required property"))
+    ]
     _edit_manifest(dataset, lambda m: m["sequences"][1].update(frames=5))
     _truncate(dataset / FRAME0.format(layer="rgb", ext="png"))
     assert _problems(dataset) == [
@@ -166,16 +174,33 @@ def test_malformed_entries_are_named_by_the_schema_and_the_other_sequences_still
     assert (report.sequences, report.frames) == (2, 4)  # the malformed sequence is skipped, not guessed at
 
 
-@pytest.mark.parametrize("edit, message", [
-    (lambda m: m["sequences"][2].pop("id"), "sequences[2]: 'id' is a required property"),
-    (lambda m: m.pop("sequences"), "manifest: 'sequences' is a required property"),
-    (lambda m: m["sequences"][0].update(resolution=[32]), "sequences[0] (harbor/seq_0000).resolution: [32] is too short"),
-    (lambda m: m["sequences"][0]["calibration"].update(baseline_m=0), ("calibration.baseline_m: 0 is less than or "
-                                                                       "equal to the minimum of 0")),
-    (lambda m: m["sequences"][0]["frames"][0]["cam1"].pop("depth"), "frames[0].cam1: 'depth' is a required property"),
-    (lambda m: m["sequences"][0]["frames"][0].update(index=-1), "frames[0].index: -1 is less than the minimum of 0"),
-    (lambda m: m.update(classes={"0": "virtual", "1": "real"}), "classes: {'0': 'real', '1': 'virtual'} was expected"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda m: m["sequences"][2].pop("id"), "sequences[2]: 'id' is a required property"),
+        (lambda m: m.pop("sequences"), "manifest: 'sequences' is a required property"),
+        (
+            lambda m: m["sequences"][0].update(resolution=[32]),
+            "sequences[0] (harbor/seq_0000).resolution: [32] is too short",
+        ),
+        (
+            lambda m: m["sequences"][0]["calibration"].update(baseline_m=0),
+            ("calibration.baseline_m: 0 is less than or equal to the minimum of 0"),
+        ),
+        (
+            lambda m: m["sequences"][0]["frames"][0]["cam1"].pop("depth"),
+            "frames[0].cam1: 'depth' is a required property",
+        ),
+        (
+            lambda m: m["sequences"][0]["frames"][0].update(index=-1),
+            "frames[0].index: -1 is less than the minimum of 0",
+        ),
+        (
+            lambda m: m.update(classes={"0": "virtual", "1": "real"}),
+            "classes: {'0': 'real', '1': 'virtual'} was expected",
+        ),
+    ],
+)
 def test_every_structural_break_is_named_by_the_schema(dataset, edit, message):
     _edit_manifest(dataset, edit)
     ((where, found),) = _problems(dataset)
@@ -235,6 +260,7 @@ def _scene_json(edit):
         scene = json.loads(path.read_text())
         edit(scene)
         path.write_text(json.dumps(scene))
+
     return damage
 
 
@@ -247,11 +273,13 @@ def _unknown_label(root):
 
 def _virtual_labels(value_at_real, value_at_virtual):
     """Add a virtual_labels layer to cam0 frame 0, with the given ids at real and virtual pixels."""
+
     def damage(root):
         rel = FRAME0.format(layer="virtual_labels", ext="png")
         labels = read_png(root / FRAME0.format(layer="labels", ext="png"))
         write_png(root / rel, np.where(labels == 1, value_at_virtual, value_at_real).astype(np.uint16))
         _edit_manifest(root, lambda m: m["sequences"][0]["frames"][0]["cam0"].update(virtual_labels=rel))
+
     return damage
 
 
@@ -260,8 +288,9 @@ def _one_frame_fewer(root):
 
 
 def _file_named_twice(root):
-    _edit_manifest(root, lambda m: m["sequences"][0]["frames"][1]["cam1"].update(
-        rgb=m["sequences"][0]["frames"][0]["cam1"]["rgb"]))
+    _edit_manifest(
+        root, lambda m: m["sequences"][0]["frames"][1]["cam1"].update(rgb=m["sequences"][0]["frames"][0]["cam1"]["rgb"])
+    )
 
 
 def _rate(root):
@@ -270,67 +299,153 @@ def _rate(root):
 
 #: name: (damage(root), the file named, a needle of its message)
 CHECKS = {
-    "depth NaN": (lambda r: _edit_exr(r / FRAME0.format(layer="depth", ext="exr"), "depth", _set_pixel("Z", np.nan)),
-                  FRAME0.format(layer="depth", ext="exr"), "channel Z holds NaN"),
-    "negative depth": (lambda r: _edit_exr(r / FRAME0.format(layer="depth", ext="exr"), "depth",
-                                           _set_pixel("Z", -1.0)), FRAME0.format(layer="depth", ext="exr"), "depth <= 0"),
-    "depth -inf": (lambda r: _edit_exr(r / FRAME0.format(layer="depth", ext="exr"), "depth", _set_pixel("Z", -np.inf)),
-                   FRAME0.format(layer="depth", ext="exr"), "depth <= 0"),
-    "flow NaN": (lambda r: _edit_exr(r / FRAME0.format(layer="flow", ext="exr"), "flow", _set_pixel("v", np.nan)),
-                 FRAME0.format(layer="flow", ext="exr"), "channel v holds NaN"),
-    "flow inf": (lambda r: _edit_exr(r / FRAME0.format(layer="flow", ext="exr"), "flow", _set_pixel("u", np.inf)),
-                 FRAME0.format(layer="flow", ext="exr"), "channel u holds inf"),
-    "flow without v": (lambda r: _edit_exr(r / FRAME0.format(layer="flow", ext="exr"), "flow",
-                                           lambda c: c.pop("v")), FRAME0.format(layer="flow", ext="exr"),
-                       "channels ['u'], expected ['u', 'v']"),
-    "unknown label id": (_unknown_label, FRAME0.format(layer="labels", ext="png"), "instance ids [999] are not objects"),
-    "virtual_labels at a real pixel": (_virtual_labels(2, 0), FRAME0.format(layer="virtual_labels", ext="png"),
-                                       "non-zero at"),
-    "virtual_labels of an unknown object": (_virtual_labels(0, 777), FRAME0.format(layer="virtual_labels", ext="png"),
-                                            "instance ids [777] are not objects"),
-    "a file named twice": (_file_named_twice, f"{SEQ0}/cam1/rgb/000000.png",
-                           f"named by both {SEQ0} frame 0 cam1 rgb and {SEQ0} frame 1 cam1 rgb"),
+    "depth NaN": (
+        lambda r: _edit_exr(r / FRAME0.format(layer="depth", ext="exr"), "depth", _set_pixel("Z", np.nan)),
+        FRAME0.format(layer="depth", ext="exr"),
+        "channel Z holds NaN",
+    ),
+    "negative depth": (
+        lambda r: _edit_exr(r / FRAME0.format(layer="depth", ext="exr"), "depth", _set_pixel("Z", -1.0)),
+        FRAME0.format(layer="depth", ext="exr"),
+        "depth <= 0",
+    ),
+    "depth -inf": (
+        lambda r: _edit_exr(r / FRAME0.format(layer="depth", ext="exr"), "depth", _set_pixel("Z", -np.inf)),
+        FRAME0.format(layer="depth", ext="exr"),
+        "depth <= 0",
+    ),
+    "flow NaN": (
+        lambda r: _edit_exr(r / FRAME0.format(layer="flow", ext="exr"), "flow", _set_pixel("v", np.nan)),
+        FRAME0.format(layer="flow", ext="exr"),
+        "channel v holds NaN",
+    ),
+    "flow inf": (
+        lambda r: _edit_exr(r / FRAME0.format(layer="flow", ext="exr"), "flow", _set_pixel("u", np.inf)),
+        FRAME0.format(layer="flow", ext="exr"),
+        "channel u holds inf",
+    ),
+    "flow without v": (
+        lambda r: _edit_exr(r / FRAME0.format(layer="flow", ext="exr"), "flow", lambda c: c.pop("v")),
+        FRAME0.format(layer="flow", ext="exr"),
+        "channels ['u'], expected ['u', 'v']",
+    ),
+    "unknown label id": (
+        _unknown_label,
+        FRAME0.format(layer="labels", ext="png"),
+        "instance ids [999] are not objects",
+    ),
+    "virtual_labels at a real pixel": (
+        _virtual_labels(2, 0),
+        FRAME0.format(layer="virtual_labels", ext="png"),
+        "non-zero at",
+    ),
+    "virtual_labels of an unknown object": (
+        _virtual_labels(0, 777),
+        FRAME0.format(layer="virtual_labels", ext="png"),
+        "instance ids [777] are not objects",
+    ),
+    "a file named twice": (
+        _file_named_twice,
+        f"{SEQ0}/cam1/rgb/000000.png",
+        f"named by both {SEQ0} frame 0 cam1 rgb and {SEQ0} frame 1 cam1 rgb",
+    ),
     "frame counts disagree": (_one_frame_fewer, f"{SEQ0}/scene.json", "n_frames 2 differs from the manifest's 1"),
     "fps disagrees": (_scene_json(_set_key("fps", 25.0)), f"{SEQ0}/scene.json", "fps 25.0 differs"),
-    "objects without ids": (_scene_json(lambda s: s["objects"][0].pop("id")), f"{SEQ0}/scene.json",
-                            "objects is not a list"),
-    "scene.json not JSON": (lambda r: (r / SEQ0 / "scene.json").write_text("{"), f"{SEQ0}/scene.json",
-                            "cannot be parsed"),
-    "calib intrinsics": (lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam1"]["intrinsics"].__setitem__(
-        0, 30.0)), f"{SEQ0}/calib.yaml", "cam1 intrinsics [30.0,"),
-    "calib distortion": (lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam0"].update(
-        distortion_coeffs=[0.1, 0, 0, 0])), f"{SEQ0}/calib.yaml", "cam0 distortion_coeffs [0.1, 0, 0, 0] differs"),
-    "calib resolution": (lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam0"].update(
-        resolution=[64, 36])), f"{SEQ0}/calib.yaml", "cam0 resolution [64, 36] differs from the manifest's [32, 18]"),
-    "calib camera model": (lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam0"].update(
-        camera_model="omni")), f"{SEQ0}/calib.yaml", "cam0 is 'omni'/'radtan'"),
-    "calib T_cam_imu": (lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam0"]["T_cam_imu"][0].__setitem__(
-        0, float("nan"))), f"{SEQ0}/calib.yaml", "cam0 T_cam_imu is not a finite 4x4 rigid transform"),
-    "calib baseline": (lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam1"]["T_cn_cnm1"][0].__setitem__(
-        3, -0.2)), f"{SEQ0}/calib.yaml", "cam1 T_cn_cnm1 differs from the manifest's T_cam1_cam0"),
-    "calib cam1 pose": (lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam1"]["T_cam_imu"][0].__setitem__(
-        3, 0.5)), f"{SEQ0}/calib.yaml", "cam1 T_cam_imu is not T_cn_cnm1 times cam0 T_cam_imu"),
-    "calib without cam1": (lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c.pop("cam1")),
-                           f"{SEQ0}/calib.yaml", "no cam1 camera"),
-    "imu.yaml key missing": (lambda r: _edit_yaml(r / SEQ0 / "imu.yaml", lambda c: c.pop("gyroscope_random_walk")),
-                             f"{SEQ0}/imu.yaml", "missing gyroscope_random_walk"),
-    "imu.yaml negative density": (lambda r: _edit_yaml(r / SEQ0 / "imu.yaml", _set_key("accelerometer_noise_density",
-                                                                                      -1.0)),
-                                  f"{SEQ0}/imu.yaml", "accelerometer_noise_density must be finite and non-negative"),
-    "imu.yaml rate disagrees with imu0.csv": (_rate, f"{SEQ0}/imu0.csv", ("samples every 4761905 ns, but imu.yaml's "
-                                                                          "update_rate 200 Hz means 5000000 ns")),
-    "imu0.csv non-finite": (lambda r: _edit_csv(r / SEQ0 / "imu0.csv", 3, 5, "nan"), f"{SEQ0}/imu0.csv",
-                            "non-finite value at data row 4, column 6"),
-    "imu0_gt.csv row of 8 columns": (lambda r: _edit_csv(r / SEQ0 / "imu0_gt.csv", 0, 6, "1,2"), f"{SEQ0}/imu0_gt.csv",
-                                "cannot be parsed"),
-    "imu0.csv time goes back": (lambda r: _edit_csv(r / SEQ0 / "imu0.csv", 2, 0, "1"), f"{SEQ0}/imu0.csv",
-                                "timestamps do not increase strictly"),
-    "imu0_gt.csv other timestamps": (lambda r: _edit_csv(r / SEQ0 / "imu0_gt.csv", 2, 0, "9523811"),
-                                     f"{SEQ0}/imu0_gt.csv", "timestamps differ from imu0.csv's"),
-    "groundtruth quaternion": (lambda r: _edit_csv(r / SEQ0 / "groundtruth.csv", 1, 4, "0.5"),
-                               f"{SEQ0}/groundtruth.csv", "quaternion q_RS of data row 2 has norm"),
-    "groundtruth infinite": (lambda r: _edit_csv(r / SEQ0 / "groundtruth.csv", 0, 9, "inf"), f"{SEQ0}/groundtruth.csv",
-                             "non-finite value at data row 1, column 10"),
+    "objects without ids": (
+        _scene_json(lambda s: s["objects"][0].pop("id")),
+        f"{SEQ0}/scene.json",
+        "objects is not a list",
+    ),
+    "scene.json not JSON": (
+        lambda r: (r / SEQ0 / "scene.json").write_text("{"),
+        f"{SEQ0}/scene.json",
+        "cannot be parsed",
+    ),
+    "calib intrinsics": (
+        lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam1"]["intrinsics"].__setitem__(0, 30.0)),
+        f"{SEQ0}/calib.yaml",
+        "cam1 intrinsics [30.0,",
+    ),
+    "calib distortion": (
+        lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam0"].update(distortion_coeffs=[0.1, 0, 0, 0])),
+        f"{SEQ0}/calib.yaml",
+        "cam0 distortion_coeffs [0.1, 0, 0, 0] differs",
+    ),
+    "calib resolution": (
+        lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam0"].update(resolution=[64, 36])),
+        f"{SEQ0}/calib.yaml",
+        "cam0 resolution [64, 36] differs from the manifest's [32, 18]",
+    ),
+    "calib camera model": (
+        lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam0"].update(camera_model="omni")),
+        f"{SEQ0}/calib.yaml",
+        "cam0 is 'omni'/'radtan'",
+    ),
+    "calib T_cam_imu": (
+        lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam0"]["T_cam_imu"][0].__setitem__(0, float("nan"))),
+        f"{SEQ0}/calib.yaml",
+        "cam0 T_cam_imu is not a finite 4x4 rigid transform",
+    ),
+    "calib baseline": (
+        lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam1"]["T_cn_cnm1"][0].__setitem__(3, -0.2)),
+        f"{SEQ0}/calib.yaml",
+        "cam1 T_cn_cnm1 differs from the manifest's T_cam1_cam0",
+    ),
+    "calib cam1 pose": (
+        lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c["cam1"]["T_cam_imu"][0].__setitem__(3, 0.5)),
+        f"{SEQ0}/calib.yaml",
+        "cam1 T_cam_imu is not T_cn_cnm1 times cam0 T_cam_imu",
+    ),
+    "calib without cam1": (
+        lambda r: _edit_yaml(r / SEQ0 / "calib.yaml", lambda c: c.pop("cam1")),
+        f"{SEQ0}/calib.yaml",
+        "no cam1 camera",
+    ),
+    "imu.yaml key missing": (
+        lambda r: _edit_yaml(r / SEQ0 / "imu.yaml", lambda c: c.pop("gyroscope_random_walk")),
+        f"{SEQ0}/imu.yaml",
+        "missing gyroscope_random_walk",
+    ),
+    "imu.yaml negative density": (
+        lambda r: _edit_yaml(r / SEQ0 / "imu.yaml", _set_key("accelerometer_noise_density", -1.0)),
+        f"{SEQ0}/imu.yaml",
+        "accelerometer_noise_density must be finite and non-negative",
+    ),
+    "imu.yaml rate disagrees with imu0.csv": (
+        _rate,
+        f"{SEQ0}/imu0.csv",
+        ("samples every 4761905 ns, but imu.yaml's update_rate 200 Hz means 5000000 ns"),
+    ),
+    "imu0.csv non-finite": (
+        lambda r: _edit_csv(r / SEQ0 / "imu0.csv", 3, 5, "nan"),
+        f"{SEQ0}/imu0.csv",
+        "non-finite value at data row 4, column 6",
+    ),
+    "imu0_gt.csv row of 8 columns": (
+        lambda r: _edit_csv(r / SEQ0 / "imu0_gt.csv", 0, 6, "1,2"),
+        f"{SEQ0}/imu0_gt.csv",
+        "cannot be parsed",
+    ),
+    "imu0.csv time goes back": (
+        lambda r: _edit_csv(r / SEQ0 / "imu0.csv", 2, 0, "1"),
+        f"{SEQ0}/imu0.csv",
+        "timestamps do not increase strictly",
+    ),
+    "imu0_gt.csv other timestamps": (
+        lambda r: _edit_csv(r / SEQ0 / "imu0_gt.csv", 2, 0, "9523811"),
+        f"{SEQ0}/imu0_gt.csv",
+        "timestamps differ from imu0.csv's",
+    ),
+    "groundtruth quaternion": (
+        lambda r: _edit_csv(r / SEQ0 / "groundtruth.csv", 1, 4, "0.5"),
+        f"{SEQ0}/groundtruth.csv",
+        "quaternion q_RS of data row 2 has norm",
+    ),
+    "groundtruth infinite": (
+        lambda r: _edit_csv(r / SEQ0 / "groundtruth.csv", 0, 9, "inf"),
+        f"{SEQ0}/groundtruth.csv",
+        "non-finite value at data row 1, column 10",
+    ),
 }
 
 
@@ -344,5 +459,6 @@ def test_each_check_catches_its_breakage_and_names_the_file(dataset, name):
 
 def test_a_sequence_id_outside_its_scene_is_named(dataset):
     _edit_manifest(dataset, lambda m: m["sequences"][0].update(scene="pond"))
-    assert _problems(dataset) == [(Path("manifest.json"), ("sequence harbor/seq_0000: id does not start with its "
-                                                          "scene 'pond'/"))]
+    assert _problems(dataset) == [
+        (Path("manifest.json"), ("sequence harbor/seq_0000: id does not start with its scene 'pond'/"))
+    ]

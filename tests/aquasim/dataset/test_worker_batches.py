@@ -34,8 +34,7 @@ samples = 1
 
 
 def _plan(seq_id: str, n_frames: int) -> SequencePlan:
-    return SequencePlan(index=0, scene="harbor", seq_id=seq_id, seed=1, n_frames=n_frames, camera=None,
-                        split="train")
+    return SequencePlan(index=0, scene="harbor", seq_id=seq_id, seed=1, n_frames=n_frames, camera=None, split="train")
 
 
 def _spans(batches: list[list[Chunk]]) -> list[list[tuple[str, int, int]]]:
@@ -52,11 +51,19 @@ def test_consecutive_chunks_are_packed_into_shares_of_at_most_frames_per_worker(
     reports = []
     chunks = pending_chunks(plans, tmp_path, 4, lambda *report: reports.append(report))
     assert reports == [("c", 1, True)]
-    assert [(c.plan.seq_id, c.frames) for c in chunks] == [("a", range(0, 3)), ("b", range(0, 4)),
-                                                          ("b", range(4, 7)), ("c", range(1, 2)),
-                                                          ("d", range(0, 1))]
-    assert _spans(worker_batches(chunks, 4)) == [[("a", 0, 3)], [("b", 0, 4)], [("b", 4, 7), ("c", 1, 2)],
-                                                [("d", 0, 1)]]
+    assert [(c.plan.seq_id, c.frames) for c in chunks] == [
+        ("a", range(0, 3)),
+        ("b", range(0, 4)),
+        ("b", range(4, 7)),
+        ("c", range(1, 2)),
+        ("d", range(0, 1)),
+    ]
+    assert _spans(worker_batches(chunks, 4)) == [
+        [("a", 0, 3)],
+        [("b", 0, 4)],
+        [("b", 4, 7), ("c", 1, 2)],
+        [("d", 0, 1)],
+    ]
     assert _spans(worker_batches(chunks, 1000)) == [_spans([chunks])[0]]  # one worker for the whole job
     assert worker_batches([], 4) == []
 
@@ -65,15 +72,26 @@ def test_consecutive_chunks_are_packed_into_shares_of_at_most_frames_per_worker(
 def test_a_worker_renders_its_chunks_in_order_and_names_each_frames_sequence(two_scene_builds, tmp_path):
     config, batched, _ = two_scene_builds
     harbor, _, pond, _ = plan_dataset(load_dataset_config(config))
-    task = {"settings": asdict(load_dataset_config(config).settings), "root": str(tmp_path),
-            "chunks": [{"plan": asdict(pond), "frames": [1, 2]}, {"plan": asdict(harbor), "frames": [0, 1]}]}
-    worker = subprocess.run([sys.executable, "-m", "aquasim.dataset.workers"], input=json.dumps(task),
-                            capture_output=True, text=True, timeout=600)
+    task = {
+        "settings": asdict(load_dataset_config(config).settings),
+        "root": str(tmp_path),
+        "chunks": [{"plan": asdict(pond), "frames": [1, 2]}, {"plan": asdict(harbor), "frames": [0, 1]}],
+    }
+    worker = subprocess.run(
+        [sys.executable, "-m", "aquasim.dataset.workers"],
+        input=json.dumps(task),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert worker.returncode == 0, worker.stderr
-    reports = [json.loads(line[len(REPORT_PREFIX):]) for line in worker.stdout.splitlines()
-               if line.startswith(REPORT_PREFIX)]
-    assert reports == [{"seq_id": "pond/seq_0000", "frames": 1, "skipped": False},
-                       {"seq_id": "harbor/seq_0000", "frames": 1, "skipped": False}]
+    reports = [
+        json.loads(line[len(REPORT_PREFIX) :]) for line in worker.stdout.splitlines() if line.startswith(REPORT_PREFIX)
+    ]
+    assert reports == [
+        {"seq_id": "pond/seq_0000", "frames": 1, "skipped": False},
+        {"seq_id": "harbor/seq_0000", "frames": 1, "skipped": False},
+    ]
     reference = dataset_files(batched)  # where harbor/seq_0000 came first and pond/seq_0000 after two harbors
     rendered = dataset_files(tmp_path)
     assert rendered and all(rendered[name] == reference[name] for name in rendered)

@@ -50,8 +50,12 @@ def test_photon_transfer_recovers_the_configured_shot_and_read_noise():
 
 def test_row_noise_shifts_whole_rows():
     rng = np.random.default_rng(1)
-    flat = srgb_to_linear(add_image_noise(_flat(150, (400, 400)), ImageNoise(full_well_e=1e6, row_noise_e=2e4), rng)
-                          / 255.0) * 1e6
+    flat = (
+        srgb_to_linear(
+            add_image_noise(_flat(150, (400, 400)), ImageNoise(full_well_e=1e6, row_noise_e=2e4), rng) / 255.0
+        )
+        * 1e6
+    )
     row_means = flat.mean(axis=1)  # (rows, channels)
     assert row_means.std() == pytest.approx(2e4, rel=0.15)
     assert (flat - row_means[:, None, :]).std() < 0.2 * row_means.std()  # within a row: only shot noise
@@ -78,8 +82,7 @@ def test_motion_blur_smears_the_colour_image_and_leaves_the_ground_truth_at_the_
     pose[0, :3, 3] = (5.0, 0.4, 0.5)
     box = make_object("box", 2, "above", pose, np.random.default_rng(0), scale=(1.0, 1.0, 1.0))
     box = replace(box, materials=(Material("black", (0.02, 0.02, 0.02)),))  # dark against the bright sky
-    base = SceneDescription("still", 7, 30.0, intrinsics(64, 36, 60.0), poses, water=None, floor=None,
-                            objects=(box,))
+    base = SceneDescription("still", 7, 30.0, intrinsics(64, 36, 60.0), poses, water=None, floor=None, objects=(box,))
     frames = {}
     for name, shutter in (("sharp", 0.0), ("blurred", 1.0)):
         _, root = render_scene(replace(base, name=name, shutter=shutter), settings)
@@ -111,6 +114,7 @@ def test_the_sensor_reaches_the_written_frames_and_leaves_the_masks_alone(render
     sky = clean["labels"] == 0
     ratio = sensed["rgb"][sky].astype(float).mean(axis=0) / clean["rgb"][sky].astype(float).mean(axis=0)
     assert ratio[0] > 1.02 and ratio[2] < 0.98  # white balance: more red, less blue
+
     def grain(frame):  # pixel-to-pixel differences in the top rows (sky)
         return np.diff(frame["rgb"][:8].astype(float), axis=1).std()
 
@@ -138,17 +142,22 @@ def test_auto_exposure_undoes_halving_the_light_and_leaves_the_ground_truth_alon
     assert desc.environment.is_hdri and desc.noise.auto_exposure_limit_ev == 0.0
     frames, metered = {}, {}
     for name, limit, scale in (("fixed", 0.0, 1.0), ("auto", 8.0, 1.0), ("halved", 8.0, 0.5)):
-        light = replace(desc.light, sun_strength=scale * desc.light.sun_strength,
-                        sky_strength=scale * desc.light.sky_strength)
+        light = replace(
+            desc.light, sun_strength=scale * desc.light.sun_strength, sky_strength=scale * desc.light.sky_strength
+        )
         environment = replace(desc.environment, exposure_ev=desc.environment.exposure_ev + np.log2(scale))
         noise = replace(desc.noise, auto_exposure_limit_ev=limit)
-        render_sequence(replace(desc, name=name, light=light, environment=environment, noise=noise), settings,
-                        tmp_path, f"{name}/seq_0000", "test")
+        render_sequence(
+            replace(desc, name=name, light=light, environment=environment, noise=noise),
+            settings,
+            tmp_path,
+            f"{name}/seq_0000",
+            "test",
+        )
         frames[name] = read_frame(tmp_path, f"{name}/seq_0000", frame=1)
         metered[name] = json.loads((tmp_path / name / "seq_0000" / "scene.json").read_text()).get("auto_exposure")
     assert metered["fixed"] is None
-    assert metered["halved"]["metered_luminance"] == pytest.approx(metered["auto"]["metered_luminance"] / 2,
-                                                                   rel=1e-3)
+    assert metered["halved"]["metered_luminance"] == pytest.approx(metered["auto"]["metered_luminance"] / 2, rel=1e-3)
     assert metered["halved"]["exposure_ev"] == pytest.approx(metered["auto"]["exposure_ev"] + 1.0, abs=1e-3)
     assert 0.0 < metered["auto"]["exposure_ev"] < 8.0
     auto, halved, fixed = frames["auto"], frames["halved"], frames["fixed"]
@@ -157,8 +166,14 @@ def test_auto_exposure_undoes_halving_the_light_and_leaves_the_ground_truth_alon
     for layer in ("labels", "mask", "depth", "flow"):
         np.testing.assert_array_equal(auto[layer], fixed[layer])
     # A worker that renders only frame 1 meters frame 0 all the same: the sequence has one exposure.
-    render_sequence(replace(desc, name="auto", noise=replace(desc.noise, auto_exposure_limit_ev=8.0)), settings,
-                    tmp_path / "worker", "auto/seq_0000", "test", frames=range(1, 2))
+    render_sequence(
+        replace(desc, name="auto", noise=replace(desc.noise, auto_exposure_limit_ev=8.0)),
+        settings,
+        tmp_path / "worker",
+        "auto/seq_0000",
+        "test",
+        frames=range(1, 2),
+    )
     worker = json.loads((tmp_path / "worker" / "auto" / "seq_0000" / "scene.json").read_text())["auto_exposure"]
     assert worker == metered["auto"]
     np.testing.assert_array_equal(read_frame(tmp_path / "worker", "auto/seq_0000", frame=1)["rgb"], auto["rgb"])

@@ -31,8 +31,7 @@ def test_a_sinusoid_focuses_as_small_slope_optics_says(focus):
     map's blur of 0.7 cells rounds the peaks)."""
     k = 2 * np.pi / 1.0  # slopes under 0.1 rad, where the small-slope law holds
     amplitude = focus / (DEPTH_M * (1 - 1 / IOR) * k**2)
-    factor = caustic_map(_grid(lambda x, y: amplitude * np.sin(k * x)), np.array([0.0, 0.0, 1.0]), IOR, DEPTH_M,
-                         SIZE_M)
+    factor = caustic_map(_grid(lambda x, y: amplitude * np.sin(k * x)), np.array([0.0, 0.0, 1.0]), IOR, DEPTH_M, SIZE_M)
     x = _map_coords()
     truth = 1 / np.abs(1 - focus * np.sin(k * x))
     inner = slice(len(x) // 10, -len(x) // 10)
@@ -61,8 +60,9 @@ def _traced_row(amplitude: float, k: float, to_sun: np.ndarray, rays: int = 2_00
     flux = -slope * to_sun[0] + to_sun[2]  # the surface's (-z', 1) per unit x, against the sun
     coords = _map_coords()
     step = coords[1] - coords[0]
-    binned, _ = np.histogram(at_surface, bins=len(coords), range=(coords[0] - step / 2, coords[-1] + step / 2),
-                             weights=flux)
+    binned, _ = np.histogram(
+        at_surface, bins=len(coords), range=(coords[0] - step / 2, coords[-1] + step / 2), weights=flux
+    )
     factor = binned / (to_sun[2] * rays / len(coords) * (SIZE_M + step) / SIZE_M)
     kernel = np.exp(-0.5 * (np.arange(-3, 4) / 0.7) ** 2)
     return np.convolve(factor, kernel / kernel.sum(), mode="same")
@@ -97,8 +97,10 @@ def test_flat_water_and_an_energy_balance():
     flat = caustic_map(_grid(lambda x, y: 0 * x), np.array([0.3, -0.2, 0.93]), IOR, DEPTH_M, SIZE_M)
     np.testing.assert_allclose(flat, 1.0, atol=1e-4)
     rng = np.random.default_rng(0)
-    waves = [(rng.uniform(0.02, 0.05), rng.uniform(1.0, 4.0), rng.uniform(0, 2 * np.pi), rng.uniform(0, 2 * np.pi))
-             for _ in range(6)]
+    waves = [
+        (rng.uniform(0.02, 0.05), rng.uniform(1.0, 4.0), rng.uniform(0, 2 * np.pi), rng.uniform(0, 2 * np.pi))
+        for _ in range(6)
+    ]
     surface = _grid(lambda x, y: sum(a * np.sin(k * (np.cos(t) * x + np.sin(t) * y) + p) for a, k, t, p in waves))
     wavy = caustic_map(surface, np.array([0.2, 0.1, 0.97]) / np.linalg.norm([0.2, 0.1, 0.97]), IOR, DEPTH_M, SIZE_M)
     inner = slice(len(wavy) // 5, -len(wavy) // 5)
@@ -106,12 +108,15 @@ def test_flat_water_and_an_energy_balance():
     assert abs(wavy[inner, inner].mean() - 1.0) < 0.01  # the waves move light around, they do not make it
 
 
-@pytest.mark.parametrize("points, to_sun, ior, depth", [
-    (np.zeros((3, 4, 3)), [0, 0, 1], IOR, DEPTH_M),
-    (np.zeros((5, 5, 3)), [0, 0, -1], IOR, DEPTH_M),
-    (np.zeros((5, 5, 3)), [0, 0, 1], 0.9, DEPTH_M),
-    (np.zeros((5, 5, 3)), [0, 0, 1], IOR, 0.0),
-])
+@pytest.mark.parametrize(
+    "points, to_sun, ior, depth",
+    [
+        (np.zeros((3, 4, 3)), [0, 0, 1], IOR, DEPTH_M),
+        (np.zeros((5, 5, 3)), [0, 0, -1], IOR, DEPTH_M),
+        (np.zeros((5, 5, 3)), [0, 0, 1], 0.9, DEPTH_M),
+        (np.zeros((5, 5, 3)), [0, 0, 1], IOR, 0.0),
+    ],
+)
 def test_bad_inputs_are_refused(points, to_sun, ior, depth):
     with pytest.raises(ValueError):
         caustic_map(points, np.array(to_sun, float), ior, depth, SIZE_M)

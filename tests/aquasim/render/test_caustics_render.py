@@ -33,12 +33,25 @@ FOV_DEG = 40.0
 
 
 def _scene(height_m: float = 0.15) -> SceneDescription:
-    water = Water(size_m=12.0, grid_step_m=0.1, absorption_per_m=0.02, turbidity_per_m=0.0, roughness=0.0,
-                  texture=SurfaceTexture(strength=0.0), waves=Waves(height_m=height_m, spatial_size_m=6, seed=3))
-    return SceneDescription("caustics", 1, 10.0, intrinsics(SETTINGS.width, SETTINGS.height, FOV_DEG),
-                            still(EYE, TARGET, frames=3),
-                            light=Light(sun_elevation_rad=math.pi / 2, sun_strength=3.0, sky_strength=0.0),
-                            water=water, floor=Floor(depth_m=FLOOR_DEPTH_M, colour=(0.6, 0.6, 0.6)))
+    water = Water(
+        size_m=12.0,
+        grid_step_m=0.1,
+        absorption_per_m=0.02,
+        turbidity_per_m=0.0,
+        roughness=0.0,
+        texture=SurfaceTexture(strength=0.0),
+        waves=Waves(height_m=height_m, spatial_size_m=6, seed=3),
+    )
+    return SceneDescription(
+        "caustics",
+        1,
+        10.0,
+        intrinsics(SETTINGS.width, SETTINGS.height, FOV_DEG),
+        still(EYE, TARGET, frames=3),
+        light=Light(sun_elevation_rad=math.pi / 2, sun_strength=3.0, sky_strength=0.0),
+        water=water,
+        floor=Floor(depth_m=FLOOR_DEPTH_M, colour=(0.6, 0.6, 0.6)),
+    )
 
 
 def _linear_luminance(built, frame: int) -> np.ndarray:
@@ -51,7 +64,7 @@ def _linear_luminance(built, frame: int) -> np.ndarray:
 def _floor_points(desc: SceneDescription) -> np.ndarray:
     """World x, y of the floor point at each pixel's centre (H x W x 2), through cam0's pose and intrinsics."""
     k = desc.intrinsics.K
-    v, u = np.mgrid[0:desc.intrinsics.height, 0:desc.intrinsics.width]
+    v, u = np.mgrid[0 : desc.intrinsics.height, 0 : desc.intrinsics.width]
     rays_cam = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones(u.shape)], axis=-1)
     pose = desc.cam_poses[0, 0]
     rays = rays_cam @ pose[:3, :3].T
@@ -65,8 +78,12 @@ def _map_at(factor: np.ndarray, size_m: float, xy: np.ndarray) -> np.ndarray:
     position = (xy + size_m / 2) / size_m * cells
     x0, y0 = np.floor(position[..., 0]).astype(int), np.floor(position[..., 1]).astype(int)
     fx, fy = position[..., 0] - x0, position[..., 1] - y0
-    return ((1 - fx) * (1 - fy) * factor[y0, x0] + fx * (1 - fy) * factor[y0, x0 + 1]
-            + (1 - fx) * fy * factor[y0 + 1, x0] + fx * fy * factor[y0 + 1, x0 + 1])
+    return (
+        (1 - fx) * (1 - fy) * factor[y0, x0]
+        + fx * (1 - fy) * factor[y0, x0 + 1]
+        + (1 - fx) * fy * factor[y0 + 1, x0]
+        + fx * fy * factor[y0 + 1, x0 + 1]
+    )
 
 
 def test_the_floor_is_lit_by_the_frames_own_caustic_map():

@@ -22,16 +22,20 @@ ARGS = ["--scene", "harbor", "--n", "3", "--resolution", "64x36", "--samples", "
 
 
 def aquasim(*args, check=True, timeout=600):
-    result = subprocess.run([sys.executable, "-m", "aquasim.cli", *args], capture_output=True, text=True,
-                            timeout=timeout)
+    result = subprocess.run(
+        [sys.executable, "-m", "aquasim.cli", *args], capture_output=True, text=True, timeout=timeout
+    )
     if check and result.returncode != 0:
         raise AssertionError(f"aquasim {' '.join(args)} failed ({result.returncode}):\n{result.stderr}")
     return result
 
 
 def dataset_files(root: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
-            if p.is_file() and p.name not in ("blender.log", "manifest.json")}
+    return {
+        str(p.relative_to(root)): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name not in ("blender.log", "manifest.json")
+    }
 
 
 @pytest.fixture(scope="module")
@@ -106,18 +110,21 @@ def _one_line_error(result, *needles):
 def test_bad_input_gives_one_line_errors(tmp_path):
     out = str(tmp_path / "out")
     _one_line_error(aquasim("render", "--scene", "atlantis", "--out", out, check=False), "atlantis", "harbor")
-    _one_line_error(aquasim("render", "--scene", "harbor", "--resolution", "64by36", "--out", out, check=False),
-                    "--resolution", "WIDTHxHEIGHT")
+    _one_line_error(
+        aquasim("render", "--scene", "harbor", "--resolution", "64by36", "--out", out, check=False),
+        "--resolution",
+        "WIDTHxHEIGHT",
+    )
     _one_line_error(aquasim("render", "--scene", "harbor", "--n", "0", "--out", out, check=False), "--n")
     _one_line_error(aquasim("render", "--scene", "harbor", "--n", "x", "--out", out, check=False), "--n")
     blocker = tmp_path / "a_file"
     blocker.write_text("not a directory")
     _one_line_error(aquasim("render", "--scene", "harbor", "--out", str(blocker / "sub"), check=False), "--out")
-    _one_line_error(aquasim("render", "--scene", "harbor", "--engine", "povray", "--out", out, check=False),
-                    "--engine", "cycles")
+    _one_line_error(
+        aquasim("render", "--scene", "harbor", "--engine", "povray", "--out", out, check=False), "--engine", "cycles"
+    )
     _one_line_error(aquasim("render", "--scene", "harbor", "--fov", "200", "--out", out, check=False), "--fov", "180")
-    _one_line_error(aquasim("render", "--scene", "harbor", "--baseline", "-1", "--out", out, check=False),
-                    "--baseline")
+    _one_line_error(aquasim("render", "--scene", "harbor", "--baseline", "-1", "--out", out, check=False), "--baseline")
     assert not Path(out).exists()  # nothing was started
 
 
@@ -125,8 +132,12 @@ def test_existing_output_of_other_parameters_is_refused_unless_overwrite(tmp_pat
     small = ["--scene", "harbor", "--n", "1", "--resolution", "16x16", "--samples", "1", "--preset", "tiny"]
     aquasim("render", *small, "--out", str(tmp_path))
     before = dataset_files(tmp_path)
-    _one_line_error(aquasim("render", *small, "--seed", "9", "--out", str(tmp_path), check=False),
-                    "other parameters", "seed", "--overwrite")
+    _one_line_error(
+        aquasim("render", *small, "--seed", "9", "--out", str(tmp_path), check=False),
+        "other parameters",
+        "seed",
+        "--overwrite",
+    )
     assert dataset_files(tmp_path) == before  # refused: nothing touched
     aquasim("render", *small, "--seed", "9", "--out", str(tmp_path), "--overwrite")
     assert dataset_files(tmp_path) != before
@@ -143,8 +154,9 @@ def test_eevee_renders_a_valid_dataset_with_the_same_masks_as_cycles(tmp_path):
         rgb = read_png(tmp_path / "eevee" / frame_e[cam]["rgb"])
         assert rgb.shape == (27, 48, 3) and rgb.std() > 1.0  # a real picture, not a blank
         for layer in ("mask", "labels"):  # ground truth does not depend on the colour engine
-            np.testing.assert_array_equal(read_png(tmp_path / "eevee" / frame_e[cam][layer]),
-                                          read_png(tmp_path / "cycles" / frame_c[cam][layer]))
+            np.testing.assert_array_equal(
+                read_png(tmp_path / "eevee" / frame_e[cam][layer]), read_png(tmp_path / "cycles" / frame_c[cam][layer])
+            )
 
 
 def test_device_gpu_without_a_gpu_fails_in_one_line_and_auto_falls_back(tmp_path):
@@ -153,16 +165,40 @@ def test_device_gpu_without_a_gpu_fails_in_one_line_and_auto_falls_back(tmp_path
     if select_device("auto") != "CPU":
         pytest.skip("this machine has a GPU that Blender sees")
     small = ["--scene", "harbor", "--n", "1", "--resolution", "16x16", "--samples", "1", "--preset", "tiny"]
-    _one_line_error(aquasim("render", *small, "--device", "gpu", "--out", str(tmp_path / "gpu"), check=False),
-                    "--device gpu", "--device cpu")
+    _one_line_error(
+        aquasim("render", *small, "--device", "gpu", "--out", str(tmp_path / "gpu"), check=False),
+        "--device gpu",
+        "--device cpu",
+    )
     assert not (tmp_path / "gpu").exists()
     auto = aquasim("render", *small, "--device", "auto", "--out", str(tmp_path / "auto"))
     assert "renders on CPU (no GPU visible to Blender)" in auto.stderr
 
 
 def test_rig_options_reach_calibration_timestamps_and_imu(tmp_path):
-    aquasim("render", "--scene", "harbor", "--n", "2", "--resolution", "32x18", "--samples", "1", "--preset", "tiny",
-            "--baseline", "0.3", "--fov", "60", "--fps", "20", "--camera-offset", "0.2,0,0.1", "--out", str(tmp_path))
+    aquasim(
+        "render",
+        "--scene",
+        "harbor",
+        "--n",
+        "2",
+        "--resolution",
+        "32x18",
+        "--samples",
+        "1",
+        "--preset",
+        "tiny",
+        "--baseline",
+        "0.3",
+        "--fov",
+        "60",
+        "--fps",
+        "20",
+        "--camera-offset",
+        "0.2,0,0.1",
+        "--out",
+        str(tmp_path),
+    )
     (seq,) = read_manifest(tmp_path)["sequences"]
     assert seq["fps"] == 20.0 and seq["frames"][1]["timestamp_ns"] == 50_000_000
     assert seq["calibration"]["baseline_m"] == pytest.approx(0.3)

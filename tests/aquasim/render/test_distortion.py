@@ -49,8 +49,9 @@ def test_overscan_holds_every_distorted_pixels_ray_for_barrel_and_pincushion(wid
     K_render = render.K
     assert render.fx == pytest.approx(intr.fx, rel=1e-12)  # the same focal length
     assert (render.width - width) % 2 == 0 and (render.height - height) % 2 == 0
-    np.testing.assert_allclose(K_render[:2, 2], intr.K[:2, 2] + [(render.width - width) / 2,
-                                                                 (render.height - height) / 2])
+    np.testing.assert_allclose(
+        K_render[:2, 2], intr.K[:2, 2] + [(render.width - width) / 2, (render.height - height) / 2]
+    )
     reach = []
     for D, remap in zip((BARREL, PINCUSHION), remaps):
         rays = undistorted(intr.K, D, grid(width, height))
@@ -116,7 +117,7 @@ def test_nearest_remap_keeps_ids_and_depths_exactly():
     # Blocks of ids (with 0 and the largest uint16) in the pinhole render, as Blender's Object Index pass has them.
     blocks = (render.height // 4 + 1, render.width // 4 + 1)
     ids = rng.choice(np.array([0, 1, 2, 7, 300, 65535], np.float32), size=blocks)
-    object_index = np.kron(ids, np.ones((4, 4), np.float32))[:render.height, :render.width]
+    object_index = np.kron(ids, np.ones((4, 4), np.float32))[: render.height, : render.width]
     depth = rng.uniform(0.5, 50.0, (render.height, render.width)).astype(np.float32)
     depth[::7] = 1e10  # sky
     out = distort_nearest(object_index, remap)
@@ -127,12 +128,20 @@ def test_nearest_remap_keeps_ids_and_depths_exactly():
     clear = np.all(np.abs(np.abs(rays - np.rint(rays)) - 0.5) > 1e-6, axis=-1)  # no tie between two pixels
     assert clear.mean() > 0.99
     np.testing.assert_array_equal(out[clear], object_index[rows, cols][clear])
-    view = distorted_view({"rgb": np.zeros((render.height, render.width, 3), np.uint8), "depth": depth,
-                           "vector": np.zeros((render.height, render.width, 4), np.float32),
-                           "object_index": object_index, "virtual_source": object_index}, remap)
+    view = distorted_view(
+        {
+            "rgb": np.zeros((render.height, render.width, 3), np.uint8),
+            "depth": depth,
+            "vector": np.zeros((render.height, render.width, 4), np.float32),
+            "object_index": object_index,
+            "virtual_source": object_index,
+        },
+        remap,
+    )
     np.testing.assert_array_equal(view["depth"][clear], depth[rows, cols][clear])
-    np.testing.assert_array_equal(passes.labels_from_object_index(view["object_index"])[clear],
-                                  object_index[rows, cols][clear].astype(np.uint16))
+    np.testing.assert_array_equal(
+        passes.labels_from_object_index(view["object_index"])[clear], object_index[rows, cols][clear].astype(np.uint16)
+    )
     assert view["rgb"].shape == (54, 96, 3) and view["flow"].shape == (54, 96, 2) and "vector" not in view
 
 
@@ -163,16 +172,19 @@ def test_scene_keys_draw_each_cameras_lens_last_and_only_when_present(tmp_path):
     assert k2_0 == k2_1 == 0.05 and p2_0 == p2_1 == 0.0 and abs(p1_0) <= 0.002 and p1_0 != p1_1
     assert lens.parameters["drawn"]["rig"]["k1"] == [k1_0, k1_1]
     # Drawn after everything else: the rest of the sequence is what the scene without a lens samples.
-    drawn = {s: {k: v for k, v in t.items() if k not in ("k1", "k2", "p1", "p2")}
-             for s, t in lens.parameters["drawn"].items()}
+    drawn = {
+        s: {k: v for k, v in t.items() if k not in ("k1", "k2", "p1", "p2")}
+        for s, t in lens.parameters["drawn"].items()
+    }
     assert drawn == plain.parameters["drawn"]
     np.testing.assert_array_equal(lens.cam_poses, plain.cam_poses)
     assert [o.summary() for o in lens.objects] == [o.summary() for o in plain.objects]
     assert lens.summary()["distortion"] == {"cam0": list(lens.distortion[0]), "cam1": list(lens.distortion[1])}
 
 
-@pytest.mark.parametrize("line, key", [("k1 = 1.5", "rig.k1"), ("p2 = [-0.1, 0.0]", "rig.p2"),
-                                       ("k2 = [0.2, 0.1]", "rig.k2")])
+@pytest.mark.parametrize(
+    "line, key", [("k1 = 1.5", "rig.k1"), ("p2 = [-0.1, 0.0]", "rig.p2"), ("k2 = [0.2, 0.1]", "rig.k2")]
+)
 def test_out_of_bounds_lens_keys_are_one_line_errors(tmp_path, line, key):
     with pytest.raises(AquaSimError, match=key) as caught:
         scene_with(tmp_path, line + "\n")

@@ -74,8 +74,9 @@ def test_distorted_sequence_reprojects_through_its_written_lens(render_scene, tm
     assert labels0.shape == (TINY.height, TINY.width)
     real = (labels0 != INTERFACE_ID) & np.isfinite(depth0)
     v, u = np.nonzero(real)
-    world = (rays_of(K0, written_D0, np.stack([u, v], 1)) * depth0[real][:, None]) @ poses0[0][:3, :3].T \
-        + poses0[0][:3, 3]
+    world = (rays_of(K0, written_D0, np.stack([u, v], 1)) * depth0[real][:, None]) @ poses0[0][:3, :3].T + poses0[0][
+        :3, 3
+    ]
     assert len(set(np.unique(labels0[real]))) >= 3  # objects, not just sky
 
     def agreement(K, D):
@@ -117,12 +118,13 @@ def test_analytic_labels_and_depth_of_a_crate_hold_through_the_lens(render_scene
     intr = intrinsics()
     poses = still((0, -5.0, 3.0), (0, 0, 0))
     crate = box(2, (0, 0, 0), (1.2, 1.2, 1.0))
-    desc = SceneDescription("lens_crate", 7, 30.0, intr, poses, water=WATER, floor=FLOOR, objects=(crate,),
-                            distortion=(D0, D1))
+    desc = SceneDescription(
+        "lens_crate", 7, 30.0, intr, poses, water=WATER, floor=FLOOR, objects=(crate,), distortion=(D0, D1)
+    )
     _, root = render_scene(desc)
     frame = read_frame(root, "lens_crate/seq_0000")
     K, D, T = written_camera(root, "lens_crate/seq_0000", "cam0")
-    v, u = np.mgrid[0:intr.height, 0:intr.width]
+    v, u = np.mgrid[0 : intr.height, 0 : intr.width]
     surfaces = [HorizontalRect(z=0.0, half_size=20.0, label=INTERFACE_ID), Box((0, 0, 0), (1.2, 1.2, 1.0), 2)]
 
     def truth(D):

@@ -17,8 +17,14 @@ from tests.aquasim.helpers import intrinsics, read_frame, still
 
 pytestmark = pytest.mark.render
 
-MIRROR = Water(size_m=200.0, bottom_m=-10.0, grid_step_m=5.0, roughness=0.0, turbidity_per_m=0.0,
-               texture=SurfaceTexture(strength=0.0))  # flat, no ripples, a sharp mirror
+MIRROR = Water(
+    size_m=200.0,
+    bottom_m=-10.0,
+    grid_step_m=5.0,
+    roughness=0.0,
+    turbidity_per_m=0.0,
+    texture=SurfaceTexture(strength=0.0),
+)  # flat, no ripples, a sharp mirror
 SETTINGS = RenderSettings(width=160, height=90, samples=16, denoise=False, max_bounces=4, transmission_bounces=4)
 EYE, TARGET = (0.0, 0.0, 3.0), (10.0, 4.0, 0.0)
 
@@ -41,16 +47,32 @@ def write_spot_map(path, azimuth_deg: float, elevation_deg: float, width: int = 
     d = np.stack([np.cos(latitude) * np.cos(longitude), np.cos(latitude) * np.sin(longitude), np.sin(latitude)], -1)
     spot = d @ _direction(azimuth_deg, elevation_deg) > math.cos(math.radians(3.0))
     rgb = np.where(spot[..., None], 200.0, 0.05).astype(np.float32) * np.ones(3, np.float32)
-    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
-                      {"RGB": rgb}) as exr:
+    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, {"RGB": rgb}) as exr:
         exr.write(str(path))
 
 
-def _render(render_scene, name: str, environment: Environment, water=MIRROR, seed: int = 7,
-            settings: RenderSettings = SETTINGS, eye=EYE, target=TARGET) -> np.ndarray:
+def _render(
+    render_scene,
+    name: str,
+    environment: Environment,
+    water=MIRROR,
+    seed: int = 7,
+    settings: RenderSettings = SETTINGS,
+    eye=EYE,
+    target=TARGET,
+) -> np.ndarray:
     light = Light(sun_strength=0.0) if environment.is_hdri else Light()
-    desc = SceneDescription(name, seed, 30.0, intrinsics(settings.width, settings.height, 70.0), still(eye, target),
-                            light=light, environment=environment, water=water, floor=None)
+    desc = SceneDescription(
+        name,
+        seed,
+        30.0,
+        intrinsics(settings.width, settings.height, 70.0),
+        still(eye, target),
+        light=light,
+        environment=environment,
+        water=water,
+        floor=None,
+    )
     _, root = render_scene(desc, settings)
     return read_frame(root, f"{name}/seq_0000")
 
@@ -76,10 +98,12 @@ def test_the_bright_spot_of_a_map_reflects_where_the_mirror_direction_projects(r
 
 def _mean_abs(a, b) -> float:
     """Mean absolute difference of 6x6 block means: path-tracing noise averages out, a real change does not."""
+
     def blocks(frame):
         rgb = frame["rgb"].astype(float)
         h, w = rgb.shape[0] // 6 * 6, rgb.shape[1] // 6 * 6
         return rgb[:h, :w].reshape(h // 6, 6, w // 6, 6, 3).mean(axis=(1, 3))
+
     return float(np.mean(np.abs(blocks(a) - blocks(b))))
 
 
@@ -87,8 +111,9 @@ def test_bundled_hdris_are_found_and_every_parameter_changes_the_image_beyond_re
     settings = replace(SETTINGS, width=96, height=54, samples=8)
     base = Environment(source="forest")
     reference = _render(render_scene, "forest_a", base, settings=settings, target=(10.0, 4.0, 2.0))
-    noise = _mean_abs(reference, _render(render_scene, "forest_b", base, seed=8, settings=settings,
-                                         target=(10.0, 4.0, 2.0)))
+    noise = _mean_abs(
+        reference, _render(render_scene, "forest_b", base, seed=8, settings=settings, target=(10.0, 4.0, 2.0))
+    )
     changed = {
         "rotation": replace(base, rotation_rad=math.radians(120.0)),
         "exposure": replace(base, exposure_ev=1.0),
@@ -96,12 +121,14 @@ def test_bundled_hdris_are_found_and_every_parameter_changes_the_image_beyond_re
         "map": replace(base, source="city"),
     }
     for name, env in changed.items():
-        difference = _mean_abs(reference, _render(render_scene, f"forest_{name}", env, settings=settings,
-                                                  target=(10.0, 4.0, 2.0)))
+        difference = _mean_abs(
+            reference, _render(render_scene, f"forest_{name}", env, settings=settings, target=(10.0, 4.0, 2.0))
+        )
         assert difference > 3 * noise + 1.0, (name, difference, noise)
     saturated = reference["rgb"].astype(float)
-    grey = _render(render_scene, "forest_grey", changed["saturation"], settings=settings,
-                   target=(10.0, 4.0, 2.0))["rgb"].astype(float)
+    grey = _render(render_scene, "forest_grey", changed["saturation"], settings=settings, target=(10.0, 4.0, 2.0))[
+        "rgb"
+    ].astype(float)
     assert np.mean(np.ptp(grey, axis=-1)) < 0.2 * np.mean(np.ptp(saturated, axis=-1))  # saturation 0: no chroma
     assert set(BUNDLED_HDRIS) >= {"forest", "city", "sunset"}
 
@@ -112,8 +139,9 @@ def test_clouds_cover_more_of_the_sky_as_coverage_grows(render_scene):
 
     def sky(coverage: float, seed: int = 7) -> np.ndarray:
         env = Environment(cloud_coverage=coverage)
-        return _render(render_scene, f"clouds{int(coverage * 100)}_{seed}", env, water=None, seed=seed,
-                       settings=settings, **up)["rgb"].astype(float)
+        return _render(
+            render_scene, f"clouds{int(coverage * 100)}_{seed}", env, water=None, seed=seed, settings=settings, **up
+        )["rgb"].astype(float)
 
     clear = sky(0.0)
 

@@ -21,8 +21,20 @@ from tests.aquasim.dataset_helpers import aquasim, one_line_error
 pytestmark = pytest.mark.render
 
 N = 3
-ARGS = ["--scene", "harbor", "--n", str(N), "--resolution", "64x36", "--samples", "2", "--preset", "tiny",
-        "--seed", "3"]
+ARGS = [
+    "--scene",
+    "harbor",
+    "--n",
+    str(N),
+    "--resolution",
+    "64x36",
+    "--samples",
+    "2",
+    "--preset",
+    "tiny",
+    "--seed",
+    "3",
+]
 #: OpenCV camera axes (x right, y down, z forward) to Blender's (x right, y up, looking down -z).
 OPENCV_TO_BLENDER = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -62,15 +74,23 @@ def exported(tmp_path_factory):
     root = tmp_path_factory.mktemp("export_blend")
     aquasim("render", *ARGS, "--out", str(root / "dataset"))
     aquasim("export", "blend", *ARGS, "--out", str(root / "harbor.blend"))
-    subprocess.run([sys.executable, "-c", REOPEN, str(root / "harbor.blend"), str(root), "1"], check=True,
-                   capture_output=True, timeout=600)
+    subprocess.run(
+        [sys.executable, "-c", REOPEN, str(root / "harbor.blend"), str(root), "1"],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
     return root / "dataset" / "harbor" / "seq_0000", json.loads((root / "report.json").read_text()), root
 
 
 def _quaternion_matrix(w, x, y, z) -> np.ndarray:
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def test_frame_range_settings_and_objects_match_the_render(exported):
@@ -148,8 +168,9 @@ def test_bad_input_is_one_line_and_exit_2(exported, tmp_path):
     }
     for message, out in cases.items():
         one_line_error(aquasim("export", "blend", *ARGS, *out, check=False), message)
-    one_line_error(aquasim("export", "blend", "--scene", "atlantis", "--out", tmp_path / "a.blend", check=False),
-                   "atlantis")
+    one_line_error(
+        aquasim("export", "blend", "--scene", "atlantis", "--out", tmp_path / "a.blend", check=False), "atlantis"
+    )
     assert not list(tmp_path.iterdir())  # nothing half-written left behind
 
 

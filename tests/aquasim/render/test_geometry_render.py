@@ -68,7 +68,7 @@ def test_forward_flow_of_a_static_scene_follows_depth_and_camera_motion(render_s
     _, root = render_scene(desc, SHARP)
     frame = read_frame(root, "flow/seq_0000")
     depth, flow, labels = frame["depth"], frame["flow"], frame["labels"]
-    v, u = np.mgrid[0:intr.height, 0:intr.width].astype(float)
+    v, u = np.mgrid[0 : intr.height, 0 : intr.width].astype(float)
     valid = np.isfinite(depth) & ~boundary_band(labels, 2) & ~boundary_band(np.isfinite(depth).astype(int), 2)
     assert valid.mean() > 0.5
     pix = np.stack([u[valid], v[valid], np.ones(valid.sum())], axis=1)

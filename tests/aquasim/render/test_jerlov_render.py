@@ -15,7 +15,6 @@ within 0.72 % of that truth, and two render seeds 0.3 % apart; the tolerance is 
 
 from __future__ import annotations
 
-
 import bpy
 import numpy as np
 import pytest
@@ -38,21 +37,43 @@ TOLERANCE = 0.02  # relative, per channel
 
 def _jerlov_water(water_type: str) -> Water:
     absorption, scattering = jerlov.coefficients_rgb(water_type)
-    return Water(size_m=30.0, bottom_m=-10.0, grid_step_m=5.0, texture=SurfaceTexture(strength=0.0),
-                 jerlov_type=water_type, absorption_rgb_per_m=absorption, scattering_rgb_per_m=scattering)
+    return Water(
+        size_m=30.0,
+        bottom_m=-10.0,
+        grid_step_m=5.0,
+        texture=SurfaceTexture(strength=0.0),
+        jerlov_type=water_type,
+        absorption_rgb_per_m=absorption,
+        scattering_rgb_per_m=scattering,
+    )
 
 
 def _render_emitter(water: Water, distance: float, volume_scale: float = 1.0) -> tuple[np.ndarray, float]:
     """Mean linear RGB of a narrow view, from CAMERA_Z, of a white emitter (radiance 1) `distance` m ahead,
     everything else black; and the camera's near clip distance."""
-    desc = SceneDescription("jerlov", 1, 30.0, intrinsics(SETTINGS.width, SETTINGS.height, 10.0),
-                            still((0, 0, CAMERA_Z), (0, 10, CAMERA_Z)),
-                            light=Light(sun_strength=0.0, sky_strength=0.0), water=water, floor=None)
+    desc = SceneDescription(
+        "jerlov",
+        1,
+        30.0,
+        intrinsics(SETTINGS.width, SETTINGS.height, 10.0),
+        still((0, 0, CAMERA_Z), (0, 10, CAMERA_Z)),
+        light=Light(sun_strength=0.0, sky_strength=0.0),
+        water=water,
+        floor=None,
+    )
     built = build_scene(desc, SETTINGS)
     h = EMITTER_HALF_SIZE
     mesh = bpy.data.meshes.new("emitter")
-    mesh.from_pydata([(-h, distance, CAMERA_Z - h), (h, distance, CAMERA_Z - h), (h, distance, CAMERA_Z + h),
-                      (-h, distance, CAMERA_Z + h)], [], [(0, 1, 2, 3)])
+    mesh.from_pydata(
+        [
+            (-h, distance, CAMERA_Z - h),
+            (h, distance, CAMERA_Z - h),
+            (h, distance, CAMERA_Z + h),
+            (-h, distance, CAMERA_Z + h),
+        ],
+        [],
+        [(0, 1, 2, 3)],
+    )
     material = bpy.data.materials.new("white_emitter")
     if material.node_tree is None:  # Blender 5 creates materials with a node tree already
         material.use_nodes = True
@@ -104,8 +125,9 @@ def test_an_emitter_through_jerlov_water_matches_single_scattering_radiative_tra
     distance = min(4.0, 1.2 / extinction.max())  # the most attenuated channel keeps about 30 % directly
     measured, clip = _render_emitter(_jerlov_water(water_type), distance)
     path = distance - clip
-    truth = np.array([single_scattering_radiance(a, b, path, EMITTER_HALF_SIZE)
-                      for a, b in zip(absorption, scattering)])
+    truth = np.array(
+        [single_scattering_radiance(a, b, path, EMITTER_HALF_SIZE) for a, b in zip(absorption, scattering)]
+    )
     np.testing.assert_allclose(measured, truth, rtol=TOLERANCE, err_msg=water_type)
     # The order of the channels is the type's: red fades first in oceanic water, blue in the most turbid coastal.
     assert np.argmin(measured) == np.argmin(truth)

@@ -49,8 +49,14 @@ def agreement_off_boundaries(labels, truth):
 def test_underwater_camera_looking_up_sees_only_virtual_surface(render_scene):
     # Looking 20 deg up from 2 m deep: the upper image meets the surface, the lower the floor,
     # and a thin band in between leaves through the (transparent) side of the water body.
-    frame, truth = render_and_truth(render_scene, "up", (0, 0, -2.0), (0, 5.0, -2.0 + 5.0 * np.tan(np.radians(20))),
-                                    [], [INTERFACE, HorizontalRect(-6.0, 19.99, 0)])
+    frame, truth = render_and_truth(
+        render_scene,
+        "up",
+        (0, 0, -2.0),
+        (0, 5.0, -2.0 + 5.0 * np.tan(np.radians(20))),
+        [],
+        [INTERFACE, HorizontalRect(-6.0, 19.99, 0)],
+    )
     meets_surface = truth == INTERFACE_ID
     assert meets_surface.mean() > 0.4 and (~meets_surface).mean() > 0.1  # both regions really exist
     assert np.all(frame["mask"][meets_surface & ~boundary_band(truth)] == 255)
@@ -69,8 +75,14 @@ def test_underwater_camera_looking_down_sees_no_virtual_pixel(render_scene):
 
 def test_half_submerged_sphere_from_just_below_the_surface(render_scene):
     ball = sphere(2, (0, 0, 0), 1.0)
-    frame, truth = render_and_truth(render_scene, "half", (0, -4.0, -0.3), (0, 0, -0.3), [ball],
-                                    [INTERFACE, HorizontalRect(-6.0, 19.99, 0), Sphere((0, 0, 0), 1.0, 2)])
+    frame, truth = render_and_truth(
+        render_scene,
+        "half",
+        (0, -4.0, -0.3),
+        (0, 0, -0.3),
+        [ball],
+        [INTERFACE, HorizontalRect(-6.0, 19.99, 0), Sphere((0, 0, 0), 1.0, 2)],
+    )
     labels = frame["labels"]
     assert (truth == 2).sum() > 100 and (truth == 1).sum() > 100
     assert agreement_off_boundaries(labels, truth) >= 0.995
@@ -86,8 +98,9 @@ def test_half_submerged_sphere_from_just_below_the_surface(render_scene):
 
 def test_above_water_camera_sees_virtual_water_and_real_dry_box_top(render_scene):
     crate = box(2, (0, 0, 0), (1.2, 1.2, 1.0))
-    frame, truth = render_and_truth(render_scene, "crate", (0, -5.0, 3.0), (0, 0, 0), [crate],
-                                    [INTERFACE, Box((0, 0, 0), (1.2, 1.2, 1.0), 2)])
+    frame, truth = render_and_truth(
+        render_scene, "crate", (0, -5.0, 3.0), (0, 0, 0), [crate], [INTERFACE, Box((0, 0, 0), (1.2, 1.2, 1.0), 2)]
+    )
     labels, mask = frame["labels"], frame["mask"]
     assert agreement_off_boundaries(labels, truth) >= 0.995
     water = (truth == INTERFACE_ID) & ~boundary_band(truth)
@@ -100,8 +113,14 @@ def test_object_seen_only_through_the_closing_faces_is_real(render_scene):
     # The camera stands in air beside the water body, below its surface level, and looks in through
     # a side face, like at an aquarium: the side face is not the interface.
     ball = sphere(2, (0, -16.0, -2.0), 1.0, medium="below")
-    frame, truth = render_and_truth(render_scene, "side", (0, -23.0, -1.0), (0, -16.0, -1.5), [ball],
-                                    [INTERFACE, HorizontalRect(-6.0, 19.99, 0), Sphere((0, -16.0, -2.0), 1.0, 2)])
+    frame, truth = render_and_truth(
+        render_scene,
+        "side",
+        (0, -23.0, -1.0),
+        (0, -16.0, -1.5),
+        [ball],
+        [INTERFACE, HorizontalRect(-6.0, 19.99, 0), Sphere((0, -16.0, -2.0), 1.0, 2)],
+    )
     inner = (truth == 2) & ~boundary_band(truth)
     assert inner.sum() > 20
     assert np.all(frame["labels"][inner] == 2) and np.all(frame["mask"][inner] == 0)

@@ -22,8 +22,16 @@ def _render(render_scene, name: str, material: Material, seed: int = 7) -> np.nd
     pose[0, :3, 3] = (3.0, 0.0, 1.0)
     box = make_object("box", 2, "above", pose, np.random.default_rng(0), scale=(2.0, 2.0, 2.0))
     box = replace(box, materials=(material,))
-    desc = SceneDescription(name, seed, 30.0, intrinsics(SETTINGS.width, SETTINGS.height, 40.0),
-                            still((0.0, 0.0, 1.0), (3.0, 0.0, 1.0)), water=None, floor=None, objects=(box,))
+    desc = SceneDescription(
+        name,
+        seed,
+        30.0,
+        intrinsics(SETTINGS.width, SETTINGS.height, 40.0),
+        still((0.0, 0.0, 1.0), (3.0, 0.0, 1.0)),
+        water=None,
+        floor=None,
+        objects=(box,),
+    )
     _, root = render_scene(desc, SETTINGS)
     frame = read_frame(root, f"{name}/seq_0000")
     assert np.all(frame["labels"] == 2)  # the box fills the view
@@ -44,6 +52,7 @@ def test_a_pattern_changes_the_image_by_more_than_the_render_noise(render_scene,
     noise = np.mean(np.abs(_blocks(reference) - _blocks(_render(render_scene, f"{pattern}_plain_seed", plain, seed=8))))
     change = np.mean(np.abs(_blocks(reference) - _blocks(_render(render_scene, f"{pattern}_on", patterned))))
     assert change > 3 * noise + 1.0, (pattern, change, noise)
-    unchanged = np.mean(np.abs(reference - _render(render_scene, f"{pattern}_zero",
-                                                   replace(patterned, pattern_strength=0.0))))
+    unchanged = np.mean(
+        np.abs(reference - _render(render_scene, f"{pattern}_zero", replace(patterned, pattern_strength=0.0)))
+    )
     assert unchanged == 0.0  # strength 0 renders the plain material, byte for byte

@@ -28,8 +28,9 @@ def _bench_module():
 # (row noise, reference noise, tolerance in dB, how far below the truth the plain PSNR falls at least). Measured
 # over 6 seeds: unbiased within 0.22 dB of the truth (a reference much noisier than the row: 9.9 dB of bias taken
 # out), 0.011 and 0.043 dB for the others, whose plain PSNR is 0.47 and 3.0 dB too low.
-@pytest.mark.parametrize("row_sigma, reference_sigma, tolerance, bias", [(2.0, 6.0, 0.3, 9.0), (6.0, 2.0, 0.05, 0.4),
-                                                                         (4.0, 4.0, 0.08, 2.8)])
+@pytest.mark.parametrize(
+    "row_sigma, reference_sigma, tolerance, bias", [(2.0, 6.0, 0.3, 9.0), (6.0, 2.0, 0.05, 0.4), (4.0, 4.0, 0.08, 2.8)]
+)
 def test_unbiased_psnr_is_the_psnr_against_the_noise_free_image(row_sigma, reference_sigma, tolerance, bias):
     """Images of a known noise-free truth: the row's plain PSNR is dragged down by the reference's own noise, the
     unbiased one, from a second independent reference, matches skimage's PSNR against the truth itself."""
@@ -51,15 +52,20 @@ def test_unbiased_psnr_is_the_psnr_against_the_noise_free_image(row_sigma, refer
 
 
 def _run_quick(cache: Path) -> tuple[str, dict[str, list[str]]]:
-    result = subprocess.run([sys.executable, str(BENCH), "--quick", "--repeats", "1", "--sweep", "8",
-                             "--cache", str(cache)], capture_output=True, text=True, timeout=600, check=False)
+    result = subprocess.run(
+        [sys.executable, str(BENCH), "--quick", "--repeats", "1", "--sweep", "8", "--cache", str(cache)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     header = next(i for i, line in enumerate(lines) if line.startswith("row "))
     table = {}
-    for line in lines[header + 1: header + 1 + len(ROWS)]:
+    for line in lines[header + 1 : header + 1 + len(ROWS)]:
         name = next(n for n in sorted(ROWS, key=len, reverse=True) if line.startswith(n))
-        table[name] = line[len(name):].split()
+        table[name] = line[len(name) :].split()
     assert set(table) == set(ROWS)
     return result.stdout, table
 

@@ -28,8 +28,9 @@ def _placed(category, instance_id, centre, scale, medium):
 
 def _render_virtual_labels(render_scene, name, eye, target, objects):
     intr = intrinsics(SETTINGS.width, SETTINGS.height, fov_deg=80.0)
-    desc = SceneDescription(name, 2, 30.0, intr, still(eye, target), water=WATER, floor=Floor(depth_m=6.0),
-                            objects=tuple(objects))
+    desc = SceneDescription(
+        name, 2, 30.0, intr, still(eye, target), water=WATER, floor=Floor(depth_m=6.0), objects=tuple(objects)
+    )
     entry, root = render_scene(desc, SETTINGS, virtual_labels=True)
     files = entry["frames"][0]["cam0"]
     return intr, desc.cam_poses[0, 0], read_png(root / files["virtual_labels"]), read_png(root / files["labels"])
@@ -43,7 +44,8 @@ def _agreement(rendered, truth, labels_truth):
 def test_sphere_above_calm_water_seen_from_below_through_snells_window(render_scene):
     ball = (0.0, 1.5, 2.5)
     intr, T, virtual_labels, labels = _render_virtual_labels(
-        render_scene, "snell", (0, 0, -1.5), (0, 1.5, 0), [_placed("sphere", 2, ball, (1.2,) * 3, "flying")])
+        render_scene, "snell", (0, 0, -1.5), (0, 1.5, 0), [_placed("sphere", 2, ball, (1.2,) * 3, "flying")]
+    )
     surfaces = [Sphere(ball, 1.2, 2), FLOOR]
     truth = virtual_source_labels(intr.K, T, intr.width, intr.height, INTERFACE, surfaces)
     labels_truth, _ = first_hit_labels(intr.K, T, intr.width, intr.height, [INTERFACE, *surfaces])
@@ -55,7 +57,8 @@ def test_sphere_above_calm_water_seen_from_below_through_snells_window(render_sc
 def test_submerged_box_reflected_by_total_internal_reflection(render_scene):
     crate = (0.0, 2.0, -1.6)
     intr, T, virtual_labels, labels = _render_virtual_labels(
-        render_scene, "tir", (0, -6.0, -1.0), (0, 0, -0.4), [_placed("box", 3, crate, (2.0, 2.0, 1.0), "below")])
+        render_scene, "tir", (0, -6.0, -1.0), (0, 0, -0.4), [_placed("box", 3, crate, (2.0, 2.0, 1.0), "below")]
+    )
     surfaces = [Box(crate, (2.0, 2.0, 1.0), 3), FLOOR]
     truth = virtual_source_labels(intr.K, T, intr.width, intr.height, INTERFACE, surfaces)
     labels_truth, _ = first_hit_labels(intr.K, T, intr.width, intr.height, [INTERFACE, *surfaces])

@@ -73,9 +73,14 @@ def test_a_raft_heaves_and_tilts_with_the_surface_under_its_footprint(render_sce
         under = surface[(np.abs(surface[:, 0]) < RAFT[0] / 2) & (np.abs(surface[:, 1]) < RAFT[1] / 2)]
         assert len(top) > 300 and len(under) > 300, (len(top), len(under))
         (top_normal, top_height), (surface_normal, surface_height) = _plane(top), _plane(under)
-        rows.append((top_height - surface_height, surface_height,
-                     np.degrees(np.arccos(surface_normal[2])),
-                     np.degrees(np.arccos(np.clip(top_normal @ surface_normal, -1, 1)))))
+        rows.append(
+            (
+                top_height - surface_height,
+                surface_height,
+                np.degrees(np.arccos(surface_normal[2])),
+                np.degrees(np.arccos(np.clip(top_normal @ surface_normal, -1, 1))),
+            )
+        )
     above, heave, tilt, misfit = np.array(rows).T
     # Measured over the 4 frames: the surface under the footprint heaves 2.8 to 10.2 cm and tilts 2.3 to 3.6 deg;
     # the raft's top stays 15.1 to 15.3 cm above it (half its height: 15 cm) and parallel to it within 0.61 deg

@@ -41,8 +41,10 @@ def test_clear_ocean_absorbs_red_most_and_turbid_coast_blue():
     for series in (jerlov.OCEANIC_TYPES, jerlov.COASTAL_TYPES):
         for clearer, murkier in itertools.pairwise(series):
             for quantity in (0, 1):
-                assert np.all(np.array(jerlov.coefficients_rgb(murkier)[quantity])
-                              >= np.array(jerlov.coefficients_rgb(clearer)[quantity]) - 1e-4), (clearer, murkier)
+                assert np.all(
+                    np.array(jerlov.coefficients_rgb(murkier)[quantity])
+                    >= np.array(jerlov.coefficients_rgb(clearer)[quantity]) - 1e-4
+                ), (clearer, murkier)
 
 
 def test_5c_red_lies_between_its_neighbours():
@@ -77,11 +79,13 @@ def test_a_type_changes_nothing_else_that_a_scene_draws(tmp_path):
         typed = sample_scene(load_scene("typed", tmp_path), seed, 3, 32, 18)
         assert plain.water.jerlov_type is None and typed.water.jerlov_type in ("1C", "9C")
         plain_drawn, typed_drawn = plain.parameters["drawn"], typed.parameters["drawn"]
-        assert {k: v for k, v in plain_drawn.items() if k != "water"} == \
-            {k: v for k, v in typed_drawn.items() if k != "water"}
+        assert {k: v for k, v in plain_drawn.items() if k != "water"} == {
+            k: v for k, v in typed_drawn.items() if k != "water"
+        }
         free = ("colour", "absorption_per_m", "turbidity_per_m")
-        assert {k: v for k, v in plain_drawn["water"].items() if k not in free} == \
-            {k: v for k, v in typed_drawn["water"].items() if k != "jerlov"}
+        assert {k: v for k, v in plain_drawn["water"].items() if k not in free} == {
+            k: v for k, v in typed_drawn["water"].items() if k != "jerlov"
+        }
         np.testing.assert_array_equal(plain.cam_poses, typed.cam_poses)
         assert [o.summary() for o in plain.objects] == [o.summary() for o in typed.objects]
         assert plain.water.waves == typed.water.waves and plain.light == typed.light
@@ -101,7 +105,7 @@ def test_a_scene_without_a_type_keeps_its_free_water(tmp_path):
 def test_a_child_scenes_type_replaces_its_parents_free_water_and_back(tmp_path):
     """A child's type wins over the parent's free water (drawn, unused), and a child's free water drops the
     parent's type."""
-    (tmp_path / "base.toml").write_text('[water]\ncolour = [0.1, 0.2, 0.3]\nabsorption_per_m = 0.2\n')
+    (tmp_path / "base.toml").write_text("[water]\ncolour = [0.1, 0.2, 0.3]\nabsorption_per_m = 0.2\n")
     (tmp_path / "typed.toml").write_text('extends = "base"\n[water]\njerlov = "7C"\n')
     (tmp_path / "free.toml").write_text('extends = "typed"\n[water]\ncolour = [0.5, 0.5, 0.5]\n')
     typed, free = load_scene("typed", tmp_path), load_scene("free", tmp_path)
@@ -110,8 +114,9 @@ def test_a_child_scenes_type_replaces_its_parents_free_water_and_back(tmp_path):
     assert sample_scene(free, 0, 1, 32, 18).water.jerlov_type is None
 
 
-@pytest.mark.parametrize("scene, types", [("open_sea_jerlov", jerlov.OCEANIC_TYPES),
-                                          ("harbor_jerlov", jerlov.COASTAL_TYPES)])
+@pytest.mark.parametrize(
+    "scene, types", [("open_sea_jerlov", jerlov.OCEANIC_TYPES), ("harbor_jerlov", jerlov.COASTAL_TYPES)]
+)
 def test_the_shipped_jerlov_scenes_draw_their_class(scene, types):
     drawn = {sample_scene(load_scene(scene), seed, 1, 32, 18).water.jerlov_type for seed in range(40)}
     assert drawn == set(types)

@@ -10,8 +10,16 @@ from aquasim.scene.spec import load_scene, sample_scene
 
 
 def test_each_material_gets_the_pattern_that_looks_like_it():
-    names = {"wood": "grain", "wet_wood": "grain", "steel": "rust", "anchor_chain": "rust", "hull_white": "wear",
-             "stripe": "wear", "buoy_red": "noise", "dark_glass": "noise"}
+    names = {
+        "wood": "grain",
+        "wet_wood": "grain",
+        "steel": "rust",
+        "anchor_chain": "rust",
+        "hull_white": "wear",
+        "stripe": "wear",
+        "buoy_red": "noise",
+        "dark_glass": "noise",
+    }
     for name, pattern in names.items():
         assert default_pattern(Material(name, (0.5, 0.5, 0.5))) == pattern
     assert set(names.values()) < set(PATTERNS)
@@ -19,8 +27,12 @@ def test_each_material_gets_the_pattern_that_looks_like_it():
 
 def test_variation_stays_inside_the_scene_files_ranges_and_absent_keys_change_nothing():
     base = Material("hull", (0.8, 0.4, 0.2), roughness=0.3)
-    ranges = {"value_jitter": [0.5, 1.0], "roughness_jitter": [0.1, 0.2], "pattern_strength": [0.2, 0.4],
-              "pattern_scale_m": 0.3}
+    ranges = {
+        "value_jitter": [0.5, 1.0],
+        "roughness_jitter": [0.1, 0.2],
+        "pattern_strength": [0.2, 0.4],
+        "pattern_scale_m": 0.3,
+    }
     rng = np.random.default_rng(0)
     for _ in range(50):
         m = vary_material(base, rng, ranges)

@@ -28,28 +28,45 @@ from aquasim.scene.objects import (
 )
 
 POSE = np.eye(4)[None]
-REQUIRED = ("kayak canoe rowboat paddleboard raft surfboard jet_ski sailboat fishing_boat beach_ball dock buoy"
-            " water_skier seaplane diver lifebuoy water_bike windsurfer floating_platform floating_restaurant"
-            " speedboat submarine yacht pedal_boat anchor lighthouse crab_trap oyster_bed coral_reef seagull"
-            " motorboat sphere box").split()
+REQUIRED = (
+    "kayak canoe rowboat paddleboard raft surfboard jet_ski sailboat fishing_boat beach_ball dock buoy"
+    " water_skier seaplane diver lifebuoy water_bike windsurfer floating_platform floating_restaurant"
+    " speedboat submarine yacht pedal_boat anchor lighthouse crab_trap oyster_bed coral_reef seagull"
+    " motorboat sphere box"
+).split()
 
 # Sensible real-world sizes: (axis, low, high) in metres; x = length, y = beam or span, z = height.
 SIZES = {
-    "kayak": [("x", 3.0, 5.5), ("y", 0.5, 0.9)], "canoe": [("x", 4.0, 6.0), ("y", 0.7, 1.1)],
-    "rowboat": [("x", 2.5, 4.5), ("y", 1.0, 1.8)], "paddleboard": [("x", 2.7, 3.8), ("y", 0.6, 0.95)],
-    "raft": [("x", 3.0, 5.0), ("y", 1.4, 2.2)], "surfboard": [("x", 1.5, 2.8), ("y", 0.4, 0.65)],
-    "jet_ski": [("x", 2.5, 3.8), ("z", 0.9, 1.5)], "sailboat": [("x", 6.0, 12.0), ("z", 8.0, 18.0)],
-    "fishing_boat": [("x", 7.0, 15.0), ("y", 2.5, 5.0)], "beach_ball": [("x", 0.3, 0.8), ("z", 0.3, 0.8)],
-    "dock": [("x", 5.0, 15.0), ("y", 1.5, 4.0)], "buoy": [("x", 0.5, 1.5), ("z", 1.0, 3.0)],
-    "water_skier": [("z", 1.4, 1.9), ("x", 1.5, 3.0)], "seaplane": [("x", 7.0, 10.0), ("y", 9.0, 14.0)],
-    "diver": [("x", 1.6, 2.6), ("z", 0.3, 0.8)], "lifebuoy": [("x", 0.6, 1.0), ("z", 0.1, 0.3)],
-    "water_bike": [("x", 2.0, 3.5), ("z", 1.0, 1.6)], "windsurfer": [("x", 2.2, 3.5), ("z", 4.0, 5.5)],
-    "floating_platform": [("x", 2.5, 6.0), ("y", 2.5, 6.0)], "floating_restaurant": [("x", 12.0, 19.9)],
-    "speedboat": [("x", 5.0, 9.0), ("y", 1.8, 2.8)], "motorboat": [("x", 4.5, 8.0), ("y", 1.8, 2.8)],
-    "submarine": [("x", 6.0, 15.0), ("y", 1.2, 3.0)], "yacht": [("x", 10.0, 19.9), ("y", 3.5, 6.0)],
-    "pedal_boat": [("x", 2.0, 3.5), ("y", 1.2, 2.2)], "anchor": [("x", 1.0, 4.0), ("z", 0.05, 0.5)],
-    "lighthouse": [("z", 8.0, 30.0)], "crab_trap": [("x", 0.4, 1.2), ("z", 0.3, 1.0)],
-    "oyster_bed": [("x", 0.5, 3.0), ("z", 0.03, 0.3)], "coral_reef": [("x", 1.0, 5.0), ("z", 0.4, 2.0)],
+    "kayak": [("x", 3.0, 5.5), ("y", 0.5, 0.9)],
+    "canoe": [("x", 4.0, 6.0), ("y", 0.7, 1.1)],
+    "rowboat": [("x", 2.5, 4.5), ("y", 1.0, 1.8)],
+    "paddleboard": [("x", 2.7, 3.8), ("y", 0.6, 0.95)],
+    "raft": [("x", 3.0, 5.0), ("y", 1.4, 2.2)],
+    "surfboard": [("x", 1.5, 2.8), ("y", 0.4, 0.65)],
+    "jet_ski": [("x", 2.5, 3.8), ("z", 0.9, 1.5)],
+    "sailboat": [("x", 6.0, 12.0), ("z", 8.0, 18.0)],
+    "fishing_boat": [("x", 7.0, 15.0), ("y", 2.5, 5.0)],
+    "beach_ball": [("x", 0.3, 0.8), ("z", 0.3, 0.8)],
+    "dock": [("x", 5.0, 15.0), ("y", 1.5, 4.0)],
+    "buoy": [("x", 0.5, 1.5), ("z", 1.0, 3.0)],
+    "water_skier": [("z", 1.4, 1.9), ("x", 1.5, 3.0)],
+    "seaplane": [("x", 7.0, 10.0), ("y", 9.0, 14.0)],
+    "diver": [("x", 1.6, 2.6), ("z", 0.3, 0.8)],
+    "lifebuoy": [("x", 0.6, 1.0), ("z", 0.1, 0.3)],
+    "water_bike": [("x", 2.0, 3.5), ("z", 1.0, 1.6)],
+    "windsurfer": [("x", 2.2, 3.5), ("z", 4.0, 5.5)],
+    "floating_platform": [("x", 2.5, 6.0), ("y", 2.5, 6.0)],
+    "floating_restaurant": [("x", 12.0, 19.9)],
+    "speedboat": [("x", 5.0, 9.0), ("y", 1.8, 2.8)],
+    "motorboat": [("x", 4.5, 8.0), ("y", 1.8, 2.8)],
+    "submarine": [("x", 6.0, 15.0), ("y", 1.2, 3.0)],
+    "yacht": [("x", 10.0, 19.9), ("y", 3.5, 6.0)],
+    "pedal_boat": [("x", 2.0, 3.5), ("y", 1.2, 2.2)],
+    "anchor": [("x", 1.0, 4.0), ("z", 0.05, 0.5)],
+    "lighthouse": [("z", 8.0, 30.0)],
+    "crab_trap": [("x", 0.4, 1.2), ("z", 0.3, 1.0)],
+    "oyster_bed": [("x", 0.5, 3.0), ("z", 0.03, 0.3)],
+    "coral_reef": [("x", 1.0, 5.0), ("z", 0.4, 2.0)],
     "seagull": [("y", 0.9, 1.5), ("x", 0.3, 0.8)],
 }
 
@@ -111,7 +128,9 @@ def test_the_catalogue_on_disk_is_what_the_builder_makes_now(tmp_path):
         name for name in built
         if built[name] != committed[name] and not (name.endswith(".glb") and _same_meshes(built[name], committed[name]))
     ]  # fmt: skip
-    assert not stale, f"assets/ differs from aquasim/scene/catalogue/ for {stale}: run python -m aquasim.scene.catalogue"
+    assert not stale, (
+        f"assets/ differs from aquasim/scene/catalogue/ for {stale}: run python -m aquasim.scene.catalogue"
+    )
     assert sum(len(b) for b in built.values()) < 2 * 2**20
 
 
@@ -153,10 +172,18 @@ def test_obj_polygons_are_triangulated(tmp_path):
     assert len(_user_object(path).faces) == 3
 
 
-@pytest.mark.parametrize("suffix, up, tall_axis", [
-    (".glb", None, 2), (".gltf", None, 2), (".obj", None, 2), (".stl", None, 1), (".ply", None, 1),
-    (".glb", "z", 1), (".stl", "y", 2),
-])
+@pytest.mark.parametrize(
+    "suffix, up, tall_axis",
+    [
+        (".glb", None, 2),
+        (".gltf", None, 2),
+        (".obj", None, 2),
+        (".stl", None, 1),
+        (".ply", None, 1),
+        (".glb", "z", 1),
+        (".stl", "y", 2),
+    ],
+)
 def test_files_are_read_with_their_formats_up_axis_unless_told(tmp_path, suffix, up, tall_axis):
     path = tmp_path / f"mast{suffix}"
     tc.box(extents=(0.2, 3.0, 0.2)).export(path)  # tall along y, as a y-up format stores an upright mast
@@ -166,13 +193,17 @@ def test_files_are_read_with_their_formats_up_axis_unless_told(tmp_path, suffix,
 
 def test_glb_parts_keep_their_materials_and_the_scene_graph_transforms(tmp_path):
     scene = trimesh.Scene()  # in glTF's frame: y up
-    parts = (("hull", tc.box(extents=(4, 1, 1)), (0.8, 0.1, 0.1), (10, 0, 0)),
-             ("mast", tc.box(extents=(0.2, 5, 0.2)), (0.5, 0.5, 0.5), (10, 3, 0)))
+    parts = (
+        ("hull", tc.box(extents=(4, 1, 1)), (0.8, 0.1, 0.1), (10, 0, 0)),
+        ("mast", tc.box(extents=(0.2, 5, 0.2)), (0.5, 0.5, 0.5), (10, 3, 0)),
+    )
     for name, mesh, colour, shift in parts:
-        mesh.visual = trimesh.visual.TextureVisuals(material=PBRMaterial(
-            name=name, baseColorFactor=(*colour, 1.0), roughnessFactor=0.25, metallicFactor=0.75))
-        scene.add_geometry(mesh, geom_name=name, node_name=name,
-                           transform=trimesh.transformations.translation_matrix(shift))
+        mesh.visual = trimesh.visual.TextureVisuals(
+            material=PBRMaterial(name=name, baseColorFactor=(*colour, 1.0), roughnessFactor=0.25, metallicFactor=0.75)
+        )
+        scene.add_geometry(
+            mesh, geom_name=name, node_name=name, transform=trimesh.transformations.translation_matrix(shift)
+        )
     path = tmp_path / "boat.glb"
     path.write_bytes(scene.export(file_type="glb"))
     obj = _user_object(path, paint=("hull",))
@@ -199,8 +230,10 @@ def test_obj_materials_come_from_the_mtl_file(tmp_path):
 def test_a_textured_part_takes_its_textures_mean_colour(tmp_path):
     mesh = tc.box()
     texture = Image.new("RGB", (2, 2), (255, 0, 0))
-    mesh.visual = trimesh.visual.TextureVisuals(uv=np.zeros((len(mesh.vertices), 2)), material=PBRMaterial(
-        name="painted", baseColorFactor=(1.0, 1.0, 1.0, 1.0), baseColorTexture=texture))
+    mesh.visual = trimesh.visual.TextureVisuals(
+        uv=np.zeros((len(mesh.vertices), 2)),
+        material=PBRMaterial(name="painted", baseColorFactor=(1.0, 1.0, 1.0, 1.0), baseColorTexture=texture),
+    )
     path = tmp_path / "textured.glb"
     mesh.export(path)
     (material,) = _user_object(path).materials
@@ -240,17 +273,20 @@ def _write(tmp_path, name: str, content) -> object:
     return path
 
 
-@pytest.mark.parametrize("name, content, limits, needle", [
-    ("nothing.glb", None, MeshLimits(), "no such mesh file"),
-    ("model.fbx", b"FBX", MeshLimits(), "unsupported mesh format '.fbx'; allowed: " + ", ".join(MESH_SUFFIXES)),
-    ("notes.glb", b"this is a shopping list, not a mesh\n", MeshLimits(), "not a readable GLB mesh"),
-    ("notes.ply", b"milk\neggs\n", MeshLimits(), "not a readable PLY mesh"),
-    ("empty.obj", b"", MeshLimits(), "no triangles"),
-    ("points.ply", trimesh.PointCloud(np.eye(3)), MeshLimits(), "no triangles"),
-    ("city.stl", tc.box(extents=(2000.0, 1.0, 1.0)), MeshLimits(), "2000 m across is more than the 1000 m"),
-    ("dense.stl", tc.box(), MeshLimits(max_faces=10), "12 triangles is more than the 10"),
-    ("heavy.stl", tc.box(), MeshLimits(max_file_bytes=100), "MiB is more than"),
-])
+@pytest.mark.parametrize(
+    "name, content, limits, needle",
+    [
+        ("nothing.glb", None, MeshLimits(), "no such mesh file"),
+        ("model.fbx", b"FBX", MeshLimits(), "unsupported mesh format '.fbx'; allowed: " + ", ".join(MESH_SUFFIXES)),
+        ("notes.glb", b"this is a shopping list, not a mesh\n", MeshLimits(), "not a readable GLB mesh"),
+        ("notes.ply", b"milk\neggs\n", MeshLimits(), "not a readable PLY mesh"),
+        ("empty.obj", b"", MeshLimits(), "no triangles"),
+        ("points.ply", trimesh.PointCloud(np.eye(3)), MeshLimits(), "no triangles"),
+        ("city.stl", tc.box(extents=(2000.0, 1.0, 1.0)), MeshLimits(), "2000 m across is more than the 1000 m"),
+        ("dense.stl", tc.box(), MeshLimits(max_faces=10), "12 triangles is more than the 10"),
+        ("heavy.stl", tc.box(), MeshLimits(max_file_bytes=100), "MiB is more than"),
+    ],
+)
 def test_bad_mesh_files_get_one_line_naming_the_file(tmp_path, name, content, limits, needle):
     path = tmp_path / name if content is None else _write(tmp_path, name, content)
     with pytest.raises(AquaSimError) as error:
@@ -259,12 +295,17 @@ def test_bad_mesh_files_get_one_line_naming_the_file(tmp_path, name, content, li
     assert message.startswith(str(path)) and needle in message and "\n" not in message
 
 
-@pytest.mark.parametrize("index, needle", [
-    (None, "missing; build the catalogue with: python -m aquasim.scene.catalogue"),
-    ("[kayak]\nfile = 'kayak.glb'\n", "[kayak] needs file, size_m"),
-    ("[kayak]\nfile = 'k.glb'\nsize_m = [1, 1, 1]\nmedium = 'space'\ndescription = ''\n",
-     "medium = 'space'; allowed: above, below, floating, floor, flying"),
-])
+@pytest.mark.parametrize(
+    "index, needle",
+    [
+        (None, "missing; build the catalogue with: python -m aquasim.scene.catalogue"),
+        ("[kayak]\nfile = 'kayak.glb'\n", "[kayak] needs file, size_m"),
+        (
+            "[kayak]\nfile = 'k.glb'\nsize_m = [1, 1, 1]\nmedium = 'space'\ndescription = ''\n",
+            "medium = 'space'; allowed: above, below, floating, floor, flying",
+        ),
+    ],
+)
 def test_a_broken_index_is_reported_with_its_path(tmp_path, index, needle):
     if index is not None:
         (tmp_path / "index.toml").write_text(index)
@@ -281,7 +322,7 @@ def test_the_contact_sheet_draws_every_category_in_its_own_cell(tmp_path):
     assert sheet.shape == (-(-len(CATALOGUE) // columns) * cell, columns * cell, 3)
     for k in range(len(CATALOGUE)):
         row, column = divmod(k, columns)
-        middle = sheet[row * cell + 20:(row + 1) * cell - 16, column * cell:(column + 1) * cell]  # below the labels
+        middle = sheet[row * cell + 20 : (row + 1) * cell - 16, column * cell : (column + 1) * cell]  # below the labels
         drawn = np.any(np.abs(middle.astype(int) - BACKGROUND) > 30, axis=2).mean()
         assert drawn > 0.03, list(CATALOGUE)[k]
 

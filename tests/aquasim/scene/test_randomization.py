@@ -37,8 +37,7 @@ def test_a_log_range_is_uniform_in_the_log_and_stays_inside_its_ends():
     assert stats.kstest((draws - 0.005) / 0.795, "uniform").pvalue < 1e-6  # and not uniform in the value
 
 
-@pytest.mark.parametrize("value", [{"log": [0.0, 1.0]}, {"log": [2.0, 1.0]}, {"log": 3.0}, {"lin": [1, 2]},
-                                   [1.0], "x"])
+@pytest.mark.parametrize("value", [{"log": [0.0, 1.0]}, {"log": [2.0, 1.0]}, {"log": 3.0}, {"lin": [1, 2]}, [1.0], "x"])
 def test_bad_ranges_say_what_is_allowed(value):
     assert range_problem(value)
     with pytest.raises(AquaSimError, match=r"cfg: overrides\.all\.waves\.height_m = .* expected .*low <= high"):
@@ -53,9 +52,15 @@ def test_an_unknown_override_key_is_named_with_a_close_match():
 
 
 def _raw(**changes) -> dict:
-    raw = {"scenes": ["harbor", "reef"], "sequences_per_scene": 2, "frames_per_sequence": 2,
-           "overrides": {"all": {"waves": {"height_m": 0.01}, "rig": {"speed_m_s": 0.0}},
-                         "reef": {"waves": {"height_m": 0.3}}}}
+    raw = {
+        "scenes": ["harbor", "reef"],
+        "sequences_per_scene": 2,
+        "frames_per_sequence": 2,
+        "overrides": {
+            "all": {"waves": {"height_m": 0.01}, "rig": {"speed_m_s": 0.0}},
+            "reef": {"waves": {"height_m": 0.3}},
+        },
+    }
     raw.update(changes)
     return raw
 
@@ -75,12 +80,15 @@ def test_overrides_replace_the_scene_keys_all_first_then_per_scene_and_survive_t
     assert "overrides" not in config_from_dict(_raw(overrides={}), "cfg").record()
 
 
-@pytest.mark.parametrize("overrides, needle", [
-    ({"lake": {}}, r"unknown key overrides\.lake"),
-    ({"all": {"water": {"jerlov": "II", "colour": [0.1, 0.2, 0.3]}}}, "both jerlov and free optics"),
-    ({"all": {"water": {"jerlov": "II"}}, "reef": {"water": {"turbidity_per_m": 0.2}}}, r"all \+ reef"),
-    ({"all": {"rig": {"shutter": 2.0}}}, r"overrides\.all\.rig\.shutter = 2\.0 .* values in 0\.\.1"),
-])
+@pytest.mark.parametrize(
+    "overrides, needle",
+    [
+        ({"lake": {}}, r"unknown key overrides\.lake"),
+        ({"all": {"water": {"jerlov": "II", "colour": [0.1, 0.2, 0.3]}}}, "both jerlov and free optics"),
+        ({"all": {"water": {"jerlov": "II"}}, "reef": {"water": {"turbidity_per_m": 0.2}}}, r"all \+ reef"),
+        ({"all": {"rig": {"shutter": 2.0}}}, r"overrides\.all\.rig\.shutter = 2\.0 .* values in 0\.\.1"),
+    ],
+)
 def test_bad_overrides_name_the_file_and_key(overrides, needle):
     with pytest.raises(AquaSimError, match=needle):
         config_from_dict(_raw(overrides=overrides), "cfg")
@@ -96,8 +104,10 @@ def _axis_hits_water_within(T_world_cam: np.ndarray) -> float:
 
 @pytest.mark.parametrize("scene", ["pond", "open_sea"])
 def test_a_rig_above_stays_clear_of_the_crests_and_looks_at_the_water(scene):
-    spec = with_overrides(load_scene(scene), {"waves": {"height_m": 0.6},
-                                              "rig": {"above_height_m": [0.3, 40.0], "above_pitch_deg": [0.0, 5.0]}})
+    spec = with_overrides(
+        load_scene(scene),
+        {"waves": {"height_m": 0.6}, "rig": {"above_height_m": [0.3, 40.0], "above_pitch_deg": [0.0, 5.0]}},
+    )
     for seed in range(30):
         desc = sample_scene(spec, seed, 4, 64, 36, "above")
         heights = desc.cam_poses[:, :, 2, 3]
@@ -136,8 +146,10 @@ def test_the_viewpoint_rules_move_no_shipped_scene(scene):
     spec = load_scene(scene)
     for seed in range(40):
         for placement in ("above", "below"):
-            assert "viewpoint_limited_from" not in sample_scene(spec, seed, 1, 64, 36, placement).parameters[
-                "drawn"]["rig"]
+            assert (
+                "viewpoint_limited_from"
+                not in sample_scene(spec, seed, 1, 64, 36, placement).parameters["drawn"]["rig"]
+            )
 
 
 @pytest.mark.parametrize("path", [RANDOMIZED, RANDOMIZED_SHORT], ids=lambda path: path.stem)
@@ -190,8 +202,10 @@ def test_a_mix_draws_each_of_its_ranges_equally_often_and_stays_inside_their_end
     assert range_ends(mix) == (0.0, 100.0)
 
 
-@pytest.mark.parametrize("value", [{"mix": []}, {"mix": [[2.0, 1.0]]}, {"mix": [{"mix": [1.0]}]}, {"mix": 1.0},
-                                   {"mix": [1.0], "log": [1.0, 2.0]}])
+@pytest.mark.parametrize(
+    "value",
+    [{"mix": []}, {"mix": [[2.0, 1.0]]}, {"mix": [{"mix": [1.0]}]}, {"mix": 1.0}, {"mix": [1.0], "log": [1.0, 2.0]}],
+)
 def test_bad_mixes_say_what_is_allowed(value):
     assert range_problem(value)
     with pytest.raises(AquaSimError, match=r"cfg: overrides\.all\.waves\.height_m = .* expected .*mix"):
@@ -222,11 +236,15 @@ def _shares_above_the_horizon(config) -> dict[str, float]:
 
 def test_the_horizon_config_is_the_short_one_with_the_scene_files_views_drawn_more_often():
     short, horizon = load_dataset_config(RANDOMIZED_SHORT), load_dataset_config(CONFIGS_DIR / "randomized_horizon.toml")
-    assert plan_dataset(horizon) == [replace(p, scene_overrides=horizon.scene_overrides(p.scene))
-                                     for p in plan_dataset(short)]  # same sequences, seeds and splits
+    assert plan_dataset(horizon) == [
+        replace(p, scene_overrides=horizon.scene_overrides(p.scene)) for p in plan_dataset(short)
+    ]  # same sequences, seeds and splits
     for scene in short.scenes:
-        changed = {k for k, v in horizon.scene_overrides(scene)["rig"].items()
-                   if short.scene_overrides(scene)["rig"].get(k) != v}
+        changed = {
+            k
+            for k, v in horizon.scene_overrides(scene)["rig"].items()
+            if short.scene_overrides(scene)["rig"].get(k) != v
+        }
         assert changed == {"above_height_m", "above_pitch_deg", "below_pitch_deg"}
         rest = {section: table for section, table in horizon.scene_overrides(scene).items() if section != "rig"}
         assert rest == {s: t for s, t in short.scene_overrides(scene).items() if s != "rig"}

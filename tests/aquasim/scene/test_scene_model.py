@@ -79,36 +79,39 @@ def test_sampled_objects_do_not_overlap():
     desc = sample_scene(load_scene("harbor"), 8, 2, 64, 36)
     footprints = [(o.pose(0)[:2, 3], 0.5 * np.hypot(*np.ptp(o.vertices[:, :2], axis=0))) for o in desc.objects]
     for i, (ci, ri) in enumerate(footprints):
-        for cj, rj in footprints[i + 1:]:
+        for cj, rj in footprints[i + 1 :]:
             assert np.linalg.norm(ci - cj) > ri + rj
 
 
-@pytest.mark.parametrize("body, needles", [
-    ("[water]\ncolor = [0.1, 0.2, 0.3]\n", ["water.color", "did you mean 'colour'"]),
-    ("[waves]\nheight_m = [0.5, 0.1]\n", ["waves.height_m", "low <= high"]),
-    ("[waves]\nspectrum = 'TSUNAMI'\n", ["waves.spectrum", "PHILLIPS"]),
-    ("[[objects]]\ncategory = 'kraken'\nmedium = 'below'\n", ["objects[0].category", "buoy"]),
-    ("[[objects]]\ncategory = 'buoy'\n", ["objects[0].medium is missing"]),
-    ("[water]\ncolour = [[0.1, 1.5], 0.2, 0.3]\n", ["water.colour", "0..1"]),
-    ("[rig]\ncamera = 'sideways'\n", ["rig.camera", "above"]),
-    ("name = \"x\"\nwaves = [\n", ["not valid TOML"]),
-    ("[environment]\nsource = 'mars'\n", ["environment.source", "'mars'", "forest", ".exr/.hdr"]),
-    ("[environment]\nsource = []\n", ["environment.source", "non-empty list"]),
-    ("[environment]\nsource = ['sky', 'missing.hdr']\n", ["environment.source", "'missing.hdr'"]),
-    ("[environment]\ncloud_coverage = [0.2, 1.5]\n", ["environment.cloud_coverage", "0..1"]),
-    ("[environment]\nsaturation = -1\n", ["environment.saturation", "0..4"]),
-    ("[noise]\nwhite_balance = [1.0, 9.0, 1.0]\n", ["noise.white_balance", "0.25..4"]),
-    ("[noise]\njpeg_quality = 120\n", ["noise.jpeg_quality", "0..100"]),
-    ("[rig]\nshutter = [0.0, 2.0]\n", ["rig.shutter", "0..1"]),
-    ("[shore]\nkind = ['beach', 'bank']\n", ["shore.kind", "quay", "a list of them"]),
-    ("[materials]\npattern_strength = 3\n", ["materials.pattern_strength", "0..1"]),
-    ('[water]\njerlov = "IV"\n', ["water.jerlov", "'IV'", "I, IA, IB, II, III, 1C, 3C, 5C, 7C, 9C"]),
-    ('[water]\njerlov = ["I", "2C"]\n', ["water.jerlov", "9C"]),
-    ('[water]\njerlov = []\n', ["water.jerlov", "a list of them"]),
-    ('[water]\njerlov = 3\n', ["water.jerlov", "one of I"]),
-    ('[water]\njerlov = "II"\ncolour = [0.1, 0.2, 0.3]\n', ["water.jerlov and water.colour", "one or the other"]),
-    ('[water]\njerlov = "II"\nturbidity_per_m = 0.1\n', ["water.turbidity_per_m", "both given"]),
-])
+@pytest.mark.parametrize(
+    "body, needles",
+    [
+        ("[water]\ncolor = [0.1, 0.2, 0.3]\n", ["water.color", "did you mean 'colour'"]),
+        ("[waves]\nheight_m = [0.5, 0.1]\n", ["waves.height_m", "low <= high"]),
+        ("[waves]\nspectrum = 'TSUNAMI'\n", ["waves.spectrum", "PHILLIPS"]),
+        ("[[objects]]\ncategory = 'kraken'\nmedium = 'below'\n", ["objects[0].category", "buoy"]),
+        ("[[objects]]\ncategory = 'buoy'\n", ["objects[0].medium is missing"]),
+        ("[water]\ncolour = [[0.1, 1.5], 0.2, 0.3]\n", ["water.colour", "0..1"]),
+        ("[rig]\ncamera = 'sideways'\n", ["rig.camera", "above"]),
+        ('name = "x"\nwaves = [\n', ["not valid TOML"]),
+        ("[environment]\nsource = 'mars'\n", ["environment.source", "'mars'", "forest", ".exr/.hdr"]),
+        ("[environment]\nsource = []\n", ["environment.source", "non-empty list"]),
+        ("[environment]\nsource = ['sky', 'missing.hdr']\n", ["environment.source", "'missing.hdr'"]),
+        ("[environment]\ncloud_coverage = [0.2, 1.5]\n", ["environment.cloud_coverage", "0..1"]),
+        ("[environment]\nsaturation = -1\n", ["environment.saturation", "0..4"]),
+        ("[noise]\nwhite_balance = [1.0, 9.0, 1.0]\n", ["noise.white_balance", "0.25..4"]),
+        ("[noise]\njpeg_quality = 120\n", ["noise.jpeg_quality", "0..100"]),
+        ("[rig]\nshutter = [0.0, 2.0]\n", ["rig.shutter", "0..1"]),
+        ("[shore]\nkind = ['beach', 'bank']\n", ["shore.kind", "quay", "a list of them"]),
+        ("[materials]\npattern_strength = 3\n", ["materials.pattern_strength", "0..1"]),
+        ('[water]\njerlov = "IV"\n', ["water.jerlov", "'IV'", "I, IA, IB, II, III, 1C, 3C, 5C, 7C, 9C"]),
+        ('[water]\njerlov = ["I", "2C"]\n', ["water.jerlov", "9C"]),
+        ("[water]\njerlov = []\n", ["water.jerlov", "a list of them"]),
+        ("[water]\njerlov = 3\n", ["water.jerlov", "one of I"]),
+        ('[water]\njerlov = "II"\ncolour = [0.1, 0.2, 0.3]\n', ["water.jerlov and water.colour", "one or the other"]),
+        ('[water]\njerlov = "II"\nturbidity_per_m = 0.1\n', ["water.turbidity_per_m", "both given"]),
+    ],
+)
 def test_bad_scene_files_name_the_file_key_and_what_is_allowed(tmp_path, body, needles):
     (tmp_path / "bad.toml").write_text(body)
     with pytest.raises(AquaSimError) as info:
@@ -132,7 +135,8 @@ def test_a_scene_can_extend_another_and_name_a_users_mesh(tmp_path):
     (tmp_path / "base.toml").write_text('description = "base"\n[waves]\nheight_m = 0.3\nchoppiness = 0.5\n')
     (tmp_path / "child.toml").write_text(
         'extends = "base"\ndescription = "child"\n[waves]\nheight_m = 0.1\n'
-        '[[objects]]\ncategory = "crate"\nmesh = "crate.stl"\nmedium = "floating"\ncount = 2\n')
+        '[[objects]]\ncategory = "crate"\nmesh = "crate.stl"\nmedium = "floating"\ncount = 2\n'
+    )
     spec = load_scene("child", tmp_path)
     assert spec.sections["waves"] == {"height_m": 0.1, "choppiness": 0.5} and spec.description == "child"
     desc = sample_scene(spec, 1, 2, 32, 18)
@@ -151,11 +155,12 @@ def test_an_environment_is_drawn_last_and_an_hdri_turns_the_sun_lamp_off(tmp_pat
     (tmp_path / "own.hdr").write_bytes(b"#?RADIANCE\n")
     (tmp_path / "plain.toml").write_text('extends = "harbor"\n')
     (tmp_path / "dressed.toml").write_text(
-        'extends = "harbor"\n[environment]\nsource = ["sky", "forest", "own.hdr"]\nrotation_deg = [0.0, 90.0]\n')
+        'extends = "harbor"\n[environment]\nsource = ["sky", "forest", "own.hdr"]\nrotation_deg = [0.0, 90.0]\n'
+    )
     harbor = (SCENES_DIR / "harbor.toml").read_text()
     for section in ("[environment]", "[shore]"):  # harbor without its own (the shore is drawn after the environment)
         start = harbor.index(section)
-        harbor = harbor[:start] + harbor[harbor.index("\n[", start) + 1:]
+        harbor = harbor[:start] + harbor[harbor.index("\n[", start) + 1 :]
     (tmp_path / "harbor.toml").write_text(harbor)
     sources = set()
     for seed in range(12):

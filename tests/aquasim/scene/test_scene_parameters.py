@@ -30,6 +30,7 @@ from tests.aquasim.helpers import intrinsics, still
 pytestmark = pytest.mark.render
 
 SETTINGS = RenderSettings(width=64, height=36, samples=8, max_bounces=4, transmission_bounces=4)
+DEFAULT_LIGHT = Light()
 BASE_WATER = Water(size_m=30.0, bottom_m=-6.0, grid_step_m=0.25, texture=SurfaceTexture(strength=0.0))
 
 
@@ -54,20 +55,45 @@ def _target(distance):
     return make_object("sphere", 2, "below", pose[None], np.random.default_rng(0), scale=(0.7,) * 3)
 
 
-def below_view(water=BASE_WATER, light=Light(), distance=6.0):
+def below_view(water=BASE_WATER, light=DEFAULT_LIGHT, distance=6.0):
     """From 1.5 m deep, looking level at a white sphere `distance` m away, sea floor 4 m down."""
-    return SceneDescription("below", 1, 30.0, intrinsics(64, 36, 60.0), still((0, 0, -1.5), (0, 10, -1.5)),
-                            light=light, water=water, floor=Floor(depth_m=4.0), objects=(_target(distance),))
+    return SceneDescription(
+        "below",
+        1,
+        30.0,
+        intrinsics(64, 36, 60.0),
+        still((0, 0, -1.5), (0, 10, -1.5)),
+        light=light,
+        water=water,
+        floor=Floor(depth_m=4.0),
+        objects=(_target(distance),),
+    )
 
 
-def above_view(water=BASE_WATER, light=Light()):
-    return SceneDescription("above", 1, 30.0, intrinsics(64, 36, 70.0), still((0, -6, 2.5), (0, 2, 0)),
-                            light=light, water=water, floor=Floor(depth_m=4.0))
+def above_view(water=BASE_WATER, light=DEFAULT_LIGHT):
+    return SceneDescription(
+        "above",
+        1,
+        30.0,
+        intrinsics(64, 36, 70.0),
+        still((0, -6, 2.5), (0, 2, 0)),
+        light=light,
+        water=water,
+        floor=Floor(depth_m=4.0),
+    )
 
 
-def looking_up(water=BASE_WATER, light=Light()):
-    return SceneDescription("up", 1, 30.0, intrinsics(64, 36, 70.0), still((0, 0, -2.0), (0, 2, 0)),
-                            light=light, water=water, floor=Floor(depth_m=4.0))
+def looking_up(water=BASE_WATER, light=DEFAULT_LIGHT):
+    return SceneDescription(
+        "up",
+        1,
+        30.0,
+        intrinsics(64, 36, 70.0),
+        still((0, 0, -2.0), (0, 2, 0)),
+        light=light,
+        water=water,
+        floor=Floor(depth_m=4.0),
+    )
 
 
 def _luma(rgb):
@@ -106,10 +132,17 @@ def test_higher_waves_displace_the_interface_more(log):
     assert 0.3 < rough < 0.9  # the configured 0.6 m, as much as one view of a patch can tell
 
 
-@pytest.mark.parametrize("change", [
-    {"direction_rad": math.radians(90.0)}, {"choppiness": 2.5}, {"alignment": 0.0}, {"spectrum": "JONSWAP"},
-    {"seed": 9}, {"time_scale": 3.0},
-])
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"direction_rad": math.radians(90.0)},
+        {"choppiness": 2.5},
+        {"alignment": 0.0},
+        {"spectrum": "JONSWAP"},
+        {"seed": 9},
+        {"time_scale": 3.0},
+    ],
+)
 def test_each_wave_parameter_moves_the_surface(log, change):
     base = Waves(height_m=0.4, spatial_size_m=10, seed=4, alignment=0.6)  # aligned: direction matters
 
@@ -134,8 +167,9 @@ def test_image_noise_raises_the_variance_of_a_flat_region():
         loud = add_image_noise(flat, ImageNoise(**{field: high}), rng).astype(float).var()
         assert loud > 4 * quiet > 0
     np.testing.assert_allclose(add_image_noise(flat, ImageNoise(gaussian_sigma=6.0), rng).std(), 6.0, rtol=0.1)
-    np.testing.assert_allclose(add_image_noise(flat, ImageNoise(uniform_amplitude=10.0), rng).std(),
-                               10.0 / math.sqrt(3), rtol=0.1)
+    np.testing.assert_allclose(
+        add_image_noise(flat, ImageNoise(uniform_amplitude=10.0), rng).std(), 10.0 / math.sqrt(3), rtol=0.1
+    )
 
 
 def test_image_noise_reaches_the_written_frames(render_scene):
@@ -169,10 +203,17 @@ def test_stronger_sun_lights_the_floor_under_water_more(log):
     assert high > low + 5  # a high sun penetrates the surface, a grazing one mostly reflects
 
 
-@pytest.mark.parametrize("change", [
-    {"strength": 0.02}, {"scale": 12.0}, {"detail": 0.0}, {"dimension": 0.9}, {"lacunarity": 3.5},
-    {"metallic": 0.8},
-])
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"strength": 0.02},
+        {"scale": 12.0},
+        {"detail": 0.0},
+        {"dimension": 0.9},
+        {"lacunarity": 3.5},
+        {"metallic": 0.8},
+    ],
+)
 def test_each_water_texture_parameter_changes_the_surface_seen_from_below(log, change):
     base = SurfaceTexture(strength=0.1)
 

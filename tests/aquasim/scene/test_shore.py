@@ -24,8 +24,16 @@ def _ring_height(obj, angle: float, radius: float) -> float:
 
 @pytest.mark.parametrize("span_deg", [360.0, 120.0])
 def test_a_bank_rises_out_of_the_water_at_its_distance_and_reaches_down_to_the_floor(span_deg):
-    shore = Shore(kind="bank", distance_m=20.0, span_rad=math.radians(span_deg), bearing_rad=0.3, height_m=2.0,
-                  slope=0.3, width_m=25.0, seed=4)
+    shore = Shore(
+        kind="bank",
+        distance_m=20.0,
+        span_rad=math.radians(span_deg),
+        bearing_rad=0.3,
+        height_m=2.0,
+        slope=0.3,
+        width_m=25.0,
+        seed=4,
+    )
     land = _land(shore_objects(shore, 5, floor_depth_m=4.0))
     assert land.instance_id == 5 and land.medium == "above"
     assert land.vertices[:, 2].min() <= -4.0  # the underwater front ends below the floor
@@ -39,8 +47,16 @@ def test_a_bank_rises_out_of_the_water_at_its_distance_and_reaches_down_to_the_f
 
 
 def test_a_quay_is_a_vertical_wall_with_a_flat_top_and_trees_and_buildings_stand_on_the_land():
-    shore = Shore(kind="quay", distance_m=22.0, span_rad=math.radians(150.0), height_m=1.5, width_m=30.0,
-                  trees=6, buildings=5, seed=9)
+    shore = Shore(
+        kind="quay",
+        distance_m=22.0,
+        span_rad=math.radians(150.0),
+        height_m=1.5,
+        width_m=30.0,
+        trees=6,
+        buildings=5,
+        seed=9,
+    )
     quay, skyline, trees = shore_objects(shore, 7, floor_depth_m=5.0)
     assert [o.category for o in (quay, skyline, trees)] == ["quay", "skyline", "tree_line"]
     assert [o.instance_id for o in (quay, skyline, trees)] == [7, 8, 9]

@@ -1,0 +1,1 @@
+"""The dataset on disk as network inputs: the manifest, per-sample features, samples."""

@@ -1,0 +1,1 @@
+"""Running a trained model: ONNX export, INT8 quantisation, runtimes, predict and its speed bench."""

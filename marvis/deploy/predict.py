@@ -1,0 +1,321 @@
+"""`marvis predict`: a mask per frame of a video, a frame folder or a dataset, and an optional overlay video.
+
+Frames are read one at a time and only the previous one is kept, so a long video never fills
+memory. Frame t's mask comes from frame t (gray or RGB, as the checkpoint was trained) and the LME
+of the gray flow t-1 -> t, as in training; frame 0 has no predecessor and uses the flow 1 -> 0
+instead (the LME does not depend on the flow's sign: magnitudes are kept and reversing every
+vector maps the angle sectors onto each other). Frames are resized to the checkpoint's training
+resolution for the network and the logits resized back, so any frame size works. The network runs
+in the chosen runtime (marvis/deploy/runtimes.py); flow (OpenCV) and LME stay on the CPU, as in the
+feature cache. A dataset's cam0 frames are predicted sequence by sequence and scored against its masks.
+Without a checkpoint the shipped model (marvis/weights/marvis.pt) is used.
+"""
+
+import itertools
+import sys
+import time
+import warnings
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from marvis.data.features import FeatureExtractor, network_input
+from marvis.data.manifest import read_manifest
+from marvis.deploy.quantize import dataset_calibration
+from marvis.deploy.runtimes import make_runtime
+from marvis.device import resolve_device
+from marvis.errors import MarvisError
+from marvis.files import atomic_path, write_bytes
+from marvis.nn.metrics import PixelCounts
+from marvis.training.checkpoint import checkpoint_or_shipped, load_model, network_resolution
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+OVERLAY_SUFFIXES = (".mp4", ".avi")
+OVERLAY_COLOUR_BGR = np.array([0, 0, 255], dtype=np.float32)  # virtual pixels tinted red
+FOLDER_FPS = 10.0  # overlay frame rate when the frames carry none
+
+
+@dataclass
+class FrameSource:
+    """One stream of frames: where its masks go, its frames in order, and (datasets) its true masks."""
+
+    name: str  # "" for a video or folder; the sequence id for a dataset
+    frame_count: int | None
+    fps: float
+    frames: Iterator[np.ndarray]
+    truth: list[Path] = field(default_factory=list)
+
+
+def _image_frames(paths: list[Path]) -> Iterator[np.ndarray]:
+    for path in paths:
+        frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if frame is None:
+            raise MarvisError(f"cannot read image {path}")
+        yield frame
+
+
+def _video_frames(source: Path) -> Iterator[np.ndarray]:
+    capture = cv2.VideoCapture(str(source))
+    if not capture.isOpened():
+        capture.release()
+        raise MarvisError(f"cannot read video {source}: not a file OpenCV can open (or a directory of frames)")
+    try:
+        read_any = False
+        while True:
+            ok, frame = capture.read()
+            if not ok:
+                break
+            read_any = True
+            yield frame
+        if not read_any:
+            raise MarvisError(f"cannot read video {source}: no frame could be decoded")
+    finally:
+        capture.release()
+
+
+def _video_properties(source: Path) -> tuple[int | None, float]:
+    capture = cv2.VideoCapture(str(source))
+    count, fps = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)), capture.get(cv2.CAP_PROP_FPS)
+    capture.release()
+    return (count if count > 0 else None), (fps if fps and fps > 0 else 30.0)
+
+
+def frame_sources(source: Path, split: str = "all") -> list[FrameSource]:
+    """The streams of a video file, a folder of images (sorted by name) or a dataset (folder with manifest.json)."""
+    if not source.exists():
+        raise MarvisError(f"--input {source} does not exist (a video file, a folder of frames or a dataset)")
+    if source.is_dir() and (source / "manifest.json").is_file():
+        dataset = read_manifest(source)
+        sequences = [s for s in dataset.sequences if split == "all" or s.split == split]
+        if not sequences:
+            raise MarvisError(f"dataset {source} has no {split} sequences")
+        return [
+            FrameSource(
+                name=sequence.id,
+                frame_count=len(sequence.frames),
+                fps=FOLDER_FPS,
+                frames=_image_frames([dataset.path(frame["cam0"]["rgb"]) for frame in sequence.frames]),
+                truth=[dataset.path(frame["cam0"]["mask"]) for frame in sequence.frames],
+            )
+            for sequence in sequences
+        ]
+    if source.is_dir():
+        paths = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not paths:
+            raise MarvisError(f"{source} holds no images ({', '.join(IMAGE_SUFFIXES)}) and no manifest.json")
+        return [FrameSource("", len(paths), FOLDER_FPS, _image_frames(paths))]
+    count, fps = _video_properties(source)
+    return [FrameSource("", count, fps, _video_frames(source))]
+
+
+class MaskPredictor:
+    """Checkpoint (None: the shipped model) -> virtual logits of frame t from BGR frames t-1 and t (any size)."""
+
+    def __init__(
+        self,
+        checkpoint: str | Path | None,
+        device: str = "cpu",
+        runtime: str = "torch",
+        threads: int = 1,
+        precision: str = "default",
+        calibration_data: Sequence[str | Path] = (),
+        feature_cache: str | Path = "runs/feature_cache",
+        int8_cache: str | Path = "runs/int8_cache",
+        resolution: tuple[int, int] | None = None,
+    ):
+        checkpoint = checkpoint_or_shipped(checkpoint)
+        model, settings, payload = load_model(checkpoint)
+        # A model trained on frames as rendered runs at that size too, not at the camera's: a 7x7 window and the
+        # network's receptive field would cover a fifth of the scene on 960x540 frames from a 192x108-trained model.
+        self.settings = replace(settings, resolution=resolution or network_resolution(settings, payload))
+        calibration = None
+        # Calibrated on the train split (the checkpoint's own data unless told otherwise), and only for OpenVINO:
+        # make_runtime refuses int8 with another runtime before any calibration would be wasted.
+        if precision == "int8" and runtime == "openvino":
+            trained = payload.get("train_config") or {}
+            data = tuple(calibration_data) or tuple(trained.get("data") or ())
+            if not data or not all((Path(root) / "manifest.json").is_file() for root in data):
+                raise MarvisError(
+                    f"--precision int8 calibrates on a dataset's train split: {list(data) or 'none recorded'} "
+                    f"is not there; give --calibration-data DATASET"
+                )
+            scenes = () if calibration_data else tuple(trained.get("scenes") or ())
+            calibration = dataset_calibration(data, self.settings, feature_cache, "train", scenes)
+        self.network = make_runtime(
+            runtime,
+            model,
+            self.settings.in_channels,
+            resolve_device(device),
+            threads,
+            precision,
+            calibration,
+            int8_cache if calibration is not None else None,
+        )
+        if self.settings.flow == "ground_truth":
+            warnings.warn(
+                f"{checkpoint} was trained on the renderer's ground-truth flow, which a video does not have; "
+                f"predicting with DIS ({self.settings.dis_preset}) flow instead",
+                stacklevel=2,
+            )
+        self.extractor = FeatureExtractor(self.settings)
+
+    def logits(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> torch.Tensor:
+        """H x W float32 logits (virtual where > 0) at the frames' own size."""
+        height, width = bgr_curr.shape[:2]
+        prev, curr = self.extractor.resize(bgr_prev), self.extractor.resize(bgr_curr)
+        gray_prev, gray_curr = (cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) for frame in (prev, curr))
+        lme = self.extractor.lme_of(gray_prev, gray_curr)
+        logits = self.network(network_input(self.extractor.network_image(curr), lme)[None])
+        if logits.shape[-2:] != (height, width):
+            logits = F.interpolate(logits, size=(height, width), mode="bilinear", align_corners=False)
+        return logits[0, 0]
+
+    def probability(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> np.ndarray:
+        """H x W float32 in [0, 1] at the frames' own size."""
+        return torch.sigmoid(self.logits(bgr_prev, bgr_curr)).numpy()
+
+    def mask(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> np.ndarray:
+        """H x W bool, True = virtual (probability > 0.5, i.e. logit > 0)."""
+        return (self.logits(bgr_prev, bgr_curr) > 0).numpy()
+
+
+def overlay(frame: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    tinted = frame.astype(np.float32)
+    tinted[mask] = 0.5 * tinted[mask] + 0.5 * OVERLAY_COLOUR_BGR
+    return tinted.astype(np.uint8)
+
+
+class Progress:
+    """One self-overwriting stderr line, frames done (of how many) and frames per second; only on a terminal."""
+
+    def __init__(self, total: int | None, enabled: bool):
+        self.total, self.enabled, self.done, self.start = total, enabled, 0, time.perf_counter()
+
+    def advance(self) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        if self.total:
+            filled = round(20 * self.done / self.total)
+            line = f"[{'#' * filled}{'.' * (20 - filled)}] {self.done}/{self.total} frames"
+        else:
+            line = f"{self.done} frames"
+        print(f"\rmarvis predict {line}, {self.fps:.1f} FPS", end="", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.enabled:
+            print(file=sys.stderr)
+
+    @property
+    def fps(self) -> float:
+        return self.done / max(time.perf_counter() - self.start, 1e-9)
+
+
+@dataclass
+class PredictionSummary:
+    frames: int
+    fps: float
+    iou: float | None  # datasets only: over every predicted frame, against the dataset's masks
+
+
+class OverlayVideo:
+    """The tinted frames of every source, one after the other, in one video written to a temporary name."""
+
+    def __init__(self, path: Path, temporary: Path):
+        self.path, self.temporary, self.writer, self.size = path, temporary, None, None
+
+    def write(self, frame: np.ndarray, mask: np.ndarray, fps: float) -> None:
+        size = frame.shape[1::-1]
+        if self.writer is None:
+            fourcc = cv2.VideoWriter_fourcc(*("mp4v" if self.path.suffix.lower() == ".mp4" else "MJPG"))
+            self.writer, self.size = cv2.VideoWriter(str(self.temporary), fourcc, fps, size), size
+            if not self.writer.isOpened():
+                raise MarvisError(f"--overlay {self.path}: OpenCV cannot write this video")
+        if size != self.size:
+            raise MarvisError(
+                f"--overlay {self.path}: a frame is {size[0]}x{size[1]}, the video {self.size[0]}x{self.size[1]}"
+            )
+        self.writer.write(overlay(frame, mask))
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.release()
+
+
+def _pairs(source: FrameSource, label: str) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """(index, previous frame, frame) for every frame; frame 0 pairs with frame 1 (the flow 1 -> 0)."""
+    first, second = next(source.frames, None), next(source.frames, None)
+    if second is None:
+        raise MarvisError(f"{label} has fewer than two frames; MARVIS needs two consecutive frames for the flow")
+    yield 0, second, first
+    previous = first
+    for index, current in enumerate(itertools.chain([second], source.frames), start=1):
+        if current.shape != previous.shape:
+            raise MarvisError(
+                f"{label}: frame {index} is {current.shape[1]}x{current.shape[0]}, unlike the frames before it"
+            )
+        yield index, previous, current
+        previous = current
+
+
+def predict(
+    checkpoint: str | Path | None,
+    source: str | Path,
+    out: str | Path,
+    device: str = "cpu",
+    runtime: str = "torch",
+    threads: int = 1,
+    overlay_path: str | Path | None = None,
+    split: str = "all",
+    progress: bool = True,
+    precision: str = "default",
+    calibration_data: Sequence[str | Path] = (),
+    resolution: tuple[int, int] | None = None,
+) -> PredictionSummary:
+    """Write OUT/masks/NNNNNN.png (a dataset: OUT/SEQUENCE_ID/masks/NNNNNN.png; 255 = virtual), and the overlay."""
+    source, out = Path(source), Path(out)
+    overlay_path = None if overlay_path is None else Path(overlay_path)
+    if overlay_path is not None and overlay_path.suffix.lower() not in OVERLAY_SUFFIXES:
+        raise MarvisError(f"--overlay {overlay_path}: the video must end in {' or '.join(OVERLAY_SUFFIXES)}")
+    sources = frame_sources(source, split)
+    predictor = MaskPredictor(checkpoint, device, runtime, threads, precision, calibration_data, resolution=resolution)
+    total = None if any(s.frame_count is None for s in sources) else sum(s.frame_count for s in sources)
+    bar = Progress(total, progress and sys.stderr.isatty())
+    counts = PixelCounts()
+    try:
+        if overlay_path is None:
+            _predict_sources(sources, source, out, predictor, None, bar, counts)
+        else:
+            with atomic_path(overlay_path) as temporary:
+                video = OverlayVideo(overlay_path, temporary)
+                try:
+                    _predict_sources(sources, source, out, predictor, video, bar, counts)
+                finally:
+                    video.close()
+    finally:
+        bar.close()
+    scored = any(s.truth for s in sources)
+    return PredictionSummary(bar.done, bar.fps, counts.iou() if scored else None)
+
+
+def _predict_sources(sources, source, out, predictor, video, bar, counts) -> None:
+    for stream in sources:
+        label = f"{source}: sequence {stream.name}" if stream.name else str(source)
+        masks_dir = out / stream.name / "masks" if stream.name else out / "masks"
+        for index, previous, frame in _pairs(stream, label):
+            mask = predictor.mask(previous, frame)
+            _, png = cv2.imencode(".png", mask.astype(np.uint8) * 255)
+            write_bytes(masks_dir / f"{index:06d}.png", png.tobytes())
+            if video is not None:
+                video.write(frame, mask, stream.fps)
+            if stream.truth:
+                truth = cv2.imread(str(stream.truth[index]), cv2.IMREAD_GRAYSCALE)
+                if truth is None:
+                    raise MarvisError(f"cannot read mask {stream.truth[index]}")
+                counts.update(torch.from_numpy(mask), torch.from_numpy(truth > 127))
+            bar.advance()

@@ -1,0 +1,145 @@
+"""INT8 OpenVINO networks by post-training quantisation (NNCF), calibrated on real network inputs, cached on disk.
+
+The CPU plugin runs INT8 convolutions and matrix products on AMX or VNNI units where the CPU has them;
+the ops NNCF leaves unquantised run in the plugin's default precision. On one Sapphire Rapids core
+the 960x540 MARVIS network ran 0.9 to 1.0 times as fast as in bfloat16 all the same: most of its
+time is memory-bound resizing, pooling and element-wise work that INT8 does not shorten, and the
+quantise steps it adds cost about what the INT8 convolutions save. Calibration sets each
+quantiser's range from the activations of real inputs, so it takes samples of a train or val split,
+built by the feature code training uses (MarvisSamples), never the test split the IoU is measured on.
+Calibrating takes far longer than loading, so the quantised model is written as OpenVINO IR into a
+folder of the cache directory named by a hash of the float network's ONNX bytes, the calibration
+inputs' bytes, the quantisation settings and the NNCF and OpenVINO versions: a second run with the
+same network and data reads it back, and any change calibrates anew.
+"""
+
+import hashlib
+import importlib.util
+import json
+import os
+import shutil
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from marvis.data.features import FeatureSettings
+from marvis.data.manifest import read_manifest
+from marvis.data.samples import MarvisSamples
+from marvis.errors import MarvisError
+
+CALIBRATION_SPLITS = ("train", "val")
+CALIBRATION_SAMPLES = 50  # on data/dataset 10 were within 0.02 IoU points of all 99 train samples, 30 within 0.01
+MODEL_FILE = "model.xml"  # OpenVINO writes the weights beside it as model.bin
+#: What decides the quantised model besides the network and the data; part of the cache key.
+QUANTISATION = {"preset": "performance", "fast_bias_correction": True, "cache_format": 1}
+
+
+class SampleInputs(Sequence):
+    """The network inputs (1 x C x H x W float32) of `count` samples spread evenly over a train or val split.
+
+    Samples come without augmentation: the ranges must be those of the inputs the network sees at inference.
+    """
+
+    def __init__(self, samples: MarvisSamples, count: int = CALIBRATION_SAMPLES):
+        if samples.split not in CALIBRATION_SPLITS:
+            allowed = ", ".join(CALIBRATION_SPLITS)
+            raise MarvisError(f"calibration split {samples.split!r}: allowed are {allowed}, never the test split")
+        if samples.augmentation is not None:
+            raise MarvisError("calibration samples must not be augmented: they stand for the inputs at inference")
+        if count < 1:
+            raise MarvisError(f"calibration samples must be >= 1, got {count}")
+        self.samples = samples
+        self.indices = np.unique(np.linspace(0, len(samples) - 1, min(count, len(samples))).round().astype(int))
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, index: int) -> torch.Tensor:
+        return self.samples[int(self.indices[index])]["input"][None]
+
+
+def dataset_calibration(
+    data: Sequence[str | Path], settings: FeatureSettings, feature_cache: str | Path, split: str = "train",
+    scenes: Sequence[str] = (), count: int = CALIBRATION_SAMPLES,
+) -> SampleInputs:  # fmt: skip
+    """Calibration inputs from dataset roots, with the checkpoint's feature settings and the feature cache."""
+    samples = MarvisSamples([read_manifest(root) for root in data], split, settings, Path(feature_cache), scenes=scenes)
+    return SampleInputs(samples, count)
+
+
+def _require_nncf() -> None:
+    for name in ("nncf", "openvino"):
+        if importlib.util.find_spec(name) is None:
+            raise MarvisError(f"OpenVINO precision int8 needs the {name} package: pip install nncf openvino")
+
+
+def _array(x: torch.Tensor) -> np.ndarray:
+    return np.ascontiguousarray(torch.as_tensor(x).detach().cpu().numpy(), dtype=np.float32)
+
+
+def cache_key(model: bytes, inputs: Sequence[torch.Tensor]) -> str:
+    """sha256 of what decides the quantised model: network, calibration inputs, settings, library versions."""
+    import nncf
+    import openvino
+
+    digest = hashlib.sha256()
+    versions = {"nncf": nncf.__version__, "openvino": openvino.__version__, "settings": QUANTISATION}
+    digest.update(json.dumps(versions, sort_keys=True).encode())
+    digest.update(hashlib.sha256(model).digest())
+    for x in inputs:
+        array = _array(x)
+        digest.update(str(array.shape).encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+def quantize(model: bytes, inputs: Sequence[torch.Tensor]):
+    """The ONNX network `model` as an INT8 openvino.Model, its quantiser ranges set from every input in `inputs`."""
+    _require_nncf()
+    import nncf
+    import openvino
+
+    if len(inputs) == 0:
+        raise MarvisError("INT8 calibration needs at least one input, got none")
+    network = openvino.Core().read_model(model)
+    dataset = nncf.Dataset(inputs, _array)
+    return nncf.quantize(
+        network,
+        dataset,
+        preset=nncf.QuantizationPreset(QUANTISATION["preset"]),
+        subset_size=len(inputs),
+        fast_bias_correction=QUANTISATION["fast_bias_correction"],
+    )
+
+
+def int8_model(model: bytes, inputs: Sequence[torch.Tensor], cache_dir: str | Path) -> Path:
+    """The IR file of the INT8 network: read from `cache_dir` when this network and data were calibrated
+    before, otherwise calibrated and written there (into a temporary folder, then renamed)."""
+    _require_nncf()
+    import openvino
+
+    cache_dir = Path(cache_dir)
+    inputs = [_array(x) for x in inputs]  # built once: the key and the calibration both read every input
+    target = cache_dir / f"marvis-int8-{cache_key(model, inputs)[:20]}"
+    if (target / MODEL_FILE).is_file():
+        return target / MODEL_FILE
+    quantized = quantize(model, inputs)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    temporary = cache_dir / f".{target.name}.{uuid.uuid4().hex[:12]}.tmp"
+    temporary.mkdir()  # unlike mkdtemp's 0o700, the umask decides who may read the cache, as for any other file
+    try:
+        openvino.save_model(quantized, temporary / MODEL_FILE, compress_to_fp16=False)
+        for written in temporary.iterdir():
+            with open(written, "rb") as file:
+                os.fsync(file.fileno())
+        try:
+            os.rename(temporary, target)
+        except OSError:
+            if not (target / MODEL_FILE).is_file():  # not another run having written the same model first
+                raise
+    finally:
+        shutil.rmtree(temporary, ignore_errors=True)
+    return target / MODEL_FILE

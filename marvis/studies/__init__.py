@@ -1,0 +1,1 @@
+"""Studies over many runs: result plans and reports, seed comparisons, flow evaluation, packing the shipped model."""

@@ -1,0 +1,201 @@
+"""The shipped model (marvis/weights/marvis.pt) and `marvis pack`, which makes it.
+
+The shipped file's tests need the file; they skip, saying so, only where it is absent (it is made by
+`make weights`). The pack test trains a real one-epoch run on a synthetic dataset in a subprocess.
+"""
+
+import hashlib
+import json
+import re
+import shlex
+import subprocess
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from marvis.cli import _build_parser, main
+from marvis.training import checkpoint as checkpoint_module
+from marvis.training.checkpoint import SHIPPED_WEIGHTS, load_model
+from marvis.training.train import config_with_overrides
+from tests.marvis.synthetic_dataset import write_dataset
+
+FOUR_MB = 4_000_000
+needs_shipped = pytest.mark.skipif(
+    not SHIPPED_WEIGHTS.is_file(), reason=f"{SHIPPED_WEIGHTS} is absent: make it with `make weights`"
+)
+
+
+def marvis(*args, cwd=None, timeout=600):
+    return subprocess.run(
+        [sys.executable, "-m", "marvis.cli", *map(str, args)],
+        check=False,
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=timeout,
+    )
+
+
+def float_tensors(state: dict) -> dict:
+    return {name: value for name, value in state.items() if value.is_floating_point()}
+
+
+@needs_shipped
+def test_the_shipped_file_is_float16_at_most_4_mb_and_loads_as_float32():
+    assert SHIPPED_WEIGHTS.stat().st_size <= FOUR_MB
+    payload = torch.load(SHIPPED_WEIGHTS, map_location="cpu", weights_only=True)
+    stored = float_tensors(payload["model"])
+    assert stored and all(value.dtype == torch.float16 for value in stored.values())
+    assert not {"optimizer", "scheduler", "rng_torch"} & set(payload)
+    model, settings, _ = load_model(SHIPPED_WEIGHTS)
+    loaded = model.state_dict()
+    for name, value in stored.items():
+        assert loaded[name].dtype == torch.float32
+        assert torch.equal(loaded[name], value.float()), name  # float16 -> float32 is exact
+    assert settings.in_channels == payload["model_config"]["in_channels"]
+    assert (SHIPPED_WEIGHTS.parent / "MODEL_CARD.md").is_file()
+
+
+@pytest.fixture(scope="module")
+def rendered_harbor(tmp_path_factory):
+    """Three 192x108 frames of a harbor sequence (the shipped model's training size), by the real renderer.
+
+    A harbor sequence as the scene file draws it, seed 7: a view the shipped model never saw (it trained on the
+    randomised set's own sequences).
+    """
+    root = tmp_path_factory.mktemp("harbor") / "data"
+    done = subprocess.run(
+        [sys.executable, "-m", "aquasim.cli", "render", "--scene", "harbor", "--n", "3", "--seed", "7",
+         "--resolution", "192x108", "--samples", "4", "--preset", "tiny", "--out", str(root)],
+        check=False, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    return root
+
+
+@needs_shipped
+@pytest.mark.render
+def test_predict_without_a_checkpoint_segments_a_rendered_frame_pair(rendered_harbor, tmp_path):
+    manifest = json.loads((rendered_harbor / "manifest.json").read_text())
+    (sequence,) = manifest["sequences"]
+    frames_dir = rendered_harbor / sequence["id"] / "cam0" / "rgb"
+    done = marvis("predict", "--input", frames_dir, "--out", tmp_path / "pred")
+    assert done.returncode == 0, done.stderr
+    predicted = [cv2.imread(str(p), cv2.IMREAD_UNCHANGED) for p in sorted((tmp_path / "pred" / "masks").glob("*.png"))]
+    truth = [cv2.imread(str(rendered_harbor / f["cam0"]["mask"]), cv2.IMREAD_UNCHANGED) for f in sequence["frames"]]
+    assert len(predicted) == len(truth) == 3
+    virtual, true_virtual = np.stack(predicted) > 127, np.stack(truth) > 127
+    iou = (virtual & true_virtual).sum() / (virtual | true_virtual).sum()
+    # Measured 0.711 with the shipped model of 2026-12-15 and 0.691 with that of 2026-12-21 (MODEL_CARD.md). The
+    # floor, 0.55, leaves room for a retrained model and renderer changes, and stays above a mask that calls
+    # everything virtual.
+    assert iou > 0.55, iou
+    assert iou > true_virtual.mean() + 0.05  # the all-virtual mask's IoU is the virtual share (0.45 here)
+
+
+@needs_shipped
+def test_bench_and_export_without_a_checkpoint_use_the_shipped_file(tmp_path):
+    benched = marvis("bench", "--resolution", "64x36", "--frames", "3", "--runtime", "torch", "--no-compile")
+    assert benched.returncode == 0, benched.stderr
+    assert benched.stdout.startswith(f"{SHIPPED_WEIGHTS}: marvis")
+    exported = marvis("export", "--out", tmp_path / "marvis.onnx")
+    assert exported.returncode == 0, exported.stderr
+    sidecar = json.loads((tmp_path / "marvis.json").read_text())
+    assert sidecar["checkpoint"]["sha256"] == hashlib.sha256(SHIPPED_WEIGHTS.read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("verb", [["predict", "--input", "IN", "--out", "OUT"], ["bench"], ["export", "--out", "X"]])
+def test_without_a_checkpoint_and_without_the_shipped_file_is_a_one_line_error(verb, monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(checkpoint_module, "SHIPPED_WEIGHTS", tmp_path / "absent.pt")
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for index in range(2):
+        cv2.imwrite(str(frames / f"{index:06d}.png"), np.zeros((36, 64, 3), np.uint8))
+    argv = [{"IN": str(frames), "OUT": str(tmp_path / "out"), "X": str(tmp_path / "m.onnx")}.get(a, a) for a in verb]
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "absent.pt" in lines[0] and "--checkpoint" in lines[0], lines
+    assert not (tmp_path / "out").exists() and not (tmp_path / "m.onnx").exists()
+
+
+PLAN = """
+dataset = "{dataset}"
+seen_scenes = {seen}
+unseen_scenes = {unseen}
+
+[[run]]
+name = "MARVIS"
+"""
+
+
+def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path):
+    dataset = write_dataset(
+        tmp_path / "data",
+        splits=("train", "train", "val", "test", "train", "test"),
+        scenes=("harbor", "harbor", "harbor", "harbor", "pond", "pond"),
+    )
+    cache, run = tmp_path / "cache", tmp_path / "run"
+    trained = marvis(
+        "train", "--data", dataset, "--scenes", "harbor", "--epochs", "1", "--batch-size", "2", "--workers", "0",
+        "--threads", "1", "--cache-dir", cache, "--out", run,
+    )  # fmt: skip
+    assert trained.returncode == 0, trained.stderr
+    plan = tmp_path / "plan.toml"
+    plan.write_text(PLAN.format(dataset=dataset, seen='["harbor"]', unseen='["pond"]'))
+    shipped = tmp_path / "weights" / "marvis.pt"
+    packed = marvis("pack", "--checkpoint", run / "best.pt", "--plan", plan, "--out", shipped, "--cache-dir", cache)
+    assert packed.returncode == 0, packed.stderr
+
+    assert shipped.stat().st_size <= FOUR_MB
+    stored = torch.load(shipped, map_location="cpu", weights_only=True)
+    original = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
+    assert all(v.dtype == torch.float16 for v in float_tensors(stored["model"]).values())
+    assert not {"optimizer", "scheduler", "rng_torch"} & set(stored)
+    assert stored["trained_resolution"] == [64, 36]  # what `marvis predict` resizes frames to
+    # Logits of the float16 weights (run in float32) stay close to the float32 checkpoint's.
+    full, _, _ = load_model(run / "best.pt")
+    half, _, _ = load_model(shipped)
+    x = torch.rand(2, stored["model_config"]["in_channels"], 36, 64, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        assert torch.allclose(full(x), half(x), atol=0.05), (full(x) - half(x)).abs().max()
+
+    card = (shipped.parent / "MODEL_CARD.md").read_text()
+    assert hashlib.sha256((dataset / "manifest.json").read_bytes()).hexdigest() in card
+    assert "`marvis predict` resizes frames to 64x36 for the network" in card
+    # The card's IoU figures are `marvis eval`'s on the float16 file.
+    for split, scenes, label in (("test", "harbor", "in-domain test"), ("all", "pond", "unseen, all sequences")):
+        report_path = tmp_path / f"{split}.json"
+        evaluated = marvis(
+            "eval", "--checkpoint", shipped, "--data", dataset, "--split", split, "--scenes", scenes,
+            "--cache-dir", cache, "--workers", "0", "--json", report_path,
+        )  # fmt: skip
+        assert evaluated.returncode == 0, evaluated.stderr
+        iou = json.loads(report_path.read_text())["overall"]["iou"]
+        row = re.search(rf"\| {re.escape(label)} \([a-z, _]+\) \| ([0-9.]+|n/a) \|", card)
+        assert row and row.group(1) == ("n/a" if iou is None else f"{100 * iou:.2f}"), (row, iou)
+    # The training command in the card gives the checkpoint's training config again.
+    command = re.search(r"Training command: `([^`]+)`", card).group(1)
+    words = shlex.split(command)
+    assert words[:2] == ["marvis", "train"]
+    args = _build_parser().parse_args(words[1:])
+    rebuilt = config_with_overrides(
+        {}, data=tuple(args.data), scenes=args.scenes, epochs=args.epochs, batch_size=args.batch_size,
+        workers=args.workers, threads=args.threads, seed=args.seed, cache_dir=args.cache_dir, out=args.out,
+        lr=args.lr, flow=args.flow, model=args.model, image=args.image, lme_windows=args.lme_windows,
+        egc_weight=args.egc_weight, augment=False if args.no_augment else None,
+    )  # fmt: skip
+    expected = {k: v for k, v in original["train_config"].items() if k not in ("progress", "resume")}
+    got = {k: v for k, v in json.loads(json.dumps(asdict(rebuilt))).items() if k not in ("progress", "resume")}
+    assert got == json.loads(json.dumps(expected))
+
+    # A checkpoint trained on scenes other than the plan's seen ones is refused: its unseen figure would lie.
+    plan.write_text(PLAN.format(dataset=dataset, seen='["pond"]', unseen='["harbor"]'))
+    refused = marvis("pack", "--checkpoint", run / "best.pt", "--plan", plan, "--out", tmp_path / "other.pt")
+    assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
+    assert "--scenes" in refused.stderr and not (tmp_path / "other.pt").exists()
+    assert Path(shipped).is_file()
