@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench dataset dataset-paper dataset-flow dataset-randomized dataset-randomized-short dataset-randomized-horizon dataset-scene-files train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share results-short results-horizon clean
+.PHONY: install demo lint test test-all bench dataset dataset-paper dataset-flow dataset-randomized dataset-randomized-short dataset-randomized-horizon dataset-scene-files train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share results-short results-horizon clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,11 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m '' --ignore=tests/marvis
 	@for file in $(MARVIS_TESTS); do $(BIN)/python -m pytest -q -m '' $$file || exit 1; done
+
+# ruff's lint rules and format check, as configured in pyproject.toml.
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 bench: $(STAMP)
 	$(BIN)/python bench/render.py
