@@ -29,9 +29,45 @@ def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="marvis", description="MARVIS: real/virtual segmentation on water.")
     parser.add_argument("--version", action="version", version=_version())
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for add_command in (
+        _add_train, _add_train_flow, _add_flow_eval, _add_eval, _add_predict,
+        _add_bench, _add_export, _add_pack, _add_results, _add_compare,
+    ):  # fmt: skip
+        add_command(commands)
+    return parser
 
+
+def _add_device(command: argparse.ArgumentParser, default: str | None = None, help_text: str = DEVICE_HELP) -> None:
+    command.add_argument("--device", choices=["cpu", "cuda", "auto"], default=default, help=help_text)
+
+
+def _add_training_data(command: argparse.ArgumentParser) -> None:
+    command.add_argument("--data", action="append", help="dataset root holding manifest.json (repeat for several)")
+
+
+def _add_resume(command: argparse.ArgumentParser) -> None:
+    command.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+
+
+def _add_scored_split(command: argparse.ArgumentParser) -> None:
+    """--split and --scenes of the commands that score a dataset against its truth."""
+    command.add_argument(
+        "--split", default="test", choices=["train", "val", "test", "all"], help="default test; all = every sequence"
+    )
+    command.add_argument("--scenes", type=_names, default=(), help="comma-separated scenes to score (default all)")
+
+
+def _add_json_report(command: argparse.ArgumentParser) -> None:
+    command.add_argument("--json", type=Path, help="also write the report as JSON to this file")
+
+
+def _add_cache_dir(command: argparse.ArgumentParser) -> None:
+    command.add_argument("--cache-dir", default="runs/feature_cache", help="feature cache (default runs/feature_cache)")
+
+
+def _add_train(commands) -> None:
     train = commands.add_parser("train", help="train on AquaSim datasets (split train, validated on val)")
-    train.add_argument("--data", action="append", help="dataset root holding manifest.json (repeat for several)")
+    _add_training_data(train)
     train.add_argument("--config", type=Path, help="TOML file of training settings (TrainConfig field names)")
     train.add_argument("--epochs", type=int, help="epochs (default 30)")
     train.add_argument("--batch-size", type=int, help="samples per step and process (default 8)")
@@ -47,6 +83,25 @@ def _build_parser() -> argparse.ArgumentParser:
         help="validate and save an EMA of the weights with this decay per step (default 0: off)",
     )
     train.add_argument("--resolution", help="WIDTHxHEIGHT to train at, e.g. 480x270 (default: as rendered)")
+    _add_network_inputs(train)
+    train.add_argument("--scenes", type=_names, help="comma-separated scenes to train and validate on (default all)")
+    train.add_argument(
+        "--train-share",
+        type=float,
+        help="train on this share of each scene's and placement's train sequences, e.g. 0.25 (default 1: all)",
+    )
+    _add_device(train)
+    train.add_argument("--workers", type=int, help="DataLoader workers per process (default 2)")
+    train.add_argument("--threads", type=int, help="torch threads per process (default: one per core)")
+    train.add_argument("--seed", type=int, help="default 0")
+    train.add_argument("--cache-dir", help="where per-sample features are cached (default runs/feature_cache)")
+    train.add_argument("--no-augment", action="store_true", help="train without photometric jitter and flips")
+    train.add_argument("--out", help="run directory: checkpoints, metrics.csv, curves.png (default runs/marvis)")
+    _add_resume(train)
+
+
+def _add_network_inputs(train: argparse.ArgumentParser) -> None:
+    """train's choice of network, its input features and its EGC loss term (the ablations' knobs)."""
     train.add_argument("--flow", choices=FLOW_FRONT_ENDS, help="flow front end (default dis; docs/flow.md)")
     train.add_argument("--flow-weights", help="RAFT-small state_dict for --flow raft_small (marvis train-flow's)")
     train.add_argument(
@@ -61,25 +116,13 @@ def _build_parser() -> argparse.ArgumentParser:
         "--lme-scale", help="LME magnitude normalisation: max (default), pNN, px:V, width:F or log:F (docs/marvis.md)"
     )
     train.add_argument("--egc-weight", type=float, help="weight of the EGC loss term; 0 turns it off (default 0.1)")
-    train.add_argument("--scenes", type=_names, help="comma-separated scenes to train and validate on (default all)")
-    train.add_argument(
-        "--train-share",
-        type=float,
-        help="train on this share of each scene's and placement's train sequences, e.g. 0.25 (default 1: all)",
-    )
-    train.add_argument("--device", choices=["cpu", "cuda", "auto"], help=DEVICE_HELP)
-    train.add_argument("--workers", type=int, help="DataLoader workers per process (default 2)")
-    train.add_argument("--threads", type=int, help="torch threads per process (default: one per core)")
-    train.add_argument("--seed", type=int, help="default 0")
-    train.add_argument("--cache-dir", help="where per-sample features are cached (default runs/feature_cache)")
-    train.add_argument("--no-augment", action="store_true", help="train without photometric jitter and flips")
-    train.add_argument("--out", help="run directory: checkpoints, metrics.csv, curves.png (default runs/marvis)")
-    train.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
 
+
+def _add_train_flow(commands) -> None:
     train_flow = commands.add_parser(
         "train-flow", help="train RAFT-small on AquaSim's ground-truth flow (split train, validated on val)"
     )
-    train_flow.add_argument("--data", action="append", help="dataset root holding manifest.json (repeat for several)")
+    _add_training_data(train_flow)
     train_flow.add_argument("--config", type=Path, help="TOML file of flow training settings (FlowTrainConfig names)")
     train_flow.add_argument("--scenes", type=_names, help="comma-separated scenes to train and validate on")
     train_flow.add_argument("--iterations", type=int, help="optimizer steps (default 20000)")
@@ -92,23 +135,22 @@ def _build_parser() -> argparse.ArgumentParser:
         help="surface: learn the dataset's flow at virtual pixels too (the water surface's motion); "
         "ignore: no loss there (default surface)",
     )
-    train_flow.add_argument("--device", choices=["cpu", "cuda", "auto"], help=DEVICE_HELP)
+    _add_device(train_flow)
     train_flow.add_argument("--threads", type=int, help="torch threads (default: one per core)")
     train_flow.add_argument("--seed", type=int, help="default 0")
     train_flow.add_argument("--stop-at", type=int, help="end this session after that step; --resume goes on")
     train_flow.add_argument(
         "--out", help="run directory: last.pt, best.pt, raft_small.pt, metrics.csv, curves.png (runs/raft_small)"
     )
-    train_flow.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    _add_resume(train_flow)
 
+
+def _add_flow_eval(commands) -> None:
     flow_eval = commands.add_parser(
         "flow-eval", help="end-point error of each flow front end against the dataset's flow, and its CPU time"
     )
     flow_eval.add_argument("--data", action="append", help="dataset root (repeat for several); none: only --time")
-    flow_eval.add_argument(
-        "--split", default="test", choices=["train", "val", "test", "all"], help="default test; all = every sequence"
-    )
-    flow_eval.add_argument("--scenes", type=_names, default=(), help="comma-separated scenes to score (default all)")
+    _add_scored_split(flow_eval)
     flow_eval.add_argument(
         "--estimators",
         type=_names,
@@ -122,19 +164,16 @@ def _build_parser() -> argparse.ArgumentParser:
     flow_eval.add_argument(
         "--time-frames", type=int, default=6, help="synthetic frames timed (pairs = frames - 1; default 6)"
     )
-    flow_eval.add_argument(
-        "--device", choices=["cpu", "cuda", "auto"], default="cpu", help="where raft_small is scored: " + DEVICE_HELP
-    )
-    flow_eval.add_argument("--json", type=Path, help="also write the report as JSON to this file")
+    _add_device(flow_eval, "cpu", help_text="where raft_small is scored: " + DEVICE_HELP)
+    _add_json_report(flow_eval)
     flow_eval.add_argument("--markdown", type=Path, help="also write the report's Markdown tables to this file")
 
+
+def _add_eval(commands) -> None:
     evaluate = commands.add_parser("eval", help="IoU, F1, precision, recall of a checkpoint on a split")
     evaluate.add_argument("--checkpoint", type=Path, required=True)
     evaluate.add_argument("--data", action="append", required=True, help="dataset root (repeat for several)")
-    evaluate.add_argument(
-        "--split", default="test", choices=["train", "val", "test", "all"], help="default test; all = every sequence"
-    )
-    evaluate.add_argument("--scenes", type=_names, default=(), help="comma-separated scenes to score (default all)")
+    _add_scored_split(evaluate)
     evaluate.add_argument(
         "--resolution", help="WIDTHxHEIGHT to score at (default: the checkpoint's training resolution)"
     )
@@ -143,16 +182,16 @@ def _build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="scale the LME windows by the change from the training width (default: fixed in pixels)",
     )
-    evaluate.add_argument("--json", type=Path, help="also write the report as JSON to this file")
+    _add_json_report(evaluate)
     evaluate.add_argument(
         "--sheet", type=Path, help="also draw each sequence's middle frame, truth and prediction (PNG)"
     )
-    evaluate.add_argument(
-        "--cache-dir", default="runs/feature_cache", help="feature cache (default runs/feature_cache)"
-    )
+    _add_cache_dir(evaluate)
     evaluate.add_argument("--workers", type=int, default=2, help="DataLoader workers (default 2)")
-    evaluate.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
+    _add_device(evaluate, "cpu")
 
+
+def _add_predict(commands) -> None:
     predict = commands.add_parser("predict", help="a mask per frame of a video, a frame folder or a dataset")
     predict.add_argument("--checkpoint", type=Path, help=CHECKPOINT_HELP)
     predict.add_argument(
@@ -178,8 +217,10 @@ def _build_parser() -> argparse.ArgumentParser:
     predict.add_argument(
         "--split", default="all", choices=["train", "val", "test", "all"], help="a dataset's sequences (default all)"
     )
-    predict.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
+    _add_device(predict, "cpu")
 
+
+def _add_bench(commands) -> None:
     bench = commands.add_parser("bench", help="parameters and frames per second per stage and runtime")
     bench.add_argument("--checkpoint", type=Path, help=CHECKPOINT_HELP)
     bench.add_argument("--resolution", default="960x540", help="WIDTHxHEIGHT (default 960x540)")
@@ -189,14 +230,18 @@ def _build_parser() -> argparse.ArgumentParser:
         "--runtime", action="append", choices=RUNTIMES, help="time this runtime (repeat; default every installed one)"
     )
     bench.add_argument("--no-compile", action="store_true", help="skip the torch.compile variants")
-    bench.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
+    _add_device(bench, "cpu")
     bench.add_argument("--batch", type=int, default=1, help="consecutive frame pairs per network call (default 1)")
 
+
+def _add_export(commands) -> None:
     export = commands.add_parser("export", help="the network as ONNX (dynamic size) and a JSON of its pipeline")
     export.add_argument("--checkpoint", type=Path, help=CHECKPOINT_HELP)
     export.add_argument("--out", type=Path, required=True, help="the .onnx file; the sidecar is OUT with .json")
     export.add_argument("--opset", type=int, default=17, help="ONNX opset, 17 or newer (default 17)")
 
+
+def _add_pack(commands) -> None:
     pack = commands.add_parser(
         "pack", help="a checkpoint as the shipped float16 model, scored on a plan's seen and unseen scenes, with a card"
     )
@@ -207,10 +252,12 @@ def _build_parser() -> argparse.ArgumentParser:
     pack.add_argument(
         "--out", type=Path, required=True, help="the model file, e.g. marvis/weights/marvis.pt; its card beside it"
     )
-    pack.add_argument("--cache-dir", default="runs/feature_cache", help="feature cache (default runs/feature_cache)")
+    _add_cache_dir(pack)
     pack.add_argument("--workers", type=int, default=1, help="DataLoader workers while scoring (default 1)")
-    pack.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
+    _add_device(pack, "cpu")
 
+
+def _add_results(commands) -> None:
     results = commands.add_parser("results", help="train and score MARVIS, ablations and baselines; write the table")
     results.add_argument("--config", type=Path, default=Path("configs/results.toml"), help="the plan")
     results.add_argument(
@@ -220,6 +267,8 @@ def _build_parser() -> argparse.ArgumentParser:
     results.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
     results.add_argument("--retime", action="store_true", help="measure the CPU speed of finished runs again")
 
+
+def _add_compare(commands) -> None:
     compare = commands.add_parser(
         "compare", help="one run of two `marvis results` reports on the same sequences: paired IoU differences"
     )
@@ -227,7 +276,6 @@ def _build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--baseline", type=Path, required=True, help="the report it is compared with")
     compare.add_argument("--run", default="MARVIS", help="the run's name in the report (default MARVIS)")
     compare.add_argument("--baseline-run", help="the run's name in the baseline (default: --run)")
-    return parser
 
 
 def _windows(text: str) -> tuple[int, ...]:
