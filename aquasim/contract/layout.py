@@ -1,4 +1,4 @@
-"""The dataset layout of DATA_CONTRACT.md (version 1): paths, splits, the manifest, and its reader."""
+"""The dataset layout of docs/dataset.md (version 1): paths, splits, the manifest, and its reader."""
 
 from __future__ import annotations
 
@@ -94,7 +94,7 @@ def load_manifest(root: Path) -> dict:
     except json.JSONDecodeError as exc:
         raise AquaSimError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(manifest, dict):
-        raise AquaSimError(f"{path}: malformed, a JSON object was expected (see DATA_CONTRACT.md)")
+        raise AquaSimError(f"{path}: malformed, a JSON object was expected (see docs/dataset.md)")
     if manifest.get("format") != FORMAT:
         raise AquaSimError(f"{path}: format {manifest.get('format')!r} is not {FORMAT!r}")
     if manifest.get("version") != VERSION:
@@ -117,7 +117,7 @@ def read_manifest(root: Path) -> dict:
                         if rel is not None:
                             _safe_relative(Path(root), rel, f"{seq['id']} frame {frame['index']} {cam} {layer}")
     except (KeyError, TypeError, AttributeError) as exc:  # a hand-edited or foreign manifest: say so, no traceback
-        raise AquaSimError(f"{path}: malformed, {type(exc).__name__} {exc} (see DATA_CONTRACT.md)") from None
+        raise AquaSimError(f"{path}: malformed, {type(exc).__name__} {exc} (see docs/dataset.md)") from None
     return manifest
 
 

@@ -31,7 +31,7 @@ from aquasim.sensors.rotations import invert_transform
 from aquasim.sensors.streams import read_groundtruth_csv, read_imu_csv
 
 APPLICATION_ID = "aquasim"
-#: The mask's two values (DATA_CONTRACT.md): 0 real, 255 virtual (the camera ray first meets the water).
+#: The mask's two values (docs/dataset.md): 0 real, 255 virtual (the camera ray first meets the water).
 MASK_CLASSES = ((0, "real", (40, 40, 40)), (255, "virtual", (0, 200, 255)))
 
 

@@ -1,4 +1,4 @@
-"""`aquasim validate DATASET`: check a dataset against DATA_CONTRACT.md, file by file, and list every problem.
+"""`aquasim validate DATASET`: check a dataset against docs/dataset.md, file by file, and list every problem.
 
 Built on contract.load_manifest, which refuses unknown formats and versions, and on
 manifest.schema.json, which fixes the manifest's structure and keeps every path inside the root; a

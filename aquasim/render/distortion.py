@@ -6,7 +6,7 @@ holds the ray of every distorted pixel; each distorted pixel q then takes what t
 undistorted point p (cv2.undistortPointsIter of q, in the render's pixels): colour interpolated bilinearly,
 ids, depth and the virtual source from the nearest render pixel (never blended), and the forward flow
 re-expressed in distorted pixels, distort(p + flow(p)) - q. So every layer of a frame is in the same
-distorted image, as DATA_CONTRACT.md asks; the image noise is added afterwards, to the distorted image.
+distorted image, as docs/dataset.md asks; the image noise is added afterwards, to the distorted image.
 """
 
 from __future__ import annotations

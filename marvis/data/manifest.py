@@ -115,7 +115,7 @@ def read_manifest(root: str | Path) -> DatasetIndex:
     problems = schema_problems(manifest)
     if problems:
         more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
-        raise MarvisError(f"{manifest_path}: {problems[0]}{more}; see DATA_CONTRACT.md")
+        raise MarvisError(f"{manifest_path}: {problems[0]}{more}; see docs/dataset.md")
     sequences = []
     manifest_sha256 = hashlib.sha256(raw).hexdigest()
     build = hashlib.sha256(raw)

@@ -258,7 +258,7 @@ class GroundTruthFlow:
 
     Call it with the pair and `flow_exr`, the dataset's flow file of frame t-1 (forward, t-1 -> t).
     Note that at virtual pixels it is the motion of the water surface point, not of the image
-    seen in it (see DATA_CONTRACT.md).
+    seen in it (see docs/dataset.md).
     """
 
     def __call__(self, gray_prev: np.ndarray, gray_curr: np.ndarray, flow_exr: str | Path | None = None) -> np.ndarray:

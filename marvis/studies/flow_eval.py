@@ -7,7 +7,7 @@ End-point error (EPE) is the Euclidean distance between the two flow vectors, in
 pixel whose EPE exceeds OUTLIER_PX (KITTI's Fl also asks for 5 % of the true motion; this does not).
 Errors are split by the mask of frame t: at real pixels the dataset's flow is the apparent motion, but at
 virtual pixels it is the motion of the water surface point the ray hit, not of the reflected or refracted
-image the pixel shows (DATA_CONTRACT.md), so "virtual" EPE measures agreement with the surface's motion.
+image the pixel shows (docs/dataset.md), so "virtual" EPE measures agreement with the surface's motion.
 Micro averages weigh every pixel once; each sequence's own means are kept so that intervals over sequences
 can be computed from the JSON.
 """
@@ -38,7 +38,7 @@ REGION_NOTES = {
     "all": "every pixel of frame t",
     "real": "mask 0 at frame t: EPE against the apparent motion",
     "virtual": "mask 255 at frame t: EPE against the motion of the water surface point, "
-    "not of the reflected or refracted image (DATA_CONTRACT.md)",
+    "not of the reflected or refracted image (docs/dataset.md)",
 }
 FlowFrontEnd = Callable[..., np.ndarray]
 
@@ -282,7 +282,7 @@ def _read_truth(path: Path, shape: tuple[int, int]) -> np.ndarray:
     if flow.shape[:2] != shape:
         raise MarvisError(f"{path} holds a {flow.shape[1]}x{flow.shape[0]} flow but its frame is {shape[1]}x{shape[0]}")
     if not np.isfinite(flow).all():
-        raise MarvisError(f"{path} holds non-finite flow; DATA_CONTRACT.md requires finite u and v")
+        raise MarvisError(f"{path} holds non-finite flow; docs/dataset.md requires finite u and v")
     return flow
 
 

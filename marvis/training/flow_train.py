@@ -9,7 +9,7 @@ The frames are fed exactly as marvis.nn.flow.RAFTSmallFlow feeds them (gray repe
 [-1, 1], padded with replicated edges), so OUT/raft_small.pt, a plain state_dict, drops into it.
 
 At virtual pixels the dataset's flow is the motion of the water surface point the ray hit, not of the
-image seen in it (DATA_CONTRACT.md). `virtual` says what to do with it: "surface" trains on it like any
+image seen in it (docs/dataset.md). `virtual` says what to do with it: "surface" trains on it like any
 other pixel; "ignore" gives virtual pixels zero loss weight, leaving the network to match what it sees
 there (the reflected image's apparent motion, as far as the images tell it), which is the motion a
 photometric estimator such as DIS reports. Every val row reports EPE on real and on virtual pixels apart,

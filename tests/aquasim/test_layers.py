@@ -1,4 +1,4 @@
-"""The package layout is the layering: a module imports only from its own layer or lower ones (ARCHITECTURE.md)."""
+"""The package layout is the layering: a module imports only from its own layer or lower ones (docs/architecture.md)."""
 
 from __future__ import annotations
 

@@ -75,12 +75,12 @@ def test_bad_manifests_are_refused_with_a_reason(tmp_path, change, message):
 def test_marvis_reads_the_same_schema_as_the_one_the_contract_ships():
     # marvis keeps its own copy so that it never imports aquasim; the copy must not drift.
     root = Path(__file__).resolve().parents[3]
-    assert (root / "marvis/manifest.schema.json").read_bytes() == (
+    assert (root / "marvis/data/manifest.schema.json").read_bytes() == (
         root / "aquasim/contract/manifest.schema.json"
     ).read_bytes()
     # Both ship in the wheel (setuptools package data), where readers in other languages find them too.
     package_data = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
-    for package, folder in (("aquasim.contract", "aquasim/contract"), ("marvis", "marvis")):
+    for package, folder in (("aquasim.contract", "aquasim/contract"), ("marvis.data", "marvis/data")):
         assert any(fnmatch.fnmatch("manifest.schema.json", pattern) for pattern in package_data[package])
         assert (root / folder / "manifest.schema.json").is_file()
 
@@ -92,7 +92,7 @@ def test_a_manifest_with_several_problems_names_the_first_and_counts_the_rest(tm
         read_manifest(root)
     assert str(raised.value) == (
         f"{root / 'manifest.json'}: sequences[0]: 'frames' is a required property "
-        f"(and 1 more problems); see DATA_CONTRACT.md"
+        f"(and 1 more problems); see docs/dataset.md"
     )
 
 
