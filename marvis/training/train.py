@@ -167,6 +167,22 @@ def _start_distributed(device_kind: str) -> tuple[int, int, torch.device]:
     return rank, world_size, torch.device(device_kind, local_rank) if device_kind == "cuda" else torch.device("cpu")
 
 
+@dataclass
+class _Trainables:
+    """What the steps change and last.pt keeps for --resume: the network, the average of its weights (or None),
+    the optimizer and the learning-rate schedule."""
+
+    model: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LRScheduler
+    ema: AveragedModel | None
+
+    @property
+    def judged(self) -> torch.nn.Module:
+        """The weights validated, saved as "model" and scored."""
+        return self.model if self.ema is None else self.ema.module
+
+
 def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device) -> TrainResult:
     if config.threads is not None:
         torch.set_num_threads(config.threads)
@@ -174,66 +190,26 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     last_path, best_path = out / "last.pt", out / "best.pt"
     datasets = [read_manifest(root) for root in config.data]
     features = config.features()
-    train_samples = MarvisSamples(
-        datasets,
-        "train",
-        features,
-        Path(config.cache_dir),
-        Augmentation() if config.augment else None,
-        config.seed,
-        config.scenes,
-        config.train_share,
-    )
-    val_samples = MarvisSamples(datasets, "val", features, Path(config.cache_dir), scenes=config.scenes)
+    train_samples, val_samples = _train_and_val_samples(datasets, features, config)
 
     torch.manual_seed(config.seed)
     model = prepare_network(build_network(config.model, features.in_channels, config.encoder), device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     sampler = DistributedSampler(train_samples, num_replicas=world_size, rank=rank, shuffle=True, seed=config.seed)
-    # BatchNorm cannot normalise a batch of one pooled value (PSPNet's and DeepLabV3's pooling
-    # branches): a last batch of a single sample is dropped.
-    drop_last = len(sampler) > 1 and len(sampler) % config.batch_size == 1
-    steps_per_epoch = len(sampler) // config.batch_size if drop_last else math.ceil(len(sampler) / config.batch_size)
+    drop_last, steps_per_epoch = _batches_per_epoch(len(sampler), config.batch_size)
     scheduler = _scheduler(optimizer, config, steps_per_epoch)
     # The average starts as a copy of the first step's weights (torch's EMA copies on its first update); its
     # buffers follow the raw model's until _recount_batchnorm replaces them for validation.
     ema = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(config.ema_decay)) if config.ema_decay > 0 else None
+    trainables = _Trainables(model, optimizer, scheduler, ema)
     loss_function = MarvisLoss(config.bce_weight, config.dice_weight, config.egc_weight)
     scaler = grad_scaler(device)
     history, best_iou, start_epoch = [], -math.inf, 1
-    manifest_hashes = [d.manifest_sha256 for d in datasets]
-    build_hashes = [d.build_sha256 for d in datasets]
+    hashes = ([d.manifest_sha256 for d in datasets], [d.build_sha256 for d in datasets])
     if config.resume:
-        if not last_path.is_file():
-            raise MarvisError(f"--resume: {last_path} does not exist; start without --resume")
-        state = read_checkpoint(last_path)
-        check_resumable(config, state["train_config"], last_path, RESUMABLE_CHANGES)
-        # A checkpoint older than the build hash is checked by its manifest alone.
-        if (state["dataset_manifest_sha256"], state.get("dataset_build_sha256", build_hashes)) != (
-            manifest_hashes,
-            build_hashes,
-        ):
-            raise MarvisError(
-                f"--resume: the datasets changed since {last_path} was written (their manifests or scene.json "
-                f"files differ); start a new run with another --out"
-            )
-        if config.lr_schedule == "cosine" and state["train_config"]["epochs"] != config.epochs:
-            raise MarvisError(
-                f"--resume: {last_path} anneals its cosine schedule over {state['train_config']['epochs']} epochs; "
-                f"resume with --epochs {state['train_config']['epochs']} or start a new run with another --out"
-            )
-        if ema is None:
-            model.load_state_dict(state["model"])
-        else:  # "model" holds the average, which is what is validated and scored
-            model.load_state_dict(state["training_model"])
-            ema.module.load_state_dict(state["model"])
-            ema.n_averaged.fill_(state["ema_updates"])
-        optimizer.load_state_dict(state["optimizer"])
-        scheduler.load_state_dict(state["scheduler"])
-        torch.set_rng_state(state["rng_torch"])
-        history, best_iou, start_epoch = state["history"], state["best_val_iou"], state["epoch"] + 1
+        history, best_iou, start_epoch = _resume(trainables, config, last_path, hashes)
     network = DistributedDataParallel(model) if world_size > 1 else model
-    judged = model if ema is None else ema.module  # the weights validated, saved as "model" and scored
+    judged = trainables.judged
 
     val_shard = Subset(val_samples, range(rank, len(val_samples), world_size))
     # (width, height) of the frames the network learned from: what a change of resolution is measured against.
@@ -260,11 +236,7 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
         if ema is not None:
             _recount_batchnorm(ema.module, train_samples, device, config)
         if world_size > 1:
-            # DDP syncs buffers at the start of a forward, so each rank's last step left its own
-            # BatchNorm statistics (an EMA's are recounted on every rank alike); every rank validates
-            # (and rank 0 saves) rank 0's.
-            for buffer in [*model.buffers(), *judged.buffers()]:
-                dist.broadcast(buffer, src=0)
+            _share_rank0_buffers(model, judged)
         # The plain module: identical on every rank now, and free of DDP's per-forward synchronisation.
         val_row = _validate(judged, val_shard, loss_function, device, config, world_size)
         row = {"epoch": epoch, "lr": lr, **train_row, **val_row}
@@ -272,34 +244,122 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
         if rank == 0:
             improved = not math.isnan(row["val_iou"]) and row["val_iou"] > best_iou
             best_iou = row["val_iou"] if improved else best_iou
-            averaged = {} if ema is None else {
-                "training_model": model.state_dict(), "ema_updates": int(ema.n_averaged),
-            }  # fmt: skip
-            payload = checkpoint_payload(
-                judged, features, asdict(config), manifest_hashes,
-                epoch=epoch, optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(),
-                rng_torch=torch.get_rng_state(), history=history, best_val_iou=best_iou,
-                trained_resolution=trained_resolution, dataset_build_sha256=build_hashes,
-                **averaged,
-            )  # fmt: skip
+            payload = _epoch_payload(trainables, features, config, hashes, epoch, history, best_iou, trained_resolution)
             save_checkpoint(payload, last_path)
             if improved or not best_path.is_file():
                 save_checkpoint(payload, best_path)
-            write_csv(out / "metrics.csv", METRIC_COLUMNS, history)
-            _plot_curves(out / "curves.png", history)
-            if writer is not None:
-                for name, value in row.items():
-                    writer.add_scalar(name, value, epoch)
-                writer.flush()
-            print(
-                f"epoch {epoch}/{config.epochs}: train loss {row['train_loss']:.4f} IoU {row['train_iou']:.3f} | "
-                f"val loss {row['val_loss']:.4f} IoU {row['val_iou']:.3f} F1 {row['val_f1']:.3f} | "
-                f"{row['step_s'] * 1000:.0f} ms/step, {row['data_wait_share']:.0%} waiting for data",
-                file=sys.stderr,
-            )
+            _report_epoch(out, history, writer, config.epochs)
     if writer is not None:
         writer.close()
     return TrainResult(judged, history, last_path, best_path, rank)
+
+
+def _train_and_val_samples(datasets, features: FeatureSettings, config: TrainConfig) -> tuple[MarvisSamples, ...]:
+    """The train split (augmented, and cut to train_share) and the val split, of the config's scenes."""
+    train_samples = MarvisSamples(
+        datasets,
+        "train",
+        features,
+        Path(config.cache_dir),
+        Augmentation() if config.augment else None,
+        config.seed,
+        config.scenes,
+        config.train_share,
+    )
+    val_samples = MarvisSamples(datasets, "val", features, Path(config.cache_dir), scenes=config.scenes)
+    return train_samples, val_samples
+
+
+def _batches_per_epoch(shard_size: int, batch_size: int) -> tuple[bool, int]:
+    """Whether the last batch is dropped, and the optimizer steps per epoch that leaves.
+
+    BatchNorm cannot normalise a batch of one pooled value (PSPNet's and DeepLabV3's pooling
+    branches): a last batch of a single sample is dropped."""
+    drop_last = shard_size > 1 and shard_size % batch_size == 1
+    return drop_last, shard_size // batch_size if drop_last else math.ceil(shard_size / batch_size)
+
+
+def _resume(trainables: _Trainables, config: TrainConfig, last_path: Path, hashes) -> tuple[list[dict], float, int]:
+    """The run's state restored from last.pt, once it is known to be this run's; returns its history, best val IoU
+    and the epoch to go on from."""
+    if not last_path.is_file():
+        raise MarvisError(f"--resume: {last_path} does not exist; start without --resume")
+    state = read_checkpoint(last_path)
+    _check_same_run(state, config, last_path, hashes)
+    if trainables.ema is None:
+        trainables.model.load_state_dict(state["model"])
+    else:  # "model" holds the average, which is what is validated and scored
+        trainables.model.load_state_dict(state["training_model"])
+        trainables.ema.module.load_state_dict(state["model"])
+        trainables.ema.n_averaged.fill_(state["ema_updates"])
+    trainables.optimizer.load_state_dict(state["optimizer"])
+    trainables.scheduler.load_state_dict(state["scheduler"])
+    torch.set_rng_state(state["rng_torch"])
+    return state["history"], state["best_val_iou"], state["epoch"] + 1
+
+
+def _check_same_run(state: dict, config: TrainConfig, last_path: Path, hashes) -> None:
+    """Refuses to resume from a checkpoint of other settings, other datasets or another cosine length."""
+    check_resumable(config, state["train_config"], last_path, RESUMABLE_CHANGES)
+    manifest_hashes, build_hashes = hashes
+    # A checkpoint older than the build hash is checked by its manifest alone.
+    if (state["dataset_manifest_sha256"], state.get("dataset_build_sha256", build_hashes)) != (
+        manifest_hashes,
+        build_hashes,
+    ):
+        raise MarvisError(
+            f"--resume: the datasets changed since {last_path} was written (their manifests or scene.json "
+            f"files differ); start a new run with another --out"
+        )
+    if config.lr_schedule == "cosine" and state["train_config"]["epochs"] != config.epochs:
+        raise MarvisError(
+            f"--resume: {last_path} anneals its cosine schedule over {state['train_config']['epochs']} epochs; "
+            f"resume with --epochs {state['train_config']['epochs']} or start a new run with another --out"
+        )
+
+
+def _share_rank0_buffers(model, judged) -> None:
+    """DDP syncs buffers at the start of a forward, so each rank's last step left its own
+    BatchNorm statistics (an EMA's are recounted on every rank alike); every rank validates
+    (and rank 0 saves) rank 0's."""
+    for buffer in [*model.buffers(), *judged.buffers()]:
+        dist.broadcast(buffer, src=0)
+
+
+def _epoch_payload(
+    trainables: _Trainables, features, config: TrainConfig, hashes, epoch, history, best_iou, trained_resolution
+) -> dict:
+    """The checkpoint after an epoch: the judged weights and all that --resume needs (the raw weights too when
+    the judged ones are their average)."""
+    manifest_hashes, build_hashes = hashes
+    model, ema = trainables.model, trainables.ema
+    averaged = {} if ema is None else {
+        "training_model": model.state_dict(), "ema_updates": int(ema.n_averaged),
+    }  # fmt: skip
+    return checkpoint_payload(
+        trainables.judged, features, asdict(config), manifest_hashes,
+        epoch=epoch, optimizer=trainables.optimizer.state_dict(), scheduler=trainables.scheduler.state_dict(),
+        rng_torch=torch.get_rng_state(), history=history, best_val_iou=best_iou,
+        trained_resolution=trained_resolution, dataset_build_sha256=build_hashes,
+        **averaged,
+    )  # fmt: skip
+
+
+def _report_epoch(out: Path, history: list[dict], writer, epochs: int) -> None:
+    """The latest epoch's row into metrics.csv, curves.png, TensorBoard (when installed) and one line on stderr."""
+    row = history[-1]
+    write_csv(out / "metrics.csv", METRIC_COLUMNS, history)
+    _plot_curves(out / "curves.png", history)
+    if writer is not None:
+        for name, value in row.items():
+            writer.add_scalar(name, value, row["epoch"])
+        writer.flush()
+    print(
+        f"epoch {row['epoch']}/{epochs}: train loss {row['train_loss']:.4f} IoU {row['train_iou']:.3f} | "
+        f"val loss {row['val_loss']:.4f} IoU {row['val_iou']:.3f} F1 {row['val_f1']:.3f} | "
+        f"{row['step_s'] * 1000:.0f} ms/step, {row['data_wait_share']:.0%} waiting for data",
+        file=sys.stderr,
+    )
 
 
 def _recount_batchnorm(model, train_samples, device, config: TrainConfig) -> None:
