@@ -40,3 +40,16 @@ def check_resumable(config, saved: dict, path: Path, resumable: tuple[str, ...])
             f"--resume: {path} was trained with other settings "
             f"({', '.join(f'{n}={saved_config[n]!r}' for n in changed)}); use the same ones or a new --out"
         )
+
+
+def check_same_datasets(saved: dict, path: Path, manifest_hashes: list[str], build_hashes: list[str]) -> None:
+    """Refuses to resume from a checkpoint `saved` of other datasets (their manifests or scene.json files)."""
+    # A checkpoint older than the build hash is checked by its manifest alone.
+    if (saved["dataset_manifest_sha256"], saved.get("dataset_build_sha256", build_hashes)) != (
+        manifest_hashes,
+        build_hashes,
+    ):
+        raise MarvisError(
+            f"--resume: the datasets changed since {path} was written (their manifests or scene.json "
+            f"files differ); start a new run with another --out"
+        )

@@ -36,7 +36,7 @@ import torch.nn.functional as F
 from torchvision.models.optical_flow import raft_small
 
 from marvis import __version__
-from marvis.config import check_resumable, read_settings_file, settings_with_overrides
+from marvis.config import check_resumable, check_same_datasets, read_settings_file, settings_with_overrides
 from marvis.data.features import read_bgr
 from marvis.data.manifest import SPLITS, DatasetIndex, read_manifest
 from marvis.device import resolve_device
@@ -361,36 +361,16 @@ def train_flow(config: FlowTrainConfig) -> FlowTrainResult:
     out = Path(config.out)
     last_path, best_path, weights_path = out / "last.pt", out / "best.pt", out / WEIGHTS_NAME
     datasets = [read_manifest(root) for root in config.data]
-    manifest_hashes = [dataset.manifest_sha256 for dataset in datasets]
-    build_hashes = [dataset.build_sha256 for dataset in datasets]
+    hashes = ([dataset.manifest_sha256 for dataset in datasets], [dataset.build_sha256 for dataset in datasets])
     train_pairs = FlowPairs(datasets, "train", config.scenes, config.cameras)
     val_pairs = FlowPairs(datasets, "val", config.scenes, config.cameras)
 
     torch.manual_seed(config.seed)
     network = raft_small(weights=None, progress=False).to(device).train()
-    optimizer = torch.optim.AdamW(network.parameters(), lr=config.lr, weight_decay=config.weight_decay, eps=1e-8)
-    scheduler = torch.optim.lr_scheduler.OneCycleLR(
-        optimizer, config.lr, total_steps=config.iterations, pct_start=0.05,
-        cycle_momentum=False, anneal_strategy="linear",
-    )  # fmt: skip
+    optimizer, scheduler = _optimizer_and_schedule(network, config)
     history, best_epe, step = [], math.inf, 0
     if config.resume:
-        state = _read_flow_checkpoint(last_path)
-        check_resumable(config, state["train_config"], last_path, RESUMABLE_CHANGES)
-        # A checkpoint older than the build hash is checked by its manifest alone.
-        if (state["dataset_manifest_sha256"], state.get("dataset_build_sha256", build_hashes)) != (
-            manifest_hashes,
-            build_hashes,
-        ):
-            raise MarvisError(
-                f"--resume: the datasets changed since {last_path} was written (their manifests or scene.json "
-                f"files differ); start a new run with another --out"
-            )
-        network.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        scheduler.load_state_dict(state["scheduler"])
-        torch.set_rng_state(state["rng_torch"])
-        history, best_epe, step = state["history"], state["best_val_epe_real"], state["step"]
+        history, best_epe, step = _resume(network, optimizer, scheduler, config, last_path, hashes)
 
     order = BatchOrder(len(train_pairs), config.batch_size, config.seed)
     show_progress = config.progress and sys.stderr.isatty()
@@ -401,32 +381,14 @@ def train_flow(config: FlowTrainConfig) -> FlowTrainResult:
         step_start = time.perf_counter()
         batch = {name: value.to(device) for name, value in training_batch(train_pairs, order, step, config).items()}
         lr = optimizer.param_groups[0]["lr"]
-        predictions = network(*network_frames(batch["frames"]), num_flow_updates=config.train_updates)
-        loss = sequence_loss(predictions, batch["flow"], batch["weight"], config.gamma)
-        if not torch.isfinite(loss):
-            raise MarvisError(
-                f"training stopped: the loss is {loss.item()} at step {step}; "
-                f"the last good checkpoint ({last_path if last_path.is_file() else 'none yet'}) is left as it was"
-            )
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(network.parameters(), config.grad_clip)
-        optimizer.step()
-        scheduler.step()
-        with torch.no_grad():
-            weight = batch["weight"]
-            epe = (torch.linalg.vector_norm(predictions[-1] - batch["flow"], dim=1) * weight).sum()
-            window["epe"] += (epe / weight.sum().clamp_min(1)).item()
-        window["loss"] += loss.item()
+        loss, epe = _optimizer_step(network, optimizer, scheduler, batch, config, step, last_path)
+        window["epe"] += epe
+        window["loss"] += loss
         window["steps"] += 1
         window["seconds"] += time.perf_counter() - step_start
         seconds_per_step = (time.perf_counter() - run_start) / (step - first_step + 1)
         if show_progress:
-            print(
-                f"\rstep {step}/{config.iterations} loss {window['loss'] / window['steps']:.4f} "
-                f"| {seconds_per_step:.2f} s/step, ETA {_duration(seconds_per_step * (config.iterations - step))}   ",
-                end="", file=sys.stderr,
-            )  # fmt: skip
+            _progress(step, config.iterations, window["loss"] / window["steps"], seconds_per_step)
         if step % config.val_every and step != last_step:
             continue
         row = {
@@ -442,28 +404,92 @@ def train_flow(config: FlowTrainConfig) -> FlowTrainResult:
         history.append(row)
         improved = row["val_epe_real"] < best_epe  # False for NaN (a val split without real pixels)
         best_epe = row["val_epe_real"] if improved else best_epe
-        payload = {
-            "format": FLOW_CHECKPOINT_FORMAT, "version": FLOW_CHECKPOINT_VERSION, "architecture": "raft_small",
-            "code_version": __version__, "train_config": asdict(config), "dataset_manifest_sha256": manifest_hashes,
-            "dataset_build_sha256": build_hashes,
-            "model": network.state_dict(), "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
-            "step": step, "rng_torch": torch.get_rng_state(), "history": history, "best_val_epe_real": best_epe,
-        }  # fmt: skip
+        payload = _flow_payload(network, optimizer, scheduler, config, hashes, step, history, best_epe)
         _save(payload, last_path)
         if improved or not best_path.is_file():
             _save(payload, best_path)
             _save({name: value.cpu() for name, value in network.state_dict().items()}, weights_path)
-        write_csv(out / "metrics.csv", METRIC_COLUMNS, history)
-        _plot_curves(out / "curves.png", history)
-        if show_progress:
-            print(file=sys.stderr)
-        print(
-            f"step {step}/{config.iterations}: train loss {row['train_loss']:.4f} EPE {row['train_epe']:.3f} | "
-            f"val EPE {row['val_epe']:.3f} (real {row['val_epe_real']:.3f}, virtual {row['val_epe_virtual']:.3f}) | "
-            f"{row['step_s']:.2f} s/step, ETA {_duration(seconds_per_step * (config.iterations - step))}",
-            file=sys.stderr,
-        )
+        _report_row(out, history, config.iterations, seconds_per_step, show_progress)
     return FlowTrainResult(network, history, last_path, best_path, weights_path)
+
+
+def _optimizer_and_schedule(network: torch.nn.Module, config: FlowTrainConfig):
+    """RAFT's recipe: AdamW under a linear one-cycle schedule over the run's steps."""
+    optimizer = torch.optim.AdamW(network.parameters(), lr=config.lr, weight_decay=config.weight_decay, eps=1e-8)
+    scheduler = torch.optim.lr_scheduler.OneCycleLR(
+        optimizer, config.lr, total_steps=config.iterations, pct_start=0.05,
+        cycle_momentum=False, anneal_strategy="linear",
+    )  # fmt: skip
+    return optimizer, scheduler
+
+
+def _resume(network, optimizer, scheduler, config: FlowTrainConfig, last_path: Path, hashes):
+    """The run's state restored from last.pt, once it is known to be this run's; returns its history, best val EPE
+    on real pixels and the step it ended at."""
+    state = _read_flow_checkpoint(last_path)
+    check_resumable(config, state["train_config"], last_path, RESUMABLE_CHANGES)
+    check_same_datasets(state, last_path, *hashes)
+    network.load_state_dict(state["model"])
+    optimizer.load_state_dict(state["optimizer"])
+    scheduler.load_state_dict(state["scheduler"])
+    torch.set_rng_state(state["rng_torch"])
+    return state["history"], state["best_val_epe_real"], state["step"]
+
+
+def _optimizer_step(network, optimizer, scheduler, batch: dict, config: FlowTrainConfig, step: int, last_path: Path):
+    """One step on `batch`, gradients clipped; returns its sequence loss and the last update's mean EPE (weighted)."""
+    predictions = network(*network_frames(batch["frames"]), num_flow_updates=config.train_updates)
+    loss = sequence_loss(predictions, batch["flow"], batch["weight"], config.gamma)
+    if not torch.isfinite(loss):
+        raise MarvisError(
+            f"training stopped: the loss is {loss.item()} at step {step}; "
+            f"the last good checkpoint ({last_path if last_path.is_file() else 'none yet'}) is left as it was"
+        )
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(network.parameters(), config.grad_clip)
+    optimizer.step()
+    scheduler.step()
+    with torch.no_grad():
+        weight = batch["weight"]
+        epe = (torch.linalg.vector_norm(predictions[-1] - batch["flow"], dim=1) * weight).sum()
+        mean_epe = (epe / weight.sum().clamp_min(1)).item()
+    return loss.item(), mean_epe
+
+
+def _progress(step: int, iterations: int, loss: float, seconds_per_step: float) -> None:
+    print(
+        f"\rstep {step}/{iterations} loss {loss:.4f} "
+        f"| {seconds_per_step:.2f} s/step, ETA {_duration(seconds_per_step * (iterations - step))}   ",
+        end="", file=sys.stderr,
+    )  # fmt: skip
+
+
+def _flow_payload(network, optimizer, scheduler, config: FlowTrainConfig, hashes, step, history, best_epe) -> dict:
+    """last.pt's contents at a validation step: the weights and all that --resume needs to go on."""
+    manifest_hashes, build_hashes = hashes
+    return {
+        "format": FLOW_CHECKPOINT_FORMAT, "version": FLOW_CHECKPOINT_VERSION, "architecture": "raft_small",
+        "code_version": __version__, "train_config": asdict(config), "dataset_manifest_sha256": manifest_hashes,
+        "dataset_build_sha256": build_hashes,
+        "model": network.state_dict(), "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
+        "step": step, "rng_torch": torch.get_rng_state(), "history": history, "best_val_epe_real": best_epe,
+    }  # fmt: skip
+
+
+def _report_row(out: Path, history: list[dict], iterations: int, seconds_per_step: float, show_progress: bool):
+    """The latest validation row into metrics.csv and curves.png, and one line on stderr."""
+    row = history[-1]
+    write_csv(out / "metrics.csv", METRIC_COLUMNS, history)
+    _plot_curves(out / "curves.png", history)
+    if show_progress:
+        print(file=sys.stderr)
+    print(
+        f"step {row['step']}/{iterations}: train loss {row['train_loss']:.4f} EPE {row['train_epe']:.3f} | "
+        f"val EPE {row['val_epe']:.3f} (real {row['val_epe_real']:.3f}, virtual {row['val_epe_virtual']:.3f}) | "
+        f"{row['step_s']:.2f} s/step, ETA {_duration(seconds_per_step * (iterations - row['step']))}",
+        file=sys.stderr,
+    )
 
 
 def _duration(seconds: float) -> str:

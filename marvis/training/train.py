@@ -28,7 +28,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn, update_bn
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
-from marvis.config import check_resumable, read_settings_file, settings_with_overrides
+from marvis.config import check_resumable, check_same_datasets, read_settings_file, settings_with_overrides
 from marvis.data.features import FeatureSettings
 from marvis.data.manifest import read_manifest
 from marvis.data.samples import Augmentation, MarvisSamples, check_share, loader_workers
@@ -301,16 +301,7 @@ def _resume(trainables: _Trainables, config: TrainConfig, last_path: Path, hashe
 def _check_same_run(state: dict, config: TrainConfig, last_path: Path, hashes) -> None:
     """Refuses to resume from a checkpoint of other settings, other datasets or another cosine length."""
     check_resumable(config, state["train_config"], last_path, RESUMABLE_CHANGES)
-    manifest_hashes, build_hashes = hashes
-    # A checkpoint older than the build hash is checked by its manifest alone.
-    if (state["dataset_manifest_sha256"], state.get("dataset_build_sha256", build_hashes)) != (
-        manifest_hashes,
-        build_hashes,
-    ):
-        raise MarvisError(
-            f"--resume: the datasets changed since {last_path} was written (their manifests or scene.json "
-            f"files differ); start a new run with another --out"
-        )
+    check_same_datasets(state, last_path, *hashes)
     if config.lr_schedule == "cosine" and state["train_config"]["epochs"] != config.epochs:
         raise MarvisError(
             f"--resume: {last_path} anneals its cosine schedule over {state['train_config']['epochs']} epochs; "
