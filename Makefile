@@ -36,8 +36,9 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# Seconds per stereo frame per preset, recorded with machine, date and commit in bench/results/render.txt.
 bench: $(STAMP)
-	$(BIN)/python bench/render.py
+	$(BIN)/python bench/run.py render
 
 # Multi-scene datasets from configs/dataset/*.toml (docs/datasets.md); rerun to resume after an interruption.
 dataset: $(STAMP)
