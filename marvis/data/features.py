@@ -164,6 +164,52 @@ class FeatureExtractor:
             return np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).transpose(2, 0, 1))
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)[None]
 
+    def pair_features(
+        self,
+        previous: np.ndarray | None,
+        current: np.ndarray,
+        flow: np.ndarray | None = None,
+        right: np.ndarray | None = None,
+        calibration: dict | None = None,
+    ) -> dict[str, np.ndarray]:
+        """What the network sees of frame t, from BGR frames t-1 and t of any size, at the settings' resolution:
+        image (C x H x W uint8), lme (windows x H x W float16, the precision the feature cache keeps) and egc
+        (H x W float16, zeros without EGC or without `right`, cam1's frame t, and the rig's `calibration`).
+
+        The LME is of `flow`, the renderer's t-1 -> t on t-1's grid (resized, its vectors scaled), or else of
+        the flow estimated between the gray frames (`previous` is then needed). Training and eval (through
+        compute_features and the cache) and predict all build the network's input here, so that no two of them
+        can prepare the same frames differently.
+        """
+        bgr = self.resize(current)
+        gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+        height, width = gray.shape
+        if self.lme is None:
+            lme = np.zeros((0, height, width), dtype=np.float16)
+        else:
+            if flow is None:
+                flow = self.estimate_flow(cv2.cvtColor(self.resize(previous), cv2.COLOR_BGR2GRAY), gray)
+            else:
+                scale = np.float32([width / flow.shape[1], height / flow.shape[0]])
+                flow = self.resize(flow, cv2.INTER_LINEAR) * scale
+            lme = self.motion_entropy(np.ascontiguousarray(flow, dtype=np.float32)).astype(np.float16)
+        egc = np.zeros((height, width), dtype=np.float16)
+        if self.settings.egc and right is not None:
+            # K is scaled by the resize from the frames' own size to the settings' resolution.
+            scale_x, scale_y = width / current.shape[1], height / current.shape[0]
+            egc = epipolar_error_map(
+                gray,
+                cv2.cvtColor(self.resize(right), cv2.COLOR_BGR2GRAY),
+                _scaled_intrinsics(calibration["K0"], scale_x, scale_y),
+                _scaled_intrinsics(calibration["K1"], scale_x, scale_y),
+                np.array(calibration["T_cam1_cam0"]),
+                ratio=self.settings.egc_ratio,
+                saturation_px=self.settings.egc_saturation_px,
+                D0=calibration.get("D0"),  # lens distortion: absent for pinholes, and unchanged by resizing
+                D1=calibration.get("D1"),
+            ).astype(np.float16)
+        return {"image": self.network_image(bgr), "lme": lme, "egc": egc}
+
 
 def network_input(image: np.ndarray | torch.Tensor, lme_maps: np.ndarray | torch.Tensor) -> torch.Tensor:
     """(channels + windows) x H x W: the image (C x H x W, or H x W gray) in [0, 1], then the LME maps.
@@ -193,45 +239,24 @@ def _scaled_intrinsics(K: list, scale_x: float, scale_y: float) -> np.ndarray:
 
 
 def compute_features(dataset: DatasetIndex, sequence: SequenceEntry, t: int, extractor: FeatureExtractor) -> dict:
-    """The cached arrays of sample (t-1, t): image t (C x H x W uint8), LME (float16), mask t (0/1 uint8),
-    EGC (float16)."""
+    """The cached arrays of sample (t-1, t): pair_features of its cam0 frames (with the renderer's flow for
+    ground_truth, and cam1's frame t for the EGC map) and mask t (0/1 uint8) at the settings' resolution."""
     settings = extractor.settings
     previous, current = sequence.frames[t - 1]["cam0"], sequence.frames[t]["cam0"]
-    bgr_curr, gray_curr = extractor.read_frame(dataset.path(current["rgb"]))
-    height, width = gray_curr.shape
-    if not settings.lme_windows:
-        flow = None
-    elif settings.flow == "ground_truth":
+    flow = None
+    if settings.lme_windows and settings.flow == "ground_truth":
         # The dataset's flow of frame t-1 is the forward flow t-1 -> t on t-1's grid.
         flow = read_flow_exr(dataset.path(previous["flow"]))
-        scale_x, scale_y = width / flow.shape[1], height / flow.shape[0]
-        flow = extractor.resize(flow, cv2.INTER_LINEAR) * np.float32([scale_x, scale_y])
-    else:
-        flow = extractor.estimate_flow(extractor.read_frame(dataset.path(previous["rgb"]))[1], gray_curr)
+    estimated = bool(settings.lme_windows) and flow is None  # only an estimated flow needs frame t-1
+    right = (sequence.frames[t].get("cam1") or {}).get("rgb") if settings.egc else None
+    arrays = extractor.pair_features(
+        read_bgr(dataset.path(previous["rgb"])) if estimated else None,
+        read_bgr(dataset.path(current["rgb"])),
+        flow=flow,
+        right=read_bgr(dataset.path(right)) if right else None,
+        calibration=sequence.calibration,
+    )
     mask = cv2.imread(str(dataset.path(current["mask"])), cv2.IMREAD_GRAYSCALE)
     if mask is None:
         raise MarvisError(f"cannot read mask {dataset.path(current['mask'])}")
-    mask = (extractor.resize(mask, cv2.INTER_NEAREST) > 127).astype(np.uint8)
-    egc = np.zeros((height, width), dtype=np.float16)
-    right = sequence.frames[t].get("cam1") or {}
-    if settings.egc and right.get("rgb"):
-        gray_right = extractor.read_frame(dataset.path(right["rgb"]))[1]
-        rendered_width, rendered_height = sequence.resolution
-        scale_x, scale_y = width / rendered_width, height / rendered_height
-        calibration = sequence.calibration
-        egc = epipolar_error_map(
-            gray_curr,
-            gray_right,
-            _scaled_intrinsics(calibration["K0"], scale_x, scale_y),
-            _scaled_intrinsics(calibration["K1"], scale_x, scale_y),
-            np.array(calibration["T_cam1_cam0"]),
-            ratio=settings.egc_ratio,
-            saturation_px=settings.egc_saturation_px,
-            D0=calibration.get("D0"),  # lens distortion: absent for pinholes, and unchanged by resizing
-            D1=calibration.get("D1"),
-        ).astype(np.float16)
-    if flow is None:
-        lme = np.zeros((0, height, width), dtype=np.float16)
-    else:
-        lme = extractor.motion_entropy(np.ascontiguousarray(flow, dtype=np.float32)).astype(np.float16)
-    return {"image": extractor.network_image(bgr_curr), "lme": lme, "mask": mask, "egc": egc}
+    return {**arrays, "mask": (extractor.resize(mask, cv2.INTER_NEAREST) > 127).astype(np.uint8)}
