@@ -5,9 +5,11 @@ memory. Frame t's mask comes from frame t (gray or RGB, as the checkpoint was tr
 of the gray flow t-1 -> t, as in training; frame 0 has no predecessor and uses the flow 1 -> 0
 instead (the LME does not depend on the flow's sign: magnitudes are kept and reversing every
 vector maps the angle sectors onto each other). Frames are resized to the checkpoint's training
-resolution for the network and the logits resized back, so any frame size works. The network runs
-in the chosen runtime (marvis/deploy/runtimes.py); flow (OpenCV) and LME stay on the CPU, as in the
-feature cache. A dataset's cam0 frames are predicted sequence by sequence and scored against its masks.
+resolution for the network (network_settings and FeatureExtractor.pair_features, as `marvis eval` does)
+and the logits resized back, so any frame size works; masks and a dataset's IoU are at the frames' own
+size. The network runs in the chosen runtime (marvis/deploy/runtimes.py); flow (OpenCV) and LME stay on
+the CPU, as in the feature cache. A dataset's cam0 frames are predicted sequence by sequence and scored
+against its masks.
 Without a checkpoint the shipped model (marvis/weights/marvis.pt) is used.
 """
 
@@ -16,7 +18,7 @@ import sys
 import time
 import warnings
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -32,7 +34,8 @@ from marvis.device import resolve_device
 from marvis.errors import MarvisError
 from marvis.files import atomic_path, write_bytes
 from marvis.nn.metrics import PixelCounts
-from marvis.training.checkpoint import checkpoint_or_shipped, load_model, network_resolution
+from marvis.training.checkpoint import checkpoint_or_shipped, load_model
+from marvis.training.evaluate import network_settings
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 OVERLAY_SUFFIXES = (".mp4", ".avi")
@@ -132,7 +135,7 @@ class MaskPredictor:
         model, settings, payload = load_model(checkpoint)
         # A model trained on frames as rendered runs at that size too, not at the camera's: a 7x7 window and the
         # network's receptive field would cover a fifth of the scene on 960x540 frames from a 192x108-trained model.
-        self.settings = replace(settings, resolution=resolution or network_resolution(settings, payload))
+        self.settings = network_settings(checkpoint, settings, payload, resolution)
         calibration = None
         # Calibrated on the train split (the checkpoint's own data unless told otherwise), and only for OpenVINO:
         # make_runtime refuses int8 with another runtime before any calibration would be wasted.
@@ -164,13 +167,15 @@ class MaskPredictor:
             )
         self.extractor = FeatureExtractor(self.settings)
 
+    def network_logits(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> torch.Tensor:
+        """1 x 1 x h x w float32 logits at the network's resolution: what `marvis eval` scores."""
+        features = self.extractor.pair_features(bgr_prev, bgr_curr)
+        return self.network(network_input(features["image"], features["lme"])[None])
+
     def logits(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> torch.Tensor:
         """H x W float32 logits (virtual where > 0) at the frames' own size."""
         height, width = bgr_curr.shape[:2]
-        prev, curr = self.extractor.resize(bgr_prev), self.extractor.resize(bgr_curr)
-        gray_prev, gray_curr = (cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) for frame in (prev, curr))
-        lme = self.extractor.lme_of(gray_prev, gray_curr)
-        logits = self.network(network_input(self.extractor.network_image(curr), lme)[None])
+        logits = self.network_logits(bgr_prev, bgr_curr)
         if logits.shape[-2:] != (height, width):
             logits = F.interpolate(logits, size=(height, width), mode="bilinear", align_corners=False)
         return logits[0, 0]

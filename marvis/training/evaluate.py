@@ -4,8 +4,10 @@ Groups: each scene, and the rig above or below the water (from each sequence's s
 `per_sequence` keeps every sequence's raw pixel counts, so that intervals over test sequences
 (`marvis results`' bootstrap) can be computed from a report without scoring again.
 `scenes` and split "all" score a chosen set of scene families whole, as the unseen-domain test does.
-Frames are scored at the resolution the checkpoint was trained at (its feature settings), where
-the network, flow and LME see what they saw in training; the masks are resized to it (nearest).
+Frames of any size are resized to the resolution the checkpoint was trained at (network_settings), where
+the network, flow and LME see what they saw in training and what `marvis predict` gives them: both build the
+input with FeatureExtractor.pair_features. The masks are resized to that resolution too (nearest), so IoU is
+counted at the network's resolution (predict counts it at the frames' own size, on its upsampled logits).
 `resolution` scores at another one instead (how a model fares at a camera's own resolution), with
 the LME windows fixed in pixels or, with `scale_lme_windows`, scaled by the change of width.
 On CUDA the network runs under mixed precision (marvis/device.py); the CPU scores in float32.
@@ -23,6 +25,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from marvis.data.features import FeatureSettings
 from marvis.data.manifest import read_manifest
 from marvis.data.samples import MarvisSamples, loader_workers
 from marvis.device import (
@@ -35,7 +38,7 @@ from marvis.device import (
 from marvis.errors import MarvisError
 from marvis.files import write_bytes
 from marvis.nn.metrics import PixelCounts
-from marvis.training.checkpoint import load_model
+from marvis.training.checkpoint import load_model, network_resolution
 
 
 @torch.no_grad()
@@ -54,8 +57,7 @@ def evaluate(
 ) -> dict:
     run_on = resolve_device(device)
     model, features, payload = load_model(checkpoint)
-    if resolution is not None or scale_lme_windows:
-        features = scoring_features(features, payload, checkpoint, resolution, scale_lme_windows)
+    features = network_settings(checkpoint, features, payload, resolution, scale_lme_windows)
     model = prepare_network(model, run_on)
     samples = MarvisSamples([read_manifest(root) for root in data], split, features, Path(cache_dir), scenes=scenes)
     overall, per_scene, per_camera, per_sequence, rows = PixelCounts(), {}, {}, {}, []
@@ -97,9 +99,19 @@ def evaluate(
     }
 
 
-def scoring_features(features, payload: dict, checkpoint, resolution, scale_lme_windows: bool):
-    """The checkpoint's feature settings moved to `resolution` (None: as trained), the LME windows scaled from the
-    trained width when asked; no EGC maps, which scoring does not use."""
+def network_settings(
+    checkpoint: str | Path,
+    settings: FeatureSettings,
+    payload: dict,
+    resolution: tuple[int, int] | None = None,
+    scale_lme_windows: bool = False,
+) -> FeatureSettings:
+    """The feature settings a checkpoint's network input is prepared with, by eval, predict and export alike.
+
+    Frames are resized to `resolution`, else to the checkpoint's own (network_resolution: the one it was trained
+    at; frames as they come for a checkpoint from before it was recorded). The LME windows are fixed in pixels,
+    or scaled from the trained width when asked. No EGC maps: only training's loss uses them.
+    """
     trained = payload.get("trained_resolution")
     if scale_lme_windows and trained is None:
         raise MarvisError(
@@ -107,8 +119,8 @@ def scoring_features(features, payload: dict, checkpoint, resolution, scale_lme_
             f"retrain it with this marvis or score without scaling"
         )
     return replace(
-        features,
-        resolution=tuple(resolution) if resolution is not None else features.resolution,
+        settings,
+        resolution=tuple(resolution) if resolution is not None else network_resolution(settings, payload),
         lme_window_width=trained[0] if scale_lme_windows else None,
         egc=False,
     )

@@ -63,7 +63,8 @@ def test_every_runtime_writes_the_masks_of_the_pytorch_network(trained_run, synt
     expected = []
     for previous, frame in pairs:
         grays = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in (previous, frame)]
-        x = network_input(extractor.network_image(frame), extractor.lme_of(*grays))[None]
+        # The LME in float16, as the feature cache keeps it for training and eval.
+        x = network_input(extractor.network_image(frame), extractor.lme_of(*grays).astype(np.float16))[None]
         with torch.no_grad():
             expected.append((model(x)[0, 0] > 0).numpy().astype(np.uint8) * 255)
     for runtime in ("torch", "onnxruntime", "openvino"):
