@@ -1,8 +1,10 @@
 """`marvis export`: the network as ONNX (any height and width), and beside it a JSON of what the pipeline needs.
 
 The ONNX file holds only the network; flow and LME run outside it (OpenCV and marvis/nn/lme.py), so the
-sidecar says how to build the input: flow front end and preset, LME windows and bins, the channels
-in order, their normalisation, and the checkpoint's data and metrics, to tell one export from another.
+sidecar says how to build the input as `marvis predict` and `marvis eval` do (network_settings,
+FeatureExtractor.pair_features): the resolution frames are resized to and how, flow front end and preset, LME
+windows and bins, the channels in order, their normalisation, and the checkpoint's data and metrics, to tell
+one export from another.
 The legacy TorchScript exporter (dynamo=False) is used: it needs no onnxscript and exports this
 network with dynamic height and width in seconds.
 """
@@ -21,7 +23,8 @@ from torch import nn
 from marvis.data.features import FeatureSettings
 from marvis.errors import MarvisError
 from marvis.files import write_bytes, write_text
-from marvis.training.checkpoint import load_model, network_resolution
+from marvis.training.checkpoint import load_model
+from marvis.training.evaluate import network_settings
 
 OPSET = 17
 INPUT_NAME, OUTPUT_NAME = "input", "logits"
@@ -59,7 +62,8 @@ def input_channels(settings: FeatureSettings) -> list[str]:
 
 
 def sidecar(payload: dict, settings: FeatureSettings, checkpoint: Path, model_file: str, opset: int) -> dict:
-    """What the pipeline around the ONNX network needs, and which checkpoint it came from."""
+    """What the pipeline around the ONNX network needs, and which checkpoint it came from; `settings` are the
+    network's (network_settings), whose resolution is the one frames are resized to."""
     lme = settings.make_lme()
     history = payload.get("history") or [{}]
     return {
@@ -80,7 +84,12 @@ def sidecar(payload: dict, settings: FeatureSettings, checkpoint: Path, model_fi
         },
         "normalisation": {
             "image": f"8-bit frame t ({settings.image}; gray = OpenCV COLOR_BGR2GRAY) divided by 255",
-            "lme": "Local Motion Entropy in bits, not rescaled",
+            "lme": "Local Motion Entropy in bits, not rescaled, rounded to float16 as in training",
+        },
+        "resize": {
+            "frames": "to `resolution` before the flow: OpenCV INTER_AREA when shrinking, INTER_LINEAR when "
+            "enlarging; none when `resolution` is null (frames as they come)",
+            "logits": "bilinear (align_corners false) back to the frame's size",
         },
         "flow": {
             "front_end": "dis" if settings.flow == "ground_truth" else settings.flow,
@@ -100,7 +109,7 @@ def sidecar(payload: dict, settings: FeatureSettings, checkpoint: Path, model_fi
             "beta": lme.beta,
             "magnitude_scale": lme.magnitude_scale,  # marvis/nn/lme.py: max, pNN, px:V, width:F or log:F
         },
-        "resolution": list(resolution) if (resolution := network_resolution(settings, payload)) else None,
+        "resolution": None if settings.resolution is None else list(settings.resolution),
         "checkpoint": {
             "file": checkpoint.name,
             "sha256": hashlib.sha256(checkpoint.read_bytes()).hexdigest(),
@@ -127,6 +136,7 @@ def export_onnx(checkpoint: str | Path, out: str | Path, opset: int = OPSET) -> 
     if out.suffix != ".onnx":
         raise MarvisError(f"--out {out}: the model file must end in .onnx")
     model, settings, payload = load_model(checkpoint)
+    settings = network_settings(checkpoint, settings, payload)
     data = onnx_bytes(model, settings.in_channels, opset)
     onnx.checker.check_model(onnx.load_from_string(data))
     sidecar_path = out.with_suffix(".json")

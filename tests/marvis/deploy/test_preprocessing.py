@@ -1,5 +1,6 @@
-"""eval and predict prepare a checkpoint's input alike: frames twice its training size are resized to it by both."""
+"""eval, predict and export prepare a checkpoint's input alike: frames twice its training size are resized to it."""
 
+import json
 from dataclasses import asdict
 
 import cv2
@@ -7,6 +8,7 @@ import pytest
 import torch
 
 from marvis.data.manifest import read_manifest
+from marvis.deploy.export import export_onnx
 from marvis.deploy.predict import MaskPredictor, predict
 from marvis.nn.metrics import PixelCounts
 from marvis.training.checkpoint import read_checkpoint
@@ -44,6 +46,8 @@ def test_eval_and_predict_give_the_same_masks_and_iou_on_frames_of_another_size(
     report = evaluate(checkpoint, [str(large_dataset)], "test", cache_dir=str(tmp_path / "cache"), workers=0)
     predictor = MaskPredictor(checkpoint)
     assert report["resolution"] == list(predictor.settings.resolution) == list(TRAINED)
+    # The export's sidecar tells other pipelines the same size.
+    assert json.loads(export_onnx(checkpoint, tmp_path / "model.onnx")[1].read_text())["resolution"] == list(TRAINED)
     # Independent count: predict's network-resolution masks of every pair (t-1, t), against the true masks taken
     # nearest to that resolution, tallied per sequence here.
     dataset = read_manifest(large_dataset)
