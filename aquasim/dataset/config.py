@@ -181,6 +181,21 @@ def merge_tables(base: dict, top: dict, depth: int) -> dict:
     return merged
 
 
+@dataclass(frozen=True)
+class _Checks:
+    """One-line errors that name the config (source), the key and what is allowed."""
+
+    source: str
+
+    def bad(self, key, value, allowed):
+        raise AquaSimError(f"{self.source}: {key} = {value!r} is not allowed; expected {allowed}")
+
+    def whole(self, key, value, low=1):
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
+            self.bad(key, value, f"a whole number >= {low}")
+        return value
+
+
 def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> DatasetConfig:
     """Validate a config's keys and values; every error names source, key and what is allowed."""
     check_keys(source, "", raw, TOP_KEYS)
@@ -189,84 +204,25 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
             raise AquaSimError(f"{source}: {key} is missing (required: {', '.join(REQUIRED)})")
     render = raw.get("render", {})
     check_keys(source, "render.", render, RENDER_KEYS)
-
-    def bad(key, value, allowed):
-        raise AquaSimError(f"{source}: {key} = {value!r} is not allowed; expected {allowed}")
-
-    def whole(key, value, low=1):
-        if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
-            bad(key, value, f"a whole number >= {low}")
-        return value
-
-    seed = whole("seed", raw.get("seed", 0), low=0)
-    scenes = raw["scenes"]
-    if not (
-        isinstance(scenes, list) and scenes and all(isinstance(s, str) and _SCENE_NAME.fullmatch(s) for s in scenes)
-    ):
-        bad("scenes", scenes, 'a non-empty list of scene names (lower case, digits, _), e.g. ["harbor"]')
-    if len(set(scenes)) != len(scenes):
-        bad("scenes", scenes, "each scene once (raise sequences_per_scene for more of one scene)")
-    per_scene = whole("sequences_per_scene", raw["sequences_per_scene"])
-    frames = raw["frames_per_sequence"]
-    if isinstance(frames, list):
-        if not (
-            len(frames) == 2
-            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in frames)
-            and frames[0] <= frames[1]
-        ):
-            bad("frames_per_sequence", frames, "a whole number >= 1 or a range [low, high] with 1 <= low <= high")
-        low, high = frames
-    else:
-        low = high = whole("frames_per_sequence", frames)
-    n_sequences = len(scenes) * per_scene
-    total = raw.get("total_frames")
-    if total is not None:
-        whole("total_frames", total)
-        if not n_sequences * low <= total <= n_sequences * high:
-            bad(
-                "total_frames",
-                total,
-                f"a total that {n_sequences} sequences of {low} to {high} frames can reach "
-                f"({n_sequences * low} to {n_sequences * high})",
-            )
+    checks = _Checks(source)
+    seed = checks.whole("seed", raw.get("seed", 0), low=0)
+    scenes = _scene_names(raw["scenes"], checks)
+    per_scene = checks.whole("sequences_per_scene", raw["sequences_per_scene"])
+    low, high = _frames_per_sequence(raw["frames_per_sequence"], checks)
+    total = _total_frames(raw.get("total_frames"), len(scenes) * per_scene, low, high, checks)
     camera = raw.get("camera", "alternate")
     if camera not in CAMERA_MODES:
-        bad("camera", camera, "one of " + ", ".join(CAMERA_MODES))
-    split_ratios, split_stratify = parse_splits(raw.get("splits", {}), bad, source)
+        checks.bad("camera", camera, "one of " + ", ".join(CAMERA_MODES))
+    split_ratios, split_stratify = parse_splits(raw.get("splits", {}), checks.bad, source)
     if "camera" in split_stratify and camera == "scene":
-        bad("splits.stratify", list(split_stratify), 'no camera with camera = "scene" (the scene files set it)')
-    preset_name = render.get("preset", "tiny")
-    if preset_name not in PRESETS:
-        bad("render.preset", preset_name, "one of " + ", ".join(PRESETS))
-    base = PRESETS[preset_name]
-    resolution_text = render.get("resolution", f"{base.width}x{base.height}")
-    try:
-        resolution = parse_resolution(resolution_text) if isinstance(resolution_text, str) else None
-    except AquaSimError:
-        resolution = None
-    if resolution is None:
-        bad("render.resolution", resolution_text, '"WIDTHxHEIGHT", each 8 to 8192 pixels, e.g. "960x540"')
-    samples = whole("render.samples", render.get("samples", base.samples))
-    engine = render.get("engine", base.engine)
-    if engine not in ENGINES:
-        bad("render.engine", engine, "one of " + ", ".join(ENGINES))
-    device = render.get("device", base.device)
-    if device not in DEVICES:
-        bad("render.device", device, "one of " + ", ".join(DEVICES))
-    virtual_labels = render.get("virtual_labels", False)
-    if not isinstance(virtual_labels, bool):
-        bad("render.virtual_labels", virtual_labels, "true or false")
-    overrides = raw.get("overrides", {})
-    check_keys(source, "overrides.", overrides, {ALL_SCENES, *scenes})
-    for target, tables in overrides.items():
-        check_scene_overrides(source, f"overrides.{target}.", tables)
-    for scene in scenes:  # overrides.all and overrides.<scene> together must not give conflicting water
-        check_scene_overrides(source, f"overrides (all + {scene}).", merged_overrides(overrides, scene))
+        checks.bad("splits.stratify", list(split_stratify), 'no camera with camera = "scene" (the scene files set it)')
+    rendering = _render_values(render, checks)
+    overrides = _scene_overrides(raw.get("overrides", {}), scenes, source)
     name = raw.get("name", default_name)
     description = raw.get("description", "")
     for key, value in (("name", name), ("description", description)):
         if not isinstance(value, str):
-            bad(key, value, "a string")
+            checks.bad(key, value, "a string")
     return DatasetConfig(
         name=name,
         description=description,
@@ -276,16 +232,95 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
         frames_per_sequence=(low, high),
         total_frames=total,
         camera=camera,
-        preset=preset_name,
-        resolution=resolution,
-        samples=samples,
-        engine=engine,
-        device=device,
-        virtual_labels=virtual_labels,
+        **rendering,
         split_ratios=split_ratios,
         split_stratify=split_stratify,
         overrides=overrides,
     )
+
+
+def _scene_names(scenes, checks: _Checks) -> list[str]:
+    if not (
+        isinstance(scenes, list) and scenes and all(isinstance(s, str) and _SCENE_NAME.fullmatch(s) for s in scenes)
+    ):
+        checks.bad("scenes", scenes, 'a non-empty list of scene names (lower case, digits, _), e.g. ["harbor"]')
+    if len(set(scenes)) != len(scenes):
+        checks.bad("scenes", scenes, "each scene once (raise sequences_per_scene for more of one scene)")
+    return scenes
+
+
+def _frames_per_sequence(frames, checks: _Checks) -> tuple[int, int]:
+    """(low, high) of a fixed length or a range [low, high]."""
+    if isinstance(frames, list):
+        if not (
+            len(frames) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in frames)
+            and frames[0] <= frames[1]
+        ):
+            checks.bad(
+                "frames_per_sequence", frames, "a whole number >= 1 or a range [low, high] with 1 <= low <= high"
+            )
+        low, high = frames
+    else:
+        low = high = checks.whole("frames_per_sequence", frames)
+    return low, high
+
+
+def _total_frames(total, n_sequences: int, low: int, high: int, checks: _Checks) -> int | None:
+    """total_frames, when given: one that n_sequences of low to high frames each can add up to."""
+    if total is not None:
+        checks.whole("total_frames", total)
+        if not n_sequences * low <= total <= n_sequences * high:
+            checks.bad(
+                "total_frames",
+                total,
+                f"a total that {n_sequences} sequences of {low} to {high} frames can reach "
+                f"({n_sequences * low} to {n_sequences * high})",
+            )
+    return total
+
+
+def _render_values(render: dict, checks: _Checks) -> dict:
+    """The [render] table's DatasetConfig fields, each defaulting to its preset's value."""
+    preset_name = render.get("preset", "tiny")
+    if preset_name not in PRESETS:
+        checks.bad("render.preset", preset_name, "one of " + ", ".join(PRESETS))
+    base = PRESETS[preset_name]
+    resolution_text = render.get("resolution", f"{base.width}x{base.height}")
+    try:
+        resolution = parse_resolution(resolution_text) if isinstance(resolution_text, str) else None
+    except AquaSimError:
+        resolution = None
+    if resolution is None:
+        checks.bad("render.resolution", resolution_text, '"WIDTHxHEIGHT", each 8 to 8192 pixels, e.g. "960x540"')
+    samples = checks.whole("render.samples", render.get("samples", base.samples))
+    engine = render.get("engine", base.engine)
+    if engine not in ENGINES:
+        checks.bad("render.engine", engine, "one of " + ", ".join(ENGINES))
+    device = render.get("device", base.device)
+    if device not in DEVICES:
+        checks.bad("render.device", device, "one of " + ", ".join(DEVICES))
+    virtual_labels = render.get("virtual_labels", False)
+    if not isinstance(virtual_labels, bool):
+        checks.bad("render.virtual_labels", virtual_labels, "true or false")
+    return {
+        "preset": preset_name,
+        "resolution": resolution,
+        "samples": samples,
+        "engine": engine,
+        "device": device,
+        "virtual_labels": virtual_labels,
+    }
+
+
+def _scene_overrides(overrides: dict, scenes: list[str], source: str) -> dict:
+    """[overrides]: tables for all scenes or one of the config's, each checked alone and merged per scene."""
+    check_keys(source, "overrides.", overrides, {ALL_SCENES, *scenes})
+    for target, tables in overrides.items():
+        check_scene_overrides(source, f"overrides.{target}.", tables)
+    for scene in scenes:  # overrides.all and overrides.<scene> together must not give conflicting water
+        check_scene_overrides(source, f"overrides (all + {scene}).", merged_overrides(overrides, scene))
+    return overrides
 
 
 def parse_splits(table, bad, source: str) -> tuple[tuple[float, float, float], tuple[str, ...]]:
