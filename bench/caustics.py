@@ -5,7 +5,7 @@ Run: .venv/bin/python bench/caustics.py [--image docs/images/sun_caustics.png]
 
 Rows: reef and harbor, frame 1 of both cameras, once looking up at the surface (the scene files' own view) and
 once down at the floor (45 deg), each at the preview preset with sun caustics off and on (what caustic paths
-cost and change was measured before: README). Printed: the scene build's seconds (which trace every frame's
+cost and change was measured before: docs/benchmarks.md). Printed: the scene build's seconds (which trace every frame's
 caustic map), CPU seconds of the stereo colour render (every thread), the mean 8-bit level of cam0 and its
 detail (standard deviation after subtracting an 8-pixel Gaussian blur), which the caustic pattern raises.
 --image writes cam0's floor views, sun caustics off then on, reef above harbor.

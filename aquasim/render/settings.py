@@ -67,7 +67,7 @@ PRESETS = {
         denoise_prefilter="fast",
     ),
     # Caustic paths on, as at final: underwater views get the light that passes the surface (19 to 26 levels
-    # brighter) for 0.8 to 1.1x the CPU time on two views from below (a loaded machine; README, Speed and memory).
+    # brighter) for 0.8 to 1.1x the CPU time on two views from below (a loaded 2-core Xeon; docs/benchmarks.md).
     "preview": RenderSettings(
         width=480, height=270, samples=16, caustics_reflective=True, caustics_refractive=True, sun_caustics=True
     ),
@@ -82,7 +82,7 @@ PRESETS = {
         caustics_refractive=True,
         sun_caustics=True,
     ),
-    # The knee of the measured sample sweep (README): 1024 samples gain 6.9 dB over final (unbiased PSNR) for
+    # The knee of the sample sweep (docs/benchmarks.md): 1024 samples gain 6.9 dB over final (unbiased PSNR) for
     # 8x its time; 2048 add 0.5 dB more, and the defaults' 4096 another 3.8 dB for 3.7x the time again.
     "high": RenderSettings(
         width=960,

@@ -79,7 +79,7 @@ def test_forward_flow_of_a_static_scene_follows_depth_and_camera_motion(render_s
     assert np.abs(expected_flow).max() > 3.0  # the motion is large enough for a sign error to show
     error = np.linalg.norm(flow[valid] - expected_flow, axis=1)
     # Measured: median 1.9e-5 px, max 5.3e-5 px over 13 539 pixels (float32 EXR and Blender's own vector pass);
-    # README: "matches depth and camera motion to 1e-4 px".
+    # docs/dataset.md: "matches depth and camera motion to 1e-4 px".
     assert error.max() < 1e-4 and np.median(error) < 4e-5, (np.median(error), error.max())
 
 

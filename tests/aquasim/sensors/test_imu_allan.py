@@ -55,7 +55,7 @@ def test_allan_deviation_recovers_the_grade(grade):
 
         # Bias-instability region: the whole curve from Tc/2 to 5 Tc follows white + Gauss-Markov theory.
         # Measured: within 7.2% at worst, at tau = 500 s, where 40 000 s hold only 80 independent spans (scatter
-        # ~8%); so the bound stays 10%, and the README claims the densities, not this curve, to 1%.
+        # ~8%); so the bound stays 10%, and docs/sensors.md claims the densities, not this curve, to 1%.
         drift_region = TAUS_S >= tc / 2
         np.testing.assert_allclose(np.sqrt(avar[drift_region]), np.sqrt(white + drift)[drift_region], rtol=0.10)
 
