@@ -51,7 +51,7 @@ def test_integrating_true_imu_reproduces_groundtruth(kind, tmp_path):
     position_error = np.linalg.norm(positions - gt[:, 0:3], axis=1).max()
     attitude_error_deg = np.degrees((truth_att.inv() * attitudes).magnitude()).max()
     # Measured at worst (bobbing): 0.327 mm and 1.09e-4 deg (rov 0.018 mm, 5e-6 deg; vessel 0.14 mm, 3e-5 deg):
-    # the integrator's own second-order error at 200 Hz. docs/sensors.md: "within 0.5 mm and 2e-4 deg over 10 s".
+    # the integrator's own second-order error at 200 Hz. docs/sensors.md promises 0.5 mm and 2e-4 deg over 10 s.
     assert position_error < 0.5e-3, position_error
     assert attitude_error_deg < 2e-4, attitude_error_deg
     # It is the integration that is right, not the motion that is small.
