@@ -178,8 +178,8 @@ class FeatureExtractor:
 
         The LME is of `flow`, the renderer's t-1 -> t on t-1's grid (resized, its vectors scaled), or else of
         the flow estimated between the gray frames (`previous` is then needed). Training and eval (through
-        compute_features and the cache) and predict all build the network's input here, so that no two of them
-        can prepare the same frames differently.
+        compute_features and the cache), predict and bench's runtime probe all build the network's input here,
+        so that no two of them can prepare the same frames differently.
         """
         bgr = self.resize(current)
         gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)

@@ -1,7 +1,8 @@
 """`marvis bench`: frames per second of the inference pipeline, stage by stage, in every network runtime.
 
-Stages: flow (OpenCV DIS), LME (marvis/nn/lme.py), network (input assembly and the runtime's forward
-pass) and post-processing (logits to an 8-bit mask at the frame's size). Runtimes
+Stages: flow (OpenCV DIS, after the frames are resized to the network's resolution where the settings
+name one, as `marvis predict` resizes them), LME (marvis/nn/lme.py), network (input assembly and the
+runtime's forward pass) and post-processing (logits to an 8-bit mask at the frame's size). Runtimes
 (marvis/deploy/runtimes.py): torch eager float32; torch.compile with inductor freezing, float32 and under
 bfloat16 autocast (AMX units where the CPU has them); ONNX Runtime float32; OpenVINO in its default
 precision (bfloat16 on AMX CPUs) and in float32. Every variant times the same frames in one run,
@@ -18,7 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from marvis.data.features import FeatureSettings
+from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
 from marvis.data.synthetic import synthetic_sequence
 from marvis.deploy.export import onnx_bytes
 from marvis.deploy.runtimes import CPU, OnnxRuntime, OpenVinoRuntime, TorchRuntime, installed_runtimes
@@ -42,6 +43,7 @@ def stage_samples(
     device: torch.device = CPU,
     batch: int = 1,
     image_channels: int = 1,
+    resize: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[str, list[float]]:
     """Seconds per frame of each stage, one sample per batch of `batch` consecutive pairs.
 
@@ -50,7 +52,8 @@ def stage_samples(
     into three channels, which costs the network what an RGB frame does.
 
     On the CPU stages are timed in CPU time of this process (all its threads), so other jobs on
-    a shared machine do not inflate them and a runtime's helper threads are not hidden. On CUDA
+    a shared machine do not inflate them and a runtime's helper threads are not hidden. `resize` (a
+    FeatureExtractor's) takes the frames to the network's resolution, timed with the flow. On CUDA
     they are wall time with the device synchronised after each stage, since its work is
     asynchronous. "wall" is the wall-clock time of the whole batch. Every time is divided by the batch size.
     """
@@ -66,9 +69,12 @@ def stage_samples(
     if len(pairs) < batch:
         raise ValueError(f"{len(frames)} frames give {len(pairs)} pairs, fewer than a batch of {batch}")
     samples = {name: [] for name in (*STAGES, "total", "wall")}
+    size = frames[0].shape  # post-processing gives masks at the frames' own size
     for first in range(0, len(pairs) - batch + 1, batch):
         group = pairs[first : first + batch]
         wall_start, start = time.perf_counter(), now()
+        if resize is not None:
+            group = [(resize(gray_prev), resize(gray_curr)) for gray_prev, gray_curr in group]
         if lme is not None:
             flows = np.stack([flow_front_end(gray_prev, gray_curr) for gray_prev, gray_curr in group])
         after_flow = now()
@@ -82,9 +88,9 @@ def stage_samples(
             image = gray.float().div_(255).expand(-1, image_channels, -1, -1)
             logits = network(torch.cat([image, lme_maps], dim=1))
             after_network = now()
-            masks = logits_to_mask(logits, group[0][1].shape)
+            masks = logits_to_mask(logits, size)
         end, wall_end = now(), time.perf_counter()
-        if masks.shape != (len(group), *group[0][1].shape):
+        if masks.shape != (len(group), *size):
             raise RuntimeError(f"network returned {tuple(logits.shape)} for {len(group)} frames of {group[0][1].shape}")
         for name, seconds in zip(
             (*STAGES, "total", "wall"),
@@ -111,9 +117,10 @@ def time_pipeline(
     device: torch.device = CPU,
     batch: int = 1,
     image_channels: int = 1,
+    resize: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[str, float]:
     """Median milliseconds per frame of each stage over batches of `batch` consecutive pairs (see stage_samples)."""
-    return medians(stage_samples(flow_front_end, lme, network, frames, device, batch, image_channels))
+    return medians(stage_samples(flow_front_end, lme, network, frames, device, batch, image_channels, resize))
 
 
 def format_times(
@@ -130,14 +137,11 @@ def format_times(
     )
 
 
-def _probe_input(flow_front_end, lme, gray_prev, gray_curr, image_channels: int) -> torch.Tensor:
-    """The network input of one frame pair, to compare each runtime's probabilities with eager float32's."""
-    image = torch.from_numpy(gray_curr)[None, None].float().div_(255).expand(-1, image_channels, -1, -1)
-    if lme is None:
-        return image.contiguous()
-    flow = torch.from_numpy(flow_front_end(gray_prev, gray_curr)).permute(2, 0, 1)[None]
-    with torch.inference_mode():
-        return torch.cat([image, lme(flow)], dim=1)
+def _probe_input(extractor: FeatureExtractor, gray_prev: np.ndarray, gray_curr: np.ndarray) -> torch.Tensor:
+    """The network input of one frame pair as `marvis predict` builds it, to compare each runtime's probabilities
+    with eager float32's."""
+    features = extractor.pair_features(*(cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR) for gray in (gray_prev, gray_curr)))
+    return network_input(features["image"], features["lme"])[None]
 
 
 def runtime_variants(
@@ -186,16 +190,18 @@ def bench(
 ) -> list[str]:
     """Report lines: one per runtime variant (default: every installed runtime), then the fastest.
 
-    `settings` are the model's feature settings (its checkpoint's): they name the flow front end, the LME and
-    the image channels that the pipeline runs.
+    `settings` are the model's feature settings (for a checkpoint, network_settings gives those predict runs):
+    they name the flow front end, the LME, the image channels and the resolution the width x height frames are
+    resized to (None: the network runs at width x height, as for bench/marvis_speed.py's untrained network).
     """
     runtimes = installed_runtimes() if runtimes is None else list(runtimes)
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
     sequence = synthetic_sequence(frames, width, height)
-    lme = settings.make_lme()
-    flow = settings.make_flow_front_end()
+    extractor = FeatureExtractor(settings)  # the flow, LME and resize of `marvis predict`
+    lme, flow, resize = extractor.lme, extractor.flow_front_end, extractor.resize
     image_channels = settings.image_channels
+    network_size = "" if settings.resolution is None else f", network at {'x'.join(map(str, settings.resolution))}"
     where = torch.cuda.get_device_name(device) if device.type == "cuda" else "the CPU"
     clock = "wall" if device.type == "cuda" else "CPU"
     header = (
@@ -203,23 +209,23 @@ def bench(
         f"LME windows {settings.lme_windows}"
         f"{f', {lme.bins} bins, magnitude scale {lme.magnitude_scale}' if lme else ' (no flow)'}; "
         f"{image_channels} image channel(s); network on {where}, batch {batch}; "
-        f"median ms per {width}x{height} frame over {frames - 1} pairs; runtimes: {', '.join(runtimes)}"
+        f"median ms per {width}x{height} frame{network_size} over {frames - 1} pairs; runtimes: {', '.join(runtimes)}"
     )
     lines = [header]
     in_channels = settings.in_channels
-    probe = _probe_input(flow, lme, sequence[0], sequence[1], image_channels)
+    probe = _probe_input(extractor, sequence[0], sequence[1])
     variants = runtime_variants(network, in_channels, runtimes, compile_network, device, threads)
     warm_ups = {}
     for label, runtime in variants:
         start = time.perf_counter()  # the first batch compiles (torch.compile, OpenVINO) or warms up
-        stage_samples(flow, lme, runtime, sequence[: batch + 1], device, batch, image_channels)
+        stage_samples(flow, lme, runtime, sequence[: batch + 1], device, batch, image_channels, resize)
         warm_ups[label] = time.perf_counter() - start
     # Variants take turns batch by batch, so a change in the machine's load hits them all alike.
     samples = {label: {} for label, _ in variants}
     for first in range(0, frames - batch, batch):
         for label, runtime in variants:
             batch_samples = stage_samples(
-                flow, lme, runtime, sequence[first : first + batch + 1], device, batch, image_channels
+                flow, lme, runtime, sequence[first : first + batch + 1], device, batch, image_channels, resize
             )
             for name, values in batch_samples.items():
                 samples[label].setdefault(name, []).extend(values)

@@ -1,4 +1,4 @@
-"""eval, predict and export prepare a checkpoint's input alike: frames twice its training size are resized to it."""
+"""eval, predict, export and bench prepare a checkpoint's input alike: frames twice its training size are resized."""
 
 import json
 from dataclasses import asdict
@@ -8,10 +8,12 @@ import pytest
 import torch
 
 from marvis.data.manifest import read_manifest
+from marvis.data.synthetic import synthetic_sequence
+from marvis.deploy.bench import bench, time_pipeline
 from marvis.deploy.export import export_onnx
 from marvis.deploy.predict import MaskPredictor, predict
 from marvis.nn.metrics import PixelCounts
-from marvis.training.checkpoint import read_checkpoint
+from marvis.training.checkpoint import load_model, read_checkpoint
 from marvis.training.evaluate import evaluate, report_json
 from tests.marvis.synthetic_dataset import write_dataset
 
@@ -79,3 +81,20 @@ def test_eval_and_predict_give_the_same_masks_and_iou_on_frames_of_another_size(
             assert mask.shape == truth.shape == LARGE[::-1]
             written.update(torch.from_numpy(mask > 127), torch.from_numpy(truth > 127))
     assert abs(written.iou() - report["overall"]["iou"]) <= EDGE_EFFECTS, (written.iou(), report["overall"]["iou"])
+
+
+def test_bench_times_the_network_at_the_resolution_predict_runs_it_at(trained_run):
+    _, result = trained_run
+    predictor, shapes = MaskPredictor(result.best_checkpoint), []
+
+    def network(x):
+        shapes.append(tuple(x.shape))
+        return predictor.network(x)
+
+    extractor = predictor.extractor
+    frames = synthetic_sequence(3, *LARGE)
+    time_pipeline(extractor.flow_front_end, extractor.lme, network, frames, resize=extractor.resize)
+    assert shapes == [(1, predictor.settings.in_channels, TRAINED[1], TRAINED[0])] * 2
+    model, _, _ = load_model(result.best_checkpoint)
+    lines = bench(model, predictor.settings, *LARGE, frames=3, compile_network=False, runtimes=["torch"])
+    assert "median ms per 128x72 frame, network at 64x36 over 2 pairs" in lines[0]
