@@ -416,49 +416,15 @@ class _Sampler:
 def sample_scene(
     spec: SceneSpec, seed: int, n_frames: int, width: int, height: int, camera: str | None = None
 ) -> SceneDescription:
-    """The SceneDescription of one sequence; the same (spec, seed, ...) always gives the same one."""
+    """The SceneDescription of one sequence; the same (spec, seed, ...) always gives the same one.
+
+    Every value comes from one Generator in a fixed order, so each step below draws in its turn."""
     rng = np.random.default_rng(seed)
     draw = _Sampler(spec, rng)
-    if camera is not None and camera not in CAMERA_PLACEMENTS:
-        raise AquaSimError(f"--camera {camera!r}: allowed are {', '.join(CAMERA_PLACEMENTS)}")
-    placement = camera or draw("rig", "camera", "above")
-    if placement == "either":
-        placement = CAMERA_PLACEMENTS[int(rng.integers(0, 2))]
-    draw.drawn["rig"]["camera"] = placement
+    placement = _placement(draw, rng, camera)
     floor_depth = draw("water", "floor_depth_m", 6.0)
-    water = Water(
-        size_m=draw("water", "size_m", 60.0),
-        bottom_m=-floor_depth - 1.0,
-        grid_step_m=draw("water", "grid_step_m", 0.2),
-        colour=tuple(draw("water", "colour", [0.2, 0.5, 0.45])),
-        absorption_per_m=draw("water", "absorption_per_m", 0.08),
-        turbidity_per_m=draw("water", "turbidity_per_m", 0.03),
-        ior=draw("water", "ior", 1.333),
-        roughness=draw("water", "roughness", 0.03),
-        texture=SurfaceTexture(
-            **{
-                k: draw("texture", k, getattr(SurfaceTexture(), k))
-                for k in ("scale", "detail", "dimension", "lacunarity", "strength", "metallic")
-            }
-        ),
-        waves=Waves(
-            height_m=draw("waves", "height_m", 0.1),
-            direction_rad=math.radians(draw("waves", "direction_deg", 0.0)),
-            choppiness=draw("waves", "choppiness", 1.0),
-            alignment=draw("waves", "alignment", 0.0),
-            spectrum=draw("waves", "spectrum", "PHILLIPS"),
-            spatial_size_m=int(draw("waves", "spatial_size_m", 20)),
-            time_scale=draw("waves", "time_scale", 1.0),
-            seed=int(rng.integers(0, 2**31 - 1)),
-        ),
-    )
-    light = Light(
-        sun_elevation_rad=math.radians(draw("light", "sun_elevation_deg", 45.0)),
-        sun_azimuth_rad=math.radians(draw("light", "sun_azimuth_deg", 0.0)),
-        sun_strength=draw("light", "sun_strength", 3.0),
-        sun_colour=tuple(draw("light", "sun_colour", [1.0, 1.0, 1.0])),
-        sky_strength=draw("light", "sky_strength", 0.8),
-    )
+    water = _water(draw, rng, floor_depth)
+    light = _light(draw)
     noise = ImageNoise(
         gaussian_sigma=draw("noise", "gaussian_sigma", 0.0), uniform_amplitude=draw("noise", "uniform_amplitude", 0.0)
     )
@@ -466,15 +432,7 @@ def sample_scene(
     intrinsics = Intrinsics(width, height, math.radians(draw("rig", "fov_deg", 75.0)))
     baseline = draw("rig", "baseline_m", 0.12)
     heading = float(rng.uniform(0.0, 2.0 * math.pi))
-    speed = draw("rig", "speed_m_s", 0.2)
-    if placement == "above":
-        height, pitch = _above_viewpoint(draw, water)
-        params = {"height_m": height, "speed_m_s": speed, "heading_rad": heading, "pitch_rad": math.radians(pitch)}
-        trajectory = make_trajectory("vessel", params, rng)
-    else:
-        depth, pitch = _below_viewpoint(draw, water, floor_depth)
-        params = {"depth_m": depth, "speed_m_s": speed, "heading_rad": heading, "pitch_rad": math.radians(pitch)}
-        trajectory = make_trajectory("rov", params, rng)
+    trajectory = _rig_trajectory(draw, rng, placement, water, floor_depth, heading)
     times = frame_timestamps_ns(n_frames + 1, fps) / 1e9
     T_cam0_imu = default_T_cam0_imu(baseline, draw("rig", "camera_offset_m", [0.05, 0.0, 0.0]))
     T_cam1_imu = StereoRig(intrinsics, baseline).T_cam1_cam0 @ T_cam0_imu
@@ -510,6 +468,69 @@ def sample_scene(
         imu=imu,
         distortion=distortion,
     )
+
+
+def _placement(draw: _Sampler, rng: np.random.Generator, camera: str | None) -> str:
+    """above or below: the --camera given, else the scene's rig.camera ("either" draws one)."""
+    if camera is not None and camera not in CAMERA_PLACEMENTS:
+        raise AquaSimError(f"--camera {camera!r}: allowed are {', '.join(CAMERA_PLACEMENTS)}")
+    placement = camera or draw("rig", "camera", "above")
+    if placement == "either":
+        placement = CAMERA_PLACEMENTS[int(rng.integers(0, 2))]
+    draw.drawn["rig"]["camera"] = placement
+    return placement
+
+
+def _water(draw: _Sampler, rng: np.random.Generator, floor_depth: float) -> Water:
+    """The water body, its surface texture and its waves (with the seed of their spectrum)."""
+    return Water(
+        size_m=draw("water", "size_m", 60.0),
+        bottom_m=-floor_depth - 1.0,
+        grid_step_m=draw("water", "grid_step_m", 0.2),
+        colour=tuple(draw("water", "colour", [0.2, 0.5, 0.45])),
+        absorption_per_m=draw("water", "absorption_per_m", 0.08),
+        turbidity_per_m=draw("water", "turbidity_per_m", 0.03),
+        ior=draw("water", "ior", 1.333),
+        roughness=draw("water", "roughness", 0.03),
+        texture=SurfaceTexture(
+            **{
+                k: draw("texture", k, getattr(SurfaceTexture(), k))
+                for k in ("scale", "detail", "dimension", "lacunarity", "strength", "metallic")
+            }
+        ),
+        waves=Waves(
+            height_m=draw("waves", "height_m", 0.1),
+            direction_rad=math.radians(draw("waves", "direction_deg", 0.0)),
+            choppiness=draw("waves", "choppiness", 1.0),
+            alignment=draw("waves", "alignment", 0.0),
+            spectrum=draw("waves", "spectrum", "PHILLIPS"),
+            spatial_size_m=int(draw("waves", "spatial_size_m", 20)),
+            time_scale=draw("waves", "time_scale", 1.0),
+            seed=int(rng.integers(0, 2**31 - 1)),
+        ),
+    )
+
+
+def _light(draw: _Sampler) -> Light:
+    return Light(
+        sun_elevation_rad=math.radians(draw("light", "sun_elevation_deg", 45.0)),
+        sun_azimuth_rad=math.radians(draw("light", "sun_azimuth_deg", 0.0)),
+        sun_strength=draw("light", "sun_strength", 3.0),
+        sun_colour=tuple(draw("light", "sun_colour", [1.0, 1.0, 1.0])),
+        sky_strength=draw("light", "sky_strength", 0.8),
+    )
+
+
+def _rig_trajectory(draw: _Sampler, rng, placement: str, water: Water, floor_depth: float, heading: float):
+    """A vessel's path above the water or an ROV's below it, from the placement's viewpoint rule."""
+    speed = draw("rig", "speed_m_s", 0.2)
+    if placement == "above":
+        height, pitch = _above_viewpoint(draw, water)
+        params = {"height_m": height, "speed_m_s": speed, "heading_rad": heading, "pitch_rad": math.radians(pitch)}
+        return make_trajectory("vessel", params, rng)
+    depth, pitch = _below_viewpoint(draw, water, floor_depth)
+    params = {"depth_m": depth, "speed_m_s": speed, "heading_rad": heading, "pitch_rad": math.radians(pitch)}
+    return make_trajectory("rov", params, rng)
 
 
 #: Free space kept between the rig and the water it must not touch: wave crests, the floor.
