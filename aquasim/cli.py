@@ -42,7 +42,14 @@ def _add_sequence_options(parser: argparse.ArgumentParser) -> None:
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="aquasim", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_render(commands)
+    commands.add_parser("scenes", help="list the available scenes")
+    for add_command in (_add_show, _add_preview, _add_view, _add_export, _add_dataset, _add_validate, _add_merge):
+        add_command(commands)
+    return parser
 
+
+def _add_render(commands) -> None:
     render = commands.add_parser("render", help="render stereo sequences of a scene into a dataset")
     render.add_argument("--scene", required=True, help="scene name (see `aquasim scenes`)")
     render.add_argument("--n", type=int, default=120, help="frames per sequence (default 120)")
@@ -57,13 +64,15 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     render.add_argument("--overwrite", action="store_true", help="replace an output made with other parameters")
 
-    commands.add_parser("scenes", help="list the available scenes")
 
+def _add_show(commands) -> None:
     show = commands.add_parser("show", help="print the fully sampled parameters of one sequence of a scene")
     show.add_argument("--scene", required=True, help="scene name (see `aquasim scenes`)")
     show.add_argument("--seed", type=int, default=0, help="the sequence's seed")
     show.add_argument("--camera", choices=CAMERA_PLACEMENTS, help="rig above or below the water (default: scene's)")
 
+
+def _add_preview(commands) -> None:
     preview = commands.add_parser("preview", help="write a contact sheet PNG per sequence of a dataset")
     preview.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
     preview.add_argument("--out", type=Path, help="output directory (default: DATASET/preview)")
@@ -74,12 +83,16 @@ def _build_parser() -> argparse.ArgumentParser:
         help="instead, one PNG with a frame of up to 28 sequences and their viewpoint and waves",
     )
 
+
+def _add_view(commands) -> None:
     view = commands.add_parser("view", help="look at a sequence of a dataset in Rerun (or write a .rrd recording)")
     view.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
     view.add_argument("--sequence", help="sequence id, e.g. harbor/seq_0000 (default: the first)")
     view.add_argument("--out", type=Path, help="write a Rerun recording FILE.rrd instead of opening the viewer")
     view.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
 
+
+def _add_export(commands) -> None:
     export = commands.add_parser("export", help="export for other tools: euroc, rosbag (ROS 2), blend (Blender)")
     formats = export.add_subparsers(dest="format", required=True, parser_class=_Parser)
     euroc = formats.add_parser("euroc", help="the EuRoC ASL layout (mav0/...)")
@@ -101,6 +114,8 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_sequence_options(blend)
     blend.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
 
+
+def _add_dataset(commands) -> None:
     dataset = commands.add_parser("dataset", help="multi-scene datasets from a config (configs/dataset/*.toml)")
     dataset_commands = dataset.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)
     build = dataset_commands.add_parser("build", help="render every sequence of a config, then write the manifest")
@@ -127,14 +142,17 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     build.add_argument("--overwrite", action="store_true", help="replace an output made with another config")
 
+
+def _add_validate(commands) -> None:
     validate = commands.add_parser("validate", help="check a dataset against the data contract, list every problem")
     validate.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
 
+
+def _add_merge(commands) -> None:
     merge = commands.add_parser("merge", help="combine the outputs of `dataset build --shard I/N` into one dataset")
     merge.add_argument("shards", type=Path, nargs="+", help="the output directory of every shard")
     merge.add_argument("--out", type=Path, required=True, help="merged dataset root (hard links where possible)")
     merge.add_argument("--overwrite", action="store_true", help="replace an output of another job in --out")
-    return parser
 
 
 def _render_job(args, sequences: int, virtual_labels: bool = False):
