@@ -166,7 +166,33 @@ def rows(quick: bool, sweep: list[int]) -> list[tuple[str, RenderSettings, str]]
     return table + [(f"final, {n} samples", replace(final, samples=n), "crop") for n in sweep]
 
 
+class Measurements:
+    """Every round's seconds per row (crop and full pairs) and of the ground-truth probe (colour alone, and with
+    ground truth), and each row's crops of both cameras."""
+
+    def __init__(self) -> None:
+        self.crop_s: dict[str, list[float]] = {}
+        self.full_s: dict[str, list[float]] = {}
+        self.images: dict[str, list[np.ndarray]] = {}
+        self.gt_colour: list[float] = []
+        self.gt_total: list[float] = []
+        self.factory_cached = False  # Blender's defaults read from --cache rather than rendered
+
+
 def main() -> None:
+    args = _arguments()
+    table = rows(args.quick, args.sweep)
+    reference_samples = 16 if args.quick else REFERENCE_SAMPLES
+    with tempfile.TemporaryDirectory() as scratch:
+        bench = Bench(Path(scratch) / "blender.log", args.cache, reference_samples)
+        measured = measure(bench, table, args.repeats)
+        quality, unbiased, reference_noise = score(bench, table, measured.images)
+    crop, full = median_times(table, measured)
+    _print_table(table, args.repeats, reference_samples, crop, full, measured, quality, unbiased)
+    _print_notes(table, full, reference_noise, measured)
+
+
+def _arguments() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3, help="rounds of alternating measurements (median)")
     parser.add_argument("--cache", type=Path, help="directory that keeps the reference crops between runs")
@@ -182,49 +208,65 @@ def main() -> None:
     args = parser.parse_args()
     if any(n < 1 for n in args.sweep):
         parser.error(f"--sweep {args.sweep}: sample counts must be at least 1")
-    table = rows(args.quick, args.sweep)
-    reference_samples = 16 if args.quick else REFERENCE_SAMPLES
-    with tempfile.TemporaryDirectory() as scratch:
-        bench = Bench(Path(scratch) / "blender.log", args.cache, reference_samples)
-        crop_s, full_s, images = {}, {}, {}
-        gt_colour, gt_total = [], []
-        gt_probe = replace(table[2][1], samples=1, denoise=False)
-        for round_ in range(args.repeats):
-            for name, settings, where in table[round_ % len(table) :] + table[: round_ % len(table)]:
-                if where == "once" and round_ == 0:
-                    seconds, images[name], factory_cached = bench.cached_pair(settings, SEED)
-                    crop_s[name] = [seconds]
-                if where in ("crop", "both"):
-                    seconds, crops = bench.pair(settings, crop=True)
-                    crop_s.setdefault(name, []).append(seconds)
-                    images.setdefault(name, crops)
-                    print(f"round {round_ + 1}: {name}, crop pair {seconds:.2f} s", file=sys.stderr, flush=True)
-                if where in ("full", "both"):
-                    seconds, frames = bench.pair(settings, crop=False)
-                    full_s.setdefault(name, []).append(seconds)
-                    x0, y0, x1, y1 = region_pixels(settings.width, settings.height)
-                    images[name] = [f[y0:y1, x0:x1] for f in frames]
-                    print(f"round {round_ + 1}: {name}, full pair {seconds:.2f} s", file=sys.stderr, flush=True)
-            gt_colour.append(bench.pair(gt_probe, crop=False)[0])
-            gt_total.append(bench.pair(gt_probe, crop=False, ground_truth=True)[0])
-        quality, unbiased, reference_noise = {}, {}, {}
-        for name, settings, _ in table:
-            width = settings.width
-            refs = [inner(r, width) for r in bench.reference(settings)]
-            if width not in reference_noise:  # two references of independent seeds: each holds half their difference
-                twins = [inner(r, width) for r in bench.reference(settings, SECOND_REFERENCE_SEED)]
-                reference_noise[width] = mse(refs, twins) / 2
-            error = mse([inner(i, width) for i in images[name]], refs)
-            quality[name], unbiased[name] = psnr_of(error), psnr_of(error - reference_noise[width])
-    crop = {name: statistics.median(v) for name, v in crop_s.items()}
-    full = {name: statistics.median(v) for name, v in full_s.items()}
-    factory, before = table[0][0], table[1][0]
+    return args
+
+
+def measure(bench: Bench, table: list[tuple[str, RenderSettings, str]], repeats: int) -> Measurements:
+    """`repeats` rounds over the rows, each round starting one row further on, then the ground-truth probe."""
+    measured = Measurements()
+    crop_s, full_s, images = measured.crop_s, measured.full_s, measured.images
+    gt_probe = replace(table[2][1], samples=1, denoise=False)
+    for round_ in range(repeats):
+        for name, settings, where in table[round_ % len(table) :] + table[: round_ % len(table)]:
+            if where == "once" and round_ == 0:
+                seconds, images[name], measured.factory_cached = bench.cached_pair(settings, SEED)
+                crop_s[name] = [seconds]
+            if where in ("crop", "both"):
+                seconds, crops = bench.pair(settings, crop=True)
+                crop_s.setdefault(name, []).append(seconds)
+                images.setdefault(name, crops)
+                print(f"round {round_ + 1}: {name}, crop pair {seconds:.2f} s", file=sys.stderr, flush=True)
+            if where in ("full", "both"):
+                seconds, frames = bench.pair(settings, crop=False)
+                full_s.setdefault(name, []).append(seconds)
+                x0, y0, x1, y1 = region_pixels(settings.width, settings.height)
+                images[name] = [f[y0:y1, x0:x1] for f in frames]
+                print(f"round {round_ + 1}: {name}, full pair {seconds:.2f} s", file=sys.stderr, flush=True)
+        measured.gt_colour.append(bench.pair(gt_probe, crop=False)[0])
+        measured.gt_total.append(bench.pair(gt_probe, crop=False, ground_truth=True)[0])
+    return measured
+
+
+def score(bench: Bench, table, images: dict[str, list[np.ndarray]]) -> tuple[dict, dict, dict]:
+    """Each row's PSNR against the reference, plain and unbiased, and the reference's own noise (MSE) per width."""
+    quality, unbiased, reference_noise = {}, {}, {}
+    for name, settings, _ in table:
+        width = settings.width
+        refs = [inner(r, width) for r in bench.reference(settings)]
+        if width not in reference_noise:  # two references of independent seeds: each holds half their difference
+            twins = [inner(r, width) for r in bench.reference(settings, SECOND_REFERENCE_SEED)]
+            reference_noise[width] = mse(refs, twins) / 2
+        error = mse([inner(i, width) for i in images[name]], refs)
+        quality[name], unbiased[name] = psnr_of(error), psnr_of(error - reference_noise[width])
+    return quality, unbiased, reference_noise
+
+
+def median_times(table, measured: Measurements) -> tuple[dict[str, float], dict[str, float]]:
+    """Median crop and full-pair seconds per row; rows timed on the crop alone get an extrapolated full time."""
+    crop = {name: statistics.median(v) for name, v in measured.crop_s.items()}
+    full = {name: statistics.median(v) for name, v in measured.full_s.items()}
+    before = table[1][0]
     for name, _, where in table:
         if where in ("once", "crop"):
             full[name] = crop[name] * full[before] / crop[before]
+    return crop, full
+
+
+def _print_table(table, repeats, reference_samples, crop, full, measured: Measurements, quality, unbiased) -> None:
+    factory = table[0][0]
     x0, y0, x1, y1 = region_pixels(table[0][1].width, table[0][1].height)
     print(
-        f"harbor scene, frame {FRAME}, both cameras; median of {args.repeats} alternating rounds "
+        f"harbor scene, frame {FRAME}, both cameras; median of {repeats} alternating rounds "
         f"(the machine may be shared: other jobs skew absolute times)"
     )
     print(
@@ -238,7 +280,7 @@ def main() -> None:
         f"{'speed-up':>8s} {'PSNR dB':>7s} {'unbiased':>8s}"
     )
     for name, settings, _ in table:
-        seconds = ("" if name in full_s else "~") + f"{full[name]:.2f}"
+        seconds = ("" if name in measured.full_s else "~") + f"{full[name]:.2f}"
         ratio = f"{crop[factory] / crop[name]:8.1f}" if name in crop else f"{'-':>8s}"
         crop_text = f"{crop[name]:11.2f}" if name in crop else f"{'-':>11s}"
         print(
@@ -246,9 +288,15 @@ def main() -> None:
             f"{settings.adaptive_threshold:>8.3g} {seconds:>8s} {crop_text} {ratio} {quality[name]:7.2f} "
             f"{unbiased[name]:8.2f}"
         )
+
+
+def _print_notes(table, full, reference_noise, measured: Measurements) -> None:
+    """What the table's marks and columns mean, and the ground-truth pass's added time."""
+    factory, before = table[0][0], table[1][0]
     print(
         f"~ extrapolated: crop time x the full/crop time ratio of {before!r}; speed-up: ratio of crop times; "
-        f"{factory!r}: one crop pair, {'read from --cache (an earlier run)' if factory_cached else 'this run'}"
+        f"{factory!r}: one crop pair, "
+        f"{'read from --cache (an earlier run)' if measured.factory_cached else 'this run'}"
     )
     final_settings = table[2][1]
     print(
@@ -257,7 +305,7 @@ def main() -> None:
         f"itself is {psnr_of(reference_noise[final_settings.width]):.2f} dB at "
         f"{final_settings.width}x{final_settings.height}, so plain PSNR saturates near that"
     )
-    gt_added = statistics.median(t - c for t, c in zip(gt_total, gt_colour)) / 2
+    gt_added = statistics.median(t - c for t, c in zip(measured.gt_total, measured.gt_colour)) / 2
     final = table[2][0]
     print(
         f"ground-truth pass at {table[2][1].width}x{table[2][1].height}: +{gt_added:.2f} s per view = "
