@@ -1,6 +1,6 @@
 """A results plan's runs scored on selection sets, to choose between them without looking at the unseen scenes.
 
-`marvis results` trains every run once per seed (configs/lme_ablation.toml gives each LME setting three).
+`marvis results` trains every run once per seed (studies/lme/plan.toml gives each LME setting three).
 This script scores every seed's best.pt (itself chosen on val) on the selection sets, seen-scene data that no
 run trained on, and prints one row per run: the selection IoU, the in-domain and the unseen IoU, each as
 mean +- standard deviation over seeds (n - 1 in the denominator). The run to keep is the one with the best

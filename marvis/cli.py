@@ -175,7 +175,7 @@ def _add_eval(commands) -> None:
     evaluate.add_argument("--data", action="append", required=True, help="dataset root (repeat for several)")
     _add_scored_split(evaluate)
     evaluate.add_argument(
-        "--resolution", help="WIDTHxHEIGHT to score at (default: the checkpoint's training resolution)"
+        "--resolution", help="WIDTHxHEIGHT to resize and score at (default: the checkpoint's training resolution)"
     )
     evaluate.add_argument(
         "--scale-lme-windows",
@@ -202,7 +202,7 @@ def _add_predict(commands) -> None:
     )
     predict.add_argument("--overlay", type=Path, help="also write the frames with virtual regions tinted (.mp4/.avi)")
     predict.add_argument(
-        "--resolution", help="WIDTHxHEIGHT the network runs at (default: the checkpoint's training resolution)"
+        "--resolution", help="WIDTHxHEIGHT the network runs at, masks at the frames' size (default: its training size)"
     )
     predict.add_argument("--runtime", choices=RUNTIMES, default="torch", help="network runtime (default torch)")
     predict.add_argument("--threads", type=_positive, default=1, help="torch, OpenCV and runtime threads (default 1)")
@@ -247,7 +247,7 @@ def _add_pack(commands) -> None:
     )
     pack.add_argument("--checkpoint", type=Path, required=True, help="the run's best.pt (chosen on validation)")
     pack.add_argument(
-        "--plan", type=Path, default=Path("configs/results.toml"), help="dataset and seen/unseen scenes (results plan)"
+        "--plan", type=Path, default=Path("studies/horizon/plan.toml"), help="dataset, seen/unseen scenes (study plan)"
     )
     pack.add_argument(
         "--out", type=Path, required=True, help="the model file, e.g. marvis/weights/marvis.pt; its card beside it"
@@ -258,12 +258,12 @@ def _add_pack(commands) -> None:
 
 
 def _add_results(commands) -> None:
-    results = commands.add_parser("results", help="train and score MARVIS, ablations and baselines; write the table")
-    results.add_argument("--config", type=Path, default=Path("configs/results.toml"), help="the plan")
+    results = commands.add_parser("results", help="train and score a study's runs; write its report and results.json")
+    results.add_argument("--config", type=Path, default=Path("studies/baseline/plan.toml"), help="the study's plan")
+    results.add_argument("--out", type=Path, help="one directory per run and seed (default: the plan's out)")
     results.add_argument(
-        "--out", type=Path, default=Path("runs/results"), help="one directory per run and seed (NAME/seed_N)"
+        "--doc", type=Path, help="the report, with iou.png and results.json beside it (default: README.md by the plan)"
     )
-    results.add_argument("--doc", type=Path, default=Path("docs/results.md"), help="the Markdown report")
     results.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu", help=DEVICE_HELP)
     results.add_argument("--retime", action="store_true", help="measure the CPU speed of finished runs again")
 
@@ -272,7 +272,7 @@ def _add_compare(commands) -> None:
     compare = commands.add_parser(
         "compare", help="one run of two `marvis results` reports on the same sequences: paired IoU differences"
     )
-    compare.add_argument("report", type=Path, help="a `marvis results` JSON (written beside its doc)")
+    compare.add_argument("report", type=Path, help="a study's results.json (written by `marvis results`)")
     compare.add_argument("--baseline", type=Path, required=True, help="the report it is compared with")
     compare.add_argument("--run", default="MARVIS", help="the run's name in the report (default MARVIS)")
     compare.add_argument("--baseline-run", help="the run's name in the baseline (default: --run)")
@@ -518,11 +518,12 @@ def _pack(args) -> int:
 
 
 def _results(args) -> int:
-    from marvis.studies.results import read_plan, run_results
+    from marvis.studies.results import read_plan, run_results, study_files
 
     plan = read_plan(args.config)
-    results = run_results(plan, args.out, args.doc, _chosen_device(args.device).type, args.retime)
-    print(f"wrote {args.doc} ({len(results)} runs) and {args.out / (args.doc.stem + '.json')}")
+    files = study_files(plan, args.doc)
+    results = run_results(plan, args.out, files, _chosen_device(args.device).type, args.retime)
+    print(f"wrote {files.report} ({len(results)} runs), {files.figure} and {files.results}")
     return 0
 
 

@@ -1,6 +1,7 @@
-"""`marvis compare`: one run of two `marvis results` reports that scored the same test sequences (two builds of a
-dataset, before and after a change to the data or the code), compared as the reports compare runs: seed means of
-micro IoU and a paired bootstrap over the sequences, overall and per camera placement, viewpoint and wave bin."""
+"""`marvis compare`: one run of two studies' results.json files (`marvis results` writes them) that scored the
+same test sequences (two builds of a dataset, before and after a change to the data or the code), compared as the
+reports compare runs: seed means of micro IoU and a paired bootstrap over the sequences, overall and per camera
+placement, viewpoint and wave bin."""
 
 from __future__ import annotations
 
@@ -33,15 +34,16 @@ GROUPINGS = (
 
 
 def run_seeds(path: Path, name: str) -> list[dict]:
-    """The per-seed results of run `name` in a report's JSON (the file `marvis results` writes beside its doc)."""
+    """The per-seed results of run `name` in a study's results.json (studies/NAME/results.json)."""
     try:
-        summaries = json.loads(Path(path).read_text())
+        study = json.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise MarvisError(f"{path}: no such file; give the JSON that `marvis results` writes beside its doc") from None
+        raise MarvisError(f"{path}: no such file; give a study's results.json, which `marvis results` writes") from None
     except (OSError, ValueError) as exc:
-        raise MarvisError(f"{path}: not a `marvis results` JSON ({exc})") from None
+        raise MarvisError(f"{path}: not a `marvis results` results.json ({exc})") from None
+    summaries = study.get("runs") if isinstance(study, dict) else None
     if not isinstance(summaries, list) or not all(isinstance(s, dict) and "per_seed" in s for s in summaries):
-        raise MarvisError(f"{path}: not a `marvis results` JSON (a list of runs, each with per_seed results)")
+        raise MarvisError(f"{path}: not a `marvis results` results.json (its runs, each with per_seed results)")
     names = [s.get("name") for s in summaries]
     if name not in names:
         raise MarvisError(f"{path}: no run named {name!r}; it has {', '.join(map(repr, names))}")

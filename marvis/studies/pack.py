@@ -2,8 +2,8 @@
 
 The shipped file is the run's best-on-validation checkpoint with float16 weights and no optimizer
 state (marvis/training/checkpoint.py, shipped_payload), at most MAX_SHIPPED_BYTES. Its figures come from the
-written float16 file through evaluate(), the function behind `marvis eval`, on the scenes a results
-plan (configs/results.toml) names, scored as `marvis results` scores a run: in-domain on the seen
+written float16 file through evaluate(), the function behind `marvis eval`, on the scenes a study's
+plan (studies/NAME/plan.toml) names, scored as `marvis results` scores a run: in-domain on the seen
 scenes' test split, unseen on every sequence of the unseen scenes. A checkpoint trained on anything
 but the plan's seen scenes of the plan's dataset (same manifest bytes) is refused, since its
 "unseen" figure would not be unseen.
@@ -11,7 +11,6 @@ but the plan's seen scenes of the plan's dataset (same manifest bytes) is refuse
 
 import json
 import math
-import subprocess
 from dataclasses import dataclass, fields
 from datetime import UTC, datetime
 from pathlib import Path
@@ -20,7 +19,7 @@ from marvis.data.features import FeatureSettings
 from marvis.data.manifest import DatasetIndex, read_manifest
 from marvis.errors import MarvisError
 from marvis.files import write_text
-from marvis.studies.results import read_plan
+from marvis.studies.results import git_commit, read_plan
 from marvis.training.checkpoint import network_resolution, read_checkpoint, save_checkpoint, shipped_payload
 from marvis.training.evaluate import evaluate
 from marvis.training.train import TrainConfig
@@ -71,25 +70,6 @@ def train_command(train_config: dict) -> str:
             words += [flag, str(value)]
     command = " ".join(words)
     return command + (f" --config FILE (holding {'; '.join(from_file)})" if from_file else "")
-
-
-def git_commit(where: Path) -> str:
-    """HEAD of the repository holding `where`, noting uncommitted changes; "unknown" outside a git checkout."""
-
-    def git(*arguments: str) -> str | None:
-        try:
-            done = subprocess.run(
-                ["git", *arguments], check=False, cwd=where, capture_output=True, text=True, timeout=30
-            )
-        except (OSError, subprocess.TimeoutExpired):
-            return None
-        return done.stdout.strip() if done.returncode == 0 else None
-
-    commit = git("rev-parse", "HEAD")
-    if commit is None:
-        return "unknown (not packed in a git checkout)"
-    dirty = git("status", "--porcelain", "--untracked-files=no")
-    return commit + (" (with uncommitted changes to tracked files)" if dirty else "")
 
 
 def pack(
@@ -176,6 +156,8 @@ def model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir, 
         else ""
     )
     lme = ", ".join(f"{w}x{w}" for w in config["lme_windows"]) or "none"
+    train_pairs, val_pairs = (dataset.split_size(split, plan.seen_scenes)[0] for split in ("train", "val"))
+    best_path = Path(config["out"]) / "best.pt"
     return f"""# MARVIS shipped model
 
 `{out.name}`: {payload["architecture"]}, input {config["image"]} frame + LME windows {lme},
@@ -190,13 +172,13 @@ when no `--checkpoint` is given; loading casts the weights to float32. Packed by
 - sha256 of its manifest.json: `{dataset.manifest_sha256}`
 - Scenes from `{plan.path}`: trained and validated on the seen scenes ({seen}); the unseen
   scenes ({held_out}) took no part in training or in choosing the checkpoint.
-- Frames counted (cam0 frame pairs t-1, t at {resolution}): train {dataset.split_size("train", plan.seen_scenes)[0]},
-  val {dataset.split_size("val", plan.seen_scenes)[0]}, in-domain test {in_domain["samples"]}, unseen {unseen["samples"]}.
+- Frames counted (cam0 frame pairs t-1, t at {resolution}): train {train_pairs},
+  val {val_pairs}, in-domain test {in_domain["samples"]}, unseen {unseen["samples"]}.
 {config_block}
 ## Training
 
 - Training command: `{train_command(config)}`
-- then: `marvis pack --checkpoint {Path(config["out"]) / "best.pt"} --plan {plan.path} --out {out} --cache-dir {cache_dir}`
+- then: `marvis pack --checkpoint {best_path} --plan {plan.path} --out {out} --cache-dir {cache_dir}`
 - Checkpoint: epoch {payload.get("epoch")} of {config["epochs"]}, chosen on validation IoU only (best.pt:
   val IoU {_percent(payload.get("best_val_iou"))}%{_train_iou(best)}).
 - Code: marvis {payload.get("code_version")}, git commit {commit}.

@@ -1,15 +1,17 @@
-"""`marvis results`: MARVIS, its ablations and the baselines through one loop, and the results table.
+"""`marvis results`: a study's runs (MARVIS, its ablations, the baselines) through one loop, and its report.
 
-A plan file (configs/results.toml) names one dataset, the scene families to train on ("seen")
-and those held out ("unseen"), training settings shared by every run, the seeds, and the runs, each
-a set of TrainConfig changes. Every run is trained once per seed on the seen scenes' train split
-(validating on their val split), and each seed's best checkpoint is scored twice: in-domain on the
-seen scenes' test split, and unseen-domain on every sequence of the unseen scenes, like the paper's
-synthetic and real columns. Each seed's outcome is written to OUT/NAME/seed_N/result.json as soon as
-it is known, so a rerun skips the finished seeds and resumes an interrupted one; the Markdown report
-is rewritten after every seed. A figure is the mean and standard deviation over seeds with a 95%
-bootstrap interval over test sequences, and runs are compared with a reference run on the same
-resampled sequences, so that a difference is only called one when the test set cannot explain it.
+A study is a folder, studies/NAME/: its plan (plan.toml) names one dataset and the config that builds it, the
+scene families to train on ("seen") and those held out ("unseen"), training settings shared by every run, the
+seeds, the runs directory, and the runs, each a set of TrainConfig changes. Every run is trained once per seed
+on the seen scenes' train split (validating on their val split), and each seed's best checkpoint is scored
+twice: in-domain on the seen scenes' test split, and unseen-domain on every sequence of the unseen scenes, like
+the paper's synthetic and real columns. Each seed's outcome is written to OUT/NAME/seed_N/result.json as soon
+as it is known, so a rerun skips the finished seeds and resumes an interrupted one; the Markdown report
+(README.md beside the plan), its chart (iou.png) and results.json (every figure, with the command, the code's
+git commit, the machine and the date that made them) are rewritten after every seed. A figure is the mean and
+standard deviation over seeds with a 95% bootstrap interval over test sequences, and runs are compared with a
+reference run on the same resampled sequences, so that a difference is only called one when the test set cannot
+explain it.
 `retime` measures every finished run's speed again (for an idle machine, after a shared one).
 Besides the main figures, a plan can ask for other scorings of the same trainings: the last epoch's
 checkpoint (`score_last`), and the best one at other resolutions (`scale_resolutions`), with the LME
@@ -21,9 +23,11 @@ import math
 import os
 import platform
 import re
+import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
+from datetime import UTC, datetime
 from pathlib import Path
 
 import cv2
@@ -44,7 +48,7 @@ from marvis.training.train import TrainConfig, train
 
 PLAN_KEYS = {
     "dataset", "seen_scenes", "unseen_scenes", "fps_resolution", "fps_frames", "seeds", "reference", "train", "run",
-    "note", "score_last", "scale_resolutions",
+    "note", "score_last", "scale_resolutions", "dataset_config", "out",
 }  # fmt: skip
 RUN_KEYS = {"name", "group"}  # besides TrainConfig fields
 # Set by the plan for every run: a run may not change them.
@@ -54,6 +58,9 @@ COUNT_KEYS = ("true_positive", "false_positive", "false_negative", "true_negativ
 RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
 LEVEL = 0.95
+#: A study's outputs, beside its report (studies/NAME/README.md): the chart and the machine-readable figures.
+FIGURE_NAME = "iou.png"
+RESULTS_NAME = "results.json"
 #: The wave-height bins of the breakdowns: name and upper bound of the significant wave height in metres
 #: (glassy water mirrors; from calm on the surface breaks reflections up).
 WAVE_BINS = (("glassy <2 cm", 0.02), ("calm 2-10 cm", 0.10), ("moderate 10-40 cm", 0.40), ("rough >=40 cm", math.inf))
@@ -74,6 +81,8 @@ class ResultsPlan:
     unseen_scenes: tuple[str, ...]
     train: dict
     runs: tuple[dict, ...]  # each: name, group, and TrainConfig changes
+    out: Path  # the runs directory, OUT/NAME/seed_N: several plans may share one, and so their runs
+    dataset_config: str = ""  # the aquasim dataset config that builds `dataset` (configs/dataset/*.toml)
     seeds: tuple[int, ...] = (TrainConfig.seed,)  # every run's, unless the run sets its own seed
     reference: str = ""  # the run every other is compared with; "" = the first
     fps_resolution: tuple[int, int] = (960, 540)
@@ -143,8 +152,10 @@ def read_plan(path: str | Path) -> ResultsPlan:
     resolutions = values.get("scale_resolutions", [])
     if not isinstance(resolutions, list) or not all(isinstance(text, str) for text in resolutions):
         raise MarvisError(f"{path}: scale_resolutions must be a list of WIDTHxHEIGHT strings, got {resolutions!r}")
-    if not isinstance(values.get("note", ""), str):
-        raise MarvisError(f"{path}: note must be a string (a paragraph of the report), got {values['note']!r}")
+    for key, what in (("note", "a paragraph of the report"), ("out", "the runs directory"),
+                      ("dataset_config", "the path of the aquasim dataset config that builds `dataset`")):  # fmt: skip
+        if not isinstance(values.get(key, ""), str):
+            raise MarvisError(f"{path}: {key} must be a string ({what}), got {values[key]!r}")
     if reference and reference not in names:
         raise MarvisError(f"{path}: reference = {reference!r} names no [[run]]; runs: {names}")
     plan = ResultsPlan(
@@ -154,6 +165,8 @@ def read_plan(path: str | Path) -> ResultsPlan:
         unseen_scenes=unseen,
         train={key: value for key, value in values.get("train", {}).items() if key != "seed"},
         runs=tuple({"group": "", **run} for run in values["run"]),
+        out=Path(values.get("out") or f"runs/{path.parent.name}"),
+        dataset_config=values.get("dataset_config", ""),
         seeds=tuple(seeds),
         reference=reference,
         fps_resolution=parse_resolution(values.get("fps_resolution", "960x540")),
@@ -162,9 +175,12 @@ def read_plan(path: str | Path) -> ResultsPlan:
         score_last=values.get("score_last", False),
         scale_resolutions=tuple(parse_resolution(text, "scale_resolutions") for text in resolutions),
     )
-    for run in plan.runs:
-        for seed in plan.seeds_of(run):
-            plan.config(run, Path("runs/results"), seed)  # every run's settings are valid before anything starts
+    for run in plan.runs:  # every run's settings are valid before anything starts
+        try:
+            for seed in plan.seeds_of(run):
+                plan.config(run, plan.out, seed)
+        except MarvisError as exc:
+            raise MarvisError(f"{path}: [[run]] {run['name']!r}: {exc}") from None
     return plan
 
 
@@ -283,7 +299,7 @@ def _check_same_build(result: dict, run_dir: Path, dataset: DatasetIndex | None)
         what = "manifest differs" if list(manifest) != [dataset.manifest_sha256] else "scene.json files differ"
         raise MarvisError(
             f"{run_dir} was trained on another build of {dataset.root} (its {what}); give this plan "
-            "another --out, or move the old runs away to retrain them"
+            "another `out` (or --out), or move the old runs away to retrain them"
         )
 
 
@@ -348,15 +364,55 @@ def _describe_input(settings) -> str:
     return " + ".join(parts)
 
 
-def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", retime: bool = False) -> list[dict]:
+@dataclass(frozen=True)
+class StudyFiles:
+    """A study's outputs, side by side: the report, its chart, and results.json, the figures as data."""
+
+    report: Path
+
+    @property
+    def figure(self) -> Path:
+        return self.report.with_name(FIGURE_NAME)
+
+    @property
+    def results(self) -> Path:
+        return self.report.with_name(RESULTS_NAME)
+
+
+def study_files(plan: ResultsPlan, doc: Path | None = None) -> StudyFiles:
+    """The report `doc`, by default README.md beside the plan (studies/NAME/README.md), and its neighbours."""
+    return StudyFiles(Path(doc) if doc is not None else plan.path.with_name("README.md"))
+
+
+@dataclass(frozen=True)
+class DatasetRecord:
+    """What a report says of the plan's dataset: its hashes, the command that built it, the seen splits' sizes."""
+
+    manifest_sha256: str
+    build_sha256: str = ""
+    command: str = ""
+    split_sizes: dict[str, tuple[int, int]] = field(default_factory=dict)  # split: (frame pairs, sequences)
+
+    @classmethod
+    def of(cls, plan: ResultsPlan, dataset: DatasetIndex) -> "DatasetRecord":
+        sizes = {split: dataset.split_size(split, plan.seen_scenes) for split in ("train", "val")}
+        return cls(dataset.manifest_sha256, dataset.build_sha256, dataset.command, sizes)
+
+
+def run_results(
+    plan: ResultsPlan, out: Path | None, files: StudyFiles, device: str = "cpu", retime: bool = False
+) -> list[dict]:
     """Every run once per seed, seed by seed (every run's first seed, then every run's second, ...), so that an
-    interrupted plan has a row for every run; the report is rewritten after each. Returns summarize()'s rows."""
+    interrupted plan has a row for every run; the study's files are rewritten after each. out: the runs
+    directory, by default the plan's. Returns summarize()'s rows."""
+    out = Path(out) if out is not None else plan.out
     out.mkdir(parents=True, exist_ok=True)
     dataset = read_manifest(plan.dataset)  # refuses a missing or foreign dataset before any training
     rounds = max(len(plan.seeds_of(run)) for run in plan.runs)
     jobs = [(run, plan.seeds_of(run)[k]) for k in range(rounds) for run in plan.runs if k < len(plan.seeds_of(run))]
     done = {run["name"]: [] for run in plan.runs}
-    sizes = {split: dataset.split_size(split, plan.seen_scenes) for split in ("train", "val")}
+    data = DatasetRecord.of(plan, dataset)
+    command = study_command(plan, out, files, device, retime)
     started = time.perf_counter()
     for index, (run, seed) in enumerate(jobs, start=1):
         label = f"[{index}/{len(jobs)}] {run['name']} seed {seed}"
@@ -372,9 +428,74 @@ def run_results(plan: ResultsPlan, out: Path, doc: Path, device: str = "cpu", re
             flush=True,
         )
         summaries = summarize(plan, [seeds for seeds in done.values() if seeds])
-        write_report(plan, dataset.manifest_sha256, summaries, doc, dataset.command, sizes, dataset.build_sha256)
-    _write_json(out / f"{doc.stem}.json", summaries)  # docs/results.md: OUT/results.json
+        record = made_by(command, device)
+        write_report(plan, summaries, files.report, data, record)
+        write_results(plan, summaries, files.results, data, record)
     return summaries
+
+
+def study_command(plan: ResultsPlan, out: Path, files: StudyFiles, device: str, retime: bool) -> str:
+    """The `marvis results` command that gives these figures: options only where they differ from the plan's."""
+    words = ["marvis", "results", "--config", str(plan.path)]
+    if out != plan.out:
+        words += ["--out", str(out)]
+    if files != study_files(plan):
+        words += ["--doc", str(files.report)]
+    if device != "cpu":
+        words += ["--device", device]
+    return " ".join(words + ["--retime"] * retime)
+
+
+def made_by(command: str, device: str) -> dict:
+    """What made a study's figures, for its report and results.json: command, commit, machine and date (UTC)."""
+    return {
+        "command": command,
+        "commit": git_commit(Path(__file__).parent),
+        "machine": {
+            "cpu": _cpu_name(),
+            "cores": os.cpu_count(),
+            "gpu": torch.cuda.get_device_name() if device == "cuda" else None,
+            "python": platform.python_version(),
+            "torch": torch.__version__,
+            "marvis": __version__,
+        },
+        "date": f"{datetime.now(UTC):%Y-%m-%dT%H:%M:%SZ}",
+    }
+
+
+def git_commit(where: Path) -> str:
+    """HEAD of the repository holding `where`, noting uncommitted changes; "unknown" outside a git checkout."""
+
+    def git(*arguments: str) -> str | None:
+        try:
+            done = subprocess.run(
+                ["git", *arguments], check=False, cwd=where, capture_output=True, text=True, timeout=30
+            )
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    if commit is None:
+        return "unknown (not run from a git checkout)"
+    dirty = git("status", "--porcelain", "--untracked-files=no")
+    return commit + (" (with uncommitted changes to tracked files)" if dirty else "")
+
+
+def write_results(plan: ResultsPlan, summaries: list[dict], path: Path, data: DatasetRecord, record: dict) -> None:
+    """results.json: every run's figures as the report prints them (per seed, mean, std, bootstrap interval, the
+    paired difference from the reference) and each seed's result.json, under what made them; `marvis compare`
+    reads it."""
+    value = {
+        "plan": str(plan.path),
+        **record,
+        "dataset": {"root": plan.dataset, "config": plan.dataset_config, **asdict(data)},
+        "seen_scenes": list(plan.seen_scenes),
+        "unseen_scenes": list(plan.unseen_scenes),
+        "bootstrap": {"resamples": RESAMPLES, "seed": BOOTSTRAP_SEED, "level": LEVEL, "over": "test sequences"},
+        "runs": summaries,
+    }
+    _write_json(path, value)
 
 
 def summarize(plan: ResultsPlan, per_run: list[list[dict]]) -> list[dict]:
@@ -631,84 +752,155 @@ def _table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> s
     return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
 
 
-def write_report(
-    plan: ResultsPlan,
-    manifest_sha256: str,
-    summaries: list[dict],
-    doc: Path,
-    data_command: str = "",
-    split_sizes: dict[str, tuple[int, int]] | None = None,
-    build_sha256: str = "",
-) -> None:
-    """docs/results.md from summarize()'s rows: the table, what produced it, the breakdowns, and a chart.
-    split_sizes: the seen scenes' (frame pairs, sequences) of train and val, as the dataset holds them;
-    build_sha256: DatasetIndex.build_sha256, named beside the manifest's when given."""
-    doc.parent.mkdir(parents=True, exist_ok=True)
-    build = f", build `{build_sha256[:16]}` with its scene.json files" if build_sha256 else ""
-    chart = doc.parent / "images" / f"{doc.stem}.png"  # docs/results.md: docs/images/results.png
-    _plot(summaries, chart)
-    first, reference = summaries[0], plan.reference_name()
-    main = _table(
+def write_report(plan: ResultsPlan, summaries: list[dict], doc: Path, data: DatasetRecord, record: dict) -> None:
+    """A study's report from summarize()'s rows, its chart beside it: what made the figures, the main table, each
+    seed's figures, the breakdowns and the other scorings. record: made_by()'s, as results.json holds it."""
+    figure = study_files(plan, doc).figure
+    _plot(summaries, figure)
+    caption = "In-domain and unseen-domain IoU of every run: mean over seeds, whiskers the bootstrap interval"
+    sections = [
+        _heading(plan, summaries, data, record),
+        _main_table(plan, summaries),
+        f"![{caption}]({figure.name})",
+        f"Each seed: in-domain / unseen IoU (best epoch):\n\n{_per_seed_table(summaries)}",
+        _breakdowns(summaries),
+        _other_section(summaries),
+        CLOSING,
+    ]
+    write_text(doc, "\n\n".join(section for section in sections if section) + "\n")
+
+
+#: The report's last paragraph: what its scale is, and the paper's figures to read it against.
+CLOSING = """This is a small-scale reproduction (see the data and training lines above) with small test splits.
+"Train min" is wall time under whatever else the machine ran at the time. The paper's Table III
+(960x540, 3012 pairs, real-world unseen domain) reports MARVIS 94.08 / 78.56 IoU (synthetic / real)
+against 89.02 / 68.68 for DeepLabv3, the best baseline on real images."""
+
+
+def _heading(plan: ResultsPlan, summaries: list[dict], data: DatasetRecord, record: dict) -> str:
+    """The title, what wrote the report, and the lines on data, training, metrics, figures, speed and machine."""
+    sha, _, note = record["commit"].partition(" ")
+    machine = record["machine"]
+    gpu = machine["gpu"] or "no GPU"
+    return f"""# Results: MARVIS, ablations and baselines
+
+Written by `{record["command"]}` on {record["date"][:10]}, code at commit `{sha[:12]}`{" " + note if note else ""};
+every number below comes from the runs under the plan's runs directory, and a rerun skips finished runs.
+[{RESULTS_NAME}]({RESULTS_NAME}) beside this report holds every figure below with the command, commit, machine, date.
+
+{_data_line(plan, summaries[0], data)}
+{_training_line(plan)}
+{_method_lines(plan)}
+- **Machine**: {machine["cpu"]}, {machine["cores"]} cores, {gpu}; torch {machine["torch"]}, \
+marvis {machine["marvis"]}."""
+
+
+def _data_line(plan: ResultsPlan, first: dict, data: DatasetRecord) -> str:
+    """Which dataset, how it was built, and which of its scenes train, validate and test."""
+    build = f", build `{data.build_sha256[:16]}` with its scene.json files" if data.build_sha256 else ""
+    made_by = f"`{data.command}`" if data.command else "a command its manifest does not record"
+
+    def size(split: str) -> str:
+        pairs, sequences = data.split_sizes.get(split, (None, None))
+        return "" if pairs is None else f" ({pairs} frames in {sequences} sequence{'s' * (sequences != 1)})"
+
+    return f"""- **Data**: `{plan.dataset}` (manifest sha256 `{data.manifest_sha256[:16]}`{build}), written by
+  {made_by}. Every model trains on the train split{size("train")} of
+  **{", ".join(plan.seen_scenes)}** and is validated on their val split{size("val")}; the best epoch by val IoU is \
+scored
+  **in-domain** on their test split ({first["in_domain_samples"]} frames in {first["in_domain_sequences"]} sequences)
+  and **unseen-domain** on every sequence of **{", ".join(plan.unseen_scenes)}** ({first["unseen_samples"]} frames
+  in {first["unseen_sequences"]} sequences), scenes that differ in light, water colour, turbidity and objects and
+  that no model saw in training.{f"{chr(10)}  {plan.note}" if plan.note else ""}"""
+
+
+def _training_line(plan: ResultsPlan) -> str:
+    """The settings every run shares, and each run's own."""
+    own = [
+        f"{run['name']}: " + ", ".join(f"{key} = {value}" for key, value in run.items() if key not in RUN_KEYS)
+        for run in plan.runs
+        if set(run) - RUN_KEYS
+    ]
+    own_settings = "".join(f"{chr(10)}  - {line}" for line in own)
+    shared = ", ".join(f"{k} = {v}" for k, v in sorted(plan.train.items()))
+    seed_line = ", ".join(str(seed) for seed in plan.seeds)
+    return f"""- **Training** (shared by all runs): {shared}; seeds {seed_line}, each run trained once per seed;
+  otherwise the paper's defaults (AdamW 1e-3, ExponentialLR 0.9, 0.8 BCE + 0.1 Dice + 0.1 EGC where EGC is on).
+  Each run's own settings:{own_settings or " none"}
+  Baselines come from segmentation_models_pytorch with a ResNet-18 encoder and `encoder_weights=None`: no
+  pretrained weights, so they train from scratch like MARVIS."""
+
+
+def _method_lines(plan: ResultsPlan) -> str:
+    """How the figures are made: the metrics, the statistics over seeds and test sequences, the speed."""
+    percent, tail, reference = f"{100 * LEVEL:.0f}", 100 * (1 - LEVEL) / 2, plan.reference_name()
+    return f"""\
+- **Metrics**: IoU and F1 of the virtual class in percent, micro over pixels (`marvis eval`). "Val IoU" is
+  the chosen epoch's on the seen scenes' val split, the only figure a choice between recipes may use.
+- **Figures**: mean ± sample standard deviation (n − 1) over seeds, then in brackets a {percent}% bootstrap
+  interval over test sequences: the sequences are drawn with replacement {RESAMPLES} times (seed
+  {BOOTSTRAP_SEED}); in each draw every seed's micro IoU (or F1) comes from its pixel counts summed over the
+  drawn sequences, the seeds' values are averaged, and the interval runs from the {tail:.1f}th to the
+  {100 - tail:.1f}th percentile of that average. Sequences, not frames, are drawn because the frames of a
+  sequence are not independent. The standard deviation is the spread between trainings; the interval is what
+  the few test sequences allow. "vs {reference}" is the paired difference from {reference} in IoU points on the
+  same drawn sequences, with its {percent}% interval: a difference only where that interval excludes 0, "n.s."
+  (not significant) otherwise. An undefined IoU (no virtual pixel predicted nor present) is `n/a`, left out of
+  the mean with the number of seeds it was undefined in, and never counted as 0.
+- **Speed**: frames per second on one CPU thread at {plan.fps_resolution[0]}x{plan.fps_resolution[1]},
+  eager float32, median of {plan.fps_frames - 1} frames, for the whole pipeline each model needs (DIS flow
+  and LME included for the models that use them), timed in thread CPU time; mean ± std over seeds."""
+
+
+def _main_table(plan: ResultsPlan, summaries: list[dict]) -> str:
+    """One row per run: what it is, its speed, and its figures with their intervals and paired differences."""
+    reference = plan.reference_name()
+    header = [
+        "Model", "Group", "Input", "EGC", "Params", "Seeds", "CPU FPS {}x{}".format(*plan.fps_resolution), "Val IoU",
+        "In-domain IoU", "In-domain F1", "Unseen IoU", "Unseen F1", f"In-domain IoU vs {reference}",
+        f"Unseen IoU vs {reference}", "Train min",
+    ]  # fmt: skip
+    rows = [
         [
-            "Model",
-            "Group",
-            "Input",
-            "EGC",
-            "Params",
-            "Seeds",
-            f"CPU FPS {plan.fps_resolution[0]}x{plan.fps_resolution[1]}",
-            "Val IoU",
-            "In-domain IoU",
-            "In-domain F1",
-            "Unseen IoU",
-            "Unseen F1",
-            f"In-domain IoU vs {reference}",
-            f"Unseen IoU vs {reference}",
-            "Train min",
-        ],
-        [
-            [
-                s["name"],
-                s["group"],
-                s["input"],
-                "yes" if s["egc_weight"] > 0 else "no",
-                f"{s['parameters'] / 1e6:.2f}M",
-                str(len(s["seeds"])),
-                _mean_std(s["cpu_fps"], scale=1),
-                _mean_std(s["val_iou"]),
-                _figure(s["in_domain"]["iou"]),
-                _figure(s["in_domain"]["f1"]),
-                _figure(s["unseen"]["iou"]),
-                _figure(s["unseen"]["f1"]),
-                _versus(s, "in_domain"),
-                _versus(s, "unseen"),
-                _mean_std(s["train_minutes"], scale=1, digits=1),
-            ]
-            for s in summaries
-        ],
-        text_columns=4,
-    )
+            s["name"],
+            s["group"],
+            s["input"],
+            "yes" if s["egc_weight"] > 0 else "no",
+            f"{s['parameters'] / 1e6:.2f}M",
+            str(len(s["seeds"])),
+            _mean_std(s["cpu_fps"], scale=1),
+            _mean_std(s["val_iou"]),
+            _figure(s["in_domain"]["iou"]),
+            _figure(s["in_domain"]["f1"]),
+            _figure(s["unseen"]["iou"]),
+            _figure(s["unseen"]["f1"]),
+            _versus(s, "in_domain"),
+            _versus(s, "unseen"),
+            _mean_std(s["train_minutes"], scale=1, digits=1),
+        ]
+        for s in summaries
+    ]
+    return _table(header, rows, text_columns=4)
+
+
+def _per_seed_table(summaries: list[dict]) -> str:
+    """Each seed's in-domain / unseen IoU and its best epoch of all, one column per seed."""
     seeds = sorted({seed for s in summaries for seed in s["seeds"]})
-    per_seed = _table(
+
+    def cell(summary: dict, seed: int) -> str:
+        for r in summary["per_seed"]:
+            if r["seed"] == seed:
+                return f"{_pct(r['in_domain']['iou'])} / {_pct(r['unseen']['iou'])} ({r['best_epoch']}/{r['epochs']})"
+        return ""
+
+    return _table(
         ["Model", *(f"seed {seed}" for seed in seeds)],
-        [
-            [
-                s["name"],
-                *(
-                    next(
-                        (
-                            f"{_pct(r['in_domain']['iou'])} / {_pct(r['unseen']['iou'])} ({r['best_epoch']}/{r['epochs']})"
-                            for r in s["per_seed"]
-                            if r["seed"] == seed
-                        ),
-                        "",
-                    )
-                    for seed in seeds
-                ),
-            ]
-            for s in summaries
-        ],
+        [[s["name"], *(cell(s, seed) for seed in seeds)] for s in summaries],
     )
+
+
+def _breakdowns(summaries: list[dict]) -> str:
+    """The figures by unseen scene, camera placement, viewpoint, wave height and environment, each with its caption."""
     scenes = sorted({scene for s in summaries for scene in s["unseen_per_scene"]})
     per_scene = _table(
         ["Model", *(f"{scene} IoU" for scene in scenes)],
@@ -726,65 +918,7 @@ def write_report(
     per_wave, per_environment, per_view = (
         _condition_table(summaries, group) for group in ("per_wave", "per_environment", "per_view")
     )
-    other = _other_section(summaries)
-    own = [
-        f"{run['name']}: " + ", ".join(f"{key} = {value}" for key, value in run.items() if key not in RUN_KEYS)
-        for run in plan.runs
-        if set(run) - RUN_KEYS
-    ]
-    own_settings = "".join(f"{chr(10)}  - {line}" for line in own)
-    shared = ", ".join(f"{k} = {v}" for k, v in sorted(plan.train.items()))
-    made_by = f"`{data_command}`" if data_command else "a command its manifest does not record"
-    seed_line = ", ".join(str(seed) for seed in plan.seeds)
-
-    def size(split: str) -> str:
-        pairs, sequences = (split_sizes or {}).get(split, (None, None))
-        return "" if pairs is None else f" ({pairs} frames in {sequences} sequence{'s' * (sequences != 1)})"
-
-    percent, tail = f"{100 * LEVEL:.0f}", 100 * (1 - LEVEL) / 2
-    text = f"""# Results: MARVIS, ablations and baselines
-
-Written by `marvis results --config {plan.path}`; every number below comes from
-the runs under the plan's output directory, and a rerun skips finished runs.
-
-- **Data**: `{plan.dataset}` (manifest sha256 `{manifest_sha256[:16]}`{build}), written by
-  {made_by}. Every model trains on the train split{size("train")} of
-  **{", ".join(plan.seen_scenes)}** and is validated on their val split{size("val")}; the best epoch by val IoU is scored
-  **in-domain** on their test split ({first["in_domain_samples"]} frames in {first["in_domain_sequences"]} sequences)
-  and **unseen-domain** on every sequence of **{", ".join(plan.unseen_scenes)}** ({first["unseen_samples"]} frames
-  in {first["unseen_sequences"]} sequences), scenes that differ in light, water colour, turbidity and objects and
-  that no model saw in training.{f"{chr(10)}  {plan.note}" if plan.note else ""}
-- **Training** (shared by all runs): {shared}; seeds {seed_line}, each run trained once per seed;
-  otherwise the paper's defaults (AdamW 1e-3, ExponentialLR 0.9, 0.8 BCE + 0.1 Dice + 0.1 EGC where EGC is on).
-  Each run's own settings:{own_settings or " none"}
-  Baselines come from segmentation_models_pytorch with a ResNet-18 encoder and `encoder_weights=None`: no
-  weights can be downloaded here, so they train from scratch like MARVIS.
-- **Metrics**: IoU and F1 of the virtual class in percent, micro over pixels (`marvis eval`). "Val IoU" is
-  the chosen epoch's on the seen scenes' val split, the only figure a choice between recipes may use.
-- **Figures**: mean ± sample standard deviation (n − 1) over seeds, then in brackets a {percent}% bootstrap
-  interval over test sequences: the sequences are drawn with replacement {RESAMPLES} times (seed
-  {BOOTSTRAP_SEED}); in each draw every seed's micro IoU (or F1) comes from its pixel counts summed over the
-  drawn sequences, the seeds' values are averaged, and the interval runs from the {tail:.1f}th to the
-  {100 - tail:.1f}th percentile of that average. Sequences, not frames, are drawn because the frames of a
-  sequence are not independent. The standard deviation is the spread between trainings; the interval is what
-  the few test sequences allow. "vs {reference}" is the paired difference from {reference} in IoU points on the
-  same drawn sequences, with its {percent}% interval: a difference only where that interval excludes 0, "n.s."
-  (not significant) otherwise. An undefined IoU (no virtual pixel predicted nor present) is `n/a`, left out of
-  the mean with the number of seeds it was undefined in, and never counted as 0.
-- **Speed**: frames per second on one CPU thread at {plan.fps_resolution[0]}x{plan.fps_resolution[1]},
-  eager float32, median of {plan.fps_frames - 1} frames, for the whole pipeline each model needs (DIS flow
-  and LME included for the models that use them), timed in thread CPU time; mean ± std over seeds.
-- **Hardware**: {_cpu_name()}, {os.cpu_count()} cores, no GPU; torch {torch.__version__}, marvis {__version__}.
-
-{main}
-
-![In-domain and unseen-domain IoU of every run: mean over seeds, whiskers the bootstrap interval](images/{chart.name})
-
-Each seed: in-domain / unseen IoU (best epoch):
-
-{per_seed}
-
-Unseen domain by scene (mean ± std over seeds):
+    return f"""Unseen domain by scene (mean ± std over seeds):
 
 {per_scene}
 
@@ -806,14 +940,7 @@ then mean ± std; the number of sequences in brackets):
 
 By environment, the sky or photographed map around the scene (as above):
 
-{per_environment}
-{other}
-This is a small-scale reproduction (see the data and training lines above) with small test splits.
-"Train min" is wall time under whatever else the machine ran at the time. The paper's Table III
-(960x540, 3012 pairs, real-world unseen domain) reports MARVIS 94.08 / 78.56 IoU (synthetic / real)
-against 89.02 / 68.68 for DeepLabv3, the best baseline on real images.
-"""
-    write_text(doc, text)
+{per_environment}"""
 
 
 def _other_section(summaries: list[dict]) -> str:
@@ -845,14 +972,13 @@ def _other_section(summaries: list[dict]) -> str:
         rows,
         text_columns=5,
     )
-    return f"""
+    return f"""\
 Other scorings of the same trainings: the last epoch's checkpoint instead of the best by val IoU, and the best
 one at another resolution (frames area-averaged down or bilinearly enlarged, masks nearest), with the LME windows
 fixed in pixels or scaled by the change of width. "vs main" is the paired difference from the run's main figure
 in IoU points on the same drawn sequences, n.s. where its {100 * LEVEL:.0f}% interval includes 0:
 
-{table}
-"""
+{table}"""
 
 
 def _difference(comparison: dict) -> str:

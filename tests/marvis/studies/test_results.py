@@ -1,27 +1,44 @@
 """`marvis results` end to end on a synthetic dataset: train every run per seed, score in-domain and unseen-domain,
-report mean and std over seeds with bootstrap intervals over test sequences, resume; the statistics on hand-made
-counts."""
+write the study's report, figure and results.json (mean and std over seeds, bootstrap intervals over test sequences,
+what made them), resume, share a runs directory; the statistics on hand-made counts."""
 
 import hashlib
 import json
+import os
 import re
 import subprocess
 import sys
 from dataclasses import asdict
+from datetime import UTC, datetime
 from pathlib import Path
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
 import pytest
+import torch
 from scipy.stats import bootstrap
+from torchvision.models.optical_flow import raft_small
 
+from marvis.cli import main
 from marvis.errors import MarvisError
 from marvis.nn.metrics import PixelCounts
-from marvis.studies.results import bootstrap_interval, paired_difference, read_plan, slug, summarize, write_report
+from marvis.studies.results import (
+    COUNT_KEYS,
+    DatasetRecord,
+    bootstrap_interval,
+    made_by,
+    paired_difference,
+    read_plan,
+    slug,
+    summarize,
+    write_report,
+)
 from marvis.training.checkpoint import read_checkpoint
 from marvis.training.evaluate import evaluate, finite
 from tests.marvis.synthetic_dataset import write_dataset
 
+REPOSITORY = Path(__file__).parents[3]
 PLAN = """
 dataset = "{dataset}"
 seen_scenes = ["harbor"]
@@ -47,22 +64,51 @@ model = "pspnet"
 lme_windows = []
 egc_weight = 0.0
 """
+SPLITS = ("train", "train", "val", "test", "test", "train", "test")
+SCENES = ("harbor", "harbor", "harbor", "harbor", "harbor", "pond", "pond")
 
 
 def marvis(*args, cwd):
     return subprocess.run([sys.executable, "-m", "marvis.cli", *args], cwd=cwd, capture_output=True, text=True)
 
 
+def with_keys(plan_text: str, lines: str) -> str:
+    """The plan with top-level keys added (before its first table)."""
+    return plan_text.replace("seeds = [0, 1]", f"seeds = [0, 1]\n{lines}")
+
+
 @pytest.fixture
 def plan_file(tmp_path):
-    dataset = write_dataset(
-        tmp_path / "data",
-        splits=("train", "train", "val", "test", "test", "train", "test"),
-        scenes=("harbor", "harbor", "harbor", "harbor", "harbor", "pond", "pond"),
-    )
+    dataset = write_dataset(tmp_path / "data", splits=SPLITS, scenes=SCENES)
     path = tmp_path / "plan.toml"
     path.write_text(PLAN.format(dataset=dataset))
     return path
+
+
+def _head() -> str:
+    return subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPOSITORY, capture_output=True, text=True).stdout.strip()
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    """One study trained for this module's end-to-end tests, as `make study` runs one: studies/synthetic/plan.toml
+    names its runs directory, and `marvis results --config PLAN` (no other option) writes the study's files."""
+    root = tmp_path_factory.mktemp("study")
+    dataset = write_dataset(root / "data", splits=SPLITS, scenes=SCENES)
+    plan = root / "studies" / "synthetic" / "plan.toml"
+    plan.parent.mkdir(parents=True)
+    out = root / "runs" / "synthetic"
+    plan.write_text(
+        with_keys(PLAN.format(dataset=dataset), f'out = "{out}"\ndataset_config = "configs/dataset/x.toml"')
+    )
+    heads, started = [_head()], datetime.now(UTC).replace(microsecond=0)
+    done = marvis("results", "--config", str(plan), cwd=root)
+    heads, finished = [*heads, _head()], datetime.now(UTC)  # another commit may land while it runs
+    assert done.returncode == 0, done.stderr
+    return SimpleNamespace(
+        root=root, dataset=dataset, plan=plan, out=out, done=done, started=started, finished=finished, heads=heads,
+        readme=plan.parent / "README.md", figure=plan.parent / "iou.png", results=plan.parent / "results.json",
+    )  # fmt: skip
 
 
 def _row_of(text: str, name: str, table: int = 0) -> str:
@@ -70,24 +116,44 @@ def _row_of(text: str, name: str, table: int = 0) -> str:
     return [line for line in text.splitlines() if line.startswith(f"| {name} |")][table]
 
 
-def test_results_train_every_run_per_seed_report_mean_std_and_a_rerun_skips_them(plan_file, tmp_path):
-    out, doc = tmp_path / "runs", tmp_path / "docs" / "results.md"
-    manifest_bytes = (tmp_path / "data" / "manifest.json").read_bytes()
-    done = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
-    assert done.returncode == 0, done.stderr
-    results = json.loads((out / "results.json").read_text())
-    assert [r["name"] for r in results] == ["MARVIS", "PSPNet gray"]
-    text = doc.read_text()
+def _cells(text: str, name: str) -> dict[str, str]:
+    """The main table's row of run `name`, as {column header: cell}."""
+    header = next(line for line in text.splitlines() if line.startswith("| Model | Group |"))
+    return dict(zip(header.strip("| ").split(" | "), _row_of(text, name).strip("| ").split(" | "), strict=True))
+
+
+TITLES = {("in_domain", "iou"): "In-domain IoU", ("in_domain", "f1"): "In-domain F1", ("unseen", "iou"): "Unseen IoU",
+          ("unseen", "f1"): "Unseen F1"}  # fmt: skip
+
+
+def _printed(figures: dict) -> str:
+    """'mean ± std [low, high]' in percent, formatted here from results.json's values."""
+    low, high = figures["interval"]
+    return f"{100 * figures['mean']:.2f} ± {100 * figures['std']:.2f} [{100 * low:.2f}, {100 * high:.2f}]"
+
+
+def test_a_study_trains_every_run_per_seed_and_writes_its_report_figure_and_results_json(study):
+    assert study.done.stdout.strip() == (
+        f"wrote {study.readme} (2 runs), {study.figure} and {study.results}"
+    )  # the plan's folder, by default
+    record = json.loads(study.results.read_text())
+    text = study.readme.read_text()
+    assert cv2.imread(str(study.figure)) is not None and "![In-domain and unseen-domain IoU" in text
+    assert "(iou.png)" in text
     # harbor's train and val sequences of four frames: (t-1, t) pairs, as the manifest holds them.
+    assert record["dataset"]["split_sizes"] == {"train": [6, 2], "val": [3, 1]}
     assert (
         "trains on the train split (6 frames in 2 sequences) of\n  **harbor** and is validated on their val "
         "split (3 frames in 1 sequence);" in text
     )
-    for summary in results:
+    runs = record["runs"]
+    assert [r["name"] for r in runs] == ["MARVIS", "PSPNet gray"]
+    for summary in runs:
         assert summary["seeds"] == [0, 1]
-        # One directory and result.json per seed, each trained with its seed; results.json keeps them all.
+        # One directory and result.json per seed under the plan's `out`, each trained with its seed.
         per_seed = [
-            json.loads((out / slug(summary["name"]) / f"seed_{seed}" / "result.json").read_text()) for seed in (0, 1)
+            json.loads((study.out / slug(summary["name"]) / f"seed_{seed}" / "result.json").read_text())
+            for seed in (0, 1)
         ]
         assert summary["per_seed"] == per_seed
         assert [r["seed"] for r in per_seed] == [r["train_config"]["seed"] for r in per_seed] == [0, 1]
@@ -99,24 +165,35 @@ def test_results_train_every_run_per_seed_report_mean_std_and_a_rerun_skips_them
             assert set(result["unseen_per_camera"]) == {"above", "below"}
             assert result["cpu"]["fps"] > 0 and result["parameters"] > 0
         # The seed's scores are those of its best checkpoint on the plan's scenes, as `marvis eval` gives them.
-        best = out / slug(summary["name"]) / "seed_1" / "best.pt"
+        best = study.out / slug(summary["name"]) / "seed_1" / "best.pt"
         unseen = evaluate(
-            best, [str(tmp_path / "data")], "all", cache_dir=str(tmp_path / "eval_cache"), workers=0, scenes=("pond",)
+            best, [str(study.dataset)], "all", cache_dir=str(study.root / "eval_cache"), workers=0, scenes=("pond",)
         )
         assert per_seed[1]["unseen"]["iou"] == pytest.approx(unseen["overall"]["iou"], abs=1e-12, nan_ok=True)
         assert per_seed[1]["unseen_per_sequence"] == finite(unseen["per_sequence"])
-        # The doc's mean +- std are numpy's over the seeds' result.json values (n - 1 in the denominator).
-        row = _row_of(text, summary["name"])
+        cells = _cells(text, summary["name"])
         for part, metric in (("in_domain", "iou"), ("in_domain", "f1"), ("unseen", "iou"), ("unseen", "f1")):
-            values = [100 * r[part][metric] for r in per_seed]
-            assert f"| {np.mean(values):.2f} ± {np.std(values, ddof=1):.2f} [" in row, (part, metric, row)
-        low, high = summary["unseen"]["iou"]["interval"]
-        assert f"± {100 * np.std([r['unseen']['iou'] for r in per_seed], ddof=1):.2f} [{100 * low:.2f}, " in row
+            figures = summary[part][metric]
+            # results.json's per-seed figures are the seeds' result.json values; its mean and std are numpy's over
+            # them (n - 1); its interval is the bootstrap of the seeds' per-sequence pixel counts.
+            values = [r[part][metric] for r in per_seed]
+            assert figures["per_seed"] == values
+            assert figures["mean"] == pytest.approx(np.mean(values), abs=1e-15)
+            assert figures["std"] == pytest.approx(np.std(values, ddof=1), abs=1e-15)
+            counts = np.array([[[row[k] for k in COUNT_KEYS] for row in r[f"{part}_per_sequence"]] for r in per_seed])
+            assert figures["interval"] == bootstrap_interval(counts.astype(np.float64), metric)
+            # The report prints exactly results.json's figures.
+            assert cells[TITLES[part, metric]] == _printed(figures), (part, metric, cells)
+        assert cells["Val IoU"] == f"{100 * summary['val_iou']['mean']:.2f} ± {100 * summary['val_iou']['std']:.2f}"
+        assert cells["Seeds"] == "2" and cells["Group"] == summary["group"]
+        seed_row = _row_of(text, summary["name"], 1)
+        for result in per_seed:
+            assert f"{100 * result['in_domain']['iou']:.2f} / {100 * result['unseen']['iou']:.2f} (" in seed_row
         scene_values = [100 * r["unseen_per_scene"]["pond"]["iou"] for r in per_seed]
         scene_figure = f"| {np.mean(scene_values):.2f} ± {np.std(scene_values, ddof=1):.2f} |"
         assert scene_figure in _row_of(text, summary["name"], 2)
     # The reference (the first run) compared with itself is exactly 0 with a [0, 0] interval.
-    assert results[0]["unseen"]["iou"]["vs_reference"] == {
+    assert runs[0]["unseen"]["iou"]["vs_reference"] == {
         "reference": "MARVIS",
         "difference": 0.0,
         "interval": [0.0, 0.0],
@@ -124,50 +201,134 @@ def test_results_train_every_run_per_seed_report_mean_std_and_a_rerun_skips_them
     }
     assert "| reference | reference |" in _row_of(text, "MARVIS")
     assert "| Model | seed 0 | seed 1 |" in text and "| pond IoU |" in text and "| Unseen below IoU |" in text
-    assert cv2.imread(str(doc.parent / "images" / "results.png")) is not None
+
+
+def test_a_studys_results_json_records_the_command_commit_machine_date_and_dataset_that_made_it(study):
+    record = json.loads(study.results.read_text())
+    text = study.readme.read_text()
+    # What made the figures: the command, the code's commit, the machine, the date, the dataset.
+    assert record["command"] == f"marvis results --config {study.plan}" and record["plan"] == str(study.plan)
+    head = record["commit"].split(" ")[0]
+    assert head in study.heads
+    assert record["machine"]["cores"] == os.cpu_count() and record["machine"]["gpu"] is None
+    assert study.started <= datetime.strptime(record["date"], "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=UTC)
+    assert datetime.strptime(record["date"], "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=UTC) <= study.finished
+    assert f"Written by `{record['command']}` on {record['date'][:10]}, code at commit `{head[:12]}`" in text
+    assert f"- **Machine**: {record['machine']['cpu']}, {os.cpu_count()} cores, no GPU;" in text
+    manifest_bytes = (study.dataset / "manifest.json").read_bytes()
+    assert record["dataset"]["manifest_sha256"] == hashlib.sha256(manifest_bytes).hexdigest()
+    assert record["dataset"]["config"] == "configs/dataset/x.toml"
+
+
+def test_marvis_compare_reads_a_studys_results_json(study, capsys):
+    assert main(["compare", str(study.results), "--baseline", str(study.results), "--run", "PSPNet gray"]) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| in-domain | all |")]
+    seeds = json.loads(study.results.read_text())["runs"][1]["per_seed"]
+    pooled = np.mean([result["in_domain"]["iou"] for result in seeds])  # each seed's micro IoU over both sequences
+    # Two test sequences: the difference, 0 against itself, without an interval (compare's MIN_SEQUENCES).
+    expected = (
+        f"| in-domain | all | 2 | {100 * pooled:.2f} | {100 * pooled:.2f} | +0.00 (too few sequences for an interval) |"
+    )
+    assert rows == [expected]
+
+
+def test_another_plan_shares_the_runs_and_adds_other_scorings_without_training_matching_marvis_eval(study):
+    """A second study with the first one's `out` (as several studies share one runs directory): its runs are the
+    first's, finished, and only its other scorings are computed."""
+    plan = study.root / "studies" / "scored" / "plan.toml"
+    plan.parent.mkdir(parents=True, exist_ok=True)
+    extra = 'score_last = true\nscale_resolutions = ["128x72", "64x36"]'
+    plan.write_text(with_keys(PLAN.format(dataset=study.dataset), f'out = "{study.out}"\n{extra}'))
+    done = marvis("results", "--config", str(plan), cwd=study.root)
+    assert done.returncode == 0, done.stderr
+    assert "epoch 1/1" not in done.stderr  # nothing retrained
+    results = {r["name"]: r for r in json.loads((plan.parent / "results.json").read_text())["runs"]}
+    # 64x36 is the runs' own resolution (the main figures); the LME is scaled only for the model that has one.
+    assert list(results["MARVIS"]["other"]) == ["last epoch", "128x72", "128x72, LME scaled"]
+    assert list(results["PSPNet gray"]["other"]) == ["last epoch", "128x72"]
+    seed_1 = study.out / "marvis" / "seed_1"
+    scored = json.loads((seed_1 / "result.json").read_text())["other"]["128x72, LME scaled"]
+    direct = evaluate(
+        seed_1 / "best.pt",
+        [str(study.dataset)],
+        "all",
+        cache_dir=str(study.root / "eval_cache"),
+        workers=0,
+        scenes=("pond",),
+        resolution=(128, 72),
+        scale_lme_windows=True,
+    )
+    assert scored["lme_windows"] == direct["lme_windows"] == [15] and scored["resolution"] == [128, 72]
+    assert scored["unseen"]["iou"] == pytest.approx(direct["overall"]["iou"], abs=1e-12, nan_ok=True)
+    assert scored["unseen_per_sequence"] == finite(direct["per_sequence"])
+    last = results["MARVIS"]["other"]["last epoch"]
+    assert last["epoch"] == [1, 1]  # one epoch: the last is the best, and the paired difference is exactly 0
+    assert last["unseen"]["vs_main"]["difference"] == pytest.approx(0.0, abs=1e-12)
+    text = (plan.parent / "README.md").read_text()
+    assert "Other scorings of the same trainings" in text
+    assert "| MARVIS | 128x72, LME scaled | 128x72 | 15x15 | 1/1 |" in text
+    assert "| PSPNet gray | 128x72 | 128x72 | none | 1/1 |" in text
+
+
+def _body(text: str) -> str:
+    """A report without its first paragraph (command, date, commit) and other scorings: its data and figures."""
+    return re.sub(r"\nOther scorings.*?(?=\nThis is a small-scale)", "", text[text.index("- **Data**") :], flags=re.S)
+
+
+def test_a_rerun_trains_nothing_retime_measures_again_and_another_build_is_refused(study, capsys):
+    def results(*extra):
+        return marvis("results", "--config", str(study.plan), *extra, cwd=study.root)
+
+    def stamps():
+        return {path: path.stat().st_mtime_ns for path in study.out.glob("*/seed_*/result.json")}
 
     # A rerun finds every result.json current and trains nothing.
-    def stamps():
-        return {path: path.stat().st_mtime_ns for path in out.glob("*/seed_*/result.json")}
-
-    before = stamps()
+    before, text, figures = stamps(), study.readme.read_text(), json.loads(study.results.read_text())["runs"]
     assert len(before) == 4
-    again = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
+    again = results()
     assert again.returncode == 0, again.stderr
     assert "epoch 1/1" not in again.stderr
-    assert doc.read_text() == text
+    assert _body(study.readme.read_text()) == _body(text)
     assert stamps() == before
-    # --retime measures the speed again and trains nothing.
-    retimed = marvis(
-        "results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), "--retime", cwd=tmp_path
-    )
+    # --retime measures the speed again and trains nothing; results.json records the option.
+    retimed = results("--retime")
     assert retimed.returncode == 0 and "epoch 1/1" not in retimed.stderr, retimed.stderr
-    after = json.loads((out / "results.json").read_text())
-    assert [r["cpu_fps"] for r in after] != [r["cpu_fps"] for r in results]
-    assert [r["unseen"] for r in after] == [r["unseen"] for r in results]
+    after = json.loads(study.results.read_text())
+    assert after["command"] == f"marvis results --config {study.plan} --retime"
+    assert [r["cpu_fps"] for r in after["runs"]] != [r["cpu_fps"] for r in figures]
+    assert [r["unseen"] for r in after["runs"]] == [r["unseen"] for r in figures]
     # A rebuilt dataset (another manifest) is not reported with the old build's runs, nor are older result.json
     # files without the manifest's hash (best.pt names it).
-    manifest = tmp_path / "data" / "manifest.json"
-    manifest.write_text(json.dumps(json.loads(manifest.read_text()), indent=1))
-    first = out / "marvis" / "seed_0" / "result.json"  # the plan's first job
-    older = json.loads(first.read_text())
-    assert older.pop("dataset_manifest_sha256") == [hashlib.sha256(manifest_bytes).hexdigest()]
-    assert older.pop("dataset_build_sha256") == read_checkpoint(first.parent / "best.pt")["dataset_build_sha256"]
-    first.write_text(json.dumps(older))
-    refused = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
-    assert refused.returncode == 2 and "Traceback" not in refused.stderr
-    assert refused.stderr.strip().splitlines()[-1] == (
-        f"marvis: error: {out / 'marvis' / 'seed_0'} was trained on another build of {tmp_path / 'data'} (its "
-        "manifest differs); give this plan another --out, or move the old runs away to retrain them"
-    )
-    assert "epoch 1/1" not in refused.stderr
-    # The same manifest over other renders (the camera's settings changed, which scene.json records): refused too.
-    manifest.write_bytes(manifest_bytes)
-    scene_json = next((tmp_path / "data").rglob("scene.json"))
-    scene_json.write_text(scene_json.read_text() + " ")
-    refused = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
-    assert refused.returncode == 2 and "(its scene.json files differ)" in refused.stderr.strip().splitlines()[-1]
-    assert "epoch 1/1" not in refused.stderr
+    manifest = study.dataset / "manifest.json"
+    manifest_bytes = manifest.read_bytes()
+    first = study.out / "marvis" / "seed_0" / "result.json"  # the plan's first job
+    first_text = first.read_text()
+    scene_json = next(study.dataset.rglob("scene.json"))
+    scene_text = scene_json.read_text()
+    try:
+        manifest.write_text(json.dumps(json.loads(manifest_bytes), indent=1))
+        older = json.loads(first_text)
+        assert older.pop("dataset_manifest_sha256") == [hashlib.sha256(manifest_bytes).hexdigest()]
+        assert older.pop("dataset_build_sha256") == read_checkpoint(first.parent / "best.pt")["dataset_build_sha256"]
+        first.write_text(json.dumps(older))
+        capsys.readouterr()
+        assert main(["results", "--config", str(study.plan)]) == 2
+        refused = capsys.readouterr().err
+        assert refused.strip().splitlines()[-1] == (
+            f"marvis: error: {study.out / 'marvis' / 'seed_0'} was trained on another build of {study.dataset} (its "
+            "manifest differs); give this plan another `out` (or --out), or move the old runs away to retrain them"
+        )
+        assert "epoch 1/1" not in refused and "Traceback" not in refused
+        # The same manifest over other renders (the camera's settings changed, which scene.json records): refused.
+        manifest.write_bytes(manifest_bytes)
+        scene_json.write_text(scene_text + " ")
+        assert main(["results", "--config", str(study.plan)]) == 2
+        refused = capsys.readouterr().err
+        assert "(its scene.json files differ)" in refused.strip().splitlines()[-1] and "epoch 1/1" not in refused
+    finally:  # the module's other tests read this study as it was
+        manifest.write_bytes(manifest_bytes)
+        first.write_text(first_text)
+        scene_json.write_text(scene_text)
 
 
 @pytest.mark.parametrize(
@@ -184,14 +345,17 @@ def test_results_train_every_run_per_seed_report_mean_std_and_a_rerun_skips_them
         ("seeds = [0, 1]", "seeds = []", "seeds must be a non-empty list of distinct integers"),
         ("seeds = [0, 1]", 'seeds = [0, 1]\nreference = "UNet"', "reference = 'UNet' names no [[run]]"),
         ("seeds = [0, 1]", "seeds = [0, 1]\nnote = 3", "note must be a string"),
+        ("seeds = [0, 1]", "seeds = [0, 1]\nout = 3", "out must be a string (the runs directory)"),
+        ("seeds = [0, 1]", "seeds = [0, 1]\ndataset_config = []", "dataset_config must be a string"),
     ],
 )
-def test_a_bad_plan_is_refused_naming_what_is_wrong(plan_file, change, replacement, message):
+def test_a_bad_plan_is_refused_naming_what_is_wrong(plan_file, change, replacement, message, capsys):
     plan_file.write_text(plan_file.read_text().replace(change, replacement))
     with pytest.raises(MarvisError, match=re.escape(message)):
         read_plan(plan_file)
-    done = marvis("results", "--config", str(plan_file), cwd=plan_file.parent)
-    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+    assert main(["results", "--config", str(plan_file)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"marvis: error: {plan_file}: ") and message in lines[0]
 
 
 def test_without_seeds_a_run_may_set_its_own_seed_and_the_train_seed_is_the_default(plan_file):
@@ -329,7 +493,7 @@ def test_the_doc_calls_a_difference_only_where_the_paired_interval_excludes_zero
     ]
     summaries = summarize(read_plan(plan_file), runs)
     doc = tmp_path / "docs" / "results.md"
-    write_report(read_plan(plan_file), "0" * 64, summaries, doc)
+    write_report(read_plan(plan_file), summaries, doc, DatasetRecord("0" * 64), made_by("marvis results", "cpu"))
     text = doc.read_text()
     comparison = summaries[1]["unseen"]["iou"]["vs_reference"]
     low, high = comparison["interval"]
@@ -353,15 +517,15 @@ def test_an_undefined_iou_is_reported_as_undefined_not_as_zero(plan_file, tmp_pa
     unseen[1, :, :3] = 0
     results = [[_result("MARVIS", seed, in_domain[seed], unseen[seed]) for seed in (0, 1)]]
     assert results[0][1]["unseen"]["iou"] is None
-    doc = tmp_path / "docs" / "results.md"
-    write_report(read_plan(plan_file), "0" * 64, summarize(read_plan(plan_file), results), doc)
+    doc, plan = tmp_path / "docs" / "results.md", read_plan(plan_file)
+    write_report(plan, summarize(plan, results), doc, DatasetRecord("0" * 64), made_by("marvis results", "cpu"))
     row = _row_of(doc.read_text(), "MARVIS")
     # The defined seed's IoU, its interval from that seed alone, and the count of seeds it was undefined in.
     low, high = bootstrap_interval(unseen[:1])
     defined = results[0][0]["unseen"]["iou"]
     assert f"| {100 * defined:.2f} (n/a in 1 of 2 seeds) [{100 * low:.2f}, {100 * high:.2f}] |" in row
     undefined = [[_result("MARVIS", seed, in_domain[seed], unseen[1]) for seed in (0, 1)]]
-    write_report(read_plan(plan_file), "0" * 64, summarize(read_plan(plan_file), undefined), doc)
+    write_report(plan, summarize(plan, undefined), doc, DatasetRecord("0" * 64), made_by("marvis results", "cpu"))
     row = _row_of(doc.read_text(), "MARVIS")
     assert row.split(" | ")[10:12] == ["n/a", "n/a"]  # unseen IoU and F1
     # No IoU counted as 0 (a group without virtual pixels gives the share called virtual, which may be 0).
@@ -416,7 +580,8 @@ def test_breakdowns_by_wave_height_and_environment_pool_each_groups_pixels_per_s
     assert summary["in_domain_per_environment"]["forest"]["mean"] == pytest.approx(np.mean(forest))
     doc = tmp_path / "docs" / "results.md"
     plan_file.write_text(plan_file.read_text().replace("seeds = [0, 1]", 'seeds = [0, 1]\nnote = "Held out: pond."'))
-    write_report(read_plan(plan_file), "0" * 64, [summary], doc, "aquasim dataset build --config c.toml --out d")
+    data = DatasetRecord("0" * 64, command="aquasim dataset build --config c.toml --out d")
+    write_report(read_plan(plan_file), [summary], doc, data, made_by("marvis results", "cpu"))
     text = doc.read_text()
     assert "no model saw in training.\n  Held out: pond.\n" in text
     assert "written by\n  `aquasim dataset build --config c.toml --out d`" in text
@@ -451,12 +616,12 @@ def test_a_view_group_without_virtual_pixels_reports_the_share_called_virtual_no
     assert group["false_positive_rate"]["std"] == pytest.approx(np.std(called, ddof=1))
     assert summary["unseen_per_view"]["below, down >15 deg"]["virtual_pixels"] > 0
     doc = tmp_path / "docs" / "results.md"
-    write_report(read_plan(plan_file), "0" * 64, [summary], doc)
+    write_report(read_plan(plan_file), [summary], doc, DatasetRecord("0" * 64), made_by("marvis results", "cpu"))
     cell = f"none virtual: {100 * np.mean(called):.2f} ± {100 * np.std(called, ddof=1):.2f}% called virtual"
     assert cell in _row_of(doc.read_text(), "MARVIS", 4)  # the view table
 
 
-def test_compare_pairs_one_run_of_two_reports_on_their_sequences_and_refuses_other_sequences(tmp_path):
+def test_compare_pairs_one_run_of_two_reports_on_their_sequences_and_refuses_other_sequences(tmp_path, capsys):
     rng = np.random.default_rng(11)
     better, worse = (_counts(rng, 3, 6, quality) for quality in (0.85, 0.5))
     unseen = _counts(rng, 3, 6)
@@ -464,21 +629,16 @@ def test_compare_pairs_one_run_of_two_reports_on_their_sequences_and_refuses_oth
     for name, in_domain in (("better", better), ("worse", worse)):
         seeds = [_result("MARVIS", seed, in_domain[seed], unseen[seed]) for seed in range(3)]
         reports[name] = tmp_path / f"{name}.json"
-        reports[name].write_text(json.dumps([{"name": "MARVIS", "per_seed": seeds}]))
-    done = subprocess.run(
-        [sys.executable, "-m", "marvis.cli", "compare", str(reports["better"]), "--baseline", str(reports["worse"])],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
-    assert done.returncode == 0, done.stderr
+        reports[name].write_text(json.dumps({"runs": [{"name": "MARVIS", "per_seed": seeds}]}))
+    assert main(["compare", str(reports["better"]), "--baseline", str(reports["worse"])]) == 0
+    stdout = capsys.readouterr().out
 
     def seed_mean_iou(counts, members):  # each seed's micro IoU over the members' pixels, then the mean
         return np.mean(
             [sum((PixelCounts(*map(int, counts[s][i])) for i in members), PixelCounts()).iou() for s in range(3)]
         )
 
-    rows = {line.split(" | ")[1]: line for line in done.stdout.splitlines() if line.startswith("| in-domain |")}
+    rows = {line.split(" | ")[1]: line for line in stdout.splitlines() if line.startswith("| in-domain |")}
     everything = seed_mean_iou(better, range(6)) - seed_mean_iou(worse, range(6))
     assert (
         f"| {100 * seed_mean_iou(better, range(6)):.2f} | {100 * seed_mean_iou(worse, range(6)):.2f} | "
@@ -487,69 +647,49 @@ def test_compare_pairs_one_run_of_two_reports_on_their_sequences_and_refuses_oth
     below = seed_mean_iou(better, (1, 3, 5)) - seed_mean_iou(worse, (1, 3, 5))  # odd sequences are from below
     assert f"| camera below | 3 | {100 * seed_mean_iou(better, (1, 3, 5)):.2f} |" in rows["camera below"]
     assert f"{100 * below:+.2f} [" in rows["camera below"]
-    unseen_rows = [line for line in done.stdout.splitlines() if line.startswith("| unseen | all |")]
+    unseen_rows = [line for line in stdout.splitlines() if line.startswith("| unseen | all |")]
     assert unseen_rows and "+0.00" in unseen_rows[0] and "n.s." in unseen_rows[0]  # the same counts on both sides
     other = json.loads(reports["worse"].read_text())
-    for result in other[0]["per_seed"]:
+    for result in other["runs"][0]["per_seed"]:
         result["in_domain_per_sequence"][0]["id"] = "harbor/seq_0099"
     reports["worse"].write_text(json.dumps(other))
-    refused = subprocess.run(
-        [sys.executable, "-m", "marvis.cli", "compare", str(reports["better"]), "--baseline", str(reports["worse"])],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
-    assert refused.returncode == 2 and "Traceback" not in refused.stderr
-    assert refused.stderr.strip().splitlines() == [
+    assert main(["compare", str(reports["better"]), "--baseline", str(reports["worse"])]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
         "marvis: error: the two reports scored other in-domain sequences (6 and 6, 2 not in both); compare runs of "
         "one plan's sequences"
     ]
 
 
-def test_other_scorings_are_added_to_finished_runs_without_training_and_match_marvis_eval(plan_file, tmp_path):
-    out, doc = tmp_path / "runs", tmp_path / "docs" / "results.md"
-    first = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
-    assert first.returncode == 0, first.stderr
-    assert "Other scorings" not in doc.read_text()
-    plan_file.write_text(
-        plan_file.read_text().replace(
-            "seeds = [0, 1]", 'seeds = [0, 1]\nscore_last = true\nscale_resolutions = ["128x72", "64x36"]'
-        )
-    )
-    again = marvis("results", "--config", str(plan_file), "--out", str(out), "--doc", str(doc), cwd=tmp_path)
-    assert again.returncode == 0, again.stderr
-    assert "epoch 1/1" not in again.stderr  # nothing retrained
-    results = {r["name"]: r for r in json.loads((out / "results.json").read_text())}
-    # 64x36 is the runs' own resolution (the main figures); the LME is scaled only for the model that has one.
-    assert list(results["MARVIS"]["other"]) == ["last epoch", "128x72", "128x72, LME scaled"]
-    assert list(results["PSPNet gray"]["other"]) == ["last epoch", "128x72"]
-    seed_1 = out / "marvis" / "seed_1"
-    scored = json.loads((seed_1 / "result.json").read_text())["other"]["128x72, LME scaled"]
-    direct = evaluate(
-        seed_1 / "best.pt",
-        [str(tmp_path / "data")],
-        "all",
-        cache_dir=str(tmp_path / "eval_cache"),
-        workers=0,
-        scenes=("pond",),
-        resolution=(128, 72),
-        scale_lme_windows=True,
-    )
-    assert scored["lme_windows"] == direct["lme_windows"] == [15] and scored["resolution"] == [128, 72]
-    assert scored["unseen"]["iou"] == pytest.approx(direct["overall"]["iou"], abs=1e-12, nan_ok=True)
-    assert scored["unseen_per_sequence"] == finite(direct["per_sequence"])
-    last = results["MARVIS"]["other"]["last epoch"]
-    assert last["epoch"] == [1, 1]  # one epoch: the last is the best, and the paired difference is exactly 0
-    assert last["unseen"]["vs_main"]["difference"] == pytest.approx(0.0, abs=1e-12)
-    text = doc.read_text()
-    assert "Other scorings of the same trainings" in text
-    assert "| MARVIS | 128x72, LME scaled | 128x72 | 15x15 | 1/1 |" in text
-    assert "| PSPNet gray | 128x72 | 128x72 | none | 1/1 |" in text
+STUDIES = sorted(path.parent for path in (REPOSITORY / "studies").glob("*/plan.toml"))
 
 
-@pytest.mark.parametrize(
-    "path", sorted((Path(__file__).parents[3] / "configs").glob("results*.toml")), ids=lambda path: path.stem
-)
-def test_every_shipped_plan_reads_with_three_seeds_or_more(path):
-    plan = read_plan(path)  # every run of every seed validated as a TrainConfig, the reference among the runs
-    assert plan.dataset.startswith("data/") and len(plan.seeds) >= 3
+@pytest.mark.parametrize("study_dir", STUDIES, ids=lambda path: path.name)
+def test_every_study_reads_with_three_seeds_names_the_config_of_its_dataset_and_its_report_links_resolve(
+    study_dir, tmp_path, monkeypatch
+):
+    # A run on RAFT-small names the weights `make train-flow` writes under runs/, which a checkout lacks: an
+    # untrained RAFT-small's state_dict stands there (the plan is read from a scratch directory), since reading a
+    # plan checks that the file exists and training is what reads it.
+    monkeypatch.chdir(tmp_path)
+    for weights in re.findall(r'^flow_weights = "([^"]+)"', (study_dir / "plan.toml").read_text(), re.MULTILINE):
+        Path(weights).parent.mkdir(parents=True, exist_ok=True)
+        torch.save(raft_small(weights=None, progress=False).state_dict(), weights)
+    plan = read_plan(study_dir / "plan.toml")  # every run of every seed validated as a TrainConfig
+    assert len(plan.seeds) >= 3 and str(plan.out).startswith("runs/")
+    # The dataset is what `make dataset CONFIG=NAME` builds from configs/dataset/NAME.toml, so studies and the
+    # dataset target share one build.
+    config = Path(plan.dataset_config)
+    assert config.parent == Path("configs/dataset") and (REPOSITORY / config).is_file(), config
+    assert plan.dataset == ("data/dataset" if config.stem == "default" else f"data/dataset_{config.stem}")
+    report = (study_dir / "README.md").read_text()
+    for target in re.findall(r"\]\(([^)#]+)\)", report):
+        if "://" not in target:
+            assert (study_dir / target).exists(), (study_dir / "README.md", target)
+    for word in ("session", "the issue"):
+        assert word not in report.lower() and word not in (study_dir / "plan.toml").read_text().lower()
+
+
+def test_docs_studies_md_links_every_studys_report():
+    index = (REPOSITORY / "docs" / "studies.md").read_text()
+    linked = sorted(re.findall(r"\(\.\./studies/([a-z_]+)/README\.md\)", index))
+    assert sorted(set(linked)) == [path.name for path in STUDIES]
