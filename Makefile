@@ -1,10 +1,10 @@
-# The user's verbs. Everything runs inside .venv, created on first use.
+# The user's verbs (`make help` lists them). Everything runs inside .venv, created on first use.
 PYTHON ?= python3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo lint test test-all bench dataset dataset-paper dataset-flow dataset-randomized dataset-randomized-short dataset-randomized-horizon dataset-scene-files train train-flow weights results results-extra results-randomized results-recipe results-val results-exposure results-length results-share results-short results-horizon clean
+.PHONY: help install demo lint test test-all bench dataset train train-flow study weights clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,49 +40,24 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/run.py render
 
-# Multi-scene datasets from configs/dataset/*.toml (docs/datasets.md); rerun to resume after an interruption.
+# A multi-scene dataset from configs/dataset/CONFIG.toml (docs/datasets.md) into data/dataset (CONFIG=default,
+# plain `make dataset`) or data/dataset_CONFIG, then validated; rerun to resume after an interruption.
+CONFIG ?= default
+DATASET_CONFIGS := $(sort $(basename $(notdir $(wildcard configs/dataset/*.toml))))
+dataset_dir = data/dataset$(if $(filter default,$(1)),,_$(1))
+
 dataset: $(STAMP)
-	$(BIN)/aquasim dataset build --config configs/dataset/default.toml --out data/dataset
-	$(BIN)/aquasim validate data/dataset
+	@test -f configs/dataset/$(CONFIG).toml || { echo "make dataset: no configs/dataset/$(CONFIG).toml; \
+	CONFIG is one of: $(DATASET_CONFIGS)" >&2; exit 2; }
+	$(BIN)/aquasim dataset build --config configs/dataset/$(CONFIG).toml --out $(call dataset_dir,$(CONFIG))
+	$(BIN)/aquasim validate $(call dataset_dir,$(CONFIG))
 
-dataset-paper: $(STAMP)
-	$(BIN)/aquasim dataset build --config configs/dataset/paper.toml --out data/dataset_paper
-	$(BIN)/aquasim validate data/dataset_paper
-
-# Domain randomisation: one distribution of waves and viewpoints over seven looks, pond and lake_dusk held out
-# (configs/dataset/randomized.toml, 1008 stereo frames; about half an hour here).
-dataset-randomized: $(STAMP)
-	$(BIN)/aquasim dataset build --config configs/dataset/randomized.toml --out data/dataset_randomized
-	$(BIN)/aquasim validate data/dataset_randomized
-
-# The same randomisation as 252 sequences of 4 frames (configs/dataset/randomized_short.toml, 1008 stereo frames):
-# 2.6 times the sequences in 41 min here (idle).
-dataset-randomized-short: $(STAMP)
-	$(BIN)/aquasim dataset build --config configs/dataset/randomized_short.toml --out data/dataset_randomized_short
-	$(BIN)/aquasim validate data/dataset_randomized_short
-
-# The short set with the scene files' kind of view (a vessel's, an ROV's) drawn half the time (randomized_horizon.toml,
-# 1008 stereo frames; about 41 min here, as the short set).
-dataset-randomized-horizon: $(STAMP)
-	$(BIN)/aquasim dataset build --config configs/dataset/randomized_horizon.toml --out data/dataset_randomized_horizon
-	$(BIN)/aquasim validate data/dataset_randomized_horizon
-
-# The seen scene files as they are, 12 sequences of 4 frames (configs/dataset/scene_files.toml, about 3 min here):
-# what a candidate for marvis/weights is scored on before it ships (docs/marvis.md).
-dataset-scene-files: $(STAMP)
-	$(BIN)/aquasim dataset build --config configs/dataset/scene_files.toml --out data/dataset_scene_files
-	$(BIN)/aquasim validate data/dataset_scene_files
-
-# Flow training pairs from the seen scenes only (configs/dataset/flow.toml, about 15 minutes here).
-dataset-flow: $(STAMP)
-	$(BIN)/aquasim dataset build --config configs/dataset/flow.toml --out data/dataset_flow
-	$(BIN)/aquasim validate data/dataset_flow
-
-# RAFT-small from scratch on them, virtual pixels left out of the loss (docs/flow.md); the result feeds
-# `marvis train --flow raft_small --flow-weights runs/raft_small_ignore/raft_small.pt` and
-# configs/flow_ablation.toml. 29 minutes measured here with one thread while a second run shared the
+# RAFT-small from scratch on `make dataset CONFIG=flow`'s pairs, virtual pixels left out of the loss (docs/flow.md);
+# the result feeds `marvis train --flow raft_small --flow-weights runs/raft_small_ignore/raft_small.pt` and
+# studies/flow/plan.toml. 29 minutes on a 2-core Xeon (2026-12-15) with one thread while a second run shared the
 # machine; rerun to resume.
-train-flow: dataset-flow
+train-flow: $(STAMP)
+	$(MAKE) --no-print-directory dataset CONFIG=flow
 	$(BIN)/marvis train-flow --data data/dataset_flow --iterations 1200 --batch-size 4 --crop 160x128 \
 		--virtual ignore --threads 2 --out runs/raft_small_ignore \
 		$(if $(wildcard runs/raft_small_ignore/last.pt),--resume)
@@ -92,61 +67,45 @@ train: $(STAMP)
 	$(BIN)/marvis train --data data/dataset --epochs 30 --threads 2 --workers 1 --out runs/marvis_dataset
 	$(BIN)/marvis eval --checkpoint runs/marvis_dataset/best.pt --data data/dataset --split test --json runs/marvis_dataset/test.json
 
-# The shipped model, marvis/weights/ (docs/marvis.md "Shipped weights"): seed 0 of `make results-horizon`'s MARVIS,
-# trained on the seen looks of configs/results_horizon.toml (marvis pack refuses any other selection), best.pt chosen
+# A study (docs/studies.md): the dataset studies/NAME/plan.toml trains on, built from the config the plan names
+# (resumed if partly built), then every run trained per seed and scored by `marvis results`, which writes
+# studies/NAME/README.md, iou.png and results.json; rerun to resume. `make help` lists the studies.
+STUDIES := $(sort $(patsubst studies/%/plan.toml,%,$(wildcard studies/*/plan.toml)))
+# A top-level value of a plan: $(call plan_value,PLAN,KEY), empty where the plan or the key is absent.
+plan_value = $(if $(wildcard $(1)),$(shell $(BIN)/python -c 'import sys, tomllib; \
+	print(tomllib.load(open(sys.argv[1], "rb")).get(sys.argv[2], ""))' $(1) $(2)))
+PLAN = studies/$(NAME)/plan.toml
+
+study: $(STAMP)
+	@test -f $(PLAN) || { echo "make study: no $(PLAN); NAME is one of: $(STUDIES)" >&2; exit 2; }
+	$(BIN)/aquasim dataset build --config $(call plan_value,$(PLAN),dataset_config) \
+		--out $(call plan_value,$(PLAN),dataset)
+	$(BIN)/aquasim validate $(call plan_value,$(PLAN),dataset)
+	$(BIN)/marvis results --config $(PLAN)
+
+# The shipped model, marvis/weights/ (docs/marvis.md "Shipped weights"): seed 0 of the horizon study's MARVIS,
+# trained on the seen looks of studies/horizon/plan.toml (marvis pack refuses any other selection), best.pt chosen
 # on validation, then packed to float16 and scored as shipped, in-domain and on the unseen looks, into
-# marvis/weights/MODEL_CARD.md. The plan trains all three seeds first, so the card's figure has its spread beside it.
-weights: results-horizon
-	$(BIN)/marvis pack --checkpoint runs/results_horizon/marvis/seed_0/best.pt --plan configs/results_horizon.toml \
-		--out marvis/weights/marvis.pt --cache-dir runs/results_horizon/feature_cache
+# marvis/weights/MODEL_CARD.md. The study trains all three seeds first, so the card's figure has its spread beside it.
+HORIZON_RUNS = $(call plan_value,studies/horizon/plan.toml,out)
 
-# MARVIS, its ablations and the baselines trained on seen scenes, scored in-domain and on unseen ones
-# (configs/results.toml); writes docs/results.md and docs/images/results.png; rerun to resume.
-results: dataset
-	$(BIN)/marvis results --config configs/results.toml --out runs/results --doc docs/results.md
+weights: $(STAMP)
+	$(MAKE) --no-print-directory study NAME=horizon
+	$(BIN)/marvis pack --checkpoint $(HORIZON_RUNS)/marvis/seed_0/best.pt --plan studies/horizon/plan.toml \
+		--out marvis/weights/marvis.pt --cache-dir $(HORIZON_RUNS)/feature_cache
 
-# The other baselines, into the same runs (MARVIS, the reference, is trained once): docs/results_extra.md.
-results-extra: dataset
-	$(BIN)/marvis results --config configs/results_extra.toml --out runs/results --doc docs/results_extra.md
-
-# The same rows on the domain-randomised set (configs/results_randomized.toml): docs/results_randomized.md.
-results-randomized: dataset-randomized
-	$(BIN)/marvis results --config configs/results_randomized.toml --out runs/results_randomized \
-		--doc docs/results_randomized.md
-
-# The training recipe (cosine + EMA, length) and a change of resolution, on the randomised set (about an hour here).
-results-recipe: dataset-randomized
-	$(BIN)/marvis results --config configs/results_recipe.toml --out runs/results_recipe --doc docs/results_recipe.md
-
-# The recipe rows again, chosen on the 10-sequence val split (configs/results_val.toml): docs/results_val.md.
-results-val: dataset-randomized
-	$(BIN)/marvis results --config configs/results_val.toml --out runs/results_recipe --doc docs/results_val.md
-
-# MARVIS on the set as auto exposure renders it (configs/results_exposure.toml): docs/results_exposure.md.
-results-exposure: dataset-randomized
-	$(BIN)/marvis results --config configs/results_exposure.toml --out runs/results_exposure \
-		--doc docs/results_exposure.md
-
-# MARVIS trained 6 and 24 epochs on that set, into the same runs (configs/results_length.toml): docs/results_length.md.
-results-length: dataset-randomized
-	$(BIN)/marvis results --config configs/results_length.toml --out runs/results_exposure \
-		--doc docs/results_length.md
-
-# MARVIS on 10, 20 and 50 training sequences of that set, into the same runs (configs/results_share.toml):
-# docs/results_share.md.
-results-share: dataset-randomized
-	$(BIN)/marvis results --config configs/results_share.toml --out runs/results_exposure \
-		--doc docs/results_share.md
-
-# MARVIS, its ablations without LME, without EGC and with RGB, FPN RGB, UNet RGB and FPN on MARVIS's inputs on the
-# short-sequence set (configs/results_short.toml, about 2 h here): docs/results_short.md.
-results-short: dataset-randomized-short
-	$(BIN)/marvis results --config configs/results_short.toml --out runs/results_short --doc docs/results_short.md
-
-# MARVIS, FPN RGB, UNet RGB and MARVIS without LME, with RGB and without EGC on the short set with the scene files' kind
-# of view drawn half the time (configs/results_horizon.toml, about two hours here): docs/results_horizon.md.
-results-horizon: dataset-randomized-horizon
-	$(BIN)/marvis results --config configs/results_horizon.toml --out runs/results_horizon --doc docs/results_horizon.md
+help:
+	@echo "make install                 the virtual environment .venv (every target makes it first)"
+	@echo "make demo                    render 8 harbor frames into data/demo_harbor and preview them"
+	@echo "make test | test-all | lint  the fast tests | every test (renders, slow ones) | ruff's checks"
+	@echo "make bench                   seconds per stereo frame per preset (bench/results/render.txt)"
+	@echo "make dataset [CONFIG=NAME]   build configs/dataset/NAME.toml (default: default) into data/dataset[_NAME]"
+	@echo "                             CONFIG: $(DATASET_CONFIGS)"
+	@echo "make train | train-flow      MARVIS on data/dataset | RAFT-small on data/dataset_flow"
+	@echo "make study NAME=NAME         a study's dataset, runs and report (docs/studies.md)"
+	@echo "                             NAME: $(STUDIES)"
+	@echo "make weights                 the horizon study, then its MARVIS seed 0 packed as marvis/weights/marvis.pt"
+	@echo "make clean                   remove .venv, data and runs"
 
 clean:
 	rm -rf $(VENV) data runs
