@@ -1,6 +1,6 @@
 """`marvis flow-eval`: each flow front end's end-point error against the dataset's exact flow, and its CPU cost.
 
-The flow that feeds the LME is MARVIS's bottleneck (docs/results.md), so the front ends are measured on their
+The flow that feeds the LME is MARVIS's bottleneck (studies/baseline/README.md), so the front ends are measured on their
 own: for every pair (t, t+1) of a camera in the chosen sequences, the estimate from the gray frames is
 compared with the dataset's forward flow of frame t (cam*/flow/t.exr, on t's grid, like the estimate).
 End-point error (EPE) is the Euclidean distance between the two flow vectors, in pixels; an outlier is a
