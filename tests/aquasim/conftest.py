@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from aquasim.render.jobs import render_sequence
@@ -11,17 +13,24 @@ from tests.aquasim.dataset_helpers import aquasim, write_tiny_config
 from tests.aquasim.helpers import FAST
 
 
+def _renderer(root: Path):
+    def render(desc: SceneDescription, settings: RenderSettings = FAST, virtual_labels: bool = False):
+        entry = render_sequence(desc, settings, root, f"{desc.name}/seq_0000", "test", virtual_labels=virtual_labels)
+        return entry, root
+
+    return render
+
+
 @pytest.fixture
 def render_scene(tmp_path):
     """Render a SceneDescription through the real pipeline and return (entry, root)."""
+    return _renderer(tmp_path)
 
-    def render(desc: SceneDescription, settings: RenderSettings = FAST, virtual_labels: bool = False):
-        entry = render_sequence(
-            desc, settings, tmp_path, f"{desc.name}/seq_0000", "test", virtual_labels=virtual_labels
-        )
-        return entry, tmp_path
 
-    return render
+@pytest.fixture(scope="module")
+def render_shared(tmp_path_factory):
+    """render_scene into one folder per module, for renders that several of its tests read (names must differ)."""
+    return _renderer(tmp_path_factory.mktemp("shared_renders"))
 
 
 @pytest.fixture(scope="session")

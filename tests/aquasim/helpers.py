@@ -60,3 +60,13 @@ def render_linear_rgb(built, seed: int = 1) -> np.ndarray:
         bpy.data.images["Render Result"].save_render(str(path), scene=built.scene)
         channels = read_exr(path)
     return np.stack([channels[f"ViewLayer.Combined.{c}"] for c in "RGB"], axis=-1)
+
+
+def render_colour(desc, settings: RenderSettings) -> np.ndarray:
+    """cam0's 8-bit colour image of frame 0, seeded as a dataset render seeds it: for the tests that compare images
+    alone, without the second view and the ground-truth passes a dataset render adds (a third of its time)."""
+    from aquasim.render.blender import build_scene, render_view
+
+    with tempfile.TemporaryDirectory() as scratch:
+        log = Path(scratch) / "blender.log"
+        return render_view(build_scene(desc, settings), 0, 0, seed=desc.seed, log_path=log, ground_truth=False)["rgb"]

@@ -13,7 +13,7 @@ import pytest
 from aquasim.render.settings import RenderSettings
 from aquasim.scene.camera import project
 from aquasim.scene.description import BUNDLED_HDRIS, Environment, Light, SceneDescription, SurfaceTexture, Water
-from tests.aquasim.helpers import intrinsics, read_frame, still
+from tests.aquasim.helpers import intrinsics, read_frame, render_colour, still
 
 pytestmark = pytest.mark.render
 
@@ -51,8 +51,7 @@ def write_spot_map(path, azimuth_deg: float, elevation_deg: float, width: int = 
         exr.write(str(path))
 
 
-def _render(
-    render_scene,
+def _scene(
     name: str,
     environment: Environment,
     water=MIRROR,
@@ -60,9 +59,9 @@ def _render(
     settings: RenderSettings = SETTINGS,
     eye=EYE,
     target=TARGET,
-) -> np.ndarray:
+) -> SceneDescription:
     light = Light(sun_strength=0.0) if environment.is_hdri else Light()
-    desc = SceneDescription(
+    return SceneDescription(
         name,
         seed,
         30.0,
@@ -73,8 +72,11 @@ def _render(
         water=water,
         floor=None,
     )
-    _, root = render_scene(desc, settings)
-    return read_frame(root, f"{name}/seq_0000")
+
+
+def _colour(environment: Environment, settings: RenderSettings, **scene) -> np.ndarray:
+    """cam0's colour image alone: what the parameter tests compare."""
+    return render_colour(_scene("environment", environment, settings=settings, **scene), settings).astype(float)
 
 
 @pytest.mark.parametrize("rotation_deg", [0.0, 50.0])
@@ -83,7 +85,9 @@ def test_the_bright_spot_of_a_map_reflects_where_the_mirror_direction_projects(r
     hdri = tmp_path / "spot.exr"
     write_spot_map(hdri, spot_azimuth, spot_elevation)
     env = Environment(source=str(hdri), rotation_rad=math.radians(rotation_deg))
-    frame = _render(render_scene, f"spot{int(rotation_deg)}", env)
+    name = f"spot{int(rotation_deg)}"
+    _, root = render_scene(_scene(name, env), SETTINGS)
+    frame = read_frame(root, f"{name}/seq_0000")
     seen = _direction(spot_azimuth + rotation_deg, spot_elevation) * (1.0, 1.0, -1.0)  # mirrored in z = 0
     intr = intrinsics(SETTINGS.width, SETTINGS.height, 70.0)
     T = still(EYE, TARGET)[0, 0]
@@ -99,49 +103,40 @@ def test_the_bright_spot_of_a_map_reflects_where_the_mirror_direction_projects(r
 def _mean_abs(a, b) -> float:
     """Mean absolute difference of 6x6 block means: path-tracing noise averages out, a real change does not."""
 
-    def blocks(frame):
-        rgb = frame["rgb"].astype(float)
+    def blocks(rgb):
         h, w = rgb.shape[0] // 6 * 6, rgb.shape[1] // 6 * 6
         return rgb[:h, :w].reshape(h // 6, 6, w // 6, 6, 3).mean(axis=(1, 3))
 
     return float(np.mean(np.abs(blocks(a) - blocks(b))))
 
 
-def test_bundled_hdris_are_found_and_every_parameter_changes_the_image_beyond_render_noise(render_scene):
+def test_bundled_hdris_are_found_and_every_parameter_changes_the_image_beyond_render_noise():
     settings = replace(SETTINGS, width=96, height=54, samples=8)
+    view = dict(settings=settings, target=(10.0, 4.0, 2.0))
     base = Environment(source="forest")
-    reference = _render(render_scene, "forest_a", base, settings=settings, target=(10.0, 4.0, 2.0))
-    noise = _mean_abs(
-        reference, _render(render_scene, "forest_b", base, seed=8, settings=settings, target=(10.0, 4.0, 2.0))
-    )
+    reference = _colour(base, **view)
+    noise = _mean_abs(reference, _colour(base, seed=8, **view))
     changed = {
         "rotation": replace(base, rotation_rad=math.radians(120.0)),
         "exposure": replace(base, exposure_ev=1.0),
         "saturation": replace(base, saturation=0.0),
         "map": replace(base, source="city"),
     }
-    for name, env in changed.items():
-        difference = _mean_abs(
-            reference, _render(render_scene, f"forest_{name}", env, settings=settings, target=(10.0, 4.0, 2.0))
-        )
+    images = {name: _colour(env, **view) for name, env in changed.items()}
+    for name, image in images.items():
+        difference = _mean_abs(reference, image)
         assert difference > 3 * noise + 1.0, (name, difference, noise)
-    saturated = reference["rgb"].astype(float)
-    grey = _render(render_scene, "forest_grey", changed["saturation"], settings=settings, target=(10.0, 4.0, 2.0))[
-        "rgb"
-    ].astype(float)
-    assert np.mean(np.ptp(grey, axis=-1)) < 0.2 * np.mean(np.ptp(saturated, axis=-1))  # saturation 0: no chroma
+    grey = images["saturation"]
+    assert np.mean(np.ptp(grey, axis=-1)) < 0.2 * np.mean(np.ptp(reference, axis=-1))  # saturation 0: no chroma
     assert set(BUNDLED_HDRIS) >= {"forest", "city", "sunset"}
 
 
-def test_clouds_cover_more_of_the_sky_as_coverage_grows(render_scene):
+def test_clouds_cover_more_of_the_sky_as_coverage_grows():
     settings = replace(SETTINGS, width=96, height=54, samples=2)
     up = dict(eye=(0.0, 0.0, 1.0), target=(10.0, 0.0, 6.0))  # the sky ahead and above, no water in view
 
     def sky(coverage: float, seed: int = 7) -> np.ndarray:
-        env = Environment(cloud_coverage=coverage)
-        return _render(
-            render_scene, f"clouds{int(coverage * 100)}_{seed}", env, water=None, seed=seed, settings=settings, **up
-        )["rgb"].astype(float)
+        return _colour(Environment(cloud_coverage=coverage), settings, water=None, seed=seed, **up)
 
     clear = sky(0.0)
 

@@ -13,7 +13,7 @@ from aquasim.scene.camera import pixel_rays
 from aquasim.scene.description import INTERFACE_ID, Floor, SceneDescription, Water
 from aquasim.scene.shore import Shore, shore_objects
 from tests.analytic import HorizontalRect, _first_hit, boundary_band
-from tests.aquasim.helpers import intrinsics, read_frame, still
+from tests.aquasim.helpers import intrinsics, read_frame, render_colour, still
 from tests.mesh_rays import hit_mesh
 
 pytestmark = pytest.mark.render
@@ -69,7 +69,7 @@ def _blocks(rgb: np.ndarray, size: int = 6) -> np.ndarray:
     return rgb[:h, :w].astype(float).reshape(h // size, size, w // size, size, 3).mean(axis=(1, 3))
 
 
-def test_every_shore_key_changes_the_image_beyond_render_noise(render_scene):
+def test_every_shore_key_changes_the_image_beyond_render_noise():
     """Each key against the seed-to-seed difference of 6x6 block means at the same settings."""
     base = Shore(
         kind="bank",
@@ -98,8 +98,7 @@ def test_every_shore_key_changes_the_image_beyond_render_noise(render_scene):
             floor=Floor(depth_m=4.0),
             objects=shore_objects(shore, 2, floor_depth_m=4.0),
         )
-        _, root = render_scene(desc, SETTINGS)
-        return _blocks(read_frame(root, f"{name}/seq_0000")["rgb"])
+        return _blocks(render_colour(desc, SETTINGS))
 
     reference = image(base, "base")
     noise = np.abs(reference - image(base, "base_seed", seed=8)).mean()

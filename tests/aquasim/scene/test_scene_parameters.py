@@ -105,6 +105,12 @@ def log(tmp_path):
     return tmp_path / "blender.log"
 
 
+@pytest.fixture(scope="module")
+def module_log(tmp_path_factory):
+    """Blender's log of the renders that the module's tests share."""
+    return tmp_path_factory.mktemp("blender_log") / "blender.log"
+
+
 def test_more_turbidity_lowers_the_contrast_of_a_distant_target(log):
     def contrast(turbidity):
         out = _render(below_view(dataclasses.replace(BASE_WATER, turbidity_per_m=turbidity)), tmp_log=log)
@@ -132,6 +138,22 @@ def test_higher_waves_displace_the_interface_more(log):
     assert 0.3 < rough < 0.9  # the configured 0.6 m, as much as one view of a patch can tell
 
 
+BASE_WAVES = Waves(height_m=0.4, spatial_size_m=10, seed=4, alignment=0.6)  # aligned: direction matters
+
+
+def _wave_depth(waves: Waves, log) -> np.ndarray:
+    desc = above_view(dataclasses.replace(BASE_WATER, waves=waves))
+    desc = dataclasses.replace(desc, cam_poses=still((0, -6, 2.5), (0, 2, 0), frames=3))
+    built = build_scene(desc, dataclasses.replace(SETTINGS, samples=1))
+    return planar_depth(render_view(built, 0, 2, seed=1, log_path=log)["depth"])  # frame 2: time matters
+
+
+@pytest.fixture(scope="module")
+def wave_depth_reference(module_log):
+    """The depth of BASE_WAVES, rendered once for every wave parameter's comparison."""
+    return _wave_depth(BASE_WAVES, module_log)
+
+
 @pytest.mark.parametrize(
     "change",
     [
@@ -143,16 +165,8 @@ def test_higher_waves_displace_the_interface_more(log):
         {"time_scale": 3.0},
     ],
 )
-def test_each_wave_parameter_moves_the_surface(log, change):
-    base = Waves(height_m=0.4, spatial_size_m=10, seed=4, alignment=0.6)  # aligned: direction matters
-
-    def depth(waves):
-        desc = above_view(dataclasses.replace(BASE_WATER, waves=waves))
-        desc = dataclasses.replace(desc, cam_poses=still((0, -6, 2.5), (0, 2, 0), frames=3))
-        built = build_scene(desc, dataclasses.replace(SETTINGS, samples=1))
-        return planar_depth(render_view(built, 0, 2, seed=1, log_path=log)["depth"])  # frame 2: time matters
-
-    a, b = depth(base), depth(dataclasses.replace(base, **change))
+def test_each_wave_parameter_moves_the_surface(log, wave_depth_reference, change):
+    a, b = wave_depth_reference, _wave_depth(dataclasses.replace(BASE_WAVES, **change), log)
     finite = np.isfinite(a) & np.isfinite(b)
     # The depth pass is noise-free: another render seed changes it by exactly 0. Measured mean changes: choppiness
     # 0.049 m, time_scale 0.098, JONSWAP 0.134, alignment 0.185, seed 0.312, direction 0.383.
@@ -203,6 +217,20 @@ def test_stronger_sun_lights_the_floor_under_water_more(log):
     assert high > low + 5  # a high sun penetrates the surface, a grazing one mostly reflects
 
 
+BASE_TEXTURE = SurfaceTexture(strength=0.1)
+
+
+def _from_below(texture: SurfaceTexture, seed: int, log) -> tuple[np.ndarray, np.ndarray]:
+    out = _render(looking_up(dataclasses.replace(BASE_WATER, texture=texture)), tmp_log=log, seed=seed)
+    return out["rgb"].astype(float), out["labels"] == 1
+
+
+@pytest.fixture(scope="module")
+def textured_from_below(module_log):
+    """BASE_TEXTURE seen from below at render seeds 1 and 2, rendered once for every texture parameter."""
+    return _from_below(BASE_TEXTURE, 1, module_log), _from_below(BASE_TEXTURE, 2, module_log)
+
+
 @pytest.mark.parametrize(
     "change",
     [
@@ -214,23 +242,23 @@ def test_stronger_sun_lights_the_floor_under_water_more(log):
         {"metallic": 0.8},
     ],
 )
-def test_each_water_texture_parameter_changes_the_surface_seen_from_below(log, change):
-    base = SurfaceTexture(strength=0.1)
-
-    def render(texture, seed):
-        out = _render(looking_up(dataclasses.replace(BASE_WATER, texture=texture)), tmp_log=log, seed=seed)
-        return out["rgb"].astype(float), out["labels"] == 1
-
-    (a, surface), (a_reseeded, _) = render(base, 1), render(base, 2)
-    b, changed_surface = render(dataclasses.replace(base, **change), 2)
+def test_each_water_texture_parameter_changes_the_surface_seen_from_below(log, textured_from_below, change):
+    (a, surface), (a_reseeded, _) = textured_from_below
+    b, changed_surface = _from_below(dataclasses.replace(BASE_TEXTURE, **change), 2, log)
     both = surface & changed_surface
     seed_only, effect = np.abs(a - a_reseeded)[both].mean(), np.abs(a - b)[both].mean()
     assert effect > VISIBLE_OVER_SEED * seed_only, (effect, seed_only)
 
 
+@pytest.fixture(scope="module")
+def above_reference(module_log):
+    """The base water seen from above at render seeds 1 and 2, rendered once for every material parameter."""
+    return tuple(_render(above_view(), tmp_log=module_log, seed=seed)["rgb"].astype(float) for seed in (1, 2))
+
+
 @pytest.mark.parametrize("change", [{"roughness": 0.3}, {"ior": 1.6}, {"absorption_per_m": 0.5}])
-def test_each_water_material_parameter_changes_the_view(log, change):
-    a, a_reseeded = (_render(above_view(), tmp_log=log, seed=seed)["rgb"].astype(float) for seed in (1, 2))
+def test_each_water_material_parameter_changes_the_view(log, above_reference, change):
+    a, a_reseeded = above_reference
     b = _render(above_view(dataclasses.replace(BASE_WATER, **change)), tmp_log=log, seed=2)["rgb"].astype(float)
     seed_only, effect = np.abs(a - a_reseeded).mean(), np.abs(a - b).mean()
     assert effect > VISIBLE_OVER_SEED * seed_only, (effect, seed_only)
