@@ -13,6 +13,7 @@ inputs' bytes, the quantisation settings and the NNCF and OpenVINO versions: a s
 same network and data reads it back, and any change calibrates anew.
 """
 
+import functools
 import hashlib
 import importlib.util
 import json
@@ -22,16 +23,20 @@ import uuid
 from collections.abc import Sequence
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
-from marvis.data.features import FeatureSettings
+from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
 from marvis.data.manifest import read_manifest
 from marvis.data.samples import MarvisSamples
+from marvis.data.synthetic import synthetic_sequence
 from marvis.errors import MarvisError
 
 CALIBRATION_SPLITS = ("train", "val")
 CALIBRATION_SAMPLES = 50  # on data/dataset 10 were within 0.02 IoU points of all 99 train samples, 30 within 0.01
+SYNTHETIC_SOURCE = "synthetic frames (marvis/data/synthetic.py)"  # where no training data is on disk
+SYNTHETIC_SIZE = (960, 540)
 MODEL_FILE = "model.xml"  # OpenVINO writes the weights beside it as model.bin
 #: What decides the quantised model besides the network and the data; part of the cache key.
 QUANTISATION = {"preset": "performance", "fast_bias_correction": True, "cache_format": 1}
@@ -70,6 +75,37 @@ def dataset_calibration(
     return SampleInputs(samples, count)
 
 
+@functools.cache
+def openvino_core():
+    """The process's one openvino.Core, its CPU plugin loaded at once and kept until the process ends.
+
+    Each CPU plugin instance (one per Core) swaps in an alternate signal stack of its own on the thread that loads
+    it; released, it unmaps that stack and puts back the one it found, but only while its own is still current. Two
+    instances released in the order they were made leave the second to put back the first's, already unmapped: the
+    next signal with a Python handler (Ctrl-C, the SIGCHLD handler of torch's DataLoader) kills the process with
+    SIGSEGV, faulthandler silent. One instance loaded before any other and never released keeps the others
+    (NNCF's engine while it calibrates) nested inside it, the order the plugin undoes correctly.
+    """
+    import openvino
+
+    core = openvino.Core()
+    core.get_property("CPU", "FULL_DEVICE_NAME")  # loads the CPU plugin now, before NNCF loads one of its own
+    return core
+
+
+def synthetic_calibration(settings: FeatureSettings, count: int = CALIBRATION_SAMPLES) -> list[torch.Tensor]:
+    """The network inputs of `count` pairs of marvis/data/synthetic.py's scene, at the settings' resolution (the
+    camera's 960x540 where they name none), for a model whose training data is not on disk."""
+    width, height = settings.resolution or SYNTHETIC_SIZE
+    extractor = FeatureExtractor(settings)
+    frames = [cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR) for gray in synthetic_sequence(count + 1, width, height, seed=1)]
+    inputs = []
+    for previous, current in zip(frames, frames[1:], strict=False):
+        features = extractor.pair_features(previous, current)
+        inputs.append(network_input(features["image"], features["lme"])[None])
+    return inputs
+
+
 def _require_nncf() -> None:
     for name in ("nncf", "openvino"):
         if importlib.util.find_spec(name) is None:
@@ -100,11 +136,10 @@ def quantize(model: bytes, inputs: Sequence[torch.Tensor]):
     """The ONNX network `model` as an INT8 openvino.Model, its quantiser ranges set from every input in `inputs`."""
     _require_nncf()
     import nncf
-    import openvino
 
     if len(inputs) == 0:
         raise MarvisError("INT8 calibration needs at least one input, got none")
-    network = openvino.Core().read_model(model)
+    network = openvino_core().read_model(model)
     dataset = nncf.Dataset(inputs, _array)
     return nncf.quantize(
         network,

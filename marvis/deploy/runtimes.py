@@ -3,9 +3,10 @@
 Every runtime maps the network input (B x C x H x W float32 on the CPU) to logits (B x 1 x H x W
 float32 on the CPU), so prediction and the benchmark treat them alike. ONNX Runtime and OpenVINO
 run the network exported by marvis/deploy/export.py, in memory; they run on the CPU only. OpenVINO
-compiles one static-shape model per input size (a video keeps its size): on this machine that
+compiles one static-shape model per input size (a video keeps its size): on a Sapphire Rapids Xeon that
 ran the 960x540 network in 39 ms instead of 48 ms with dynamic shapes. Its default precision is
-the CPU plugin's: bfloat16 where the CPU has AMX or AVX512-BF16 units, float32 elsewhere. Its
+the CPU plugin's: bfloat16 where the CPU has AMX or AVX512-BF16 units, float32 elsewhere; bfloat16
+asked of a CPU without them is refused (it would be emulated: marvis/deploy/auto.py). Its
 precision int8 runs the network quantised by NNCF (marvis/deploy/quantize.py), calibrated on given inputs
 and cached on disk; the ops left unquantised run in the default precision.
 """
@@ -19,8 +20,9 @@ import torch
 import torch._inductor.config as inductor_config
 from torch import nn
 
+from marvis.deploy.auto import cpu_features, refuse_emulated
 from marvis.deploy.export import INPUT_NAME, onnx_bytes
-from marvis.deploy.quantize import int8_model
+from marvis.deploy.quantize import int8_model, openvino_core
 from marvis.device import mixed_precision_dtype
 from marvis.errors import MarvisError
 
@@ -57,6 +59,8 @@ class TorchRuntime:
         self.autocast_dtype = autocast_dtype
         self._forward = torch.compile(self.network) if compiled else self.network
         self._first_call = True
+        precision = "float32" if autocast_dtype is None else f"{str(autocast_dtype).removeprefix('torch.')} autocast"
+        self.label = f"torch {'compiled' if compiled else 'eager'} {precision}"
 
     @torch.inference_mode()
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
@@ -81,6 +85,7 @@ class OnnxRuntime:
         options.execution_mode = onnxruntime.ExecutionMode.ORT_SEQUENTIAL
         options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL
         self.session = onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+        self.label = "onnxruntime float32"
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         array = np.ascontiguousarray(x.detach().cpu().numpy(), dtype=np.float32)
@@ -99,8 +104,6 @@ class OpenVinoRuntime:
         calibration: Sequence[torch.Tensor] | None = None, cache_dir: str | Path | None = None,
     ):  # fmt: skip
         _require("openvino")
-        import openvino
-
         if precision not in OPENVINO_PRECISIONS:
             raise MarvisError(f"OpenVINO precision {precision!r}: allowed are {', '.join(OPENVINO_PRECISIONS)}")
         if precision == "int8" and (calibration is None or cache_dir is None):
@@ -109,7 +112,7 @@ class OpenVinoRuntime:
             raise MarvisError(
                 f"calibration inputs and a cache directory go with OpenVINO precision int8, not {precision!r}"
             )
-        self.core = openvino.Core()
+        self.core = openvino_core()  # one per process: see openvino_core
         self.model = str(int8_model(model, calibration, cache_dir)) if precision == "int8" else model
         self.config = {"INFERENCE_NUM_THREADS": threads, "NUM_STREAMS": 1, "PERFORMANCE_HINT": "LATENCY"}
         if precision not in ("default", "int8"):
@@ -119,6 +122,7 @@ class OpenVinoRuntime:
         if precision == "default":
             chosen = self.core.get_property("CPU", "INFERENCE_PRECISION_HINT").get_type_name()
         self.precision = {"bf16": "bfloat16", "f32": "float32", "f16": "float16"}.get(chosen, chosen)
+        self.label = f"openvino {self.precision}"
 
     def _request(self, shape: tuple[int, ...]):
         if shape not in self.requests:
@@ -151,6 +155,7 @@ def make_runtime(
     if device.type != "cpu":
         raise MarvisError(f"--runtime {name} runs on the CPU only; use --device cpu (or --runtime torch on CUDA)")
     _require(name)
+    refuse_emulated(cpu_features(), name, precision)
     model = onnx_bytes(network, in_channels)
     if name == "onnxruntime":
         return OnnxRuntime(model, threads)

@@ -1,5 +1,8 @@
 """INT8 OpenVINO (marvis/deploy/quantize.py): close to float32 on held-out samples, cached by network and data, refused
-on the test split and without calibration inputs or a cache."""
+on the test split and without calibration inputs or a cache; a process that used OpenVINO still takes signals."""
+
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -89,3 +92,35 @@ def test_int8_is_refused_without_calibration_or_on_the_test_split(network, synth
         OpenVinoRuntime(onnx, precision="f32", cache_dir=tmp_path_factory.getbasetemp())
     with pytest.raises(MarvisError, match="--precision int8 is OpenVINO's"):
         make_runtime("onnxruntime", model, settings.in_channels, precision="int8")
+
+
+# Two OpenVINO runtimes, one INT8 (NNCF runs its own engine while calibrating) and one float32, the first made
+# released first, then a signal with a Python handler: the process must take it.
+RUNTIMES_THEN_A_SIGNAL = """
+import os, signal, sys
+import torch
+from marvis.deploy.export import onnx_bytes
+from marvis.deploy.runtimes import OpenVinoRuntime
+model = onnx_bytes(torch.nn.Conv2d(2, 1, 3, padding=1), 2)
+inputs = [torch.randn(1, 2, 16, 16, generator=torch.Generator().manual_seed(i)) for i in range(3)]
+int8 = OpenVinoRuntime(model, precision="int8", calibration=inputs, cache_dir=sys.argv[1])
+float32 = OpenVinoRuntime(model, precision="f32")
+int8(inputs[0]), float32(inputs[0])
+del int8
+del float32
+handled = []
+signal.signal(signal.SIGUSR1, lambda *_: handled.append(True))
+os.kill(os.getpid(), signal.SIGUSR1)
+sys.exit(0 if handled else 3)
+"""
+
+
+def test_a_process_takes_signals_after_openvino_runtimes_are_released_in_the_order_they_were_made(tmp_path):
+    """Each OpenVINO CPU plugin instance swaps in an alternate signal stack of its own and, released while another
+    one is current, leaves that one to put back a stack already unmapped: the next handled signal (Ctrl-C, torch
+    DataLoader's SIGCHLD) then killed the process with SIGSEGV. Run in a process of its own so that a regression
+    fails this test alone."""
+    done = subprocess.run(
+        [sys.executable, "-c", RUNTIMES_THEN_A_SIGNAL, str(tmp_path)], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, (done.returncode, done.stderr[-2000:])
