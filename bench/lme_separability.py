@@ -9,10 +9,11 @@ pixel (the floor seen from below) has no AUC; its real mean is the false alarm a
 
 Run: .venv/bin/python bench/lme_separability.py --data data/dataset_randomized --scenes pond lake_dusk \
          --flows dis farneback ground_truth --max-pairs 3
-(28 sequences took 21 s of CPU here at --max-pairs 1 with four front ends.) Pixels are those of frame t of each pair (t, t+1), whose flow file
-is the dataset's forward flow; the ground-truth front end's flow at virtual pixels is the surface's motion.
-`--gap G` pairs frame t with t+G instead (the estimators only: the dataset's flow spans one frame), which multiplies
-the motion the histograms see: at 192x108 a frame's motion is mostly under a pixel.
+(28 sequences took 21 s of CPU on a 2-core AMD EPYC at --max-pairs 1 with four front ends.) Pixels are those
+of frame t of each pair (t, t+1), whose flow file is the dataset's forward flow; the ground-truth front end's flow
+at virtual pixels is the surface's motion. `--gap G` pairs frame t with t+G instead (the estimators only: the
+dataset's flow spans one frame), which multiplies the motion the histograms see: at 192x108 a frame's motion is
+mostly under a pixel.
 """
 
 import argparse

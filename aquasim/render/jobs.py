@@ -70,7 +70,8 @@ def sequence_seeds(seed: int, count: int) -> list[int]:
 
 
 def _with_added_settings(record: dict) -> dict:
-    """A job record (render or dataset build) with render-setting fields added since it was written at their defaults."""
+    """A job record (render or dataset build), with render-setting fields added since it was written at their
+    defaults."""
     if isinstance(record.get("settings"), dict):
         record = {**record, "settings": with_added_fields(record["settings"])}
     config = record.get("config")

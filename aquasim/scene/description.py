@@ -123,8 +123,8 @@ class Environment:
 
 @dataclass(frozen=True)
 class ImageNoise:
-    """What the camera does to the rendered image: auto exposure, exposure and white balance, photon shot noise, read and row
-    noise (in electrons, for a sensor whose full well is full_well_e), Gaussian and uniform noise (in 8-bit
+    """What the camera does to the rendered image: auto exposure, exposure and white balance, photon shot noise,
+    read and row noise (in electrons, for a sensor whose full well is full_well_e), Gaussian and uniform noise (in 8-bit
     levels) and a JPEG round trip. The defaults change nothing."""
 
     gaussian_sigma: float = 0.0

@@ -543,7 +543,8 @@ def _above_viewpoint(draw, water: Water) -> tuple[float, float]:
     """Height and pitch (deg) of a rig above the water, as drawn and then kept physical: clear of the crests
     (significant wave height plus heave), and low and steep enough that the optical axis meets the water inside
     the simulated patch (at the rig's mean attitude; its sway of a few degrees may carry it further, as it
-    always has in the shipped scenes, which these rules leave as they were). Values that had to move are written to scene.json as used."""
+    always has in the shipped scenes, which these rules leave as they were). Values that had to move are written to
+    scene.json as used."""
     height, pitch = draw("rig", "above_height_m", 1.0), draw("rig", "above_pitch_deg", 10.0)
     reach = 0.45 * water.size_m
     lowest = water.waves.height_m + VesselParams.heave_amplitude_m + CLEARANCE_M

@@ -41,11 +41,11 @@ def loader_workers(workers: int) -> dict:
 class Augmentation:
     """Photometric jitter, noise and blur of the image channels, and a horizontal flip of every map together.
 
-    Flow, LME and EGC are computed once from the clean frames (they are cached), so the jitter
-    touches only the network's image input (gain, bias and gamma alike on every colour channel). A flip is applied to gray, LME, mask and EGC alike: the
-    LME of a mirrored flow is the mirrored LME (magnitudes are kept and the 8 angle sectors map onto
-    each other), and an EGC value stays with its keypoint. Nothing is flipped vertically or swapped
-    between cameras, which would break the water-sky layout and the stereo geometry.
+    Flow, LME and EGC are computed once from the clean frames (they are cached), so the jitter touches only the
+    network's image input (gain, bias and gamma alike on every colour channel). A flip is applied to gray, LME, mask
+    and EGC alike: the LME of a mirrored flow is the mirrored LME (magnitudes are kept and the 8 angle sectors map
+    onto each other), and an EGC value stays with its keypoint. Nothing is flipped vertically or swapped between
+    cameras, which would break the water-sky layout and the stereo geometry.
     """
 
     gain: tuple[float, float] = (0.8, 1.2)
