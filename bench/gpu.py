@@ -74,12 +74,6 @@ def cycles_section(settings: dict, deadline: float) -> None:
     """
     width, height = settings["resolution"]
     section(f"Cycles, preset {settings['preset']} at {width}x{height}: seconds per stereo pair")
-    help_text = subprocess.run(
-        [sys.executable, "-m", "aquasim.cli", "render", "--help"], capture_output=True, text=True
-    ).stdout
-    if "--device" not in help_text:
-        print("skipped: this aquasim render has no --device option yet (issue 9, aquasim part)")
-        return
     resolution = f"{width}x{height}"
     with tempfile.TemporaryDirectory(prefix="gpu_bench_") as scratch:
         for device in ("gpu", "cpu"):

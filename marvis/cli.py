@@ -138,7 +138,7 @@ def _add_train_flow(commands) -> None:
     _add_device(train_flow)
     train_flow.add_argument("--threads", type=int, help="torch threads (default: one per core)")
     train_flow.add_argument("--seed", type=int, help="default 0")
-    train_flow.add_argument("--stop-at", type=int, help="end this session after that step; --resume goes on")
+    train_flow.add_argument("--stop-at", type=int, help="stop after that step (validated, saved); --resume goes on")
     train_flow.add_argument(
         "--out", help="run directory: last.pt, best.pt, raft_small.pt, metrics.csv, curves.png (runs/raft_small)"
     )

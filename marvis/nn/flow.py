@@ -203,7 +203,7 @@ class PCAFlow:
 class RAFTSmallFlow:
     """torchvision's RAFT-small (the paper's flow network), with weights from a file.
 
-    No pretrained weights can be downloaded here, so without `weights` the network is untrained
+    The project downloads nothing at run time, so without `weights` the network is untrained
     and its flow is meaningless until it is trained (e.g. on AquaSim's ground-truth flow through
     `network`, a plain torch module); a warning says so.
     """

@@ -1,6 +1,6 @@
 """Training RAFT-small on AquaSim's exact forward flow: `marvis train-flow`, one function of a FlowTrainConfig.
 
-No pretrained RAFT weights can be downloaded here, so the network starts from scratch, trained as
+The project downloads no pretrained RAFT weights, so the network starts from scratch, trained as
 RAFT is: by steps rather than epochs, AdamW under a one-cycle schedule, gradients clipped to norm 1,
 and the sequence loss over every iterative update (later updates weighted more, by gamma^(N - i)).
 Pairs are (frame t, frame t + 1) of one camera with the dataset's flow of frame t (forward, t -> t+1)
@@ -19,7 +19,7 @@ Every `val_every` steps a row goes to metrics.csv, curves.png is redrawn and las
 scheduler, step and RNG state) is written, each atomically; best.pt and raft_small.pt follow when val EPE
 on real pixels improves. A run is reproducible: step s draws its batch order and crops from generators
 seeded with (seed, s), so a resumed run takes the same batches as an uninterrupted one, and `stop_at`
-can cut a long run into sessions (a machine lent for minutes at a time). Training is in
+can cut a long run into parts (on a machine lent for minutes at a time). Training is in
 float32 on every device (RAFT's correlation lookups are sensitive to reduced precision).
 """
 
@@ -76,7 +76,7 @@ class FlowTrainConfig:
     max_flow: float = 400.0  # pixels whose true flow is longer than this carry no loss (as RAFT does)
     augment: bool = True  # photometric jitter and horizontal flips
     val_every: int = 500  # steps between validations (and metrics rows and last.pt)
-    stop_at: int | None = None  # end this session after that step (validated and saved); --resume goes on
+    stop_at: int | None = None  # stop after that step (validated and saved); --resume goes on
     device: str = "cpu"  # cpu, cuda, or auto
     threads: int | None = None  # torch threads; None: torch's default (one per core)
     seed: int = 0
