@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
 from pathlib import Path
+
+from aquasim.cli import main
 
 #: Three harbor sequences (above, below, above) of two 32x18 frames with one sample: one per split.
 TINY_CONFIG = """\
@@ -36,6 +40,20 @@ def aquasim(*args, check: bool = True, timeout: float = 600) -> subprocess.Compl
     if check and result.returncode != 0:
         raise AssertionError(f"aquasim {' '.join(map(str, args))} failed ({result.returncode}):\n{result.stderr}")
     return result
+
+
+def aquasim_here(*args) -> subprocess.CompletedProcess:
+    """`aquasim ARGS` through the same main() inside this process, for a verb's further refusals once one of them
+    has run in a process of its own: a fresh interpreter's imports cost seconds per refusal. An exception main()
+    lets through is raised here, where a process would print its traceback."""
+    argv = [str(a) for a in args]
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse's usage errors
+            code = exc.code
+    return subprocess.CompletedProcess(["aquasim", *argv], code, stdout.getvalue(), stderr.getvalue())
 
 
 def dataset_files(root: Path) -> dict[str, bytes]:

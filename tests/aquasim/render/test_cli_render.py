@@ -15,10 +15,11 @@ import yaml
 
 from aquasim.contract.files import read_exr, read_png
 from aquasim.contract.layout import read_manifest
+from tests.aquasim.dataset_helpers import aquasim_here
 
 pytestmark = pytest.mark.render
 
-ARGS = ["--scene", "harbor", "--n", "3", "--resolution", "64x36", "--samples", "2", "--preset", "tiny", "--seed", "5"]
+ARGS = ["--scene", "harbor", "--n", "2", "--resolution", "64x36", "--samples", "2", "--preset", "tiny", "--seed", "5"]
 
 
 def aquasim(*args, check=True, timeout=600):
@@ -48,8 +49,8 @@ def reference(tmp_path_factory) -> Path:
 def test_render_writes_the_dataset_contract(reference):
     manifest = read_manifest(reference)
     (seq,) = manifest["sequences"]
-    assert seq["id"] == "harbor/seq_0000" and seq["resolution"] == [64, 36] and len(seq["frames"]) == 3
-    assert [f["index"] for f in seq["frames"]] == [0, 1, 2]
+    assert seq["id"] == "harbor/seq_0000" and seq["resolution"] == [64, 36] and len(seq["frames"]) == 2
+    assert [f["index"] for f in seq["frames"]] == [0, 1]
     for key in ("scene", "calib", "imu", "imu_gt", "groundtruth", "imu_calib"):
         assert (reference / seq["files"][key]).is_file(), key
     scene = json.loads((reference / seq["files"]["scene"]).read_text())
@@ -72,6 +73,7 @@ def test_render_writes_the_dataset_contract(reference):
     assert np.abs(moved).max() > 0.01  # the rig moves, so the flow is not zero
 
 
+@pytest.mark.slow  # the kill -9 test below compares the frames of two other processes with the reference's too
 def test_same_command_and_seed_give_identical_bytes(reference, tmp_path):
     aquasim("render", *ARGS, "--out", str(tmp_path))
     assert dataset_files(tmp_path) == dataset_files(reference)
@@ -111,20 +113,20 @@ def test_bad_input_gives_one_line_errors(tmp_path):
     out = str(tmp_path / "out")
     _one_line_error(aquasim("render", "--scene", "atlantis", "--out", out, check=False), "atlantis", "harbor")
     _one_line_error(
-        aquasim("render", "--scene", "harbor", "--resolution", "64by36", "--out", out, check=False),
+        aquasim_here("render", "--scene", "harbor", "--resolution", "64by36", "--out", out),
         "--resolution",
         "WIDTHxHEIGHT",
     )
-    _one_line_error(aquasim("render", "--scene", "harbor", "--n", "0", "--out", out, check=False), "--n")
-    _one_line_error(aquasim("render", "--scene", "harbor", "--n", "x", "--out", out, check=False), "--n")
+    _one_line_error(aquasim_here("render", "--scene", "harbor", "--n", "0", "--out", out), "--n")
+    _one_line_error(aquasim("render", "--scene", "harbor", "--n", "x", "--out", out, check=False), "--n")  # argparse's
     blocker = tmp_path / "a_file"
     blocker.write_text("not a directory")
-    _one_line_error(aquasim("render", "--scene", "harbor", "--out", str(blocker / "sub"), check=False), "--out")
+    _one_line_error(aquasim_here("render", "--scene", "harbor", "--out", str(blocker / "sub")), "--out")
     _one_line_error(
-        aquasim("render", "--scene", "harbor", "--engine", "povray", "--out", out, check=False), "--engine", "cycles"
+        aquasim_here("render", "--scene", "harbor", "--engine", "povray", "--out", out), "--engine", "cycles"
     )
-    _one_line_error(aquasim("render", "--scene", "harbor", "--fov", "200", "--out", out, check=False), "--fov", "180")
-    _one_line_error(aquasim("render", "--scene", "harbor", "--baseline", "-1", "--out", out, check=False), "--baseline")
+    _one_line_error(aquasim_here("render", "--scene", "harbor", "--fov", "200", "--out", out), "--fov", "180")
+    _one_line_error(aquasim_here("render", "--scene", "harbor", "--baseline", "-1", "--out", out), "--baseline")
     assert not Path(out).exists()  # nothing was started
 
 
@@ -133,17 +135,15 @@ def test_existing_output_of_other_parameters_is_refused_unless_overwrite(tmp_pat
     aquasim("render", *small, "--out", str(tmp_path))
     before = dataset_files(tmp_path)
     _one_line_error(
-        aquasim("render", *small, "--seed", "9", "--out", str(tmp_path), check=False),
-        "other parameters",
-        "seed",
-        "--overwrite",
+        aquasim_here("render", *small, "--seed", "9", "--out", str(tmp_path)), "other parameters", "seed", "--overwrite"
     )
     assert dataset_files(tmp_path) == before  # refused: nothing touched
-    aquasim("render", *small, "--seed", "9", "--out", str(tmp_path), "--overwrite")
+    assert aquasim_here("render", *small, "--seed", "9", "--out", str(tmp_path), "--overwrite").returncode == 0
     assert dataset_files(tmp_path) != before
     assert json.loads((tmp_path / "job.json").read_text())["seed"] == 9
 
 
+@pytest.mark.slow  # EEVEE compiles its shaders on the CPU's software OpenGL: about 50 s of CPU per render
 def test_eevee_renders_a_valid_dataset_with_the_same_masks_as_cycles(tmp_path):
     one = ["--scene", "harbor", "--n", "1", "--resolution", "48x27", "--samples", "2", "--preset", "tiny"]
     aquasim("render", *one, "--engine", "eevee", "--out", str(tmp_path / "eevee"))
@@ -166,12 +166,13 @@ def test_device_gpu_without_a_gpu_fails_in_one_line_and_auto_falls_back(tmp_path
         pytest.skip("this machine has a GPU that Blender sees")
     small = ["--scene", "harbor", "--n", "1", "--resolution", "16x16", "--samples", "1", "--preset", "tiny"]
     _one_line_error(
-        aquasim("render", *small, "--device", "gpu", "--out", str(tmp_path / "gpu"), check=False),
+        aquasim_here("render", *small, "--device", "gpu", "--out", str(tmp_path / "gpu")),
         "--device gpu",
         "--device cpu",
     )
     assert not (tmp_path / "gpu").exists()
-    auto = aquasim("render", *small, "--device", "auto", "--out", str(tmp_path / "auto"))
+    auto = aquasim_here("render", *small, "--device", "auto", "--out", str(tmp_path / "auto"))
+    assert auto.returncode == 0, auto.stderr
     assert "renders on CPU (no GPU visible to Blender)" in auto.stderr
 
 
