@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -9,7 +10,7 @@ import pytest
 from aquasim.render.jobs import render_sequence
 from aquasim.render.settings import RenderSettings
 from aquasim.scene.description import SceneDescription
-from tests.aquasim.dataset_helpers import aquasim, write_tiny_config
+from tests.aquasim.dataset_helpers import HARBOR, aquasim, write_tiny_config
 from tests.aquasim.helpers import FAST
 
 
@@ -39,3 +40,12 @@ def tiny_dataset(tmp_path_factory):
     config = write_tiny_config(tmp_path_factory.mktemp("configs"))
     root = tmp_path_factory.mktemp("tiny_dataset") / "out"
     return config, root, aquasim("dataset", "build", "--config", config, "--out", root)
+
+
+@pytest.fixture(scope="session")
+def harbor_render(tmp_path_factory):
+    """(root, manifest entry) of one `aquasim render` of HARBOR with virtual_labels, shared read-only by the tests of
+    show, preview, export euroc, rosbag and blend."""
+    root = tmp_path_factory.mktemp("harbor_render") / "data"
+    aquasim("render", *HARBOR, "--virtual-labels", "--out", root)
+    return root, json.loads((root / "manifest.json").read_text())["sequences"][0]

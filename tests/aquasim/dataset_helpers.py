@@ -27,6 +27,11 @@ samples = 1
 """
 
 
+#: One harbor sequence of 3 frames at 32x18, one sample: the `aquasim render` and `aquasim export blend` options of
+#: the sequence that the tests of the verbs reading a rendered sequence share (conftest.py's harbor_render).
+HARBOR = ["--scene", "harbor", "--n", "3", "--preset", "tiny", "--resolution", "32x18", "--samples", "1", "--seed", "5"]
+
+
 def write_tiny_config(directory: Path, seed: int = 3) -> Path:
     path = Path(directory) / f"tiny_seed{seed}.toml"
     path.write_text(TINY_CONFIG.format(seed=seed))

@@ -15,7 +15,7 @@ import yaml
 from aquasim.contract.files import read_png
 from aquasim.dataset.preview import overview_indices
 from aquasim.dataset.validate import validate_dataset
-from tests.aquasim.dataset_helpers import TINY_CONFIG, aquasim
+from tests.aquasim.dataset_helpers import TINY_CONFIG, aquasim, aquasim_here
 
 pytestmark = pytest.mark.render
 
@@ -23,32 +23,12 @@ ROOT = Path(__file__).resolve().parents[2]
 FRAMES = 3
 
 
-@pytest.fixture(scope="module")
-def rendered(tmp_path_factory):
+@pytest.fixture
+def rendered(harbor_render):
     """One harbor sequence of 3 frames at 32x18, one sample, with virtual_labels, rendered through the CLI."""
-    root = tmp_path_factory.mktemp("cli_verbs") / "data"
-    aquasim(
-        "render",
-        "--scene",
-        "harbor",
-        "--n",
-        FRAMES,
-        "--sequences",
-        1,
-        "--preset",
-        "tiny",
-        "--resolution",
-        "32x18",
-        "--samples",
-        1,
-        "--seed",
-        5,
-        "--virtual-labels",
-        "--out",
-        root,
-    )
-    manifest = json.loads((root / "manifest.json").read_text())
-    return root, manifest["sequences"][0]
+    root, sequence = harbor_render
+    assert len(sequence["frames"]) == FRAMES
+    return root, sequence
 
 
 def test_scenes_lists_every_scene_file_with_its_description():
@@ -72,7 +52,7 @@ def test_show_prints_the_parameters_the_render_drew_for_that_seed(rendered):
     assert [(o["id"], o["category"], o["medium"]) for o in shown["objects"]] == [
         (o["id"], o["category"], o["medium"]) for o in scene["objects"]
     ]
-    other = json.loads(aquasim("show", "--scene", "harbor", "--seed", scene["seed"] + 1).stdout)
+    other = json.loads(aquasim_here("show", "--scene", "harbor", "--seed", scene["seed"] + 1).stdout)
     assert other["parameters"]["water"] != drawn["water"]
 
 
@@ -170,6 +150,7 @@ def test_virtual_labels_through_the_cli(rendered):
 def test_virtual_labels_through_a_dataset_config(tmp_path):
     with_labels = tmp_path / "with.toml"
     config = TINY_CONFIG.format(seed=3).replace("sequences_per_scene = 3", "sequences_per_scene = 1")
+    config = config.replace("frames_per_sequence = 2", "frames_per_sequence = 1")
     with_labels.write_text(config.replace("samples = 1\n", "samples = 1\nvirtual_labels = true\n"))
     root = tmp_path / "data"
     aquasim("dataset", "build", "--config", with_labels, "--out", root)

@@ -16,25 +16,12 @@ from aquasim.contract.files import read_png
 from aquasim.render.image_noise import recorded_image
 from aquasim.scene.description import ImageNoise
 from aquasim.sensors.streams import read_groundtruth_csv
-from tests.aquasim.dataset_helpers import aquasim, one_line_error
+from tests.aquasim.dataset_helpers import HARBOR, aquasim, aquasim_here, one_line_error
 
 pytestmark = pytest.mark.render
 
-N = 3
-ARGS = [
-    "--scene",
-    "harbor",
-    "--n",
-    str(N),
-    "--resolution",
-    "64x36",
-    "--samples",
-    "2",
-    "--preset",
-    "tiny",
-    "--seed",
-    "3",
-]
+N = int(HARBOR[HARBOR.index("--n") + 1])
+ARGS = HARBOR  # the options of the shared render (conftest.py's harbor_render): the file must draw that sequence
 #: OpenCV camera axes (x right, y down, z forward) to Blender's (x right, y up, looking down -z).
 OPENCV_TO_BLENDER = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -69,10 +56,10 @@ REOPEN = textwrap.dedent("""
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory):
+def exported(harbor_render, tmp_path_factory):
     """(dataset sequence dir, report of the reopened file, folder of its renders of frame 1)."""
+    dataset, sequence = harbor_render
     root = tmp_path_factory.mktemp("export_blend")
-    aquasim("render", *ARGS, "--out", str(root / "dataset"))
     aquasim("export", "blend", *ARGS, "--out", str(root / "harbor.blend"))
     subprocess.run(
         [sys.executable, "-c", REOPEN, str(root / "harbor.blend"), str(root), "1"],
@@ -80,7 +67,7 @@ def exported(tmp_path_factory):
         capture_output=True,
         timeout=600,
     )
-    return root / "dataset" / "harbor" / "seq_0000", json.loads((root / "report.json").read_text()), root
+    return dataset / sequence["id"], json.loads((root / "report.json").read_text()), root
 
 
 def _quaternion_matrix(w, x, y, z) -> np.ndarray:
@@ -97,7 +84,7 @@ def test_frame_range_settings_and_objects_match_the_render(exported):
     seq, report, _ = exported
     scene = json.loads((seq / "scene.json").read_text())
     assert report["frame_range"] == [1, N]  # dataset frame i is Blender frame i + 1
-    assert report["active_camera"] == "cam0" and report["resolution"] == [64, 36] and report["samples"] == 2
+    assert report["active_camera"] == "cam0" and report["resolution"] == [32, 18] and report["samples"] == 1
     assert report["views"] == ["cam0", "cam1"]  # one render gives both cameras, as aquasim renders them
     assert report["fps"] == scene["fps"]
     assert all(p.startswith("//") and ".." not in p for p in report["paths"]), report["paths"]  # opens anywhere
@@ -167,7 +154,7 @@ def test_bad_input_is_one_line_and_exit_2(exported, tmp_path):
         "does not exist": ["--out", str(tmp_path / "missing" / "harbor.blend")],
     }
     for message, out in cases.items():
-        one_line_error(aquasim("export", "blend", *ARGS, *out, check=False), message)
+        one_line_error(aquasim_here("export", "blend", *ARGS, *out), message)
     one_line_error(
         aquasim("export", "blend", "--scene", "atlantis", "--out", tmp_path / "a.blend", check=False), "atlantis"
     )
@@ -177,6 +164,6 @@ def test_bad_input_is_one_line_and_exit_2(exported, tmp_path):
 def test_overwrite_replaces_the_file(exported, tmp_path):
     out = tmp_path / "again.blend"
     out.write_bytes(b"old")
-    aquasim("export", "blend", *ARGS, "--n", "1", "--out", str(out), "--overwrite")
+    assert aquasim_here("export", "blend", *ARGS, "--n", "1", "--out", str(out), "--overwrite").returncode == 0
     assert out.read_bytes()[:7] == b"BLENDER" or out.read_bytes()[:4] == b"\x28\xb5\x2f\xfd"  # plain or zstd
     assert [p.name for p in tmp_path.iterdir()] == ["again.blend"]

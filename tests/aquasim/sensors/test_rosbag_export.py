@@ -9,8 +9,7 @@ import yaml
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from aquasim.contract.layout import read_manifest
-from tests.aquasim.dataset_helpers import aquasim, one_line_error
+from tests.aquasim.dataset_helpers import aquasim, aquasim_here, one_line_error
 
 pytestmark = pytest.mark.render
 
@@ -26,35 +25,27 @@ TOPICS = {
 
 
 @pytest.fixture(scope="module")
-def bag(tmp_path_factory):
+def bag_path(harbor_render, tmp_path_factory):
+    """The bag, with the mask, of the shared tiny render."""
+    root, seq = harbor_render
+    path = tmp_path_factory.mktemp("rosbag") / "bag"
+    aquasim("export", "rosbag", str(root / seq["id"]), str(path), "--mask")
+    return path
+
+
+@pytest.fixture(scope="module")
+def bag(harbor_render, bag_path):
     """(dataset root, its manifest's sequence, {topic: [(bag time, message)]}) of a bag of a tiny render."""
-    root = tmp_path_factory.mktemp("rosbag")
-    aquasim(
-        "render",
-        "--scene",
-        "harbor",
-        "--n",
-        "3",
-        "--resolution",
-        "64x36",
-        "--samples",
-        "1",
-        "--preset",
-        "tiny",
-        "--out",
-        str(root / "dataset"),
-    )
-    aquasim("export", "rosbag", str(root / "dataset" / "harbor" / "seq_0000"), str(root / "bag"), "--mask")
+    root, seq = harbor_render
     typestore = get_typestore(Stores.ROS2_JAZZY)
     messages = {}
-    with Reader(root / "bag") as reader:
+    with Reader(bag_path) as reader:
         assert {c.topic: c.msgtype for c in reader.connections} == TOPICS
         for connection, stamp, raw in reader.messages():
             messages.setdefault(connection.topic, []).append(
                 (stamp, typestore.deserialize_cdr(raw, connection.msgtype))
             )
-    (seq,) = read_manifest(root / "dataset")["sequences"]
-    return root / "dataset", seq, messages
+    return root, seq, messages
 
 
 def _stamp_ns(message) -> int:
@@ -144,19 +135,22 @@ def test_camera_info_P_reproduces_the_manifests_K_and_baseline(bag):
             assert P[0, 3] == pytest.approx(0.0 if cam == "cam0" else -K[0, 0] * baseline, rel=1e-12, abs=1e-12)
 
 
-def test_bad_input_is_one_line_and_exit_2(bag, tmp_path):
+def test_bad_input_is_one_line_and_exit_2(bag, bag_path, tmp_path):
     root, seq, _ = bag
     sequence = str(root / seq["id"])
     (tmp_path / "taken").mkdir()
     (tmp_path / "taken" / "notes.txt").write_text("mine")
     cases = {
         "no such directory": [str(root / "harbor" / "seq_0099"), str(tmp_path / "b1")],
-        "exists; pass --overwrite": [sequence, str(root.parent / "bag")],
+        "exists; pass --overwrite": [sequence, str(bag_path)],
         "is not a ROS 2 bag": [sequence, str(tmp_path / "taken"), "--overwrite"],
         "does not exist": [sequence, str(tmp_path / "missing" / "bag")],
     }
-    for message, args in cases.items():
-        one_line_error(aquasim("export", "rosbag", *args, check=False), message)
+    for i, (message, args) in enumerate(cases.items()):  # the first in a process of its own
+        one_line_error(
+            aquasim("export", "rosbag", *args, check=False) if i == 0 else aquasim_here("export", "rosbag", *args),
+            message,
+        )
     assert (tmp_path / "taken" / "notes.txt").read_text() == "mine"
 
 
@@ -164,7 +158,7 @@ def test_overwrite_replaces_a_bag_and_leaves_no_temporary_files(bag, tmp_path):
     root, seq, _ = bag
     sequence = str(root / seq["id"])
     aquasim("export", "rosbag", sequence, str(tmp_path / "bag"))
-    aquasim("export", "rosbag", sequence, str(tmp_path / "bag"), "--overwrite", "--mask")
+    assert aquasim_here("export", "rosbag", sequence, str(tmp_path / "bag"), "--overwrite", "--mask").returncode == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]
     assert sorted(p.name for p in (tmp_path / "bag").iterdir()) == ["bag.mcap", "metadata.yaml"]
     with Reader(tmp_path / "bag") as reader:
