@@ -6,33 +6,35 @@ ONNX Runtime, OpenVINO) times the same synthetic frames in this one run, each li
 to the eager float32 pipeline. The paper reports 8.06 FPS on one i9 core and 43.48 FPS on an
 RTX 4070, with 1.56M parameters (2.56M with RAFT-S). An untrained network times the same as a
 trained one; for a checkpoint use `marvis bench --checkpoint C`. "max |p - p_eager|" is each
-runtime's largest probability difference from eager float32 on the first frame pair. The timing code is marvis/deploy/bench.py.
-Then OpenVINO's default precision, float32 and INT8 (marvis/deploy/quantize.py, calibrated on the pairs of a
-second synthetic sequence and cached under --int8-cache) take turns on the same frames, each line with
-its network time's ratio to float32's.
+runtime's largest probability difference from eager float32 on the first frame pair. The timing code is
+marvis/deploy/bench.py. OpenVINO INT8 (marvis/deploy/quantize.py) is calibrated on 8 pairs of a second synthetic
+sequence and cached under --int8-cache; a line says what `--runtime auto` chooses on this CPU and why, and the
+header names the CPU's bfloat16 and INT8 units. --predict adds the shipped model's rows as `marvis bench` gives
+them and `marvis predict` without flags on a 960x540 video, with its FPS's ratio to the fastest row.
 """
 
 import argparse
-import importlib.util
-import itertools
 import statistics
+import tempfile
 import time
 import warnings
+from pathlib import Path
 
+import cv2
 import torch
 from torchvision.models.optical_flow import raft_small
 
-from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
+from marvis.data.features import FeatureSettings
 from marvis.data.synthetic import synthetic_sequence
-from marvis.deploy.bench import bench, format_times, medians, stage_samples
-from marvis.deploy.export import onnx_bytes
-from marvis.deploy.runtimes import OpenVinoRuntime, installed_runtimes
+from marvis.deploy.bench import bench
+from marvis.deploy.predict import predict
 from marvis.nn.flow import FarnebackFlow, RAFTSmallFlow
 from marvis.nn.model import Marvis, MarvisConfig, count_parameters
+from marvis.training.checkpoint import checkpoint_or_shipped, load_model
+from marvis.training.evaluate import network_settings
 
 HEIGHT, WIDTH = 540, 960
 PAPER_FPS_CPU, PAPER_FPS_GPU = 8.06, 43.48
-CALIBRATION_FRAMES = 9  # 8 pairs of a second synthetic sequence: INT8 speed does not depend on its ranges
 
 
 def time_flow_only(name: str, front_end, frames) -> None:
@@ -44,30 +46,37 @@ def time_flow_only(name: str, front_end, frames) -> None:
     print(f"flow front end {name:<20} {1000 * statistics.median(samples):7.1f} ms per 960x540 pair")
 
 
-def openvino_precisions(network, settings: FeatureSettings, frames: int, int8_cache: str) -> list[str]:
-    """Lines for OpenVINO default, float32 and INT8, taking turns frame pair by frame pair."""
-    extractor = FeatureExtractor(settings)
-    calibration = [
-        network_input(gray_curr, extractor.lme_of(gray_prev, gray_curr))[None]
-        for gray_prev, gray_curr in itertools.pairwise(synthetic_sequence(CALIBRATION_FRAMES, WIDTH, HEIGHT, seed=1))
-    ]
-    model = onnx_bytes(network, settings.in_channels)
-    variants = [OpenVinoRuntime(model), OpenVinoRuntime(model, precision="f32")]
-    variants.append(OpenVinoRuntime(model, precision="int8", calibration=calibration, cache_dir=int8_cache))
-    flow, lme, sequence = settings.make_flow_front_end(), settings.make_lme(), synthetic_sequence(frames, WIDTH, HEIGHT)
-    for runtime in variants:  # the first call compiles
-        stage_samples(flow, lme, runtime, sequence[:2])
-    samples = [{} for _ in variants]
-    for first in range(frames - 1):
-        for runtime, collected in zip(variants, samples, strict=True):
-            for name, values in stage_samples(flow, lme, runtime, sequence[first : first + 2]).items():
-                collected.setdefault(name, []).extend(values)
-    times = [medians(collected) for collected in samples]
-    lines = ["OpenVINO precisions, taking turns on the same frames:"]
-    for runtime, measured in zip(variants, times, strict=True):
-        ratio = times[1]["network"] / measured["network"]
-        lines.append(f"{format_times(f'openvino, {runtime.precision}', measured)}  network x{ratio:4.2f} float32's")
+def shipped_model_and_predict(frames: int, video_frames: int, int8_cache: str) -> list[str]:
+    """The shipped model as `marvis bench` times it (960x540 frames, the network at its training size), then
+    `marvis predict` without flags (--runtime auto) on a 960x540 video of the same synthetic scene, twice: before and
+    after the rows, so a change of the machine's load shows. predict's FPS counts what the rows do not: decoding
+    the video, writing each mask as PNG."""
+    checkpoint = checkpoint_or_shipped(None)
+    model, settings, payload = load_model(checkpoint)
+    settings = network_settings(checkpoint, settings, payload)
+    lines = [f"The shipped model ({checkpoint.name}) as `marvis bench` and `marvis predict` run it:"]
+    with tempfile.TemporaryDirectory() as folder:
+        video = Path(folder) / "synthetic.mp4"
+        writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30, (WIDTH, HEIGHT))
+        for gray in synthetic_sequence(video_frames, WIDTH, HEIGHT):
+            writer.write(cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR))
+        writer.release()
+        runs = [predict(None, video, Path(folder) / "first", runtime="auto", progress=False, log=lines.append)]
+        rows = bench(model, settings, WIDTH, HEIGHT, frames, threads=1, compile_network=False, int8_cache=int8_cache)
+        runs.append(predict(None, video, Path(folder) / "second", runtime="auto", progress=False))
+    lines += rows
+    fastest = fps_of(rows[-1])
+    for when, run in zip(("before", "after"), runs, strict=True):
+        lines.append(
+            f"marvis predict, no flags ({run.runtime}), {run.frames} frames of a 960x540 video, {when} the rows: "
+            f"{run.cpu_fps:.2f} FPS in CPU time ({run.cpu_fps / fastest:.2f}x the fastest row), {run.fps:.2f} wall"
+        )
     return lines
+
+
+def fps_of(line: str) -> float:
+    """The FPS that a `fastest here: LABEL, N FPS` line names."""
+    return float(line.rsplit(", ", 1)[1].split()[0])
 
 
 def main() -> None:
@@ -76,6 +85,8 @@ def main() -> None:
     parser.add_argument("--no-compile", action="store_true", help="skip the torch.compile variants")
     parser.add_argument("--flow-front-ends", action="store_true", help="also time Farneback and RAFT-small")
     parser.add_argument("--int8-cache", default="runs/int8_cache", help="where the INT8 network is kept")
+    parser.add_argument("--predict", action="store_true", help="also the shipped model and `marvis predict` on a video")
+    parser.add_argument("--video-frames", type=int, default=200, help="frames of the video predicted (default 200)")
     args = parser.parse_args()
 
     torch.manual_seed(0)
@@ -90,13 +101,15 @@ def main() -> None:
         f"paper: {PAPER_FPS_CPU} FPS on one i9 core, {PAPER_FPS_GPU} FPS on an RTX 4070"
     )
     settings = FeatureSettings()
-    for line in bench(network, settings, WIDTH, HEIGHT, args.frames, threads=1, compile_network=not args.no_compile):
+    rows = bench(
+        network, settings, WIDTH, HEIGHT, args.frames, threads=1, compile_network=not args.no_compile,
+        int8_cache=args.int8_cache,
+    )  # fmt: skip
+    for line in rows:
         print(line, flush=True)
-    if "openvino" in installed_runtimes() and importlib.util.find_spec("nncf") is not None:
-        for line in openvino_precisions(network, settings, args.frames, args.int8_cache):
+    if args.predict:
+        for line in shipped_model_and_predict(args.frames, args.video_frames, args.int8_cache):
             print(line, flush=True)
-    else:
-        print("OpenVINO INT8 not timed: it needs the openvino and nncf packages")
     if args.flow_front_ends:
         frames = synthetic_sequence(3, WIDTH, HEIGHT)
         time_flow_only("Farneback", FarnebackFlow(), frames)

@@ -204,11 +204,14 @@ def _add_predict(commands) -> None:
     predict.add_argument(
         "--resolution", help="WIDTHxHEIGHT the network runs at, masks at the frames' size (default: its training size)"
     )
-    predict.add_argument("--runtime", choices=RUNTIMES, default="torch", help="network runtime (default torch)")
+    predict.add_argument(
+        "--runtime", choices=("auto", *RUNTIMES), default="auto",
+        help="network runtime (default auto: the fastest this CPU runs natively, printed with why)",
+    )  # fmt: skip
     predict.add_argument("--threads", type=_positive, default=1, help="torch, OpenCV and runtime threads (default 1)")
     predict.add_argument(
         "--precision", choices=OPENVINO_PRECISIONS, default="default",
-        help="OpenVINO's precision (default the CPU plugin's: bfloat16 on AMX CPUs); int8 is calibrated by NNCF",
+        help="OpenVINO's (default: auto's, or the plugin's); int8 is calibrated by NNCF; bf16 needs AMX or AVX512-BF16",
     )  # fmt: skip
     predict.add_argument(
         "--calibration-data", action="append", default=[],
@@ -227,8 +230,9 @@ def _add_bench(commands) -> None:
     bench.add_argument("--threads", type=int, default=1, help="torch, OpenCV and runtime threads (default 1)")
     bench.add_argument("--frames", type=int, default=21, help="frames timed (pairs = frames - 1; default 21)")
     bench.add_argument(
-        "--runtime", action="append", choices=RUNTIMES, help="time this runtime (repeat; default every installed one)"
-    )
+        "--runtime", action="append", choices=("auto", *RUNTIMES),
+        help="time this runtime (repeat; auto: the one predict chooses; default every installed one and auto's)",
+    )  # fmt: skip
     bench.add_argument("--no-compile", action="store_true", help="skip the torch.compile variants")
     _add_device(bench, "cpu")
     bench.add_argument("--batch", type=int, default=1, help="consecutive frame pairs per network call (default 1)")
@@ -454,10 +458,10 @@ def _predict(args) -> int:
     summary = predict(
         args.checkpoint, args.input, args.out, device, args.runtime, args.threads, args.overlay, args.split,
         precision=args.precision, calibration_data=args.calibration_data,
-        resolution=parse_resolution(args.resolution) if args.resolution else None,
+        resolution=parse_resolution(args.resolution) if args.resolution else None, log=print,
     )  # fmt: skip
     scored = "" if summary.iou is None else f"; IoU {summary.iou:.4f} against the dataset's masks"
-    print(f"wrote {summary.frames} masks under {args.out} ({args.runtime}, {summary.fps:.1f} FPS){scored}")
+    print(f"wrote {summary.frames} masks under {args.out} ({summary.runtime}, {summary.fps:.1f} FPS){scored}")
     if args.overlay:
         print(f"wrote {args.overlay}")
     return 0
@@ -477,6 +481,7 @@ def _bench(args) -> int:
     from marvis.deploy.bench import bench
     from marvis.nn.model import count_parameters
     from marvis.training.checkpoint import checkpoint_or_shipped, load_model
+    from marvis.training.evaluate import network_settings
 
     if args.threads < 1 or args.batch < 1 or args.frames < args.batch + 1:
         raise MarvisError(
@@ -484,7 +489,7 @@ def _bench(args) -> int:
             f"got {args.threads}, {args.batch} and {args.frames}"
         )
     device = _chosen_device(args.device)
-    if device.type != "cpu" and set(args.runtime or ()) - {"torch"}:
+    if device.type != "cpu" and set(args.runtime or ()) - {"torch", "auto"}:
         raise MarvisError("--runtime onnxruntime and openvino run on the CPU only; use --device cpu for them")
     width, height = parse_resolution(args.resolution)
     checkpoint = checkpoint_or_shipped(args.checkpoint)
@@ -492,7 +497,7 @@ def _bench(args) -> int:
     print(f"{checkpoint}: {payload['architecture']}, {count_parameters(model):,} parameters")
     for line in bench(
         model,
-        settings,
+        network_settings(checkpoint, settings, payload),  # the size predict runs the network at
         width,
         height,
         args.frames,
@@ -501,6 +506,7 @@ def _bench(args) -> int:
         device=device,
         batch=args.batch,
         runtimes=args.runtime,
+        int8_cache="runs/int8_cache",
     ):
         print(line)
     return 0

@@ -13,6 +13,7 @@ import itertools
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -21,11 +22,14 @@ from torch import nn
 
 from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
 from marvis.data.synthetic import synthetic_sequence
+from marvis.deploy.auto import EMULATED_BF16, RuntimeChoice, choose_runtime, cpu_features, installed_packages
 from marvis.deploy.export import onnx_bytes
+from marvis.deploy.quantize import SYNTHETIC_SOURCE, synthetic_calibration
 from marvis.deploy.runtimes import CPU, OnnxRuntime, OpenVinoRuntime, TorchRuntime, installed_runtimes
 from marvis.nn.lme import LocalMotionEntropy
 
 STAGES = ("flow", "lme", "network", "post")
+BENCH_CALIBRATION = 8  # synthetic pairs that calibrate the INT8 row: its speed does not depend on its ranges
 
 
 def logits_to_mask(logits: torch.Tensor, size: tuple[int, int]) -> np.ndarray:
@@ -146,25 +150,46 @@ def _probe_input(extractor: FeatureExtractor, gray_prev: np.ndarray, gray_curr: 
 
 def runtime_variants(
     network: nn.Module, in_channels: int, runtimes: Sequence[str], compile_network: bool, device: torch.device,
-    threads: int,
-) -> list:  # fmt: skip
-    """The network in each requested runtime: (label, runtime), eager float32 first."""
-    variants = []
+    threads: int, native_bfloat16: bool = True, int8_calibration: Sequence[torch.Tensor] | None = None,
+    int8_cache: str | Path | None = None,
+) -> dict[tuple[str, str], tuple[str, Callable]]:  # fmt: skip
+    """The network in each requested runtime, eager float32 first: (runtime, precision) -> (label, runtime).
+
+    Precisions are make_runtime's, and "compiled" and "compiled bf16" for torch.compile. INT8 comes with
+    `int8_calibration` and `int8_cache`.
+    """
+    variants = {}
     if "torch" in runtimes:
-        variants.append(("torch eager, float32", TorchRuntime(network, device)))
+        variants["torch", "default"] = ("torch eager, float32", TorchRuntime(network, device))
         if compile_network:
-            variants.append(("torch.compile, float32", TorchRuntime(network, device, compiled=True)))
-            variants.append(("torch.compile, bfloat16 autocast", TorchRuntime(network, device, True, torch.bfloat16)))
+            emulated = "" if native_bfloat16 or device.type != "cpu" else " (emulated: no bfloat16 units)"
+            variants["torch", "compiled"] = ("torch.compile, float32", TorchRuntime(network, device, compiled=True))
+            variants["torch", "compiled bf16"] = (
+                f"torch.compile, bfloat16 autocast{emulated}", TorchRuntime(network, device, True, torch.bfloat16),
+            )  # fmt: skip
     if device.type == "cpu" and any(name in runtimes for name in ("onnxruntime", "openvino")):
         model = onnx_bytes(network, in_channels)
         if "onnxruntime" in runtimes:
-            variants.append(("onnxruntime, float32", OnnxRuntime(model, threads)))
+            variants["onnxruntime", "default"] = ("onnxruntime, float32", OnnxRuntime(model, threads))
         if "openvino" in runtimes:
             default = OpenVinoRuntime(model, threads)
-            variants.append((f"openvino, {default.precision} (its default)", default))
+            variants["openvino", "default"] = (f"openvino, {default.precision} (its default)", default)
             if default.precision != "float32":
-                variants.append(("openvino, float32", OpenVinoRuntime(model, threads, "f32")))
+                variants["openvino", "f32"] = ("openvino, float32", OpenVinoRuntime(model, threads, "f32"))
+            if int8_calibration is not None:
+                int8 = OpenVinoRuntime(model, threads, "int8", int8_calibration, int8_cache)
+                variants["openvino", "int8"] = ("openvino, int8", int8)
     return variants
+
+
+def chosen_row(choice: RuntimeChoice, variants: dict[tuple[str, str], tuple[str, Callable]]) -> str | None:
+    """The label of the row that runs what --runtime auto chose; OpenVINO's default row is its own precision's."""
+    key = (choice.runtime, choice.precision)
+    default = variants.get(("openvino", "default"))
+    if key not in variants and choice.runtime == "openvino" and default is not None:
+        if {"float32": "f32", "bfloat16": "bf16"}.get(default[1].precision) == choice.precision:
+            key = ("openvino", "default")
+    return variants[key][0] if key in variants else None
 
 
 def describe_flow(settings: FeatureSettings) -> str:
@@ -187,34 +212,59 @@ def bench(
     device: torch.device = CPU,
     batch: int = 1,
     runtimes: Sequence[str] | None = None,
+    int8_cache: str | Path | None = None,
 ) -> list[str]:
-    """Report lines: one per runtime variant (default: every installed runtime), then the fastest.
+    """Report lines: one per runtime variant (default: every installed runtime), what --runtime auto chooses, and
+    the fastest. "auto" in `runtimes` stands for the runtime auto chooses. With `int8_cache` (and NNCF) OpenVINO
+    INT8 is timed too, calibrated on synthetic frames: its speed does not depend on its ranges.
 
     `settings` are the model's feature settings (for a checkpoint, network_settings gives those predict runs):
     they name the flow front end, the LME, the image channels and the resolution the width x height frames are
     resized to (None: the network runs at width x height, as for bench/marvis_speed.py's untrained network).
     """
+    features, installed = cpu_features(), installed_packages()
+    int8 = int8_cache is not None and "nncf" in installed and device.type == "cpu"
+    choice = choose_runtime(features, installed, SYNTHETIC_SOURCE if int8 else None, device.type)
     runtimes = installed_runtimes() if runtimes is None else list(runtimes)
+    runtimes = list(dict.fromkeys(choice.runtime if name == "auto" else name for name in runtimes))
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
-    sequence = synthetic_sequence(frames, width, height)
     extractor = FeatureExtractor(settings)  # the flow, LME and resize of `marvis predict`
-    lme, flow, resize = extractor.lme, extractor.flow_front_end, extractor.resize
-    image_channels = settings.image_channels
+    lme = extractor.lme
     network_size = "" if settings.resolution is None else f", network at {'x'.join(map(str, settings.resolution))}"
     where = torch.cuda.get_device_name(device) if device.type == "cuda" else "the CPU"
-    clock = "wall" if device.type == "cuda" else "CPU"
-    header = (
+    lines = [
         f"torch {torch.__version__}, OpenCV {cv2.__version__}, {threads} thread(s); flow {describe_flow(settings)}; "
         f"LME windows {settings.lme_windows}"
         f"{f', {lme.bins} bins, magnitude scale {lme.magnitude_scale}' if lme else ' (no flow)'}; "
-        f"{image_channels} image channel(s); network on {where}, batch {batch}; "
+        f"{settings.image_channels} image channel(s); network on {where}, batch {batch}; "
         f"median ms per {width}x{height} frame{network_size} over {frames - 1} pairs; runtimes: {', '.join(runtimes)}"
-    )
-    lines = [header]
-    in_channels = settings.in_channels
+        f"; CPU: {features.name} ({features.units()})"
+    ]
+    calibration = synthetic_calibration(settings, BENCH_CALIBRATION) if int8 and "openvino" in runtimes else None
+    variants = runtime_variants(
+        network, settings.in_channels, runtimes, compile_network, device, threads, features.native_bfloat16,
+        calibration, int8_cache,
+    )  # fmt: skip
+    if not features.native_bfloat16 and ("torch", "compiled bf16") in variants:
+        lines.append(f"warning: bfloat16 autocast is emulated on this CPU: {EMULATED_BF16.split('; ')[1]}")
+    rows, results = _timed_rows(extractor, list(variants.values()), width, height, frames, device, batch)
+    lines += rows
+    chosen = chosen_row(choice, variants)
+    timed = f"; its row: {chosen}, {1000 / results[chosen]:.2f} FPS" if chosen in results else "; not timed here"
+    lines.append(choice.line() + timed)
+    label = min(results, key=results.get)
+    lines.append(f"fastest here: {label}, {1000 / results[label]:.2f} FPS")
+    return lines
+
+
+def _timed_rows(extractor, variants, width, height, frames, device, batch) -> tuple[list[str], dict[str, float]]:
+    """One line per (label, runtime), all timed on the same synthetic frames, and each label's total ms."""
+    lme, flow, resize = extractor.lme, extractor.flow_front_end, extractor.resize
+    image_channels = extractor.settings.image_channels
+    sequence = synthetic_sequence(frames, width, height)
     probe = _probe_input(extractor, sequence[0], sequence[1])
-    variants = runtime_variants(network, in_channels, runtimes, compile_network, device, threads)
+    clock = "wall" if device.type == "cuda" else "CPU"
     warm_ups = {}
     for label, runtime in variants:
         start = time.perf_counter()  # the first batch compiles (torch.compile, OpenVINO) or warms up
@@ -229,7 +279,7 @@ def bench(
             )
             for name, values in batch_samples.items():
                 samples[label].setdefault(name, []).extend(values)
-    results, eager_total, eager_probability = [], None, None
+    lines, totals, eager_total, eager_probability = [], {}, None, None
     for label, runtime in variants:
         times = medians(samples[label])
         probability = torch.sigmoid(runtime(probe))
@@ -241,7 +291,5 @@ def bench(
         lines.append(format_times(label, times, clock, eager_total, difference))
         if warm_ups[label] > 1:
             lines.append(f"  ({label}: first batch, with compilation, took {warm_ups[label]:.0f} s)")
-        results.append((times["total"], label))
-    total, label = min(results)
-    lines.append(f"fastest here: {label}, {1000 / total:.2f} FPS")
-    return lines
+        totals[label] = times["total"]
+    return lines, totals

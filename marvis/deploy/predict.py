@@ -7,9 +7,11 @@ instead (the LME does not depend on the flow's sign: magnitudes are kept and rev
 vector maps the angle sectors onto each other). Frames are resized to the checkpoint's training
 resolution for the network (network_settings and FeatureExtractor.pair_features, as `marvis eval` does)
 and the logits resized back, so any frame size works; masks and a dataset's IoU are at the frames' own
-size. The network runs in the chosen runtime (marvis/deploy/runtimes.py); flow (OpenCV) and LME stay on
-the CPU, as in the feature cache. A dataset's cam0 frames are predicted sequence by sequence and scored
-against its masks.
+size. The network runs in the chosen runtime (marvis/deploy/runtimes.py; "auto", the command line's default,
+takes the fastest this CPU runs natively: marvis/deploy/auto.py); flow (OpenCV) and LME stay on the CPU, as in
+the feature cache. INT8 calibrates on the train split of --calibration-data, else of the checkpoint's own training
+data where it is on disk, else on synthetic frames (marvis/data/synthetic.py). A dataset's cam0 frames are
+predicted sequence by sequence and scored against its masks.
 Without a checkpoint the shipped model (marvis/weights/marvis.pt) is used.
 """
 
@@ -17,7 +19,7 @@ import itertools
 import sys
 import time
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,7 +30,8 @@ import torch.nn.functional as F
 
 from marvis.data.features import FeatureExtractor, network_input
 from marvis.data.manifest import read_manifest
-from marvis.deploy.quantize import dataset_calibration
+from marvis.deploy.auto import RuntimeChoice, choose_runtime, cpu_features, installed_packages
+from marvis.deploy.quantize import SYNTHETIC_SOURCE, dataset_calibration, synthetic_calibration
 from marvis.deploy.runtimes import make_runtime
 from marvis.device import resolve_device
 from marvis.errors import MarvisError
@@ -116,6 +119,22 @@ def frame_sources(source: Path, split: str = "all") -> list[FrameSource]:
     return [FrameSource("", count, fps, _video_frames(source))]
 
 
+def calibration_datasets(payload: dict, calibration_data: Sequence[str | Path]) -> tuple[tuple, tuple[str, ...]]:
+    """The datasets and scenes whose train split calibrates INT8: --calibration-data's, else the checkpoint's own
+    training data and scenes where they are on disk; ((), ()) where neither is (then synthetic frames do)."""
+    trained = payload.get("train_config") or {}
+    data = tuple(calibration_data) or tuple(trained.get("data") or ())
+    on_disk = bool(data) and all((Path(root) / "manifest.json").is_file() for root in data)
+    if calibration_data and not on_disk:
+        raise MarvisError(
+            f"--calibration-data {', '.join(map(str, calibration_data))}: no manifest.json there; "
+            f"give --calibration-data DATASET (a dataset root whose train split calibrates int8)"
+        )
+    if not on_disk:
+        return (), ()
+    return data, () if calibration_data else tuple(trained.get("scenes") or ())
+
+
 class MaskPredictor:
     """Checkpoint (None: the shipped model) -> virtual logits of frame t from BGR frames t-1 and t (any size)."""
 
@@ -136,19 +155,23 @@ class MaskPredictor:
         # A model trained on frames as rendered runs at that size too, not at the camera's: a 7x7 window and the
         # network's receptive field would cover a fifth of the scene on 960x540 frames from a 192x108-trained model.
         self.settings = network_settings(checkpoint, settings, payload, resolution)
+        data, scenes = calibration_datasets(payload, calibration_data)
+        self.choice = None
+        if runtime == "auto" and precision != "default":
+            self.choice = RuntimeChoice("openvino", precision, f"--precision {precision} is OpenVINO's")
+        elif runtime == "auto":
+            source = f"the train split of {', '.join(map(str, data))}" if data else SYNTHETIC_SOURCE
+            self.choice = choose_runtime(cpu_features(), installed_packages(), source, resolve_device(device).type)
+        if self.choice is not None:
+            runtime, precision = self.choice.runtime, self.choice.precision
         calibration = None
-        # Calibrated on the train split (the checkpoint's own data unless told otherwise), and only for OpenVINO:
-        # make_runtime refuses int8 with another runtime before any calibration would be wasted.
+        # Only for OpenVINO: make_runtime refuses int8 with another runtime before any calibration would be wasted.
         if precision == "int8" and runtime == "openvino":
-            trained = payload.get("train_config") or {}
-            data = tuple(calibration_data) or tuple(trained.get("data") or ())
-            if not data or not all((Path(root) / "manifest.json").is_file() for root in data):
-                raise MarvisError(
-                    f"--precision int8 calibrates on a dataset's train split: {list(data) or 'none recorded'} "
-                    f"is not there; give --calibration-data DATASET"
-                )
-            scenes = () if calibration_data else tuple(trained.get("scenes") or ())
-            calibration = dataset_calibration(data, self.settings, feature_cache, "train", scenes)
+            calibration = (
+                dataset_calibration(data, self.settings, feature_cache, "train", scenes)
+                if data
+                else synthetic_calibration(self.settings)
+            )
         self.network = make_runtime(
             runtime,
             model,
@@ -166,6 +189,10 @@ class MaskPredictor:
                 stacklevel=2,
             )
         self.extractor = FeatureExtractor(self.settings)
+        self._resized = (None, None)  # the last frame given and it at the network's resolution
+        if self.settings.resolution is not None:  # OpenVINO compiles its static model now, not in frame 0's time
+            width, height = self.settings.resolution
+            self.network(torch.zeros(1, self.settings.in_channels, height, width))
 
     def network_logits(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> torch.Tensor:
         """1 x 1 x h x w float32 logits at the network's resolution: what `marvis eval` scores."""
@@ -174,11 +201,7 @@ class MaskPredictor:
 
     def logits(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> torch.Tensor:
         """H x W float32 logits (virtual where > 0) at the frames' own size."""
-        height, width = bgr_curr.shape[:2]
-        logits = self.network_logits(bgr_prev, bgr_curr)
-        if logits.shape[-2:] != (height, width):
-            logits = F.interpolate(logits, size=(height, width), mode="bilinear", align_corners=False)
-        return logits[0, 0]
+        return _at_size(self.network_logits(bgr_prev, bgr_curr), bgr_curr.shape[:2])
 
     def probability(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> np.ndarray:
         """H x W float32 in [0, 1] at the frames' own size."""
@@ -187,6 +210,22 @@ class MaskPredictor:
     def mask(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> np.ndarray:
         """H x W bool, True = virtual (probability > 0.5, i.e. logit > 0)."""
         return (self.logits(bgr_prev, bgr_curr) > 0).numpy()
+
+    def stream_mask(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> np.ndarray:
+        """mask() of the pairs of a stream of fresh frames (read from a file, never changed in place): frame t,
+        resized to the network's size as frame t of one pair, is reused as frame t-1 of the next (about 1 ms at
+        960x540)."""
+        if bgr_prev is not self._resized[0]:
+            self._resized = (bgr_prev, self.extractor.resize(bgr_prev))
+        small_prev, self._resized = self._resized[1], (bgr_curr, self.extractor.resize(bgr_curr))
+        return (_at_size(self.network_logits(small_prev, self._resized[1]), bgr_curr.shape[:2]) > 0).numpy()
+
+
+def _at_size(logits: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """H x W logits of the 1 x 1 x h x w network logits, bilinearly resized to `size` (H, W) where they differ."""
+    if logits.shape[-2:] != size:
+        logits = F.interpolate(logits, size=size, mode="bilinear", align_corners=False)
+    return logits[0, 0]
 
 
 def overlay(frame: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -199,7 +238,8 @@ class Progress:
     """One self-overwriting stderr line, frames done (of how many) and frames per second; only on a terminal."""
 
     def __init__(self, total: int | None, enabled: bool):
-        self.total, self.enabled, self.done, self.start = total, enabled, 0, time.perf_counter()
+        self.total, self.enabled, self.done = total, enabled, 0
+        self.start, self.cpu_start = time.perf_counter(), time.process_time()
 
     def advance(self) -> None:
         self.done += 1
@@ -220,12 +260,18 @@ class Progress:
     def fps(self) -> float:
         return self.done / max(time.perf_counter() - self.start, 1e-9)
 
+    @property
+    def cpu_fps(self) -> float:
+        return self.done / max(time.process_time() - self.cpu_start, 1e-9)
+
 
 @dataclass
 class PredictionSummary:
     frames: int
-    fps: float
+    fps: float  # wall clock, the first frame (which compiles OpenVINO's model) included
     iou: float | None  # datasets only: over every predicted frame, against the dataset's masks
+    runtime: str = ""  # what ran the network, e.g. "openvino int8"
+    cpu_fps: float = 0.0  # in CPU time of the process (every thread), as `marvis bench` times its rows
 
 
 class OverlayVideo:
@@ -281,14 +327,19 @@ def predict(
     precision: str = "default",
     calibration_data: Sequence[str | Path] = (),
     resolution: tuple[int, int] | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> PredictionSummary:
-    """Write OUT/masks/NNNNNN.png (a dataset: OUT/SEQUENCE_ID/masks/NNNNNN.png; 255 = virtual), and the overlay."""
+    """Write OUT/masks/NNNNNN.png (a dataset: OUT/SEQUENCE_ID/masks/NNNNNN.png; 255 = virtual), and the overlay.
+
+    runtime "auto" chooses one (marvis/deploy/auto.py) and passes its one-line reason to `log` before any frame."""
     source, out = Path(source), Path(out)
     overlay_path = None if overlay_path is None else Path(overlay_path)
     if overlay_path is not None and overlay_path.suffix.lower() not in OVERLAY_SUFFIXES:
         raise MarvisError(f"--overlay {overlay_path}: the video must end in {' or '.join(OVERLAY_SUFFIXES)}")
     sources = frame_sources(source, split)
     predictor = MaskPredictor(checkpoint, device, runtime, threads, precision, calibration_data, resolution=resolution)
+    if predictor.choice is not None and log is not None:
+        log(predictor.choice.line())
     total = None if any(s.frame_count is None for s in sources) else sum(s.frame_count for s in sources)
     bar = Progress(total, progress and sys.stderr.isatty())
     counts = PixelCounts()
@@ -305,7 +356,7 @@ def predict(
     finally:
         bar.close()
     scored = any(s.truth for s in sources)
-    return PredictionSummary(bar.done, bar.fps, counts.iou() if scored else None)
+    return PredictionSummary(bar.done, bar.fps, counts.iou() if scored else None, predictor.network.label, bar.cpu_fps)
 
 
 def _predict_sources(sources, source, out, predictor, video, bar, counts) -> None:
@@ -313,7 +364,7 @@ def _predict_sources(sources, source, out, predictor, video, bar, counts) -> Non
         label = f"{source}: sequence {stream.name}" if stream.name else str(source)
         masks_dir = out / stream.name / "masks" if stream.name else out / "masks"
         for index, previous, frame in _pairs(stream, label):
-            mask = predictor.mask(previous, frame)
+            mask = predictor.stream_mask(previous, frame)
             _, png = cv2.imencode(".png", mask.astype(np.uint8) * 255)
             write_bytes(masks_dir / f"{index:06d}.png", png.tobytes())
             if video is not None:

@@ -200,6 +200,8 @@ def test_int8_predicts_through_the_cli_calibrated_on_the_checkpoints_train_split
                 dataset,
                 "--out",
                 tmp_path / "x",
+                "--runtime",
+                "torch",
                 "--precision",
                 "int8",
             ]
