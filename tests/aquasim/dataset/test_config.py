@@ -18,7 +18,7 @@ from aquasim.dataset.config import (
 from aquasim.dataset.workers import frame_chunks
 from aquasim.errors import AquaSimError
 from aquasim.render.jobs import prepare_output
-from tests.aquasim.dataset_helpers import TINY_CONFIG, aquasim, one_line_error
+from tests.aquasim.dataset_helpers import TINY_CONFIG, aquasim, aquasim_here, one_line_error
 
 BASE = {"scenes": ["harbor"], "sequences_per_scene": 3, "frames_per_sequence": 2}
 
@@ -223,38 +223,22 @@ def test_cli_refuses_bad_configs_in_one_line(tmp_path):
     one_line_error(aquasim("dataset", "plan", "--config", broken, check=False), str(broken), "camera")
     syntax = tmp_path / "syntax.toml"
     syntax.write_text("scenes = [harbor\n")
-    one_line_error(aquasim("dataset", "plan", "--config", syntax, check=False), str(syntax), "not valid TOML")
+    one_line_error(aquasim_here("dataset", "plan", "--config", syntax), str(syntax), "not valid TOML")
     one_line_error(
-        aquasim("dataset", "plan", "--config", tmp_path / "nope.toml", check=False),
+        aquasim_here("dataset", "plan", "--config", tmp_path / "nope.toml"),
         "no such file",
         "default.toml",
         "paper.toml",
     )
     one_line_error(
-        aquasim(
-            "dataset",
-            "build",
-            "--config",
-            CONFIGS_DIR / "default.toml",
-            "--out",
-            tmp_path / "o",
-            "--shard",
-            "2/2",
-            check=False,
+        aquasim_here(
+            "dataset", "build", "--config", CONFIGS_DIR / "default.toml", "--out", tmp_path / "o", "--shard", "2/2"
         ),
         "--shard '2/2'",
     )
     one_line_error(
-        aquasim(
-            "dataset",
-            "build",
-            "--config",
-            CONFIGS_DIR / "default.toml",
-            "--out",
-            tmp_path / "o",
-            "--workers",
-            "3",
-            check=False,
+        aquasim_here(
+            "dataset", "build", "--config", CONFIGS_DIR / "default.toml", "--out", tmp_path / "o", "--workers", "3"
         ),
         "--workers",
         "--backend ray",
@@ -266,9 +250,7 @@ def test_missing_scenes_are_named_before_anything_is_written(tmp_path):
     config = tmp_path / "atlantis.toml"
     config.write_text(TINY_CONFIG.format(seed=1).replace('scenes = ["harbor"]', 'scenes = ["harbor", "atlantis"]'))
     out = tmp_path / "out"
-    one_line_error(
-        aquasim("dataset", "build", "--config", config, "--out", out, check=False), "atlantis", "known: ", "harbor"
-    )
+    one_line_error(aquasim_here("dataset", "build", "--config", config, "--out", out), "atlantis", "known: ", "harbor")
     assert not out.exists()
 
 

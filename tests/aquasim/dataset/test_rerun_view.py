@@ -12,7 +12,7 @@ import yaml
 
 from aquasim.contract.files import read_png
 from aquasim.contract.layout import read_manifest
-from tests.aquasim.dataset_helpers import aquasim, one_line_error
+from tests.aquasim.dataset_helpers import aquasim, aquasim_here, one_line_error
 
 pytestmark = pytest.mark.render
 
@@ -148,9 +148,9 @@ def test_bad_input_is_one_line_and_exit_2(recording, tmp_path):
         "harbor/seq_0099",
         "harbor/seq_0000",
     )
-    one_line_error(aquasim("view", tmp_path / "nothing", "--out", tmp_path / "a.rrd", check=False), "manifest.json")
-    one_line_error(aquasim("view", root, "--out", tmp_path / "a.txt", check=False), ".rrd")
+    one_line_error(aquasim_here("view", tmp_path / "nothing", "--out", tmp_path / "a.rrd"), "manifest.json")
+    one_line_error(aquasim_here("view", root, "--out", tmp_path / "a.txt"), ".rrd")
     (tmp_path / "taken.rrd").write_bytes(b"mine")
-    one_line_error(aquasim("view", root, "--out", tmp_path / "taken.rrd", check=False), "--overwrite")
+    one_line_error(aquasim_here("view", root, "--out", tmp_path / "taken.rrd"), "--overwrite")
     assert (tmp_path / "taken.rrd").read_bytes() == b"mine"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["taken.rrd"]  # no temporary file left behind

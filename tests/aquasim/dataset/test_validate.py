@@ -1,4 +1,4 @@
-"""`aquasim validate`: a real tiny dataset passes; each check the validator has is broken on purpose, caught and named."""
+"""`aquasim validate`: a real tiny dataset passes; each check of the validator is broken on purpose and named."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import yaml
 
 from aquasim.contract.files import read_exr, read_png, write_exr, write_png
 from aquasim.dataset.validate import validate_dataset
-from tests.aquasim.dataset_helpers import aquasim
+from tests.aquasim.dataset_helpers import aquasim, aquasim_here
 
 pytestmark = pytest.mark.render  # the fixture renders the dataset once per session
 
@@ -221,8 +221,9 @@ def test_the_cli_prints_every_problem_with_its_file_and_exits_non_zero(dataset, 
         f"{dataset}/harbor/seq_0002/scene.json: seed {scene_seed} differs from the manifest's 1",
     ], lines
     assert lines[-1].startswith(f"{dataset}: 3 problems")
-    assert aquasim("validate", tiny_dataset[1]).stdout.strip().endswith("files checked)")
-    missing = aquasim("validate", dataset / "nowhere", check=False)
+    valid = aquasim_here("validate", tiny_dataset[1])
+    assert valid.returncode == 0 and valid.stdout.strip().endswith("files checked)")
+    missing = aquasim_here("validate", dataset / "nowhere")
     assert missing.returncode == 2 and "not a directory" in missing.stderr
 
 
