@@ -21,6 +21,7 @@ from aquasim.dataset.validate import validate_dataset
 from aquasim.errors import AquaSimError
 from tests.aquasim.dataset_helpers import (
     aquasim,
+    aquasim_here,
     dataset_files,
     manifest_without_command,
     one_line_error,
@@ -68,31 +69,28 @@ def test_a_rerun_resumes_without_rendering_and_another_config_is_refused(tiny_da
     assert dataset_files(root) == before
     other = write_tiny_config(tmp_path, seed=4)
     one_line_error(
-        aquasim("dataset", "build", "--config", other, "--out", root, check=False),
-        "other parameters",
-        "config",
-        "--overwrite",
+        aquasim_here("dataset", "build", "--config", other, "--out", root), "other parameters", "config", "--overwrite"
     )
     assert dataset_files(root) == before
 
 
 @pytest.fixture(scope="module")
 def shard_outputs(tiny_dataset, tmp_path_factory):
-    """The tiny job as two shards; shard 0 recycles its worker after every frame."""
+    """The tiny job as two shards; shard 1 recycles its worker after every frame."""
     config = tiny_dataset[0]
     base = tmp_path_factory.mktemp("shards")
-    first = aquasim(
-        "dataset", "build", "--config", config, "--out", base / "s0", "--shard", "0/2", "--frames-per-worker", "1"
+    first = aquasim("dataset", "build", "--config", config, "--out", base / "s0", "--shard", "0/2")
+    second = aquasim(
+        "dataset", "build", "--config", config, "--out", base / "s1", "--shard", "1/2", "--frames-per-worker", "1"
     )
-    second = aquasim("dataset", "build", "--config", config, "--out", base / "s1", "--shard", "1/2")
     return base / "s0", base / "s1", first, second
 
 
 def test_shards_merge_into_exactly_the_serial_dataset(tiny_dataset, shard_outputs, tmp_path):
     reference = tiny_dataset[1]
     s0, s1, first, second = shard_outputs
-    assert "4 worker processes" in first.stdout  # harbor/seq_0000 and seq_0002, a fresh Blender per frame
-    assert "1 worker processes" in second.stdout
+    assert "1 worker processes" in first.stdout  # harbor/seq_0000 and seq_0002 in one
+    assert "2 worker processes" in second.stdout  # harbor/seq_0001, a fresh Blender per frame
     assert [s["id"] for s in json.loads((s1 / "manifest.json").read_text())["sequences"]] == ["harbor/seq_0001"]
     merged = tmp_path / "merged"
     result = aquasim("merge", "--out", merged, s1, s0)  # any order
@@ -229,8 +227,6 @@ def test_an_unwritable_output_directory_is_refused_in_one_line(tiny_dataset, tmp
             aquasim("dataset", "build", "--config", config, "--out", readonly / "out", check=False),
             f"--out {readonly / 'out'}: cannot write there",
         )
-        line = one_line_error(
-            aquasim("dataset", "build", "--config", config, "--out", readonly, check=False), str(readonly)
-        )
+        line = one_line_error(aquasim_here("dataset", "build", "--config", config, "--out", readonly), str(readonly))
         assert "cannot write there" in line or "could not write" in line, line
         assert not any(readonly.iterdir())

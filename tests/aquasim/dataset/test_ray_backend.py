@@ -29,6 +29,7 @@ def ray_cluster():
     cluster.shutdown()
 
 
+@pytest.mark.slow  # a head and two worker nodes, three sequences through them: 105 s on a busy 2-core Xeon
 def test_ray_cluster_with_two_workers_renders_the_serial_bytes(tiny_dataset, ray_cluster, tmp_path):
     config, reference, _ = tiny_dataset
     root = tmp_path / "ray"

@@ -69,13 +69,13 @@ def test_consecutive_chunks_are_packed_into_shares_of_at_most_frames_per_worker(
 
 
 @pytest.mark.render
-def test_a_worker_renders_its_chunks_in_order_and_names_each_frames_sequence(two_scene_builds, tmp_path):
-    config, batched, _ = two_scene_builds
-    harbor, _, pond, _ = plan_dataset(load_dataset_config(config))
-    task = {
+def test_a_worker_renders_its_chunks_in_order_and_names_each_frames_sequence(tiny_dataset, tmp_path):
+    config, batched, _ = tiny_dataset
+    first, _, last = plan_dataset(load_dataset_config(config))
+    task = {  # the last sequence's frame 1 first, then the first sequence's frame 0
         "settings": asdict(load_dataset_config(config).settings),
         "root": str(tmp_path),
-        "chunks": [{"plan": asdict(pond), "frames": [1, 2]}, {"plan": asdict(harbor), "frames": [0, 1]}],
+        "chunks": [{"plan": asdict(last), "frames": [1, 2]}, {"plan": asdict(first), "frames": [0, 1]}],
     }
     worker = subprocess.run(
         [sys.executable, "-m", "aquasim.dataset.workers"],
@@ -89,17 +89,18 @@ def test_a_worker_renders_its_chunks_in_order_and_names_each_frames_sequence(two
         json.loads(line[len(REPORT_PREFIX) :]) for line in worker.stdout.splitlines() if line.startswith(REPORT_PREFIX)
     ]
     assert reports == [
-        {"seq_id": "pond/seq_0000", "frames": 1, "skipped": False},
+        {"seq_id": "harbor/seq_0002", "frames": 1, "skipped": False},
         {"seq_id": "harbor/seq_0000", "frames": 1, "skipped": False},
     ]
-    reference = dataset_files(batched)  # where harbor/seq_0000 came first and pond/seq_0000 after two harbors
+    reference = dataset_files(batched)  # where one worker rendered the three sequences in order
     rendered = dataset_files(tmp_path)
     assert rendered and all(rendered[name] == reference[name] for name in rendered)
 
 
 @pytest.fixture(scope="module")
 def two_scene_builds(tmp_path_factory):
-    """(config, root, result) of the two-scene job built with the default --frames-per-worker: one worker."""
+    """(config, root, result) of the two-scene job built with the default --frames-per-worker: one worker that
+    renders two scenes in turn (harbor, then pond)."""
     base = tmp_path_factory.mktemp("two_scenes")
     config = base / "two_scenes.toml"
     config.write_text(TWO_SCENES)
@@ -121,23 +122,23 @@ def test_one_worker_for_several_scenes_renders_the_bytes_of_one_worker_per_frame
 
 
 @pytest.mark.render
-def test_a_failure_inside_a_share_names_its_sequence_and_a_rerun_completes_it(two_scene_builds, tmp_path):
-    config, reference, _ = two_scene_builds
+def test_a_failure_inside_a_share_names_its_sequence_and_a_rerun_completes_it(tiny_dataset, tmp_path):
+    config, reference, _ = tiny_dataset
     root = tmp_path / "out"
     shutil.copytree(reference, root)
-    for cam in ("cam0", "cam1"):  # harbor/seq_0001 lost its frame 1, pond/seq_0000 everything
+    for cam in ("cam0", "cam1"):  # harbor/seq_0001 lost its frame 1, harbor/seq_0002 everything: one worker's share
         (root / "harbor/seq_0001" / cam / "rgb/000001.png").unlink()
-    shutil.rmtree(root / "pond/seq_0000")
+    shutil.rmtree(root / "harbor/seq_0002")
     (root / "manifest.json").unlink()
-    (root / "pond/seq_0000/scene.json").mkdir(parents=True)  # in the way of the file a worker writes first
+    (root / "harbor/seq_0002/scene.json").mkdir(parents=True)  # in the way of the file a worker writes first
     failed = aquasim("dataset", "build", "--config", config, "--out", root, check=False)
     assert failed.returncode == 2 and "Traceback" not in failed.stderr, failed.stderr
     message = failed.stderr.strip().splitlines()[-1]  # after the progress lines
-    assert message.startswith("aquasim: error: stopped: worker for pond/seq_0000 frames 0..1 failed: "), message
-    assert "pond/seq_0000/scene.json: could not write" in message and "6 of 8 frames are complete" in message
+    assert message.startswith("aquasim: error: stopped: worker for harbor/seq_0002 frames 0..1 failed: "), message
+    assert "harbor/seq_0002/scene.json: could not write" in message and "4 of 6 frames are complete" in message
     assert (root / "harbor/seq_0001/cam1/rgb/000001.png").is_file()  # the share's first sequence was done
-    (root / "pond/seq_0000/scene.json").rmdir()
+    (root / "harbor/seq_0002/scene.json").rmdir()
     rerun = aquasim("dataset", "build", "--config", config, "--out", root)
-    assert "(2 rendered now, 6 already done)" in rerun.stdout and "1 worker processes" in rerun.stdout
+    assert "(2 rendered now, 4 already done)" in rerun.stdout and "1 worker processes" in rerun.stdout
     assert dataset_files(root) == dataset_files(reference)
     assert manifest_without_command(root) == manifest_without_command(reference)
