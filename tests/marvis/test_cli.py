@@ -76,11 +76,11 @@ def test_eval_reports_sklearn_metrics_overall_and_per_camera(trained_run, synthe
 def test_eval_sheet_draws_each_sequences_middle_frame_truth_and_outcome(trained_run, synthetic_dataset, tmp_path):
     config, result = trained_run
     sheet = tmp_path / "sheet.png"
-    done = run_marvis(
+    argv = [
         "eval", "--checkpoint", result.last_checkpoint, "--data", synthetic_dataset, "--split", "train",
         "--cache-dir", config.cache_dir, "--workers", "0", "--sheet", sheet,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr
+    ]  # fmt: skip
+    assert main([str(a) for a in argv]) == 0
     image = cv2.imread(str(sheet))
     label, height, width = 18, 36, 64  # two train sequences of 64x36 frames, three tiles of width + 4 each
     assert image.shape == (2 * (label + height), 3 * (width + 4), 3)
@@ -100,14 +100,14 @@ def test_eval_sheet_draws_each_sequences_middle_frame_truth_and_outcome(trained_
     np.testing.assert_array_equal(outcome, expected)
 
 
-def test_bench_prints_parameters_and_fps_per_stage(trained_run):
+def test_bench_prints_parameters_and_fps_per_stage(trained_run, capsys):
+    # Every runtime at once: tests/marvis/deploy/test_bench.py.
     _, result = trained_run
-    completed = run_marvis(
-        "bench", "--checkpoint", result.last_checkpoint, "--resolution", "96x54", "--frames", "3", "--no-compile"
-    )
-    assert completed.returncode == 0, completed.stderr
-    assert "1,492,074 parameters" in completed.stdout
-    line = next(line for line in completed.stdout.splitlines() if line.startswith("torch eager"))
+    argv = ["bench", "--checkpoint", str(result.last_checkpoint), "--resolution", "96x54", "--frames", "3"]
+    assert main([*argv, "--no-compile", "--runtime", "torch"]) == 0
+    printed = capsys.readouterr().out
+    assert "1,492,074 parameters" in printed
+    line = next(line for line in printed.splitlines() if line.startswith("torch eager"))
     for stage in ("flow", "LME", "network", "total"):
         assert stage in line
     assert float(line.split("FPS")[0].split("=")[-1]) > 0
@@ -173,6 +173,7 @@ def test_bad_input_gets_one_line_and_exit_code_2(tmp_path, capsys, trained_run):
 
 
 def test_usage_errors_are_one_line_with_exit_code_2():
+    # As users meet it: `python -m marvis.cli`, a process of its own.
     completed = run_marvis("train", "--epochs", "many")
     assert completed.returncode == 2
     assert len(completed.stderr.strip().splitlines()) == 1 and "--epochs" in completed.stderr

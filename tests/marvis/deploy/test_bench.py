@@ -1,7 +1,5 @@
-"""`marvis bench`: every installed runtime timed per stage in one run; the compiled bfloat16 path agrees with float32."""
-
-import subprocess
-import sys
+"""`marvis bench`: every installed runtime timed per stage in one run; the compiled bfloat16 path agrees with
+float32."""
 
 import cv2
 import numpy as np
@@ -27,16 +25,11 @@ def fps_of(line: str) -> float:
     return float(line.split(" FPS")[0].split("=")[-1])
 
 
-def test_bench_times_each_stage_in_every_installed_runtime(trained_run):
-    """Run as its own process, as users run it: OpenVINO's bfloat16 kernels left in the test process made later
-    torch training in that process crash (a segmentation fault, seen only when both ran in one pytest)."""
+def test_bench_times_each_stage_in_every_installed_runtime(trained_run, capsys):
     _, result = trained_run
-    argv = ["bench", "--checkpoint", str(result.last_checkpoint), "--resolution", "96x54", "--frames", "3"]
-    completed = subprocess.run(
-        [sys.executable, "-m", "marvis.cli", *argv, "--no-compile"], capture_output=True, text=True, timeout=300
-    )
-    assert completed.returncode == 0, completed.stderr
-    lines = completed.stdout.splitlines()
+    argv = ["bench", "--checkpoint", str(result.last_checkpoint), "--resolution", "64x36", "--frames", "3"]
+    assert main([*argv, "--no-compile"]) == 0
+    lines = capsys.readouterr().out.splitlines()
     assert "1,492,074 parameters" in lines[0]
     rows = [line for line in lines if " FPS" in line and " ms CPU" in line]
     names = [row.split("  flow")[0].strip() for row in rows]
