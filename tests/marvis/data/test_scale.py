@@ -3,8 +3,6 @@ than its training one, against masks that follow from the synthetic scene's geom
 
 import hashlib
 import json
-import subprocess
-import sys
 from dataclasses import asdict
 
 import cv2
@@ -13,6 +11,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+from marvis.cli import main
 from marvis.data.features import FEATURE_CODE_VERSION, FeatureExtractor, FeatureSettings
 from marvis.deploy.export import export_onnx
 from marvis.deploy.predict import MaskPredictor
@@ -74,20 +73,17 @@ def test_a_checkpoint_scored_at_twice_its_training_resolution_is_scored_against_
 
 
 def test_scaling_windows_of_a_checkpoint_that_does_not_record_its_resolution_is_refused(
-    trained_run, synthetic_dataset, tmp_path
+    trained_run, synthetic_dataset, tmp_path, capsys
 ):
     _, result = trained_run
     older = read_checkpoint(result.best_checkpoint)
     del older["trained_resolution"]
     save_checkpoint(older, tmp_path / "older.pt")
-    done = subprocess.run(
-        [sys.executable, "-m", "marvis.cli", "eval", "--checkpoint", str(tmp_path / "older.pt"), "--data",
-         str(synthetic_dataset), "--resolution", "128x72", "--scale-lme-windows", "--workers", "0",
-         "--cache-dir", str(tmp_path / "cache")],
-        capture_output=True, text=True,
-    )  # fmt: skip
-    assert done.returncode != 0 and "Traceback" not in done.stderr
-    assert "does not record the resolution it was trained at" in done.stderr
+    argv = ["eval", "--checkpoint", str(tmp_path / "older.pt"), "--data", str(synthetic_dataset), "--resolution",
+            "128x72", "--scale-lme-windows", "--workers", "0", "--cache-dir", str(tmp_path / "cache")]  # fmt: skip
+    assert main(argv) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "does not record the resolution it was trained at" in line
     # Without scaling it is scored at the asked resolution all the same.
     report = evaluate(tmp_path / "older.pt", [str(synthetic_dataset)], "test", resolution=(128, 72),
                       cache_dir=str(tmp_path / "cache"), workers=0)  # fmt: skip
@@ -95,7 +91,7 @@ def test_scaling_windows_of_a_checkpoint_that_does_not_record_its_resolution_is_
 
 
 def test_predict_runs_a_model_trained_on_frames_as_rendered_at_their_size_and_older_ones_at_the_frames_own(
-    trained_run, synthetic_dataset, tmp_path
+    trained_run, synthetic_dataset, tmp_path, capsys
 ):
     _, result = trained_run
     predictor = MaskPredictor(result.best_checkpoint)
@@ -116,9 +112,8 @@ def test_predict_runs_a_model_trained_on_frames_as_rendered_at_their_size_and_ol
     assert MaskPredictor(tmp_path / "older.pt").settings.resolution is None
     # --resolution sets the network's size for any checkpoint.
     assert MaskPredictor(tmp_path / "older.pt", resolution=(32, 18)).settings.resolution == (32, 18)
-    done = subprocess.run(
-        [sys.executable, "-m", "marvis.cli", "predict", "--checkpoint", str(tmp_path / "older.pt"), "--input",
-         str(synthetic_dataset), "--out", str(tmp_path / "masks"), "--resolution", "32by18"],
-        capture_output=True, text=True,
-    )  # fmt: skip
-    assert done.returncode != 0 and "resolution must be WIDTHxHEIGHT" in done.stderr and "Traceback" not in done.stderr
+    argv = ["predict", "--checkpoint", str(tmp_path / "older.pt"), "--input", str(synthetic_dataset),
+            "--out", str(tmp_path / "masks"), "--resolution", "32by18"]  # fmt: skip
+    assert main(argv) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "resolution must be WIDTHxHEIGHT" in line
