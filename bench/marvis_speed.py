@@ -27,7 +27,8 @@ from torchvision.models.optical_flow import raft_small
 from marvis.data.features import FeatureSettings
 from marvis.data.synthetic import synthetic_sequence
 from marvis.deploy.bench import bench
-from marvis.deploy.predict import predict
+from marvis.deploy.predict import int8_calibration, predict
+from marvis.files import write_bytes
 from marvis.nn.flow import FarnebackFlow, RAFTSmallFlow
 from marvis.nn.model import Marvis, MarvisConfig, count_parameters
 from marvis.training.checkpoint import checkpoint_or_shipped, load_model
@@ -46,31 +47,74 @@ def time_flow_only(name: str, front_end, frames) -> None:
     print(f"flow front end {name:<20} {1000 * statistics.median(samples):7.1f} ms per 960x540 pair")
 
 
-def shipped_model_and_predict(frames: int, video_frames: int, int8_cache: str) -> list[str]:
+def write_video(path: Path, frames: int) -> Path:
+    """A 960x540 video of marvis/data/synthetic.py's scene, as OpenCV writes it (mp4v)."""
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 30, (WIDTH, HEIGHT))
+    for gray in synthetic_sequence(frames, WIDTH, HEIGHT):
+        writer.write(cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR))
+    writer.release()
+    return path
+
+
+def io_milliseconds(video: Path, masks: Path) -> tuple[float, float]:
+    """CPU milliseconds per frame that predict spends outside the pipeline the rows time: decoding a frame of the
+    video, and encoding a mask as PNG and writing it (write_bytes, as predict does)."""
+    capture, count, start = cv2.VideoCapture(str(video)), 0, time.process_time()
+    while capture.read()[0]:
+        count += 1
+    decode = (time.process_time() - start) / count
+    capture.release()
+    written = [cv2.imread(str(path), cv2.IMREAD_GRAYSCALE) for path in sorted(masks.glob("*.png"))]
+    start = time.process_time()
+    for index, mask in enumerate(written):
+        write_bytes(masks.parent / "rewritten" / f"{index:06d}.png", cv2.imencode(".png", mask)[1].tobytes())
+    return 1000 * decode, 1000 * (time.process_time() - start) / len(written)
+
+
+def shipped_model_and_predict(args, fastest_full_size: float) -> list[str]:
     """The shipped model as `marvis bench` times it (960x540 frames, the network at its training size), then
-    `marvis predict` without flags (--runtime auto) on a 960x540 video of the same synthetic scene, twice: before and
-    after the rows, so a change of the machine's load shows. predict's FPS counts what the rows do not: decoding
-    the video, writing each mask as PNG."""
+    `marvis predict` without flags (--runtime auto) on a 960x540 video of the same synthetic scene, before and after
+    the rows, so a change of the machine's load shows, and with --resolution 960x540 against `fastest_full_size`,
+    the FPS of the fastest row at 960x540. predict also decodes the video and writes each mask, which no row does:
+    those are timed apart. With --calibration-data, one predict run calibrates INT8 on it first, as a user would
+    once; the runs without flags then find that model in the INT8 cache."""
     checkpoint = checkpoint_or_shipped(None)
     model, settings, payload = load_model(checkpoint)
     settings = network_settings(checkpoint, settings, payload)
     lines = [f"The shipped model ({checkpoint.name}) as `marvis bench` and `marvis predict` run it:"]
     with tempfile.TemporaryDirectory() as folder:
-        video = Path(folder) / "synthetic.mp4"
-        writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30, (WIDTH, HEIGHT))
-        for gray in synthetic_sequence(video_frames, WIDTH, HEIGHT):
-            writer.write(cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR))
-        writer.release()
+        video = write_video(Path(folder) / "synthetic.mp4", args.video_frames)
+        if args.calibration_data:
+            calibrated = predict(None, video, Path(folder) / "calibrated", runtime="auto", progress=False,
+                                 calibration_data=args.calibration_data, log=lines.append)  # fmt: skip
+            lines.append(f"(--calibration-data {args.calibration_data[0]}: {calibrated.runtime})")
         runs = [predict(None, video, Path(folder) / "first", runtime="auto", progress=False, log=lines.append)]
-        rows = bench(model, settings, WIDTH, HEIGHT, frames, threads=1, compile_network=False, int8_cache=int8_cache)
+        calibration = int8_calibration(model, settings.in_channels, payload, (), args.int8_cache)
+        rows = bench(
+            model, settings, WIDTH, HEIGHT, args.frames, threads=1, compile_network=False, int8_cache=args.int8_cache,
+            int8_origin=calibration.origin, int8_missing=calibration.missing,
+        )  # fmt: skip
         runs.append(predict(None, video, Path(folder) / "second", runtime="auto", progress=False))
+        decode, write = io_milliseconds(video, Path(folder) / "second" / "masks")
+        full = Path(folder) / "full"
+        full_size = predict(None, video, full, runtime="auto", progress=False, resolution=(WIDTH, HEIGHT))
     lines += rows
     fastest = fps_of(rows[-1])
+    with_io = 1000 / (1000 / fastest + decode + write)
+    lines.append(
+        f"decoding a 960x540 frame {decode:.1f} ms, writing its mask {write:.1f} ms (CPU): the fastest row with them "
+        f"{with_io:.2f} FPS"
+    )
     for when, run in zip(("before", "after"), runs, strict=True):
         lines.append(
             f"marvis predict, no flags ({run.runtime}), {run.frames} frames of a 960x540 video, {when} the rows: "
-            f"{run.cpu_fps:.2f} FPS in CPU time ({run.cpu_fps / fastest:.2f}x the fastest row), {run.fps:.2f} wall"
+            f"{run.cpu_fps:.2f} FPS in CPU time ({run.cpu_fps / fastest:.2f}x the fastest row, "
+            f"{run.cpu_fps / with_io:.2f}x it with decoding and writing), {run.fps:.2f} wall"
         )
+    lines.append(
+        f"marvis predict --resolution 960x540 ({full_size.runtime}): {full_size.cpu_fps:.2f} FPS in CPU time, "
+        f"{full_size.cpu_fps / fastest_full_size:.2f}x the fastest 960x540 row above, {full_size.fps:.2f} wall"
+    )
     return lines
 
 
@@ -87,6 +131,9 @@ def main() -> None:
     parser.add_argument("--int8-cache", default="runs/int8_cache", help="where the INT8 network is kept")
     parser.add_argument("--predict", action="store_true", help="also the shipped model and `marvis predict` on a video")
     parser.add_argument("--video-frames", type=int, default=200, help="frames of the video predicted (default 200)")
+    parser.add_argument(
+        "--calibration-data", action="append", default=[], help="--predict: a dataset whose train split calibrates INT8"
+    )
     args = parser.parse_args()
 
     torch.manual_seed(0)
@@ -108,7 +155,7 @@ def main() -> None:
     for line in rows:
         print(line, flush=True)
     if args.predict:
-        for line in shipped_model_and_predict(args.frames, args.video_frames, args.int8_cache):
+        for line in shipped_model_and_predict(args, fps_of(rows[-1])):
             print(line, flush=True)
     if args.flow_front_ends:
         frames = synthetic_sequence(3, WIDTH, HEIGHT)

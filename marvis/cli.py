@@ -479,6 +479,7 @@ def _export(args) -> int:
 def _bench(args) -> int:
     from marvis.data.manifest import parse_resolution
     from marvis.deploy.bench import bench
+    from marvis.deploy.predict import int8_calibration
     from marvis.nn.model import count_parameters
     from marvis.training.checkpoint import checkpoint_or_shipped, load_model
     from marvis.training.evaluate import network_settings
@@ -495,6 +496,7 @@ def _bench(args) -> int:
     checkpoint = checkpoint_or_shipped(args.checkpoint)
     model, settings, payload = load_model(checkpoint)
     print(f"{checkpoint}: {payload['architecture']}, {count_parameters(model):,} parameters")
+    calibration = int8_calibration(model, settings.in_channels, payload, (), "runs/int8_cache")  # as predict's
     for line in bench(
         model,
         network_settings(checkpoint, settings, payload),  # the size predict runs the network at
@@ -507,6 +509,8 @@ def _bench(args) -> int:
         batch=args.batch,
         runtimes=args.runtime,
         int8_cache="runs/int8_cache",
+        int8_origin=calibration.origin,
+        int8_missing=calibration.missing,
     ):
         print(line)
     return 0

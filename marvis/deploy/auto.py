@@ -74,12 +74,13 @@ class RuntimeChoice:
 
 
 def choose_runtime(
-    features: CpuFeatures, installed: Collection[str], int8_calibration: str | None, device: str = "cpu"
-) -> RuntimeChoice:
+    features: CpuFeatures, installed: Collection[str], int8_calibration: str | None, device: str = "cpu",
+    int8_missing: str = "no calibration inputs",
+) -> RuntimeChoice:  # fmt: skip
     """The fastest installed runtime this CPU runs natively, in the measured order (module docstring).
 
     `installed` holds the importable packages among torch, onnxruntime, openvino and nncf; `int8_calibration`
-    says where INT8's calibration inputs would come from, None where there are none.
+    says what calibrates INT8, None where nothing does (and `int8_missing` why).
     """
     if device != "cpu":
         return RuntimeChoice("torch", "default", "on CUDA the network runs in PyTorch; the others run on the CPU only")
@@ -93,7 +94,7 @@ def choose_runtime(
                 "openvino", "int8",
                 f"{features.units()}: without AMX INT8 ran fastest; calibrated on {int8_calibration}",
             )  # fmt: skip
-        without = "nncf is not installed" if "nncf" not in installed else "no calibration inputs"
+        without = "nncf is not installed" if "nncf" not in installed else int8_missing
         default = "bfloat16" if features.native_bfloat16 else "float32"
         return RuntimeChoice(
             "openvino", "default", f"{features.units()}: OpenVINO's own precision, {default}; no INT8: {without}"

@@ -24,7 +24,7 @@ from marvis.data.features import FeatureExtractor, FeatureSettings, network_inpu
 from marvis.data.synthetic import synthetic_sequence
 from marvis.deploy.auto import EMULATED_BF16, RuntimeChoice, choose_runtime, cpu_features, installed_packages
 from marvis.deploy.export import onnx_bytes
-from marvis.deploy.quantize import SYNTHETIC_SOURCE, synthetic_calibration
+from marvis.deploy.quantize import synthetic_calibration
 from marvis.deploy.runtimes import CPU, OnnxRuntime, OpenVinoRuntime, TorchRuntime, installed_runtimes
 from marvis.nn.lme import LocalMotionEntropy
 
@@ -213,10 +213,13 @@ def bench(
     batch: int = 1,
     runtimes: Sequence[str] | None = None,
     int8_cache: str | Path | None = None,
+    int8_origin: str | None = None,
+    int8_missing: str = "an untrained network has no calibration data",
 ) -> list[str]:
     """Report lines: one per runtime variant (default: every installed runtime), what --runtime auto chooses, and
-    the fastest. "auto" in `runtimes` stands for the runtime auto chooses. With `int8_cache` (and NNCF) OpenVINO
-    INT8 is timed too, calibrated on synthetic frames: its speed does not depend on its ranges.
+    the fastest. "auto" in `runtimes` stands for the runtime auto chooses, given what would calibrate INT8 for
+    predict (`int8_origin`, or None and why not: predict.int8_calibration). With `int8_cache` (and NNCF) OpenVINO
+    INT8 is timed too, calibrated on synthetic frames: its speed does not depend on its ranges, its masks do.
 
     `settings` are the model's feature settings (for a checkpoint, network_settings gives those predict runs):
     they name the flow front end, the LME, the image channels and the resolution the width x height frames are
@@ -224,7 +227,7 @@ def bench(
     """
     features, installed = cpu_features(), installed_packages()
     int8 = int8_cache is not None and "nncf" in installed and device.type == "cpu"
-    choice = choose_runtime(features, installed, SYNTHETIC_SOURCE if int8 else None, device.type)
+    choice = choose_runtime(features, installed, int8_origin, device.type, int8_missing)
     runtimes = installed_runtimes() if runtimes is None else list(runtimes)
     runtimes = list(dict.fromkeys(choice.runtime if name == "auto" else name for name in runtimes))
     torch.set_num_threads(threads)

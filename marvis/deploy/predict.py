@@ -10,7 +10,7 @@ and the logits resized back, so any frame size works; masks and a dataset's IoU 
 size. The network runs in the chosen runtime (marvis/deploy/runtimes.py; "auto", the command line's default,
 takes the fastest this CPU runs natively: marvis/deploy/auto.py); flow (OpenCV) and LME stay on the CPU, as in
 the feature cache. INT8 calibrates on the train split of --calibration-data, else of the checkpoint's own training
-data where it is on disk, else on synthetic frames (marvis/data/synthetic.py). A dataset's cam0 frames are
+data where it is on disk, else reuses a model calibrated so before (int8_calibration). A dataset's cam0 frames are
 predicted sequence by sequence and scored against its masks.
 Without a checkpoint the shipped model (marvis/weights/marvis.pt) is used.
 """
@@ -28,10 +28,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from marvis.data.features import FeatureExtractor, network_input
+from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
 from marvis.data.manifest import read_manifest
 from marvis.deploy.auto import RuntimeChoice, choose_runtime, cpu_features, installed_packages
-from marvis.deploy.quantize import SYNTHETIC_SOURCE, dataset_calibration, synthetic_calibration
+from marvis.deploy.export import onnx_bytes
+from marvis.deploy.quantize import SampleInputs, cached_int8_model, dataset_calibration
 from marvis.deploy.runtimes import make_runtime
 from marvis.device import resolve_device
 from marvis.errors import MarvisError
@@ -119,9 +120,28 @@ def frame_sources(source: Path, split: str = "all") -> list[FrameSource]:
     return [FrameSource("", count, fps, _video_frames(source))]
 
 
-def calibration_datasets(payload: dict, calibration_data: Sequence[str | Path]) -> tuple[tuple, tuple[str, ...]]:
-    """The datasets and scenes whose train split calibrates INT8: --calibration-data's, else the checkpoint's own
-    training data and scenes where they are on disk; ((), ()) where neither is (then synthetic frames do)."""
+@dataclass(frozen=True)
+class Int8Calibration:
+    """What calibrates INT8 for a checkpoint: the train split of `data` (and `scenes`), else a model calibrated
+    before and kept in the INT8 cache; `origin` says which in words, None where neither is there."""
+
+    origin: str | None
+    data: tuple = ()
+    scenes: tuple[str, ...] = ()
+    missing: str = ""  # why there is none, and how to get one
+
+    def inputs(self, settings: FeatureSettings, feature_cache: str | Path) -> SampleInputs | None:
+        """The calibration inputs (None: the cached model needs none)."""
+        return dataset_calibration(self.data, settings, feature_cache, "train", self.scenes) if self.data else None
+
+
+def int8_calibration(
+    model: torch.nn.Module, in_channels: int, payload: dict, calibration_data: Sequence[str | Path],
+    int8_cache: str | Path,
+) -> Int8Calibration:  # fmt: skip
+    """The train split of --calibration-data, else of the checkpoint's own training data where it is on disk, else
+    the newest model in `int8_cache` calibrated on real frames for this network. Synthetic frames are never used:
+    their INT8 masks are too far from float32's (quantize.synthetic_calibration)."""
     trained = payload.get("train_config") or {}
     data = tuple(calibration_data) or tuple(trained.get("data") or ())
     on_disk = bool(data) and all((Path(root) / "manifest.json").is_file() for root in data)
@@ -130,9 +150,18 @@ def calibration_datasets(payload: dict, calibration_data: Sequence[str | Path]) 
             f"--calibration-data {', '.join(map(str, calibration_data))}: no manifest.json there; "
             f"give --calibration-data DATASET (a dataset root whose train split calibrates int8)"
         )
-    if not on_disk:
-        return (), ()
-    return data, () if calibration_data else tuple(trained.get("scenes") or ())
+    if on_disk:
+        scenes = () if calibration_data else tuple(trained.get("scenes") or ())
+        return Int8Calibration(f"the train split of {', '.join(map(str, data))}", data, scenes)
+    if not {"openvino", "nncf"} <= installed_packages():
+        return Int8Calibration(None, missing="it needs the openvino and nncf packages")
+    cached = cached_int8_model(onnx_bytes(model, in_channels), int8_cache)
+    if cached is None:
+        recorded = f"its training data {', '.join(map(str, data))} is not on disk" if data else "no training data"
+        return Int8Calibration(
+            None, missing=f"{recorded} and {int8_cache} holds no INT8 model of it; --calibration-data DATASET once"
+        )
+    return Int8Calibration(f"{cached[1]}, calibrated earlier ({cached[0].parent.name})")
 
 
 class MaskPredictor:
@@ -149,29 +178,35 @@ class MaskPredictor:
         feature_cache: str | Path = "runs/feature_cache",
         int8_cache: str | Path = "runs/int8_cache",
         resolution: tuple[int, int] | None = None,
+        log: Callable[[str], None] | None = None,
     ):
+        """runtime "auto" chooses one (marvis/deploy/auto.py) and passes its one-line reason to `log` at once."""
         checkpoint = checkpoint_or_shipped(checkpoint)
         model, settings, payload = load_model(checkpoint)
         # A model trained on frames as rendered runs at that size too, not at the camera's: a 7x7 window and the
         # network's receptive field would cover a fifth of the scene on 960x540 frames from a 192x108-trained model.
         self.settings = network_settings(checkpoint, settings, payload, resolution)
-        data, scenes = calibration_datasets(payload, calibration_data)
+        wants_int8 = runtime == "auto" or precision == "int8"
+        calibration = (
+            int8_calibration(model, self.settings.in_channels, payload, calibration_data, int8_cache)
+            if wants_int8
+            else Int8Calibration(None)
+        )
         self.choice = None
         if runtime == "auto" and precision != "default":
             self.choice = RuntimeChoice("openvino", precision, f"--precision {precision} is OpenVINO's")
         elif runtime == "auto":
-            source = f"the train split of {', '.join(map(str, data))}" if data else SYNTHETIC_SOURCE
-            self.choice = choose_runtime(cpu_features(), installed_packages(), source, resolve_device(device).type)
+            self.choice = choose_runtime(
+                cpu_features(), installed_packages(), calibration.origin, resolve_device(device).type,
+                calibration.missing,
+            )  # fmt: skip
         if self.choice is not None:
             runtime, precision = self.choice.runtime, self.choice.precision
-        calibration = None
-        # Only for OpenVINO: make_runtime refuses int8 with another runtime before any calibration would be wasted.
-        if precision == "int8" and runtime == "openvino":
-            calibration = (
-                dataset_calibration(data, self.settings, feature_cache, "train", scenes)
-                if data
-                else synthetic_calibration(self.settings)
-            )
+            if log is not None:  # before INT8 calibrates or OpenVINO compiles
+                log(self.choice.line())
+        int8 = precision == "int8" and runtime == "openvino"  # make_runtime refuses int8 with the other runtimes
+        if int8 and calibration.origin is None:
+            raise MarvisError(f"--precision int8 calibrates on a dataset's train split: {calibration.missing}")
         self.network = make_runtime(
             runtime,
             model,
@@ -179,8 +214,8 @@ class MaskPredictor:
             resolve_device(device),
             threads,
             precision,
-            calibration,
-            int8_cache if calibration is not None else None,
+            calibration.inputs(self.settings, feature_cache) if int8 else None,
+            int8_cache if int8 else None,
         )
         if self.settings.flow == "ground_truth":
             warnings.warn(
@@ -328,6 +363,7 @@ def predict(
     calibration_data: Sequence[str | Path] = (),
     resolution: tuple[int, int] | None = None,
     log: Callable[[str], None] | None = None,
+    int8_cache: str | Path = "runs/int8_cache",
 ) -> PredictionSummary:
     """Write OUT/masks/NNNNNN.png (a dataset: OUT/SEQUENCE_ID/masks/NNNNNN.png; 255 = virtual), and the overlay.
 
@@ -337,9 +373,10 @@ def predict(
     if overlay_path is not None and overlay_path.suffix.lower() not in OVERLAY_SUFFIXES:
         raise MarvisError(f"--overlay {overlay_path}: the video must end in {' or '.join(OVERLAY_SUFFIXES)}")
     sources = frame_sources(source, split)
-    predictor = MaskPredictor(checkpoint, device, runtime, threads, precision, calibration_data, resolution=resolution)
-    if predictor.choice is not None and log is not None:
-        log(predictor.choice.line())
+    predictor = MaskPredictor(
+        checkpoint, device, runtime, threads, precision, calibration_data, int8_cache=int8_cache, resolution=resolution,
+        log=log,
+    )  # fmt: skip
     total = None if any(s.frame_count is None for s in sources) else sum(s.frame_count for s in sources)
     bar = Progress(total, progress and sys.stderr.isatty())
     counts = PixelCounts()

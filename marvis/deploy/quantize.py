@@ -35,11 +35,11 @@ from marvis.errors import MarvisError
 
 CALIBRATION_SPLITS = ("train", "val")
 CALIBRATION_SAMPLES = 50  # on data/dataset 10 were within 0.02 IoU points of all 99 train samples, 30 within 0.01
-SYNTHETIC_SOURCE = "synthetic frames (marvis/data/synthetic.py)"  # where no training data is on disk
 SYNTHETIC_SIZE = (960, 540)
 MODEL_FILE = "model.xml"  # OpenVINO writes the weights beside it as model.bin
 #: What decides the quantised model besides the network and the data; part of the cache key.
-QUANTISATION = {"preset": "performance", "fast_bias_correction": True, "cache_format": 1}
+QUANTISATION = {"preset": "performance", "fast_bias_correction": True, "cache_format": 2}
+ORIGIN_FILE = "calibration.json"  # beside a model calibrated on real inputs: its network and what calibrated it
 
 
 class SampleInputs(Sequence):
@@ -58,6 +58,8 @@ class SampleInputs(Sequence):
             raise MarvisError(f"calibration samples must be >= 1, got {count}")
         self.samples = samples
         self.indices = np.unique(np.linspace(0, len(samples) - 1, min(count, len(samples))).round().astype(int))
+        roots = ", ".join(str(dataset.root) for dataset in samples.datasets)
+        self.origin = f"{len(self.indices)} pairs of the {samples.split} split of {roots}"
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -93,9 +95,12 @@ def openvino_core():
     return core
 
 
-def synthetic_calibration(settings: FeatureSettings, count: int = CALIBRATION_SAMPLES) -> list[torch.Tensor]:
+def synthetic_calibration(settings: FeatureSettings, count: int) -> list[torch.Tensor]:
     """The network inputs of `count` pairs of marvis/data/synthetic.py's scene, at the settings' resolution (the
-    camera's 960x540 where they name none), for a model whose training data is not on disk."""
+    camera's 960x540 where they name none): for timing INT8 only. Its masks are not those of real calibration: on 42
+    rendered pairs of the shipped model's dataset config (another seed) INT8 calibrated on 50 synthetic pairs flipped
+    4.8 % of the pixels of float32's masks and lost 1.5 IoU points, calibrated on 21 rendered pairs 0.7 % and none
+    (2-core Intel Xeon, 2026-12-22)."""
     width, height = settings.resolution or SYNTHETIC_SIZE
     extractor = FeatureExtractor(settings)
     frames = [cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR) for gray in synthetic_sequence(count + 1, width, height, seed=1)]
@@ -116,14 +121,17 @@ def _array(x: torch.Tensor) -> np.ndarray:
     return np.ascontiguousarray(torch.as_tensor(x).detach().cpu().numpy(), dtype=np.float32)
 
 
-def cache_key(model: bytes, inputs: Sequence[torch.Tensor]) -> str:
-    """sha256 of what decides the quantised model: network, calibration inputs, settings, library versions."""
+def _versions() -> dict:
     import nncf
     import openvino
 
+    return {"nncf": nncf.__version__, "openvino": openvino.__version__, "settings": QUANTISATION}
+
+
+def cache_key(model: bytes, inputs: Sequence[torch.Tensor]) -> str:
+    """sha256 of what decides the quantised model: network, calibration inputs, settings, library versions."""
     digest = hashlib.sha256()
-    versions = {"nncf": nncf.__version__, "openvino": openvino.__version__, "settings": QUANTISATION}
-    digest.update(json.dumps(versions, sort_keys=True).encode())
+    digest.update(json.dumps(_versions(), sort_keys=True).encode())
     digest.update(hashlib.sha256(model).digest())
     for x in inputs:
         array = _array(x)
@@ -150,13 +158,25 @@ def quantize(model: bytes, inputs: Sequence[torch.Tensor]):
     )
 
 
+def cached_int8_model(model: bytes, cache_dir: str | Path) -> tuple[Path, str] | None:
+    """The newest INT8 model in `cache_dir` calibrated on real inputs for this very network, settings and library
+    versions, and what calibrated it; None where there is none."""
+    network, versions, found = hashlib.sha256(model).hexdigest(), _versions(), []
+    for record in Path(cache_dir).glob(f"marvis-int8-*/{ORIGIN_FILE}"):
+        origin = json.loads(record.read_text())
+        if origin["network"] == network and origin["versions"] == versions and (record.parent / MODEL_FILE).is_file():
+            found.append((record.stat().st_mtime_ns, record.parent / MODEL_FILE, origin["origin"]))
+    return max(found)[1:] if found else None
+
+
 def int8_model(model: bytes, inputs: Sequence[torch.Tensor], cache_dir: str | Path) -> Path:
     """The IR file of the INT8 network: read from `cache_dir` when this network and data were calibrated
-    before, otherwise calibrated and written there (into a temporary folder, then renamed)."""
+    before, otherwise calibrated and written there (into a temporary folder, then renamed). Inputs with an `origin`
+    (SampleInputs: real frames) are recorded beside it, so that cached_int8_model finds the model without them."""
     _require_nncf()
     import openvino
 
-    cache_dir = Path(cache_dir)
+    cache_dir, inputs_given = Path(cache_dir), inputs
     inputs = [_array(x) for x in inputs]  # built once: the key and the calibration both read every input
     target = cache_dir / f"marvis-int8-{cache_key(model, inputs)[:20]}"
     if (target / MODEL_FILE).is_file():
@@ -167,6 +187,13 @@ def int8_model(model: bytes, inputs: Sequence[torch.Tensor], cache_dir: str | Pa
     temporary.mkdir()  # unlike mkdtemp's 0o700, the umask decides who may read the cache, as for any other file
     try:
         openvino.save_model(quantized, temporary / MODEL_FILE, compress_to_fp16=False)
+        if getattr(inputs_given, "origin", None):
+            origin = {
+                "network": hashlib.sha256(model).hexdigest(),
+                "versions": _versions(),
+                "origin": inputs_given.origin,
+            }
+            (temporary / ORIGIN_FILE).write_text(json.dumps(origin, indent=1) + "\n")
         for written in temporary.iterdir():
             with open(written, "rb") as file:
                 os.fsync(file.fileno())

@@ -22,7 +22,7 @@ from torch import nn
 
 from marvis.deploy.auto import cpu_features, refuse_emulated
 from marvis.deploy.export import INPUT_NAME, onnx_bytes
-from marvis.deploy.quantize import int8_model, openvino_core
+from marvis.deploy.quantize import cached_int8_model, int8_model, openvino_core
 from marvis.device import mixed_precision_dtype
 from marvis.errors import MarvisError
 
@@ -95,8 +95,9 @@ class OnnxRuntime:
 class OpenVinoRuntime:
     """OpenVINO's CPU plugin, latency mode, on `threads` threads; one compiled model per input shape.
 
-    Precision int8 needs `calibration`, network inputs of a train or val split (quantize.SampleInputs),
-    and `cache_dir`, where the quantised model is kept (quantize.int8_model).
+    Precision int8 needs `cache_dir`, where the quantised model is kept (quantize.int8_model), and `calibration`,
+    network inputs of a train or val split (quantize.SampleInputs), unless a model calibrated so for this network
+    is in the cache (quantize.cached_int8_model).
     """
 
     def __init__(
@@ -106,14 +107,22 @@ class OpenVinoRuntime:
         _require("openvino")
         if precision not in OPENVINO_PRECISIONS:
             raise MarvisError(f"OpenVINO precision {precision!r}: allowed are {', '.join(OPENVINO_PRECISIONS)}")
-        if precision == "int8" and (calibration is None or cache_dir is None):
-            raise MarvisError("OpenVINO precision int8 needs calibration inputs (train or val) and a cache directory")
+        cached = None
+        if precision == "int8" and cache_dir is not None and calibration is None:
+            cached = cached_int8_model(model, cache_dir)
+        if precision == "int8" and (cache_dir is None or calibration is None and cached is None):
+            raise MarvisError(
+                "OpenVINO precision int8 needs calibration inputs (train or val) and a cache directory "
+                "(or a model calibrated so for this network in it)"
+            )
         if precision != "int8" and (calibration is not None or cache_dir is not None):
             raise MarvisError(
                 f"calibration inputs and a cache directory go with OpenVINO precision int8, not {precision!r}"
             )
         self.core = openvino_core()  # one per process: see openvino_core
-        self.model = str(int8_model(model, calibration, cache_dir)) if precision == "int8" else model
+        if precision == "int8":
+            model = str(cached[0] if cached else int8_model(model, calibration, cache_dir))
+        self.model = model
         self.config = {"INFERENCE_NUM_THREADS": threads, "NUM_STREAMS": 1, "PERFORMANCE_HINT": "LATENCY"}
         if precision not in ("default", "int8"):
             self.config["INFERENCE_PRECISION_HINT"] = precision

@@ -14,7 +14,9 @@ from marvis.cli import main
 from marvis.data.features import FeatureExtractor, network_input
 from marvis.data.manifest import read_manifest
 from marvis.deploy.auto import CpuFeatures, choose_runtime, cpu_features, installed_packages, refuse_emulated
+from marvis.deploy.export import onnx_bytes
 from marvis.deploy.predict import predict
+from marvis.deploy.quantize import int8_model, synthetic_calibration
 from marvis.errors import MarvisError
 from marvis.training.checkpoint import load_model, read_checkpoint, save_checkpoint
 
@@ -96,18 +98,23 @@ def written(out: Path, sequence_id: str) -> np.ndarray:
     return np.stack([cv2.imread(str(p), cv2.IMREAD_UNCHANGED) for p in sorted((out / sequence_id / "masks").glob("*"))])
 
 
+@pytest.fixture(scope="module")
+def int8_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("int8_cache")
+
+
 @pytest.mark.parametrize(
     "runtime, precision",
     [("torch", "default"), ("onnxruntime", "default"), ("openvino", "f32"), ("openvino", "int8"), ("auto", "default")],
 )
 def test_each_runtime_writes_the_eager_float32_masks_within_the_parity_tolerance(
-    eager_masks, synthetic_dataset, tmp_path, runtime, precision
+    eager_masks, synthetic_dataset, int8_cache, tmp_path, runtime, precision
 ):
     checkpoint, sequence_id, expected = eager_masks
     lines = []
     summary = predict(
         checkpoint, synthetic_dataset, tmp_path, runtime=runtime, split="test", progress=False, precision=precision,
-        log=lines.append,
+        log=lines.append, int8_cache=int8_cache,
     )  # fmt: skip
     masks = written(tmp_path, sequence_id)
     assert masks.shape == expected.shape
@@ -121,17 +128,37 @@ def test_each_runtime_writes_the_eager_float32_masks_within_the_parity_tolerance
             assert f"the train split of {synthetic_dataset}" in lines[0]
 
 
-def test_without_its_training_data_int8_calibrates_on_synthetic_frames(eager_masks, synthetic_dataset, tmp_path):
+def test_without_its_training_data_int8_reuses_a_model_calibrated_before_and_never_synthetic_frames(
+    eager_masks, synthetic_dataset, tmp_path
+):
     checkpoint, sequence_id, expected = eager_masks
     moved = read_checkpoint(checkpoint)
     moved["train_config"] = {**moved["train_config"], "data": (str(tmp_path / "elsewhere"),)}
     save_checkpoint(moved, tmp_path / "moved.pt")
-    lines = []
-    summary = predict(tmp_path / "moved.pt", synthetic_dataset, tmp_path / "out", runtime="auto", split="test",
-                      progress=False, log=lines.append)  # fmt: skip
-    if summary.runtime == "openvino int8":
-        assert "synthetic frames" in lines[0]
-    assert np.mean(written(tmp_path / "out", sequence_id) != expected) <= LOW_PRECISION_FLIPS
+    model, settings, _ = load_model(tmp_path / "moved.pt")
+    cache = tmp_path / "int8_cache"
+    # A model calibrated on synthetic frames (as the bench times INT8) is never reused for masks.
+    int8_model(onnx_bytes(model, settings.in_channels), synthetic_calibration(settings, 2), cache)
+
+    def run(name, **options):
+        lines = []
+        summary = predict(tmp_path / "moved.pt", synthetic_dataset, tmp_path / name, split="test", progress=False,
+                          log=lines.append, int8_cache=cache, **options)  # fmt: skip
+        return summary, lines[0], written(tmp_path / name, sequence_id)
+
+    summary, line, masks = run("none", runtime="auto")
+    assert summary.runtime != "openvino int8" and "no INT8: its training data" in line and "--calibration-data" in line
+    assert np.mean(masks != expected) <= (LOW_PRECISION_FLIPS if summary.runtime.endswith("bfloat16") else 0.0)
+    with pytest.raises(MarvisError, match="int8 calibrates on a dataset's train split: its training data .* not on"):
+        run("refused", runtime="openvino", precision="int8")
+    if cpu_features().amx:
+        pytest.skip("auto chooses bfloat16 on AMX, not INT8")
+    summary, line, calibrated = run("once", runtime="auto", calibration_data=[synthetic_dataset])
+    assert summary.runtime == "openvino int8" and f"the train split of {synthetic_dataset}" in line
+    summary, line, reused = run("again", runtime="auto")
+    assert summary.runtime == "openvino int8" and "calibrated earlier" in line and str(synthetic_dataset) in line
+    np.testing.assert_array_equal(reused, calibrated)  # the same quantised model
+    assert np.mean(reused != expected) <= LOW_PRECISION_FLIPS
 
 
 def test_the_command_line_prints_its_choice_in_one_line_and_refuses_emulated_bfloat16(
@@ -140,7 +167,7 @@ def test_the_command_line_prints_its_choice_in_one_line_and_refuses_emulated_bfl
     checkpoint = eager_masks[0]
     argv = ["predict", "--checkpoint", checkpoint, "--input", synthetic_dataset, "--split", "test", "--out", tmp_path]
     assert main([str(a) for a in argv]) == 0
-    printed = capsys.readouterr().out.splitlines()
+    printed = [line for line in capsys.readouterr().out.splitlines() if not line.startswith(("Statistics", "Applying"))]
     assert printed[0].startswith("runtime auto: ") and printed[-1].startswith("wrote ")
     if cpu_features().native_bfloat16:
         pytest.skip("this CPU has bfloat16 units: OpenVINO bfloat16 is native here")
