@@ -12,7 +12,9 @@ import sys
 import cv2
 import pytest
 
-pytestmark = pytest.mark.render
+# make test-all only (about a minute and a half): training is tested in the test process (training/test_train.py),
+# eval and predict through main() (test_cli.py, deploy/test_predict.py), the renderer in tests/aquasim.
+pytestmark = [pytest.mark.render, pytest.mark.slow]
 
 
 def run(*command, timeout=600):

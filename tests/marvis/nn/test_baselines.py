@@ -16,12 +16,17 @@ from tests.marvis.model_contract import ModelContract
 
 
 class BaselineContract(ModelContract):
+    # Each step costs the same at any input size (optimising 1 to 25M weights), so each baseline takes the steps it
+    # needs with a margin. Pixel accuracy measured after 10/20/30/40/50 steps (2-core Intel Xeon, 2026-12-22):
+    # UNet .978/.994/.999, PSPNet .893/.921/.926, DeepLabV3 .901/.913/.923, PAN .867/.928/.946, FPN .809/.874/.854/
+    # .924/.902.
     fit_learning_rate = 1e-3
     fit_steps = 50
 
 
 class TestUnetRGB(BaselineContract):
     in_channels = 3
+    fit_steps = 15
 
     def make_model(self):
         return Baseline(BaselineConfig("unet", in_channels=3))
@@ -36,6 +41,7 @@ class TestFPNGray(BaselineContract):
 
 class TestPSPNetRGB(BaselineContract):
     in_channels = 3
+    fit_steps = 20
 
     def make_model(self):
         return Baseline(BaselineConfig("pspnet", in_channels=3))
@@ -43,6 +49,7 @@ class TestPSPNetRGB(BaselineContract):
 
 class TestDeepLabV3RGB(BaselineContract):
     in_channels = 3
+    fit_steps = 30
 
     def make_model(self):
         return Baseline(BaselineConfig("deeplabv3", in_channels=3))
@@ -50,6 +57,7 @@ class TestDeepLabV3RGB(BaselineContract):
 
 class TestPANGray(BaselineContract):
     in_channels = 1
+    fit_steps = 30
 
     def make_model(self):
         return Baseline(BaselineConfig("pan", in_channels=1))

@@ -14,7 +14,8 @@ import pytest
 
 from marvis.nn.egc import epipolar_distances, epipolar_error_map, fundamental_matrix, match_stereo_keypoints
 
-pytestmark = pytest.mark.render
+# make test-all only (a 192x108 render, about 50 s): test_egc.py checks the same premise on a synthetic pair.
+pytestmark = [pytest.mark.render, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
