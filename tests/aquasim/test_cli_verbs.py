@@ -153,7 +153,7 @@ def test_virtual_labels_through_a_dataset_config(tmp_path):
     config = config.replace("frames_per_sequence = 2", "frames_per_sequence = 1")
     with_labels.write_text(config.replace("samples = 1\n", "samples = 1\nvirtual_labels = true\n"))
     root = tmp_path / "data"
-    aquasim("dataset", "build", "--config", with_labels, "--out", root)
+    assert aquasim_here("dataset", "build", "--config", with_labels, "--out", root).returncode == 0
     sequences = json.loads((root / "manifest.json").read_text())["sequences"]
     assert len(sequences) == 1
     for sequence in sequences:

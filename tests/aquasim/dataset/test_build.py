@@ -64,7 +64,7 @@ def test_a_rerun_resumes_without_rendering_and_another_config_is_refused(tiny_da
     root = tmp_path / "copy"
     shutil.copytree(reference, root)
     before = dataset_files(root)
-    rerun = aquasim("dataset", "build", "--config", config, "--out", root)
+    rerun = aquasim_here("dataset", "build", "--config", config, "--out", root)
     assert "0 rendered now, 6 already done" in rerun.stdout and "0 worker processes" in rerun.stdout
     assert dataset_files(root) == before
     other = write_tiny_config(tmp_path, seed=4)
@@ -79,7 +79,7 @@ def shard_outputs(tiny_dataset, tmp_path_factory):
     """The tiny job as two shards; shard 1 recycles its worker after every frame."""
     config = tiny_dataset[0]
     base = tmp_path_factory.mktemp("shards")
-    first = aquasim("dataset", "build", "--config", config, "--out", base / "s0", "--shard", "0/2")
+    first = aquasim_here("dataset", "build", "--config", config, "--out", base / "s0", "--shard", "0/2")
     second = aquasim(
         "dataset", "build", "--config", config, "--out", base / "s1", "--shard", "1/2", "--frames-per-worker", "1"
     )
@@ -165,8 +165,8 @@ def test_kill_9_mid_build_then_rerun_completes_with_the_same_bytes(tiny_dataset,
             read_png(path)
         elif path.suffix == ".exr" and not path.name.startswith("."):
             read_exr(path)
-    rerun = aquasim("dataset", "build", "--config", config, "--out", root)
-    assert "already done" in rerun.stdout
+    rerun = aquasim_here("dataset", "build", "--config", config, "--out", root)  # its worker: a process of its own
+    assert rerun.returncode == 0 and "already done" in rerun.stdout, rerun.stderr
     assert not list(root.rglob(".*.tmp*"))
     assert dataset_files(root) == dataset_files(reference)  # no file missing, extra, duplicated or different
     assert manifest_without_command(root) == manifest_without_command(reference)
@@ -208,7 +208,7 @@ def test_a_full_disk_stops_with_a_clear_message_and_keeps_complete_frames(tiny_d
                 read_exr(path)
         assert (root / "job.json").is_file() and len(kept) > 3
         subprocess.run(["mount", "-o", "remount,size=16m", str(disk)], check=True)  # the user frees space
-        aquasim("dataset", "build", "--config", config, "--out", root, *shard)
+        assert aquasim_here("dataset", "build", "--config", config, "--out", root, *shard).returncode == 0
         sequence = {k: v for k, v in dataset_files(root).items() if k.startswith("harbor/")}
         assert sequence == {k: v for k, v in dataset_files(reference).items() if k.startswith("harbor/seq_0000/")}
         assert validate_dataset(root).ok

@@ -15,7 +15,7 @@ from aquasim.contract.layout import frame_files
 from aquasim.dataset.build import plan_dataset
 from aquasim.dataset.config import load_dataset_config
 from aquasim.dataset.workers import REPORT_PREFIX, Chunk, SequencePlan, pending_chunks, worker_batches
-from tests.aquasim.dataset_helpers import aquasim, dataset_files, manifest_without_command
+from tests.aquasim.dataset_helpers import aquasim, aquasim_here, dataset_files, manifest_without_command
 
 #: Two scenes of two sequences of two frames each: a worker that renders them all builds four scenes in turn.
 TWO_SCENES = """\
@@ -138,7 +138,7 @@ def test_a_failure_inside_a_share_names_its_sequence_and_a_rerun_completes_it(ti
     assert "harbor/seq_0002/scene.json: could not write" in message and "4 of 6 frames are complete" in message
     assert (root / "harbor/seq_0001/cam1/rgb/000001.png").is_file()  # the share's first sequence was done
     (root / "harbor/seq_0002/scene.json").rmdir()
-    rerun = aquasim("dataset", "build", "--config", config, "--out", root)
+    rerun = aquasim_here("dataset", "build", "--config", config, "--out", root)
     assert "(2 rendered now, 4 already done)" in rerun.stdout and "1 worker processes" in rerun.stdout
     assert dataset_files(root) == dataset_files(reference)
     assert manifest_without_command(root) == manifest_without_command(reference)

@@ -132,7 +132,7 @@ def test_bad_input_gives_one_line_errors(tmp_path):
 
 def test_existing_output_of_other_parameters_is_refused_unless_overwrite(tmp_path):
     small = ["--scene", "harbor", "--n", "1", "--resolution", "16x16", "--samples", "1", "--preset", "tiny"]
-    aquasim("render", *small, "--out", str(tmp_path))
+    assert aquasim_here("render", *small, "--out", str(tmp_path)).returncode == 0
     before = dataset_files(tmp_path)
     _one_line_error(
         aquasim_here("render", *small, "--seed", "9", "--out", str(tmp_path)), "other parameters", "seed", "--overwrite"
@@ -143,7 +143,7 @@ def test_existing_output_of_other_parameters_is_refused_unless_overwrite(tmp_pat
     assert json.loads((tmp_path / "job.json").read_text())["seed"] == 9
 
 
-@pytest.mark.slow  # EEVEE compiles its shaders on the CPU's software OpenGL: about 50 s of CPU per render
+@pytest.mark.slow  # EEVEE compiles its shaders on software OpenGL: 50 s of CPU per render on a 2-core Xeon
 def test_eevee_renders_a_valid_dataset_with_the_same_masks_as_cycles(tmp_path):
     one = ["--scene", "harbor", "--n", "1", "--resolution", "48x27", "--samples", "2", "--preset", "tiny"]
     aquasim("render", *one, "--engine", "eevee", "--out", str(tmp_path / "eevee"))
@@ -177,7 +177,7 @@ def test_device_gpu_without_a_gpu_fails_in_one_line_and_auto_falls_back(tmp_path
 
 
 def test_rig_options_reach_calibration_timestamps_and_imu(tmp_path):
-    aquasim(
+    rendered = aquasim_here(
         "render",
         "--scene",
         "harbor",
@@ -200,6 +200,7 @@ def test_rig_options_reach_calibration_timestamps_and_imu(tmp_path):
         "--out",
         str(tmp_path),
     )
+    assert rendered.returncode == 0, rendered.stderr
     (seq,) = read_manifest(tmp_path)["sequences"]
     assert seq["fps"] == 20.0 and seq["frames"][1]["timestamp_ns"] == 50_000_000
     assert seq["calibration"]["baseline_m"] == pytest.approx(0.3)

@@ -140,11 +140,16 @@ def test_too_shallow_a_floor_for_the_waves_is_refused_in_one_line():
         sample_scene(spec, 0, 2, 64, 36, "below")
 
 
+#: Seeds of the shipped scenes' draws: the first ten in every run, the other thirty in `make test-all`.
+SHIPPED_SEEDS = [range(10), pytest.param(range(10, 40), marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("seeds", SHIPPED_SEEDS, ids=lambda seeds: f"seeds{seeds.start}-{seeds.stop - 1}")
 @pytest.mark.parametrize("scene", available_scenes())
-def test_the_viewpoint_rules_move_no_shipped_scene(scene):
+def test_the_viewpoint_rules_move_no_shipped_scene(scene, seeds):
     """The rules only bind where a draw was unphysical: every dataset made before them keeps its bytes."""
     spec = load_scene(scene)
-    for seed in range(40):
+    for seed in seeds:
         for placement in ("above", "below"):
             assert (
                 "viewpoint_limited_from"
@@ -152,7 +157,12 @@ def test_the_viewpoint_rules_move_no_shipped_scene(scene):
             )
 
 
-@pytest.mark.parametrize("path", [RANDOMIZED, RANDOMIZED_SHORT], ids=lambda path: path.stem)
+@pytest.mark.parametrize(
+    "path",
+    # The short config's overrides are the long one's (checked below), drawn for 252 sequences instead of 98.
+    [RANDOMIZED, pytest.param(RANDOMIZED_SHORT, marks=pytest.mark.slow)],
+    ids=lambda path: path.stem,
+)
 def test_the_randomized_configs_draw_dynamics_and_viewpoints_alike_for_seen_and_unseen_looks(path):
     config = load_dataset_config(path)
     unseen = {"pond", "lake_dusk"}
