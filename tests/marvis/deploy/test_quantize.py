@@ -63,9 +63,11 @@ def test_int8_probabilities_and_iou_stay_close_to_float32(network, synthetic_dat
 
 
 def test_the_calibrated_model_is_cached_by_network_and_calibration_data(network, synthetic_dataset, tmp_path_factory):
-    model, settings, onnx = network
+    _, settings, _ = network
     train = split(synthetic_dataset, settings, "train", tmp_path_factory)
     cache = tmp_path_factory.mktemp("int8_reuse")
+    # Networks of one convolution calibrate in a fraction of MARVIS's time; the cache treats any network alike.
+    onnx = onnx_bytes(torch.nn.Conv2d(settings.in_channels, 1, 3, padding=1), settings.in_channels)
     first = int8_model(onnx, SampleInputs(train, count=2), cache)
     written = first.stat()
     again = OpenVinoRuntime(onnx, precision="int8", calibration=SampleInputs(train, count=2), cache_dir=cache)
