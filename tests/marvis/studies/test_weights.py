@@ -95,6 +95,7 @@ def rendered_harbor(tmp_path_factory):
 
 @needs_shipped
 @pytest.mark.render
+@pytest.mark.slow  # a 192x108 render and a predict process, about a minute: make test-all
 def test_predict_without_a_checkpoint_segments_a_rendered_frame_pair(rendered_harbor, tmp_path):
     manifest = json.loads((rendered_harbor / "manifest.json").read_text())
     (sequence,) = manifest["sequences"]
