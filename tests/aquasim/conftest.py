@@ -15,8 +15,14 @@ from tests.aquasim.helpers import FAST
 
 
 def _renderer(root: Path):
-    def render(desc: SceneDescription, settings: RenderSettings = FAST, virtual_labels: bool = False):
-        entry = render_sequence(desc, settings, root, f"{desc.name}/seq_0000", "test", virtual_labels=virtual_labels)
+    def render(
+        desc: SceneDescription,
+        settings: RenderSettings = FAST,
+        virtual_labels: bool = False,
+        frames: range | None = None,
+    ):
+        seq_id = f"{desc.name}/seq_0000"
+        entry = render_sequence(desc, settings, root, seq_id, "test", frames=frames, virtual_labels=virtual_labels)
         return entry, root
 
     return render
@@ -24,7 +30,7 @@ def _renderer(root: Path):
 
 @pytest.fixture
 def render_scene(tmp_path):
-    """Render a SceneDescription through the real pipeline and return (entry, root)."""
+    """Render a SceneDescription (or the frames asked for) through the real pipeline and return (entry, root)."""
     return _renderer(tmp_path)
 
 

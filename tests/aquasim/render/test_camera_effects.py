@@ -84,8 +84,8 @@ def test_motion_blur_smears_the_colour_image_and_leaves_the_ground_truth_at_the_
     box = replace(box, materials=(Material("black", (0.02, 0.02, 0.02)),))  # dark against the bright sky
     base = SceneDescription("still", 7, 30.0, intrinsics(64, 36, 60.0), poses, water=None, floor=None, objects=(box,))
     frames = {}
-    for name, shutter in (("sharp", 0.0), ("blurred", 1.0)):
-        _, root = render_scene(replace(base, name=name, shutter=shutter), settings)
+    for name, shutter in (("sharp", 0.0), ("blurred", 1.0)):  # frame 1 alone: the rig is keyed at every frame
+        _, root = render_scene(replace(base, name=name, shutter=shutter), settings, frames=range(1, 2))
         frames[name] = read_frame(root, f"{name}/seq_0000", frame=1)
     sharp, blurred = frames["sharp"], frames["blurred"]
     for layer in ("labels", "mask", "depth", "flow"):
@@ -141,7 +141,7 @@ def test_auto_exposure_undoes_halving_the_light_and_leaves_the_ground_truth_alon
     desc = sample_scene(load_scene("lake_dusk"), 3, 2, 64, 36, "below")
     assert desc.environment.is_hdri and desc.noise.auto_exposure_limit_ev == 0.0
     frames, metered = {}, {}
-    for name, limit, scale in (("fixed", 0.0, 1.0), ("auto", 8.0, 1.0), ("halved", 8.0, 0.5)):
+    for name, limit, scale in (("fixed", 0.0, 1.0), ("auto", 8.0, 1.0), ("halved", 8.0, 0.5)):  # frame 1 is compared
         light = replace(
             desc.light, sun_strength=scale * desc.light.sun_strength, sky_strength=scale * desc.light.sky_strength
         )
@@ -153,6 +153,7 @@ def test_auto_exposure_undoes_halving_the_light_and_leaves_the_ground_truth_alon
             tmp_path,
             f"{name}/seq_0000",
             "test",
+            frames=None if name == "auto" else range(1, 2),  # "auto" whole, for the worker below
         )
         frames[name] = read_frame(tmp_path, f"{name}/seq_0000", frame=1)
         metered[name] = json.loads((tmp_path / name / "seq_0000" / "scene.json").read_text()).get("auto_exposure")
