@@ -72,49 +72,60 @@ def io_milliseconds(video: Path, masks: Path) -> tuple[float, float]:
 
 
 def shipped_model_and_predict(args, fastest_full_size: float) -> list[str]:
-    """The shipped model as `marvis bench` times it (960x540 frames, the network at its training size), then
-    `marvis predict` without flags (--runtime auto) on a 960x540 video of the same synthetic scene, before and after
+    """The shipped model as `marvis bench` times it (960x540 frames, the network at its training size), and
+    `marvis predict` without flags (--runtime auto) on a 960x540 video of the same synthetic scene: before and after
     the rows, so a change of the machine's load shows, and with --resolution 960x540 against `fastest_full_size`,
-    the FPS of the fastest row at 960x540. predict also decodes the video and writes each mask, which no row does:
-    those are timed apart. With --calibration-data, one predict run calibrates INT8 on it first, as a user would
-    once; the runs without flags then find that model in the INT8 cache."""
+    the FPS of the fastest row at 960x540. With --calibration-data one predict run calibrates INT8 on it, as a user
+    would once, and a run without flags follows, which finds that model in the INT8 cache. predict also decodes
+    the video and writes each mask, which no row does: those are timed apart."""
     checkpoint = checkpoint_or_shipped(None)
     model, settings, payload = load_model(checkpoint)
     settings = network_settings(checkpoint, settings, payload)
     lines = [f"The shipped model ({checkpoint.name}) as `marvis bench` and `marvis predict` run it:"]
     with tempfile.TemporaryDirectory() as folder:
         video = write_video(Path(folder) / "synthetic.mp4", args.video_frames)
+
+        def no_flags(name: str, **options):
+            return predict(None, video, Path(folder) / name, runtime="auto", progress=False, log=lines.append,
+                           int8_cache=args.int8_cache, **options)  # fmt: skip
+
+        runs = [("first", no_flags("first"))]
         if args.calibration_data:
-            calibrated = predict(None, video, Path(folder) / "calibrated", runtime="auto", progress=False,
-                                 calibration_data=args.calibration_data, log=lines.append)  # fmt: skip
-            lines.append(f"(--calibration-data {args.calibration_data[0]}: {calibrated.runtime})")
-        runs = [predict(None, video, Path(folder) / "first", runtime="auto", progress=False, log=lines.append)]
+            lines.append(f"one run with --calibration-data {' '.join(args.calibration_data)}:")
+            no_flags("calibrating", calibration_data=args.calibration_data)
+            runs.append(("after that run", no_flags("calibrated")))
         calibration = int8_calibration(model, settings.in_channels, payload, (), args.int8_cache)
         rows = bench(
             model, settings, WIDTH, HEIGHT, args.frames, threads=1, compile_network=False, int8_cache=args.int8_cache,
             int8_origin=calibration.origin, int8_missing=calibration.missing,
         )  # fmt: skip
-        runs.append(predict(None, video, Path(folder) / "second", runtime="auto", progress=False))
-        decode, write = io_milliseconds(video, Path(folder) / "second" / "masks")
-        full = Path(folder) / "full"
-        full_size = predict(None, video, full, runtime="auto", progress=False, resolution=(WIDTH, HEIGHT))
+        runs.append(("after the rows", no_flags("last")))
+        decode, write = io_milliseconds(video, Path(folder) / "last" / "masks")
+        full_size = no_flags("full", resolution=(WIDTH, HEIGHT))
     lines += rows
-    fastest = fps_of(rows[-1])
-    with_io = 1000 / (1000 / fastest + decode + write)
-    lines.append(
-        f"decoding a 960x540 frame {decode:.1f} ms, writing its mask {write:.1f} ms (CPU): the fastest row with them "
-        f"{with_io:.2f} FPS"
-    )
-    for when, run in zip(("before", "after"), runs, strict=True):
-        lines.append(
-            f"marvis predict, no flags ({run.runtime}), {run.frames} frames of a 960x540 video, {when} the rows: "
-            f"{run.cpu_fps:.2f} FPS in CPU time ({run.cpu_fps / fastest:.2f}x the fastest row, "
-            f"{run.cpu_fps / with_io:.2f}x it with decoding and writing), {run.fps:.2f} wall"
-        )
+    lines += compared(runs, rows, decode, write)
     lines.append(
         f"marvis predict --resolution 960x540 ({full_size.runtime}): {full_size.cpu_fps:.2f} FPS in CPU time, "
         f"{full_size.cpu_fps / fastest_full_size:.2f}x the fastest 960x540 row above, {full_size.fps:.2f} wall"
     )
+    return lines
+
+
+def compared(runs, rows: list[str], decode: float, write: float) -> list[str]:
+    """Each predict run's CPU-time FPS against the fastest row and the row of the runtime it ran, each with the
+    `decode` and `write` milliseconds that predict spends beyond them."""
+    row_fps = {row[:38].strip().replace(",", ""): float(row.split(" FPS")[0].split("=")[-1]) for row in rows[1:-2]
+               if " ms CPU" in row}  # fmt: skip
+    fastest = fps_of(rows[-1])
+    lines = [f"predict decodes a 960x540 frame in {decode:.1f} ms and writes its mask in {write:.1f} ms (CPU)"]
+    for when, run in runs:
+        own = next(fps for label, fps in row_fps.items() if label.startswith(run.runtime))
+        with_io = [1000 / (1000 / fps + decode + write) for fps in (fastest, own)]
+        lines.append(
+            f"marvis predict, no flags, {when} ({run.runtime}), {run.frames} frames: {run.cpu_fps:.2f} FPS in CPU "
+            f"time = {run.cpu_fps / fastest:.2f}x the fastest row ({run.cpu_fps / with_io[0]:.2f}x it with decoding "
+            f"and writing), {run.cpu_fps / own:.2f}x its own row ({run.cpu_fps / with_io[1]:.2f}x); {run.fps:.2f} wall"
+        )
     return lines
 
 

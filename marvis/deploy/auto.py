@@ -4,9 +4,9 @@ The order is measured on the whole 960x540 pipeline, one thread (docs/benchmarks
 probed again on every run: on CPUs with AMX, OpenVINO in bfloat16 (the Sapphire Rapids Xeon: 10.12 FPS, its INT8
 network 0.91x as fast); elsewhere OpenVINO INT8 (the AMD EPYC without AVX-512: 8.04 FPS against OpenVINO float32's
 6.07, ONNX Runtime's 5.48 and eager torch's 3.92); then OpenVINO in its own precision, ONNX Runtime, eager torch.
-bfloat16 is chosen only where the CPU has bfloat16 units (AMX or AVX512-BF16): elsewhere it is emulated, and
-emulation cost 2.2x float32's time in OpenVINO and 7x eager's in torch.compile (EMULATED_BF16). INT8 needs NNCF
-and calibration inputs (marvis/deploy/predict.py says where they come from).
+bfloat16 is chosen only where the CPU has bfloat16 units (AMX or AVX512-BF16): elsewhere it is emulated, which
+took 2.2x float32's time in OpenVINO and 2.4x in torch.compile (OPENVINO_EMULATED_BF16, TORCH_EMULATED_BF16). INT8
+needs NNCF and calibration on real frames (marvis/deploy/predict.py, int8_calibration).
 """
 
 import importlib.util
@@ -18,12 +18,9 @@ import torch
 from marvis.deploy.quantize import openvino_core
 from marvis.errors import MarvisError
 
-#: The measurements that show what bfloat16 costs on a CPU without bfloat16 units.
-EMULATED_BF16 = (
-    "OpenVINO ran the 960x540 network in bfloat16 2.2x slower than in float32 (418 against 190 ms, a 2-core Intel "
-    "Xeon without AVX512-BF16, 2026-12-22); torch.compile's bfloat16 autocast ran 7x slower than eager float32 "
-    "(0.54 against 3.92 FPS, a 2-core AMD EPYC without AVX-512)"
-)
+#: What emulated bfloat16 cost: bench/marvis_speed.py, 960x540 (2-core Intel Xeon without AVX512-BF16, 2026-12-22).
+OPENVINO_EMULATED_BF16 = "OpenVINO's bfloat16 network took 2.2x float32's time (418 against 190 ms)"
+TORCH_EMULATED_BF16 = "torch.compile's bfloat16 autocast network took 2.4x its float32's time (328 against 134 ms)"
 
 
 @dataclass(frozen=True)
@@ -109,7 +106,8 @@ def refuse_emulated(features: CpuFeatures, runtime: str, precision: str) -> None
     if runtime == "openvino" and precision == "bf16" and not features.native_bfloat16:
         raise MarvisError(
             f"--precision bf16: {features.name} has {features.units()}, so bfloat16 would be emulated: "
-            f"{EMULATED_BF16.split(';')[0]}; use --precision f32 or int8, or --runtime auto"
+            f"{OPENVINO_EMULATED_BF16} on a 2-core Intel Xeon without AVX512-BF16 (2026-12-22); "
+            f"use --precision f32 or int8, or --runtime auto"
         )
 
 

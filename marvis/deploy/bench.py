@@ -22,7 +22,14 @@ from torch import nn
 
 from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
 from marvis.data.synthetic import synthetic_sequence
-from marvis.deploy.auto import EMULATED_BF16, RuntimeChoice, choose_runtime, cpu_features, installed_packages
+from marvis.deploy.auto import (
+    OPENVINO_EMULATED_BF16,
+    TORCH_EMULATED_BF16,
+    RuntimeChoice,
+    choose_runtime,
+    cpu_features,
+    installed_packages,
+)
 from marvis.deploy.export import onnx_bytes
 from marvis.deploy.quantize import synthetic_calibration
 from marvis.deploy.runtimes import CPU, OnnxRuntime, OpenVinoRuntime, TorchRuntime, installed_runtimes
@@ -176,6 +183,9 @@ def runtime_variants(
             variants["openvino", "default"] = (f"openvino, {default.precision} (its default)", default)
             if default.precision != "float32":
                 variants["openvino", "f32"] = ("openvino, float32", OpenVinoRuntime(model, threads, "f32"))
+            elif not native_bfloat16:  # what a bfloat16 setting copied from another CPU costs here
+                emulated = OpenVinoRuntime(model, threads, "bf16")
+                variants["openvino", "bf16"] = ("openvino, bfloat16 (emulated: no bfloat16 units)", emulated)
             if int8_calibration is not None:
                 int8 = OpenVinoRuntime(model, threads, "int8", int8_calibration, int8_cache)
                 variants["openvino", "int8"] = ("openvino, int8", int8)
@@ -249,8 +259,11 @@ def bench(
         network, settings.in_channels, runtimes, compile_network, device, threads, features.native_bfloat16,
         calibration, int8_cache,
     )  # fmt: skip
-    if not features.native_bfloat16 and ("torch", "compiled bf16") in variants:
-        lines.append(f"warning: bfloat16 autocast is emulated on this CPU: {EMULATED_BF16.split('; ')[1]}")
+    if any("emulated" in label for label, _ in variants.values()):
+        lines.append(
+            f"warning: the bfloat16 rows are emulated on this CPU; on a 2-core Intel Xeon without AVX512-BF16 "
+            f"(2026-12-22) {OPENVINO_EMULATED_BF16}, {TORCH_EMULATED_BF16}"
+        )
     rows, results = _timed_rows(extractor, list(variants.values()), width, height, frames, device, batch)
     lines += rows
     chosen = chosen_row(choice, variants)

@@ -161,7 +161,7 @@ def int8_calibration(
         return Int8Calibration(
             None, missing=f"{recorded} and {int8_cache} holds no INT8 model of it; --calibration-data DATASET once"
         )
-    return Int8Calibration(f"{cached[1]}, calibrated earlier ({cached[0].parent.name})")
+    return Int8Calibration(f"{cached[1]} earlier (cached as {cached[0].parent.name})")
 
 
 class MaskPredictor:

@@ -52,7 +52,8 @@ def test_auto_never_chooses_bfloat16_where_the_cpu_would_emulate_it(cpu):
         for calibration in ("frames", None):
             choice = choose_runtime(cpu, installed, calibration)
             assert choice.precision != "bf16" and "bfloat16" not in choice.reason, (installed, choice)
-    with pytest.raises(MarvisError, match=r"bfloat16 would be emulated: .*2\.2x slower than in float32"):
+    figure = r"bfloat16 would be emulated: OpenVINO's bfloat16 network took [\d.]+x float32's time \(\d+ against"
+    with pytest.raises(MarvisError, match=figure):
         refuse_emulated(cpu, "openvino", "bf16")
     refuse_emulated(cpu, "openvino", "f32")
     refuse_emulated(EPYC_ZEN4, "openvino", "bf16")  # AVX512-BF16 units: native, allowed
@@ -156,7 +157,11 @@ def test_without_its_training_data_int8_reuses_a_model_calibrated_before_and_nev
     summary, line, calibrated = run("once", runtime="auto", calibration_data=[synthetic_dataset])
     assert summary.runtime == "openvino int8" and f"the train split of {synthetic_dataset}" in line
     summary, line, reused = run("again", runtime="auto")
-    assert summary.runtime == "openvino int8" and "calibrated earlier" in line and str(synthetic_dataset) in line
+    assert (
+        summary.runtime == "openvino int8"
+        and "earlier (cached as marvis-int8-" in line
+        and str(synthetic_dataset) in line
+    )
     np.testing.assert_array_equal(reused, calibrated)  # the same quantised model
     assert np.mean(reused != expected) <= LOW_PRECISION_FLIPS
 
