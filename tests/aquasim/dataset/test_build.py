@@ -143,10 +143,14 @@ def _workers_of(pid: int) -> list[psutil.Process]:
     return []
 
 
-def test_kill_9_mid_build_then_rerun_completes_with_the_same_bytes(tiny_dataset, tmp_path):
-    config, reference, _ = tiny_dataset
+def test_kill_9_mid_build_then_rerun_completes_with_the_same_bytes(tiny_dataset, shard_outputs, tmp_path):
+    """Shard 1/2 (harbor/seq_0001) killed between its frames, against the same shard built in one go."""
+    config = tiny_dataset[0]
+    reference = shard_outputs[1]
     root = tmp_path / "out"
+    shard = ["--shard", "1/2"]
     command = [sys.executable, "-m", "aquasim.cli", "dataset", "build", "--config", str(config), "--out", str(root)]
+    command += shard
     build = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     midway = root / "harbor/seq_0001/cam1/rgb/000000.png"
     deadline = time.monotonic() + 300
@@ -165,7 +169,7 @@ def test_kill_9_mid_build_then_rerun_completes_with_the_same_bytes(tiny_dataset,
             read_png(path)
         elif path.suffix == ".exr" and not path.name.startswith("."):
             read_exr(path)
-    rerun = aquasim_here("dataset", "build", "--config", config, "--out", root)  # its worker: a process of its own
+    rerun = aquasim_here("dataset", "build", "--config", config, "--out", root, *shard)  # its worker: a process
     assert rerun.returncode == 0 and "already done" in rerun.stdout, rerun.stderr
     assert not list(root.rglob(".*.tmp*"))
     assert dataset_files(root) == dataset_files(reference)  # no file missing, extra, duplicated or different

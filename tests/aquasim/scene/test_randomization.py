@@ -244,7 +244,7 @@ def _shares_above_the_horizon(config) -> dict[str, float]:
     return {camera: float(np.mean(values)) for camera, values in shares.items()}
 
 
-def test_the_horizon_config_is_the_short_one_with_the_scene_files_views_drawn_more_often():
+def test_the_horizon_config_is_the_short_one_but_for_three_viewpoint_keys():
     short, horizon = load_dataset_config(RANDOMIZED_SHORT), load_dataset_config(CONFIGS_DIR / "randomized_horizon.toml")
     assert plan_dataset(horizon) == [
         replace(p, scene_overrides=horizon.scene_overrides(p.scene)) for p in plan_dataset(short)
@@ -258,6 +258,11 @@ def test_the_horizon_config_is_the_short_one_with_the_scene_files_views_drawn_mo
         assert changed == {"above_height_m", "above_pitch_deg", "below_pitch_deg"}
         rest = {section: table for section, table in horizon.scene_overrides(scene).items() if section != "rig"}
         assert rest == {s: t for s, t in short.scene_overrides(scene).items() if s != "rig"}
+
+
+@pytest.mark.slow  # draws the viewpoints of every seen training sequence of three configs
+def test_the_horizon_config_shows_more_of_the_view_above_the_horizon():
+    short, horizon = load_dataset_config(RANDOMIZED_SHORT), load_dataset_config(CONFIGS_DIR / "randomized_horizon.toml")
     before, after = _shares_above_the_horizon(short), _shares_above_the_horizon(horizon)
     scene_files = _shares_above_the_horizon(load_dataset_config(CONFIGS_DIR / "default.toml"))
     # measured: above 6.2% -> 20.7% (scene files 32.8%), below 44.9% -> 62.3% (87.1%)
