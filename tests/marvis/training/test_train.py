@@ -168,7 +168,7 @@ def _settings(config) -> str:
 
 def test_a_run_killed_mid_epoch_resumes_to_the_uninterrupted_result(tmp_path):
     """kill -9 while epoch 2 trains (its checkpoint not yet written), then --resume: the same weights as one run."""
-    dataset = write_dataset(tmp_path / "data", splits=("train", "train", "val"), n_frames=20)
+    dataset = write_dataset(tmp_path / "data", splits=("train", "train", "val"), n_frames=12)
     train(tiny_train_config(dataset, tmp_path / "whole", epochs=2))  # fills the feature cache
     config = tiny_train_config(dataset, tmp_path / "killed", epochs=2)
     child = subprocess.Popen([sys.executable, "-c", KILLABLE_RUN, _settings(config)], stderr=subprocess.PIPE, text=True)
