@@ -1,12 +1,14 @@
 """`--runtime auto`: the fastest runtime and precision that this CPU runs natively, from what the CPU reports.
 
-The order is measured on the whole 960x540 pipeline, one thread (docs/benchmarks.md, MARVIS inference), and not
-probed again on every run: on CPUs with AMX, OpenVINO in bfloat16 (the Sapphire Rapids Xeon: 10.12 FPS, its INT8
-network 0.91x as fast); elsewhere OpenVINO INT8 (the AMD EPYC without AVX-512: 8.04 FPS against OpenVINO float32's
-6.07, ONNX Runtime's 5.48 and eager torch's 3.92); then OpenVINO in its own precision, ONNX Runtime, eager torch.
+The order is measured on the whole 960x540 pipeline, one thread, by bench/marvis_speed.py (docs/benchmarks.md,
+MARVIS inference), and not probed again on every run: on CPUs with AMX, OpenVINO in bfloat16 (a 2-core Sapphire
+Rapids Xeon, 2026-12-15: 10.12 FPS, its INT8 network 0.91x as fast); elsewhere OpenVINO INT8 (a 2-core AMD EPYC
+with AVX512-BF16, 2026-12-21: 11.19 FPS against bfloat16's 9.57 and float32's 6.20; a 2-core Intel Xeon without
+it, 2026-12-22: 8.99 against OpenVINO float32's 5.65, ONNX Runtime's 5.20 and eager torch's 3.82); then OpenVINO
+in its own precision, ONNX Runtime, eager torch.
 bfloat16 is chosen only where the CPU has bfloat16 units (AMX or AVX512-BF16): elsewhere it is emulated, which
-took 2.2x float32's time in OpenVINO and 2.4x in torch.compile (OPENVINO_EMULATED_BF16, TORCH_EMULATED_BF16). INT8
-needs NNCF and calibration on real frames (marvis/deploy/predict.py, int8_calibration).
+took 2.5x float32's time in OpenVINO (OPENVINO_EMULATED_BF16) and 2.6x in torch.compile. INT8 needs NNCF and
+calibration on real frames (marvis/deploy/predict.py, int8_calibration).
 """
 
 import importlib.util
@@ -19,8 +21,7 @@ from marvis.deploy.quantize import openvino_core
 from marvis.errors import MarvisError
 
 #: What emulated bfloat16 cost: bench/marvis_speed.py, 960x540 (2-core Intel Xeon without AVX512-BF16, 2026-12-22).
-OPENVINO_EMULATED_BF16 = "OpenVINO's bfloat16 network took 2.2x float32's time (418 against 190 ms)"
-TORCH_EMULATED_BF16 = "torch.compile's bfloat16 autocast network took 2.4x its float32's time (328 against 134 ms)"
+OPENVINO_EMULATED_BF16 = "OpenVINO's bfloat16 network took 2.5x float32's time (327 against 133 ms)"
 
 
 @dataclass(frozen=True)

@@ -22,14 +22,7 @@ from torch import nn
 
 from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
 from marvis.data.synthetic import synthetic_sequence
-from marvis.deploy.auto import (
-    OPENVINO_EMULATED_BF16,
-    TORCH_EMULATED_BF16,
-    RuntimeChoice,
-    choose_runtime,
-    cpu_features,
-    installed_packages,
-)
+from marvis.deploy.auto import RuntimeChoice, choose_runtime, cpu_features, installed_packages
 from marvis.deploy.export import onnx_bytes
 from marvis.deploy.quantize import synthetic_calibration
 from marvis.deploy.runtimes import CPU, OnnxRuntime, OpenVinoRuntime, TorchRuntime, installed_runtimes
@@ -261,8 +254,8 @@ def bench(
     )  # fmt: skip
     if any("emulated" in label for label, _ in variants.values()):
         lines.append(
-            f"warning: the bfloat16 rows are emulated on this CPU; on a 2-core Intel Xeon without AVX512-BF16 "
-            f"(2026-12-22) {OPENVINO_EMULATED_BF16}, {TORCH_EMULATED_BF16}"
+            f"warning: {features.units()}: the bfloat16 rows are emulated, as a bfloat16 setting copied from a CPU "
+            f"with AMX or AVX512-BF16 would run here (refused by marvis predict)"
         )
     rows, results = _timed_rows(extractor, list(variants.values()), width, height, frames, device, batch)
     lines += rows
