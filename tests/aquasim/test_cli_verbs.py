@@ -86,7 +86,7 @@ def test_the_overview_spreads_its_tiles_from_the_first_sequence_to_the_last(coun
 
 def test_preview_overview_is_one_tile_per_sequence_with_its_middle_frame(rendered, tmp_path):
     root, sequence = rendered
-    aquasim("preview", root, "--overview", tmp_path / "overview.png")
+    assert aquasim_here("preview", root, "--overview", tmp_path / "overview.png").returncode == 0
     sheet = read_png(tmp_path / "overview.png")
     tile_w, tile_h = 240, 135
     assert sheet.shape == (tile_h + 34, 7 * tile_w, 3)  # one sequence, padded to a row of seven with white

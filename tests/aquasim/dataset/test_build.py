@@ -80,7 +80,7 @@ def shard_outputs(tiny_dataset, tmp_path_factory):
     config = tiny_dataset[0]
     base = tmp_path_factory.mktemp("shards")
     first = aquasim_here("dataset", "build", "--config", config, "--out", base / "s0", "--shard", "0/2")
-    second = aquasim(
+    second = aquasim_here(
         "dataset", "build", "--config", config, "--out", base / "s1", "--shard", "1/2", "--frames-per-worker", "1"
     )
     return base / "s0", base / "s1", first, second
@@ -93,7 +93,7 @@ def test_shards_merge_into_exactly_the_serial_dataset(tiny_dataset, shard_output
     assert "2 worker processes" in second.stdout  # harbor/seq_0001, a fresh Blender per frame
     assert [s["id"] for s in json.loads((s1 / "manifest.json").read_text())["sequences"]] == ["harbor/seq_0001"]
     merged = tmp_path / "merged"
-    result = aquasim("merge", "--out", merged, s1, s0)  # any order
+    result = aquasim_here("merge", "--out", merged, s1, s0)  # any order
     assert f"wrote {merged / 'manifest.json'}" in result.stdout
     assert dataset_files(merged) == dataset_files(reference)  # job.json too: the merge is the whole job
     assert manifest_without_command(merged) == manifest_without_command(reference)

@@ -60,7 +60,7 @@ def exported(harbor_render, tmp_path_factory):
     """(dataset sequence dir, report of the reopened file, folder of its renders of frame 1)."""
     dataset, sequence = harbor_render
     root = tmp_path_factory.mktemp("export_blend")
-    aquasim("export", "blend", *ARGS, "--out", str(root / "harbor.blend"))
+    assert aquasim_here("export", "blend", *ARGS, "--out", str(root / "harbor.blend")).returncode == 0
     subprocess.run(
         [sys.executable, "-c", REOPEN, str(root / "harbor.blend"), str(root), "1"],
         check=True,
