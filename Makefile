@@ -18,18 +18,13 @@ demo: $(STAMP)
 	$(BIN)/aquasim render --scene harbor --n 8 --preset tiny --out data/demo_harbor --overwrite
 	$(BIN)/aquasim preview data/demo_harbor
 
-# marvis's test files run one pytest process each, after the rest: late in one long process, in-process torch
-# training died of a segmentation fault in native code (never in a fresh process, never under gdb; cause not
-# yet found). Users never hit that path: marvis train, bench and predict are processes of their own.
-MARVIS_TESTS := $(sort $(wildcard tests/marvis/test_*.py))
-
+# One pytest process over tests/: the fast checks (about 10 minutes on 2 cores). test-all adds the checks
+# marked slow (longer training, compiled benches, many renders).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q --ignore=tests/marvis
-	@for file in $(MARVIS_TESTS); do $(BIN)/python -m pytest -q $$file || exit 1; done
+	$(BIN)/python -m pytest -q
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q -m '' --ignore=tests/marvis
-	@for file in $(MARVIS_TESTS); do $(BIN)/python -m pytest -q -m '' $$file || exit 1; done
+	$(BIN)/python -m pytest -q -m ''
 
 # ruff's lint rules and format check, as configured in pyproject.toml.
 lint: $(STAMP)
