@@ -88,7 +88,8 @@ def test_cuda_mixed_precision_scores_like_the_cpu(trained_run, synthetic_dataset
 def test_bench_batches_frame_pairs_and_refuses_too_few_frames(trained_run, capsys):
     _, result = trained_run
     argv = ["bench", "--checkpoint", str(result.last_checkpoint), "--resolution", "96x54", "--no-compile"]
-    assert main([*argv, "--frames", "5", "--batch", "2"]) == 0
+    # Batching is the torch runtime's; every runtime at once is deploy/test_bench.py's.
+    assert main([*argv, "--runtime", "torch", "--frames", "5", "--batch", "2"]) == 0
     output = capsys.readouterr().out
     assert "batch 2" in output and "over 4 pairs" in output
     assert float(output.split("FPS")[0].split("=")[-1]) > 0
