@@ -27,7 +27,7 @@ from tests.aquasim.helpers import intrinsics, read_frame, still
 
 pytestmark = pytest.mark.render
 
-SETTINGS = RenderSettings(width=192, height=108, samples=1, denoise=False, max_bounces=1, transmission_bounces=1)
+SETTINGS = RenderSettings(width=128, height=72, samples=1, denoise=False, max_bounces=1, transmission_bounces=1)
 RAFT = (1.6, 1.6, 0.3)  # metres; its origin at its centre, so half of it rides above the surface
 CENTRE = np.array([3.0, 2.0])  # off the water's centre, about which Blender's ocean is point-symmetric (flat there)
 FRAMES = 4
@@ -82,9 +82,10 @@ def test_a_raft_heaves_and_tilts_with_the_surface_under_its_footprint(render_sce
             )
         )
     above, heave, tilt, misfit = np.array(rows).T
-    # Measured over the 4 frames: the surface under the footprint heaves 2.8 to 10.2 cm and tilts 2.3 to 3.6 deg;
-    # the raft's top stays 15.1 to 15.3 cm above it (half its height: 15 cm) and parallel to it within 0.61 deg
-    # (floating.py samples the surface at 3 x 3 points of its undisplaced grid; choppiness moves the real one).
+    # Measured over the 4 frames (128x72, and 192x108 within 0.04 deg): the surface under the footprint heaves 2.8 to
+    # 10.3 cm and tilts 2.3 to 3.6 deg; the raft's top stays 15.1 to 15.3 cm above it (half its height: 15 cm) and
+    # parallel to it within 0.60 deg (floating.py samples the surface at 3 x 3 points of its undisplaced grid;
+    # choppiness moves the real one). 650 to 680 pixels of the top are fitted, 825 to 850 of the water under it.
     assert np.ptp(heave) > 0.05 and tilt.min() > 2.0, (heave, tilt)  # the surface really moves under the raft
     np.testing.assert_allclose(above, RAFT[2] / 2, atol=0.01)
     assert misfit.max() < 1.0, (misfit, tilt)
