@@ -1,4 +1,5 @@
-"""The LME layer against a numpy double loop, scikit-image's rank entropy, its previous implementation, and closed-form cases."""
+"""The LME layer against a numpy double loop, scikit-image's rank entropy, its previous implementation, and
+closed-form cases."""
 
 import math
 

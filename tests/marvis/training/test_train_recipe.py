@@ -63,7 +63,8 @@ def test_the_ema_is_the_hand_computed_average_of_the_raw_weights_with_batchnorm_
         expected = decay * (decay * w1[name] + (1 - decay) * w2[name]) + (1 - decay) * w3[name]
         torch.testing.assert_close(saved["model"][name], expected, rtol=1e-5, atol=1e-6, msg=name)
     # BatchNorm statistics are counted for the averaged weights over the last epoch's train samples (one batch of
-    # all six, padded as the network pads): the stem's are the batch mean and unbiased variance of its convolution's output.
+    # all six, padded as the network pads): the stem's are the batch mean and unbiased variance of its convolution's
+    # output.
     samples = MarvisSamples([read_manifest(synthetic_dataset)], "train", config.features(), Path(config.cache_dir),
                             Augmentation(), config.seed)  # fmt: skip
     samples.epoch = 3
