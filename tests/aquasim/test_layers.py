@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import ast
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.layering import imported, modules
+
 # Lowest first. errors, progress and the package's version are shared by every layer.
 LAYERS = (
     "aquasim",
@@ -29,26 +27,10 @@ def _layer(module: str) -> int:
     return max(matches, key=lambda i: len(LAYERS[i]))
 
 
-def _modules(package: str):
-    for path in sorted((ROOT / package).rglob("*.py")):
-        parts = path.relative_to(ROOT).with_suffix("").parts
-        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-        yield name, ast.parse(path.read_text(), str(path))
-
-
-def _imports(tree: ast.AST):
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            yield from (alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            yield node.module
-            yield from (f"{node.module}.{alias.name}" for alias in node.names if node.module == "aquasim")
-
-
-@pytest.mark.parametrize("module, tree", list(_modules("aquasim")), ids=lambda v: v if isinstance(v, str) else "")
+@pytest.mark.parametrize("module, tree", list(modules("aquasim")), ids=lambda v: v if isinstance(v, str) else "")
 def test_aquasim_imports_only_its_own_layer_or_lower_ones(module, tree):
     own = _layer(module)
-    for target in _imports(tree):
+    for target in imported(tree, "aquasim"):
         if target.split(".")[0] in ("bpy", "mathutils"):
             assert module.startswith("aquasim.render.blender"), f"{module} imports {target}: only render/blender may"
         assert target.split(".")[0] != "torch", f"{module} imports torch"
@@ -56,7 +38,7 @@ def test_aquasim_imports_only_its_own_layer_or_lower_ones(module, tree):
             assert _layer(target) <= own, f"{module} ({LAYERS[own]}) imports {target} ({LAYERS[_layer(target)]})"
 
 
-@pytest.mark.parametrize("module, tree", list(_modules("marvis")), ids=lambda v: v if isinstance(v, str) else "")
+@pytest.mark.parametrize("module, tree", list(modules("marvis")), ids=lambda v: v if isinstance(v, str) else "")
 def test_marvis_reads_the_dataset_on_disk_and_never_imports_aquasim_or_blender(module, tree):
-    for target in _imports(tree):
+    for target in imported(tree, "marvis"):
         assert target.split(".")[0] not in ("aquasim", "bpy", "mathutils"), f"{module} imports {target}"

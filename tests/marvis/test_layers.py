@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import ast
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.layering import imported, modules
+
 # Floors, lowest first. The base modules (errors, files, config, device and the package's version) serve every floor.
 FLOORS = (
     ("marvis", "marvis.errors", "marvis.files", "marvis.config", "marvis.device"),
@@ -31,28 +29,10 @@ def floor_of(module: str) -> int:
     return max(matches)[1]
 
 
-def modules():
-    for path in sorted((ROOT / "marvis").rglob("*.py")):
-        parts = path.relative_to(ROOT).with_suffix("").parts
-        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-        yield name, ast.parse(path.read_text(), str(path))
-
-
-def imported(tree: ast.AST):
-    """Every module a tree imports, at any depth (marvis imports torch lazily inside functions)."""
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            yield from (alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            yield node.module
-            if node.module == "marvis":
-                yield from (f"marvis.{alias.name}" for alias in node.names)
-
-
-@pytest.mark.parametrize("module, tree", list(modules()), ids=lambda v: v if isinstance(v, str) else "")
+@pytest.mark.parametrize("module, tree", list(modules("marvis")), ids=lambda v: v if isinstance(v, str) else "")
 def test_marvis_imports_only_its_own_floor_or_lower_ones(module, tree):
     own = floor_of(module)
-    for target in imported(tree):
+    for target in imported(tree, "marvis"):
         top = target.split(".")[0]
         assert top not in ("bench", "tests", "aquasim", "bpy", "mathutils"), f"{module} imports {target}"
         if top == "marvis" and target != "marvis.__version__":
@@ -60,7 +40,7 @@ def test_marvis_imports_only_its_own_floor_or_lower_ones(module, tree):
 
 
 def test_every_marvis_module_has_a_floor():
-    names = {name for name, _ in modules()}
+    names = {name for name, _ in modules("marvis")}
     assert {"marvis.nn.model", "marvis.data.manifest", "marvis.training.train", "marvis.deploy.predict"} <= names
     for name in names:
         floor_of(name)
