@@ -20,7 +20,8 @@ from tests.marvis.synthetic_dataset import write_dataset
 TRAINED = (64, 36)  # the `trained_run` fixture's renders, which it trains on as they are
 LARGE = (128, 72)
 # predict's masks are its logits bilinearly enlarged to the frames' size, eval counts at the network's on masks taken
-# nearest: their IoUs differ only along the region's edges (0.0053 on these frames; 2-core Intel Xeon @ 2.60GHz, 2026-12-22).
+# nearest: their IoUs differ only along the region's edges (0.0053 on these frames;
+# 2-core Intel Xeon @ 2.60GHz, 2026-12-22).
 EDGE_EFFECTS = 0.02
 
 
