@@ -102,13 +102,22 @@ def _axis_hits_water_within(T_world_cam: np.ndarray) -> float:
     return float(np.hypot(*(axis[:2] * (-origin[2] / axis[2]))))
 
 
+#: Seeds of the rig-placement draws: the first ten in every run, the other twenty in `make test-all`.
+RIG_SEEDS = [range(10), pytest.param(range(10, 30), marks=pytest.mark.slow)]
+
+
+def _seed_ids(seeds: range) -> str:
+    return f"seeds{seeds.start}-{seeds.stop - 1}"
+
+
+@pytest.mark.parametrize("seeds", RIG_SEEDS, ids=_seed_ids)
 @pytest.mark.parametrize("scene", ["pond", "open_sea"])
-def test_a_rig_above_stays_clear_of_the_crests_and_looks_at_the_water(scene):
+def test_a_rig_above_stays_clear_of_the_crests_and_looks_at_the_water(scene, seeds):
     spec = with_overrides(
         load_scene(scene),
         {"waves": {"height_m": 0.6}, "rig": {"above_height_m": [0.3, 40.0], "above_pitch_deg": [0.0, 5.0]}},
     )
-    for seed in range(30):
+    for seed in seeds:
         desc = sample_scene(spec, seed, 4, 64, 36, "above")
         heights = desc.cam_poses[:, :, 2, 3]
         assert heights.min() > 0.6 + CLEARANCE_M - 0.06  # the cameras sit 5 cm off the IMU, which heaves 8 cm
@@ -144,7 +153,7 @@ def test_too_shallow_a_floor_for_the_waves_is_refused_in_one_line():
 SHIPPED_SEEDS = [range(10), pytest.param(range(10, 40), marks=pytest.mark.slow)]
 
 
-@pytest.mark.parametrize("seeds", SHIPPED_SEEDS, ids=lambda seeds: f"seeds{seeds.start}-{seeds.stop - 1}")
+@pytest.mark.parametrize("seeds", SHIPPED_SEEDS, ids=_seed_ids)
 @pytest.mark.parametrize("scene", available_scenes())
 def test_the_viewpoint_rules_move_no_shipped_scene(scene, seeds):
     """The rules only bind where a draw was unphysical: every dataset made before them keeps its bytes."""
