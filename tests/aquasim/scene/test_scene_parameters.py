@@ -49,6 +49,13 @@ def _render(desc, settings=SETTINGS, tmp_log=None, seed=None):
     return out
 
 
+def _colour(desc, log, settings=SETTINGS, seed=None) -> np.ndarray:
+    """The colour image alone, for the tests that need no ground-truth pass."""
+    built = build_scene(desc, settings)
+    seed = desc.seed if seed is None else seed
+    return render_view(built, 0, 0, seed=seed, log_path=log, ground_truth=False)["rgb"].astype(float)
+
+
 def _target(distance):
     pose = np.eye(4)
     pose[:3, 3] = (0.0, distance, -1.5)
@@ -199,7 +206,7 @@ def test_image_noise_reaches_the_written_frames(render_scene):
 def test_water_colour_shifts_the_mean_colour_of_underwater_pixels(log):
     def mean_rgb(colour):
         water = dataclasses.replace(BASE_WATER, colour=colour, absorption_per_m=0.3)
-        return _render(below_view(water), tmp_log=log)["rgb"].reshape(-1, 3).astype(float).mean(axis=0)
+        return _colour(below_view(water), log).reshape(-1, 3).mean(axis=0)
 
     reddish, bluish = mean_rgb((0.9, 0.3, 0.2)), mean_rgb((0.2, 0.4, 0.9))
     assert reddish[0] - reddish[2] > bluish[0] - bluish[2] + 10
@@ -253,13 +260,13 @@ def test_each_water_texture_parameter_changes_the_surface_seen_from_below(log, t
 @pytest.fixture(scope="module")
 def above_reference(module_log):
     """The base water seen from above at render seeds 1 and 2, rendered once for every material parameter."""
-    return tuple(_render(above_view(), tmp_log=module_log, seed=seed)["rgb"].astype(float) for seed in (1, 2))
+    return tuple(_colour(above_view(), module_log, seed=seed) for seed in (1, 2))
 
 
 @pytest.mark.parametrize("change", [{"roughness": 0.3}, {"ior": 1.6}, {"absorption_per_m": 0.5}])
 def test_each_water_material_parameter_changes_the_view(log, above_reference, change):
     a, a_reseeded = above_reference
-    b = _render(above_view(dataclasses.replace(BASE_WATER, **change)), tmp_log=log, seed=2)["rgb"].astype(float)
+    b = _colour(above_view(dataclasses.replace(BASE_WATER, **change)), log, seed=2)
     seed_only, effect = np.abs(a - a_reseeded).mean(), np.abs(a - b).mean()
     assert effect > VISIBLE_OVER_SEED * seed_only, (effect, seed_only)
 
@@ -267,5 +274,5 @@ def test_each_water_material_parameter_changes_the_view(log, above_reference, ch
 def test_water_shaders_fit_the_closure_limit_of_cycles(log):
     """Over the limit, Cycles logs a warning and clips its closure buffer; a turbid, textured water must stay under."""
     water = dataclasses.replace(BASE_WATER, turbidity_per_m=0.5, texture=SurfaceTexture(strength=0.002))
-    _render(below_view(water), dataclasses.replace(SETTINGS, samples=1), tmp_log=log)
+    _colour(below_view(water), log, dataclasses.replace(SETTINGS, samples=1))
     assert "Maximum number of closures exceeded" not in log.read_text(errors="replace")
