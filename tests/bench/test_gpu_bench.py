@@ -22,7 +22,7 @@ def figures(pattern: str, text: str) -> list[float]:
 
 
 @pytest.mark.render
-@pytest.mark.slow  # Cycles, then MARVIS end to end and training on the CPU: 96 s on a busy 2-core Xeon
+@pytest.mark.slow  # Cycles, then MARVIS end to end and training on the CPU: 24 s (2-core Intel Xeon, 2026-12-22)
 def test_quick_run_on_the_cpu_measures_every_section():
     completed = run_script("--marvis-device", "cpu")
     assert completed.returncode == 0, completed.stderr

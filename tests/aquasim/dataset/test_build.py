@@ -193,7 +193,7 @@ def _small_file_system(path, size: str, read_only: bool = False):
         subprocess.run(["umount", str(path)], check=True)
 
 
-@pytest.mark.slow  # two builds on a tmpfs mounted for it (root only): 26 to 30 s on a busy 2-core Xeon
+@pytest.mark.slow  # two builds on a tmpfs mounted for it (root only): 12 s (2-core Intel Xeon, 2026-12-22)
 def test_a_full_disk_stops_with_a_clear_message_and_keeps_complete_frames(tiny_dataset, tmp_path):
     config, reference, _ = tiny_dataset
     with _small_file_system(tmp_path / "disk", "120k") as disk:

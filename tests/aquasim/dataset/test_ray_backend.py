@@ -29,7 +29,7 @@ def ray_cluster():
     cluster.shutdown()
 
 
-@pytest.mark.slow  # a head and two worker nodes, three sequences through them: 105 s on a busy 2-core Xeon
+@pytest.mark.slow  # a head and two worker nodes, three sequences through them: 31 s (2-core Intel Xeon, 2026-12-22)
 def test_ray_cluster_with_two_workers_renders_the_serial_bytes(tiny_dataset, ray_cluster, tmp_path):
     config, reference, _ = tiny_dataset
     root = tmp_path / "ray"
@@ -72,7 +72,7 @@ def test_an_unreachable_cluster_is_a_one_line_error(tmp_path, tiny_dataset):
     assert result.returncode == 2 and "--ray-address not-an-address" in result.stderr.strip().splitlines()[-1]
 
 
-@pytest.mark.slow  # a local Ray runtime starts and stops: 20 to 40 s on a busy 2-core Xeon
+@pytest.mark.slow  # a local Ray runtime starts and stops: 16 s (2-core Intel Xeon, 2026-12-22)
 def test_without_an_address_ray_starts_a_local_cluster(tiny_dataset, tmp_path):
     config, reference, _ = tiny_dataset
     root = tmp_path / "local"

@@ -143,7 +143,7 @@ def test_existing_output_of_other_parameters_is_refused_unless_overwrite(tmp_pat
     assert json.loads((tmp_path / "job.json").read_text())["seed"] == 9
 
 
-@pytest.mark.slow  # EEVEE compiles its shaders on software OpenGL: 50 s of CPU per render on a 2-core Xeon
+@pytest.mark.slow  # EEVEE compiles its shaders on software OpenGL: 26 s (2-core Intel Xeon, 2026-12-22)
 def test_eevee_renders_a_valid_dataset_with_the_same_masks_as_cycles(tmp_path):
     one = ["--scene", "harbor", "--n", "1", "--resolution", "48x27", "--samples", "2", "--preset", "tiny"]
     aquasim("render", *one, "--engine", "eevee", "--out", str(tmp_path / "eevee"))
