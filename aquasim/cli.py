@@ -144,8 +144,13 @@ def _add_dataset(commands) -> None:
 
 
 def _add_validate(commands) -> None:
-    validate = commands.add_parser("validate", help="check a dataset against the data contract, list every problem")
+    validate = commands.add_parser(
+        "validate", help="check a dataset against the data contract, list every problem, name the level it meets"
+    )
     validate.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
+    validate.add_argument(
+        "--complete", action="store_true", help="demand the complete level: every layer aquasim writes (default: core)"
+    )
 
 
 def _add_merge(commands) -> None:
@@ -327,12 +332,15 @@ def _dataset(args) -> int:
 def _validate(args) -> int:
     from aquasim.dataset.validate import validate_dataset
 
-    report = validate_dataset(args.dataset, stream=sys.stderr)
+    report = validate_dataset(args.dataset, stream=sys.stderr, complete=args.complete)
     for problem in report.problems:
         print(problem)
-    checked = f"{report.sequences} sequences, {report.frames} stereo frames, {report.files} files checked"
+    checked = f"{report.sequences} sequences, {report.frames} frames, {report.files} files checked"
     if report.ok:
-        print(f"{args.dataset}: valid ({checked})")
+        if "complete" in report.short_of and not args.complete:
+            lacking = report.short_of["complete"]
+            print(f"not complete ({len(lacking)} absences, --complete lists them); the first: {lacking[0]}")
+        print(f"{args.dataset}: valid at level {report.level} ({checked})")
         return 0
     print(f"{args.dataset}: {len(report.problems)} problems ({checked})")
     return 1

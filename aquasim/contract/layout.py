@@ -113,7 +113,7 @@ def read_manifest(root: Path) -> dict:
                     _safe_relative(Path(root), rel, f"{seq['id']} {key}")
             for frame in seq["frames"]:
                 for cam in CAMERAS:
-                    for layer, rel in frame[cam].items():
+                    for layer, rel in (frame.get(cam) or {}).items():  # cam1 only where the sequence is stereo
                         if rel is not None:
                             _safe_relative(Path(root), rel, f"{seq['id']} frame {frame['index']} {cam} {layer}")
     except (KeyError, TypeError, AttributeError) as exc:  # a hand-edited or foreign manifest: say so, no traceback
@@ -121,9 +121,13 @@ def read_manifest(root: Path) -> dict:
     return manifest
 
 
-def manifest_schema_problems(manifest: object) -> list[tuple[int | None, str]]:
-    """Every way the manifest breaks MANIFEST_SCHEMA, as (sequence position or None, one-line message)."""
-    validator = jsonschema.Draft202012Validator(json.loads(MANIFEST_SCHEMA.read_text()))
+def manifest_schema_problems(manifest: object, level: str | None = None) -> list[tuple[int | None, str]]:
+    """Every way the manifest breaks MANIFEST_SCHEMA, the core (with `level`, also that level of its
+    $defs/levels), as (sequence position or None, one-line message)."""
+    schema = json.loads(MANIFEST_SCHEMA.read_text())
+    if level is not None:
+        schema["$ref"] = f"#/$defs/levels/{level}"  # the core and the level, both
+    validator = jsonschema.Draft202012Validator(schema)
     problems = []
     for error in sorted(validator.iter_errors(manifest), key=_json_path_order):
         where = list(error.absolute_path)

@@ -1,10 +1,11 @@
 """`aquasim validate DATASET`: check a dataset against docs/dataset.md, file by file, and list every problem.
 
 Built on contract.load_manifest, which refuses unknown formats and versions, and on
-manifest.schema.json, which fixes the manifest's structure and keeps every path inside the root; a
+manifest.schema.json, which fixes the manifest's core structure and keeps every path inside the root; a
 sequence that breaks the schema is named and its files are skipped. Everything past that (each file the manifest
 names: decodable, the right size and type, finite, consistent with the manifest and with each other)
-is checked here and collected, not raised, so one run names every broken file.
+is checked here and collected, not raised, so one run names every broken file. The report names the levels
+(docs/dataset.md#levels) the dataset meets; `complete` makes the complete level's absences problems too.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from aquasim.errors import AquaSimError
 from aquasim.progress import Progress
 from aquasim.scene.description import INTERFACE_ID
 
-REQUIRED_FILES = ("scene", "calib")
+LEVELS = ("stereo", "timing", "labelled", "complete")  # beyond the core, as manifest.schema.json's $defs/levels
 CSV_COLUMNS = {"imu": 7, "imu_gt": 7, "groundtruth": 17}  # EuRoC imu0 and state_groundtruth_estimate0
 IMU_YAML_KEYS = (
     "accelerometer_noise_density",
@@ -54,14 +55,25 @@ class ValidationReport:
     sequences: int = 0
     frames: int = 0
     files: int = 0
+    levels: tuple[str, ...] = ()  # of LEVELS, those the manifest meets besides the core
+    short_of: dict[str, list[str]] = field(default_factory=dict)  # level not met -> what it lacks
 
     @property
     def ok(self) -> bool:
         return not self.problems
 
+    @property
+    def level(self) -> str:
+        """The levels met in one phrase: "complete", or "core" with "+stereo", "+timing" and ", labelled"."""
+        if "complete" in self.levels:
+            return "complete"
+        extra = "".join(f"+{level}" for level in ("stereo", "timing") if level in self.levels)
+        return f"core{extra}" + (", labelled" if "labelled" in self.levels else "")
 
-def validate_dataset(root: Path, stream=None) -> ValidationReport:
-    """Every problem of the dataset at root; with stream, a progress line over its frames."""
+
+def validate_dataset(root: Path, stream=None, complete: bool = False) -> ValidationReport:
+    """Every problem of the dataset at root, at the core level (with `complete`, at the complete level); with
+    stream, a progress line over its frames."""
     root = Path(root)
     if not root.is_dir():
         raise AquaSimError(f"{root}: not a directory (expected a dataset root holding manifest.json)")
@@ -78,6 +90,7 @@ def validate_dataset(root: Path, stream=None) -> ValidationReport:
         broken.add(position)
     if None in broken:  # the manifest as a whole is malformed: no sequence can be trusted
         return report
+    _levels(report, manifest, complete)
     sequences = [seq for position, seq in enumerate(manifest["sequences"]) if position not in broken]
     progress = (
         Progress(total=sum(len(s["frames"]) for s in sequences), label="frames", stream=stream) if stream else None
@@ -86,6 +99,20 @@ def validate_dataset(root: Path, stream=None) -> ValidationReport:
     for seq in sequences:
         checker.sequence(seq, progress)
     return report
+
+
+def _levels(report: ValidationReport, manifest: dict, complete: bool) -> None:
+    """The levels the manifest meets; with `complete`, what the complete level lacks as problems."""
+    met = []
+    for level in LEVELS:
+        lacking = manifest_schema_problems(manifest, level)
+        if not lacking:
+            met.append(level)
+            continue
+        report.short_of[level] = [message for _, message in lacking]
+        if complete and level == "complete":
+            report.problems += [Problem(report.root / "manifest.json", message) for _, message in lacking]
+    report.levels = tuple(met)
 
 
 class _Checker:
@@ -108,7 +135,7 @@ class _Checker:
         if seq_id in self.ids:
             self.problem(self.manifest, f"sequence {seq_id} is listed twice (a sequence belongs to one split)")
         self.ids.add(seq_id)
-        if not seq_id.startswith(f"{seq['scene']}/"):
+        if "scene" in seq and not seq_id.startswith(f"{seq['scene']}/"):
             self.problem(self.manifest, f"sequence {seq_id}: id does not start with its scene {seq['scene']!r}/")
         shape = (seq["resolution"][1], seq["resolution"][0])
         scene = self.sequence_files(seq)
@@ -116,7 +143,7 @@ class _Checker:
         self.frames_in_order(seq)
         for frame in seq["frames"]:
             self.report.frames += 1
-            for cam in CAMERAS:
+            for cam in (cam for cam in CAMERAS if cam in frame):  # cam1 only in stereo sequences
                 self.view(seq_id, frame["index"], cam, frame[cam], shape, object_ids)
             if progress:
                 progress.advance()
@@ -139,10 +166,7 @@ class _Checker:
 
     def sequence_files(self, seq: dict) -> dict | None:
         """Check the per-sequence files; returns scene.json's content when it is readable."""
-        files, seq_id = seq["files"], seq["id"]
-        for key in REQUIRED_FILES:
-            if not files.get(key):
-                self.problem(self.manifest, f"sequence {seq_id}: files.{key} is missing")
+        files, seq_id = seq.get("files", {}), seq["id"]
         paths = {
             key: path
             for key, rel in files.items()
@@ -169,8 +193,8 @@ class _Checker:
         if not isinstance(scene, dict):
             self.problem(path, f"holds a JSON {type(scene).__name__}, not an object")
             return None
-        for key, expected in (("seed", seq["seed"]), ("fps", seq["fps"]), ("n_frames", len(seq["frames"]))):
-            if key in scene and scene[key] != expected:
+        for key, expected in (("seed", seq.get("seed")), ("fps", seq.get("fps")), ("n_frames", len(seq["frames"]))):
+            if key in scene and expected is not None and scene[key] != expected:
                 self.problem(path, f"{key} {scene[key]!r} differs from the manifest's {expected!r}")
         objects = scene.get("objects", [])
         if not (
@@ -184,7 +208,10 @@ class _Checker:
     def calib_yaml(self, path: Path, seq: dict) -> None:
         """Kalibr camchain: the manifest's intrinsics, distortion, resolution and stereo extrinsics, finite."""
         content = yaml.safe_load(path.read_text())
-        calibration = seq["calibration"]
+        calibration = seq.get("calibration")
+        if calibration is None:
+            self.problem(path, "a camchain, but the manifest's sequence has no calibration to match (docs/dataset.md)")
+            return
         for number, cam in enumerate(CAMERAS):
             entry = content.get(cam) if isinstance(content, dict) else None
             if not isinstance(entry, dict):
@@ -285,8 +312,8 @@ class _Checker:
                 f"sequence {seq['id']}: frames are not consecutive (indices {indices[:8]}"
                 f"{' ...' if len(indices) > 8 else ''})",
             )
-        stamps = [f["timestamp_ns"] for f in seq["frames"]]
-        if any(b <= a for a, b in itertools.pairwise(stamps)):
+        stamps = [f.get("timestamp_ns") for f in seq["frames"]]
+        if None not in stamps and any(b <= a for a, b in itertools.pairwise(stamps)):
             self.problem(self.manifest, f"sequence {seq['id']}: timestamps are not increasing")
 
     def view(

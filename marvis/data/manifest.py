@@ -15,6 +15,8 @@ from marvis.errors import MarvisError
 MANIFEST_FORMAT = "aquasim.dataset"
 KNOWN_MANIFEST_VERSIONS = (1,)
 SPLITS = ("train", "val", "test")
+#: The contract's levels beyond the core (docs/dataset.md#levels), each a schema under $defs/levels.
+LEVELS = ("stereo", "timing", "labelled", "complete")
 #: The manifest's structure. marvis keeps its own copy of aquasim/contract/manifest.schema.json (a test holds the
 #: two equal) rather than finding aquasim's: marvis never imports aquasim and needs only the dataset on disk.
 MANIFEST_SCHEMA = Path(__file__).with_name("manifest.schema.json")
@@ -27,11 +29,12 @@ class SequenceEntry:
     split: str
     camera: str  # "above", "below" or "unknown": where the rig is relative to the water
     resolution: tuple[int, int]  # width, height as rendered
-    calibration: dict
+    calibration: dict | None  # None: a mono sequence (no stereo level)
     frames: tuple[dict, ...]
     wave_height_m: float | None = None  # significant wave height drawn for the sequence, when scene.json says
     environment: str = "unknown"  # what surrounds the scene: "sky" or a photographed map's name
     pitch_deg: float | None = None  # the rig's mean pitch: above, 0 at the horizon, + down; below, - up, + down
+    fps: float | None = None  # None: an untimed sequence (no timing level)
 
 
 @dataclass(frozen=True)
@@ -53,10 +56,33 @@ class DatasetIndex:
         chosen = [s for s in self.sequences if split in ("all", s.split) and s.scene in scenes]
         return sum(len(s.frames) - 1 for s in chosen), len(chosen)
 
+    def require(self, sequences, layers: tuple[tuple[str, str, str], ...]) -> None:
+        """Refuse, in one line, the first of `sequences` lacking on some frame a (camera, layer, what needs it) of
+        `layers` ("calibration" as the layer: the rig's); each reader calls it with what it reads."""
+        for sequence in sequences:
+            for camera, layer, purpose in layers:
+                if layer == "calibration":
+                    if sequence.calibration is None:
+                        raise MarvisError(
+                            f"{self.root}: sequence {sequence.id} has no calibration, which {purpose} needs "
+                            f"(the stereo level, docs/dataset.md#levels)"
+                        )
+                    continue
+                lacking = next((f for f in sequence.frames if not (f.get(camera) or {}).get(layer)), None)
+                if lacking is not None:
+                    raise MarvisError(
+                        f"{self.root}: sequence {sequence.id} frame {lacking['index']} has no {camera} {layer}, "
+                        f"which {purpose} needs (docs/dataset.md#levels)"
+                    )
 
-def schema_problems(manifest: object) -> list[str]:
-    """Every way the manifest breaks MANIFEST_SCHEMA, one line each, located like sequences[0].frames[1].cam0.rgb."""
-    validator = jsonschema.Draft202012Validator(json.loads(MANIFEST_SCHEMA.read_text()))
+
+def schema_problems(manifest: object, level: str | None = None) -> list[str]:
+    """Every way the manifest breaks MANIFEST_SCHEMA (the core; with `level`, that level of LEVELS too), one line
+    each, located like sequences[0].frames[1].cam0.rgb."""
+    schema = json.loads(MANIFEST_SCHEMA.read_text())
+    if level is not None:
+        schema["$ref"] = f"#/$defs/levels/{level}"  # the core and the level, both
+    validator = jsonschema.Draft202012Validator(schema)
     problems = []
     for error in validator.iter_errors(manifest):
         location = "".join(f"[{step}]" if isinstance(step, int) else f".{step}" for step in error.absolute_path)
@@ -70,11 +96,12 @@ def schema_problems(manifest: object) -> list[str]:
     return problems
 
 
-def _conditions(root: Path, scene_file: str) -> dict:
+def _conditions(root: Path, scene_file: str | None) -> dict:
     """Camera placement and pitch, wave height and environment of a sequence, from scene.json's drawn parameters
-    (the writer's record of them, as used), for breakdowns; "unknown" or None where the file does not say."""
-    path = root / scene_file
-    drawn = json.loads(path.read_text()).get("parameters", {}).get("drawn", {}) if path.is_file() else {}
+    (the writer's record of them, as used), for breakdowns; "unknown" or None where there is no such file or it
+    does not say."""
+    path = root / scene_file if scene_file else None
+    drawn = json.loads(path.read_text()).get("parameters", {}).get("drawn", {}) if path and path.is_file() else {}
     camera = drawn.get("rig", {}).get("camera")
     pitch = drawn.get("rig", {}).get(f"{camera}_pitch_deg")
     height = drawn.get("waves", {}).get("height_m")
@@ -120,24 +147,27 @@ def read_manifest(root: str | Path) -> DatasetIndex:
     manifest_sha256 = hashlib.sha256(raw).hexdigest()
     build = hashlib.sha256(raw)
     for entry in manifest["sequences"]:
-        scene_file = root / entry["files"]["scene"]
-        build.update(scene_file.read_bytes() if scene_file.is_file() else f"no {entry['files']['scene']}".encode())
+        scene_name = entry.get("files", {}).get("scene")
+        scene_file = root / scene_name if scene_name else None
+        build.update(scene_file.read_bytes() if scene_file and scene_file.is_file() else f"no {scene_name}".encode())
         sequences.append(
             SequenceEntry(
                 id=entry["id"],
-                scene=entry["scene"],
+                # a writer that names no scene groups by the id's first part, as aquasim's SCENE/seq_NNNN
+                scene=entry.get("scene") or entry["id"].split("/")[0],
                 split=entry["split"],
                 resolution=tuple(entry["resolution"]),
-                calibration=entry["calibration"],
+                calibration=entry.get("calibration"),
                 frames=tuple(entry["frames"]),
-                **_conditions(root, entry["files"]["scene"]),
+                fps=entry.get("fps"),
+                **_conditions(root, scene_name),
             )
         )
     return DatasetIndex(
         root=root,
         manifest_sha256=manifest_sha256,
         sequences=tuple(sequences),
-        command=manifest.get("generator", {}).get("command", ""),
+        command=str(manifest.get("generator", {}).get("command", "")),
         build_sha256=build.hexdigest(),
     )
 

@@ -99,6 +99,16 @@ def share_of_sequences(sequences: list[SequenceEntry], share: float) -> list[int
     return sorted(kept)
 
 
+def _layers_read(settings: FeatureSettings) -> tuple[tuple[str, str, str], ...]:
+    """(camera, layer, what needs it) of every layer a sample reads besides cam0's rgb (docs/dataset.md#levels)."""
+    flow = (
+        (("cam0", "flow", "--flow ground_truth"),) if settings.flow == "ground_truth" and settings.lme_windows else ()
+    )
+    egc = "the EGC term of training (--egc-weight 0 trains without it)"
+    stereo = (("cam1", "rgb", egc), ("cam1", "calibration", egc)) if settings.egc else ()
+    return (("cam0", "mask", "scoring and training"), *flow, *stereo)
+
+
 @dataclass
 class MarvisSamples(torch.utils.data.Dataset):
     """The (t-1, t) cam0 samples of one split over several datasets, with features cached on disk.
@@ -140,6 +150,9 @@ class MarvisSamples(torch.utils.data.Dataset):
             if self.split in ("all", sequence.split) and (not self.scenes or sequence.scene in self.scenes)
         ]
         kept = share_of_sequences([self.datasets[d].sequences[k] for d, k in chosen], self.share)
+        for dataset_index, sequence_index in (chosen[position] for position in kept):
+            dataset = self.datasets[dataset_index]
+            dataset.require([dataset.sequences[sequence_index]], _layers_read(self.settings))
         self.items = [
             (dataset_index, sequence_index, t)
             for dataset_index, sequence_index in (chosen[position] for position in kept)

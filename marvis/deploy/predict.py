@@ -107,7 +107,10 @@ def frame_sources(source: Path, split: str = "all") -> list[FrameSource]:
                 frame_count=len(sequence.frames),
                 fps=FOLDER_FPS,
                 frames=_image_frames([dataset.path(frame["cam0"]["rgb"]) for frame in sequence.frames]),
-                truth=[dataset.path(frame["cam0"]["mask"]) for frame in sequence.frames],
+                # scored where every frame has a mask: predict needs only cam0's rgb (docs/dataset.md#levels)
+                truth=[dataset.path(frame["cam0"]["mask"]) for frame in sequence.frames]
+                if all(frame["cam0"].get("mask") for frame in sequence.frames)
+                else [],
             )
             for sequence in sequences
         ]

@@ -188,8 +188,8 @@ def test_malformed_entries_are_named_by_the_schema_and_the_other_sequences_still
             ("calibration.baseline_m: 0 is less than or equal to the minimum of 0"),
         ),
         (
-            lambda m: m["sequences"][0]["frames"][0]["cam1"].pop("depth"),
-            "frames[0].cam1: 'depth' is a required property",
+            lambda m: m["sequences"][0]["frames"][0]["cam1"].pop("rgb"),
+            "frames[0].cam1: 'rgb' is a required property",
         ),
         (
             lambda m: m["sequences"][0]["frames"][0].update(index=-1),
