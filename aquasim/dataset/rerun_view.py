@@ -11,6 +11,9 @@ Entities (Rerun's world is the dataset's: z up, metres):
 
 Timelines: `frame` (frame index) and `imu_sample` (IMU sample index), each sensor's own
 counter, and `time`, the dataset's nanosecond clock that both share.
+
+Only what the manifest names is logged (docs/dataset.md#levels): a core-level dataset gives its images, masks and,
+where it has a calibration, the pinholes; poses and IMU come with groundtruth.csv, calib.yaml and imu0.csv.
 """
 
 from __future__ import annotations
@@ -50,8 +53,9 @@ def _sequence(manifest: dict, root: Path, sequence: str | None) -> dict:
 
 def _label_names(root: Path, entry: dict, manifest: dict) -> dict[int, str]:
     """Instance id -> name for the label images: the scene.json labels, else the manifest's classes."""
-    scene_path = root / entry["files"]["scene"]
-    labels = json.loads(scene_path.read_text()).get("labels") if scene_path.is_file() else None
+    scene_file = entry.get("files", {}).get("scene")
+    scene_path = root / scene_file if scene_file else None
+    labels = json.loads(scene_path.read_text()).get("labels") if scene_path and scene_path.is_file() else None
     names = labels if isinstance(labels, dict) else manifest.get("classes", {})
     return {int(k): str(v) for k, v in names.items()}
 
@@ -107,24 +111,30 @@ def _annotation_context(rr, classes: list[tuple[int, str, tuple[int, int, int] |
     return rr.AnnotationContext.from_fields(context=pa.array([items], type=batch._ARROW_DATATYPE))
 
 
-def _log_static(rec, rr, calib: dict, names: dict[int, str], truth) -> None:
+def _log_static(rec, rr, entry: dict, names: dict[int, str], truth) -> None:
+    """The world's axes and classes, the trajectory, and a pinhole per camera from the manifest's calibration."""
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world", _annotation_context(rr, [(i, name, None) for i, name in names.items()]), static=True)
     if truth is not None:
         rec.log("world/trajectory", rr.LineStrips3D([truth.position]), static=True)
-    for cam in CAMERAS:
-        fx, fy, cx, cy = (float(v) for v in calib[cam]["intrinsics"])
-        width, height = (int(v) for v in calib[cam]["resolution"])
-        rec.log(
-            f"world/{cam}",
-            rr.Pinhole(
-                image_from_camera=[[fx, 0, cx], [0, fy, cy], [0, 0, 1]],
-                resolution=[width, height],
-                camera_xyz=rr.ViewCoordinates.RDF,
-            ),
-            static=True,
-        )
+    calibration = entry.get("calibration")
+    for number, cam in enumerate(_cameras(entry)):
+        if calibration is not None:
+            rec.log(
+                f"world/{cam}",
+                rr.Pinhole(
+                    image_from_camera=calibration[f"K{number}"],
+                    resolution=entry["resolution"],
+                    camera_xyz=rr.ViewCoordinates.RDF,
+                ),
+                static=True,
+            )
         rec.log(f"world/{cam}/mask", _annotation_context(rr, list(MASK_CLASSES)), static=True)
+
+
+def _cameras(entry: dict) -> tuple[str, ...]:
+    """cam0, and cam1 where the sequence is stereo (every frame has it)."""
+    return tuple(cam for cam in CAMERAS if all(cam in frame for frame in entry["frames"]))
 
 
 def _log_imu(rec, rr, root: Path, entry: dict) -> None:
@@ -145,20 +155,39 @@ def _log_frames(rec, rr, root: Path, entry: dict, poses: dict | None) -> None:
     for frame in entry["frames"]:
         i = frame["index"]
         rec.set_time("frame", sequence=i)
-        rec.set_time("time", duration=np.timedelta64(int(frame["timestamp_ns"]), "ns"))
-        for cam in CAMERAS:
-            files = frame[cam]
+        if "timestamp_ns" in frame:  # the timing level
+            rec.set_time("time", duration=np.timedelta64(int(frame["timestamp_ns"]), "ns"))
+        for cam in _cameras(entry):
+            files = {layer: root / rel for layer, rel in frame[cam].items() if rel is not None}
             if poses is not None:
                 pose = poses[cam][i]
                 rec.log(f"world/{cam}", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))
-            rec.log(f"world/{cam}/rgb", rr.Image(read_png(root / files["rgb"])))
-            rec.log(f"world/{cam}/mask", rr.SegmentationImage(read_png(root / files["mask"])))
-            rec.log(f"world/{cam}/labels", rr.SegmentationImage(read_png(root / files["labels"])))
-            depth = read_exr(root / files["depth"])["Z"]
-            rec.log(f"world/{cam}/depth", rr.DepthImage(np.where(np.isfinite(depth), depth, 0.0), meter=1.0))
-            flow = read_exr(root / files["flow"])
-            rec.log(f"world/{cam}/flow_magnitude", rr.Image(np.hypot(flow["u"], flow["v"]).astype(np.float32)))
+            rec.log(f"world/{cam}/rgb", rr.Image(read_png(files["rgb"])))
+            for layer in ("mask", "labels"):
+                if layer in files:
+                    rec.log(f"world/{cam}/{layer}", rr.SegmentationImage(read_png(files[layer])))
+            if "depth" in files:
+                depth = read_exr(files["depth"])["Z"]
+                rec.log(f"world/{cam}/depth", rr.DepthImage(np.where(np.isfinite(depth), depth, 0.0), meter=1.0))
+            if "flow" in files:
+                flow = read_exr(files["flow"])
+                rec.log(f"world/{cam}/flow_magnitude", rr.Image(np.hypot(flow["u"], flow["v"]).astype(np.float32)))
         progress.advance(note=f"{entry['id']} ")
+
+
+def _trajectory(root: Path, entry: dict) -> tuple:
+    """(ground truth, T_world_cam per camera) where the sequence has groundtruth.csv, calib.yaml and timestamps;
+    else (None, None): the cameras are then drawn without poses."""
+    files = entry.get("files", {})
+    if not (files.get("groundtruth") and files.get("calib") and all("timestamp_ns" in f for f in entry["frames"])):
+        return None, None
+    calib_path = root / files["calib"]
+    if not calib_path.is_file():
+        raise AquaSimError(f"{calib_path} is missing (named by the manifest's files.calib of {entry['id']})")
+    truth = read_groundtruth_csv(root / files["groundtruth"])
+    return truth, camera_poses(
+        truth, yaml.safe_load(calib_path.read_text()), [f["timestamp_ns"] for f in entry["frames"]]
+    )
 
 
 def view_sequence(
@@ -175,13 +204,8 @@ def view_sequence(
         out = check_output_file(out, ".rrd", overwrite)
     manifest = read_manifest(dataset)
     entry = _sequence(manifest, dataset, sequence)
-    calib_path = dataset / entry["files"]["calib"]
-    if not calib_path.is_file():
-        raise AquaSimError(f"{calib_path} is missing; allowed: a sequence written by aquasim")
-    calib = yaml.safe_load(calib_path.read_text())
-    has_sensors = "groundtruth" in entry["files"]
-    truth = read_groundtruth_csv(dataset / entry["files"]["groundtruth"]) if has_sensors else None
-    poses = camera_poses(truth, calib, [f["timestamp_ns"] for f in entry["frames"]]) if has_sensors else None
+    truth, poses = _trajectory(dataset, entry)
+    files = entry.get("files", {})
 
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{dataset.resolve()}:{entry['id']}")
     tmp = None
@@ -198,8 +222,8 @@ def view_sequence(
         tmp = temporary_sibling(out)
         rec.save(tmp)
     try:
-        _log_static(rec, rr, calib, _label_names(dataset, entry, manifest), truth)
-        if has_sensors:
+        _log_static(rec, rr, entry, _label_names(dataset, entry, manifest), truth)
+        if files.get("imu") and files.get("imu_gt"):
             _log_imu(rec, rr, dataset, entry)
         _log_frames(rec, rr, dataset, entry, poses)
         rec.flush(blocking=True)
