@@ -98,6 +98,10 @@ def _add_train(commands) -> None:
     train.add_argument("--no-augment", action="store_true", help="train without photometric jitter and flips")
     train.add_argument("--out", help="run directory: checkpoints, metrics.csv, curves.png (default runs/marvis)")
     _add_resume(train)
+    train.add_argument(
+        "--init", nargs="?", const="shipped", metavar="CHECKPOINT",
+        help="fine-tune: start from this checkpoint's weights (alone: the shipped model, marvis/weights/marvis.pt)",
+    )  # fmt: skip
 
 
 def _add_network_inputs(train: argparse.ArgumentParser) -> None:
@@ -354,6 +358,7 @@ def _train(args) -> int:
         augment=False if args.no_augment else None,
         out=args.out,
         resume=True if args.resume else None,
+        init=args.init,
     )
     result = train(config)
     if result.rank == 0:

@@ -12,7 +12,8 @@ epochs). Runs on one process, or on several under torchrun (DistributedDataParal
 Every epoch validates on the val split, appends a row to metrics.csv, redraws curves.png and
 writes last.pt (and best.pt when val IoU improves), each atomically. `model` picks MARVIS or one
 of the baselines (marvis/nn/baselines.py); `image`, `lme_windows` and `egc_weight` pick its inputs and
-loss, which is how the ablations are run; `scenes` restricts every split to some scene families.
+loss, which is how the ablations are run; `scenes` restricts every split to some scene families. `init` fine-tunes:
+the network starts from a checkpoint's weights (the shipped model's with "shipped"), on inputs prepared as for it.
 """
 
 import math
@@ -44,8 +45,14 @@ from marvis.errors import MarvisError
 from marvis.files import atomic_path, write_csv
 from marvis.nn.losses import MarvisLoss
 from marvis.nn.metrics import PixelCounts
-from marvis.nn.networks import MODELS, build_network
-from marvis.training.checkpoint import checkpoint_payload, read_checkpoint, save_checkpoint
+from marvis.nn.networks import MARVIS_ARCHITECTURE, MODELS, build_network
+from marvis.training.checkpoint import (
+    checkpoint_or_shipped,
+    checkpoint_payload,
+    load_model,
+    read_checkpoint,
+    save_checkpoint,
+)
 
 # Fields a resumed run may change; anything else must match the checkpoint's run.
 RESUMABLE_CHANGES = ("epochs", "out", "cache_dir", "device", "workers", "threads", "resume", "progress")
@@ -55,6 +62,8 @@ METRIC_COLUMNS = [
     "step_s", "data_wait_share", "epoch_s",
 ]  # fmt: skip
 LR_SCHEDULES = ("exponential", "cosine")
+#: The feature settings a network's weights are tied to: a fine-tuned network must see inputs prepared alike.
+INPUT_SETTINGS = ("flow", "dis_preset", "image", "lme_windows", "lme_bins", "lme_scale")
 
 
 @dataclass(frozen=True)
@@ -89,6 +98,7 @@ class TrainConfig:
     seed: int = 0
     cache_dir: str = "runs/feature_cache"
     resume: bool = False
+    init: str | None = None  # a checkpoint to fine-tune from, "shipped" for marvis/weights/marvis.pt; None: fresh
     progress: bool = True  # a progress bar per epoch on stderr, when stderr is a terminal
 
     def __post_init__(self):
@@ -193,7 +203,7 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     train_samples, val_samples = _train_and_val_samples(datasets, features, config)
 
     torch.manual_seed(config.seed)
-    model = prepare_network(build_network(config.model, features.in_channels, config.encoder), device)
+    model = prepare_network(_initial_network(config, features), device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     sampler = DistributedSampler(train_samples, num_replicas=world_size, rank=rank, shuffle=True, seed=config.seed)
     drop_last, steps_per_epoch = _batches_per_epoch(len(sampler), config.batch_size)
@@ -252,6 +262,25 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     if writer is not None:
         writer.close()
     return TrainResult(judged, history, last_path, best_path, rank)
+
+
+def _initial_network(config: TrainConfig, features: FeatureSettings) -> torch.nn.Module:
+    """A new network of the config, or with `init` the checkpoint's network and weights, refused in one line where
+    it is another model or was trained on other inputs."""
+    if config.init is None:
+        return build_network(config.model, features.in_channels, config.encoder)
+    path = checkpoint_or_shipped(None if config.init == "shipped" else config.init)
+    network, trained, payload = load_model(path)
+    expected = MARVIS_ARCHITECTURE if config.model == "marvis" else f"smp-{config.model}"
+    if payload["architecture"] != expected:
+        raise MarvisError(f"--init {path} is a {payload['architecture']} network; this run trains {expected} (--model)")
+    for name in INPUT_SETTINGS:
+        if getattr(trained, name) != getattr(features, name):
+            raise MarvisError(
+                f"--init {path} was trained with {name} {getattr(trained, name)!r}, this run asks for "
+                f"{getattr(features, name)!r}; fine-tune with the checkpoint's {name}"
+            )
+    return network.train()
 
 
 def _train_and_val_samples(datasets, features: FeatureSettings, config: TrainConfig) -> tuple[MarvisSamples, ...]:
