@@ -1,9 +1,11 @@
-"""`marvis` command line: train, train-flow, flow-eval, eval, predict, bench, export, pack, results."""
+"""`marvis` command line: train, train-flow, flow-eval, eval, predict, import, bench, export, pack, results."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+import tempfile
 from pathlib import Path
 
 from marvis.errors import MarvisError
@@ -30,7 +32,7 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=_version())
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for add_command in (
-        _add_train, _add_train_flow, _add_flow_eval, _add_eval, _add_predict,
+        _add_train, _add_train_flow, _add_flow_eval, _add_eval, _add_predict, _add_import,
         _add_bench, _add_export, _add_pack, _add_results, _add_compare,
     ):  # fmt: skip
         add_command(commands)
@@ -176,7 +178,10 @@ def _add_flow_eval(commands) -> None:
 def _add_eval(commands) -> None:
     evaluate = commands.add_parser("eval", help="IoU, F1, precision, recall of a checkpoint on a split")
     evaluate.add_argument("--checkpoint", type=Path, required=True)
-    evaluate.add_argument("--data", action="append", required=True, help="dataset root (repeat for several)")
+    evaluate.add_argument("--data", action="append", help="dataset root (repeat for several)")
+    evaluate.add_argument("--frames", type=Path, help="instead of --data: a folder of frames, scored on --masks")
+    evaluate.add_argument("--masks", type=Path, help="with --frames: their masks, matched by name (see marvis import)")
+    _add_virtual(evaluate)
     _add_scored_split(evaluate)
     evaluate.add_argument(
         "--resolution", help="WIDTHxHEIGHT to resize and score at (default: the checkpoint's training resolution)"
@@ -225,6 +230,26 @@ def _add_predict(commands) -> None:
         "--split", default="all", choices=["train", "val", "test", "all"], help="a dataset's sequences (default all)"
     )
     _add_device(predict, "cpu")
+
+
+def _add_virtual(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--virtual", type=_class_values,
+        help="masks are class-index maps: these comma-separated values are virtual (default: 0/255 or 0/1 masks)",
+    )  # fmt: skip
+
+
+def _add_import(commands) -> None:
+    folder = commands.add_parser("import", help="a folder of frames and masks as a core-level dataset (manifest)")
+    folder.add_argument("--frames", type=Path, required=True, help="cam0's frames; one folder is one sequence")
+    folder.add_argument("--masks", type=Path, help="their masks, matched by file name (0/255, 0/1 or class indices)")
+    _add_virtual(folder)
+    folder.add_argument("--right", type=Path, help="cam1's frames, matched by file name (stereo)")
+    folder.add_argument("--calibration", type=Path, help="with --right: JSON of K0, K1, T_cam1_cam0, baseline_m")
+    folder.add_argument("--fps", type=float, help="frame rate: timestamps for the timing level (default: none)")
+    folder.add_argument("--id", help="the sequence's id (default: the frames folder's name)")
+    folder.add_argument("--split", default="test", choices=["train", "val", "test"], help="default test")
+    folder.add_argument("--out", type=Path, required=True, help="the dataset root: manifest.json and the files")
 
 
 def _add_bench(commands) -> None:
@@ -303,6 +328,13 @@ def _positive(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
     return value
+
+
+def _class_values(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected class values like 1 or 3,4, got {text!r}") from None
 
 
 def _names(text: str) -> tuple[str, ...]:
@@ -423,23 +455,54 @@ def _flow_eval(args) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _eval_data(args):
+    """(dataset roots, split) to score: --data's, or --frames and --masks imported into a temporary dataset."""
+    if (args.frames is None) == (not args.data):
+        raise MarvisError("eval scores --data DATASET or --frames DIR with --masks DIR: give one of the two")
+    if args.frames is None:
+        if args.masks is not None or args.virtual is not None:
+            raise MarvisError("--masks and --virtual go with --frames (a dataset's masks are in its manifest)")
+        yield args.data, args.split
+        return
+    if args.masks is None:
+        raise MarvisError("--frames needs --masks to score against (marvis predict --input DIR predicts without)")
+    from marvis.data.importer import FolderImport, import_folders
+
+    with tempfile.TemporaryDirectory(prefix="marvis-eval-") as folder:
+        job = FolderImport(args.frames, args.masks, virtual=args.virtual)
+        yield [import_folders(job, Path(folder) / "dataset")], "all"
+
+
+def _import(args) -> int:
+    from marvis.data.importer import FolderImport, import_folders
+
+    job = FolderImport(
+        args.frames, args.masks, args.right, args.calibration, args.virtual, args.fps, args.id, args.split
+    )
+    root = import_folders(job, args.out)
+    print(f"wrote {root / 'manifest.json'}; check it: aquasim validate {root}, score on it: marvis eval --data {root}")
+    return 0
+
+
 def _eval(args) -> int:
     from marvis.data.manifest import parse_resolution
     from marvis.training.evaluate import evaluate, format_table, report_json
 
     device = _chosen_device(args.device).type
-    report = evaluate(
-        args.checkpoint,
-        args.data,
-        args.split,
-        cache_dir=args.cache_dir,
-        workers=args.workers,
-        device=device,
-        scenes=args.scenes,
-        sheet=args.sheet,
-        resolution=parse_resolution(args.resolution) if args.resolution else None,
-        scale_lme_windows=args.scale_lme_windows,
-    )
+    with _eval_data(args) as (data, split):
+        report = evaluate(
+            args.checkpoint,
+            data,
+            split,
+            cache_dir=args.cache_dir,
+            workers=args.workers,
+            device=device,
+            scenes=args.scenes,
+            sheet=args.sheet,
+            resolution=parse_resolution(args.resolution) if args.resolution else None,
+            scale_lme_windows=args.scale_lme_windows,
+        )
     print(format_table(report))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -560,7 +623,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     handlers = {
         "train": _train, "train-flow": _train_flow, "flow-eval": _flow_eval, "eval": _eval, "predict": _predict,
-        "bench": _bench, "export": _export, "pack": _pack,
+        "import": _import, "bench": _bench, "export": _export, "pack": _pack,
         "results": _results, "compare": _compare,
     }  # fmt: skip
     try:
