@@ -7,7 +7,6 @@ import json
 import os
 import re
 import subprocess
-import sys
 from dataclasses import asdict
 from datetime import UTC, datetime
 from pathlib import Path
@@ -36,6 +35,7 @@ from marvis.studies.results import (
 )
 from marvis.training.checkpoint import read_checkpoint
 from marvis.training.evaluate import evaluate, finite
+from tests.marvis.helpers import run_marvis
 from tests.marvis.synthetic_dataset import write_dataset
 
 REPOSITORY = Path(__file__).parents[3]
@@ -68,10 +68,6 @@ SPLITS = ("train", "train", "val", "test", "test", "train", "test")
 SCENES = ("harbor", "harbor", "harbor", "harbor", "harbor", "pond", "pond")
 
 
-def marvis(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "marvis.cli", *args], cwd=cwd, capture_output=True, text=True)
-
-
 def with_keys(plan_text: str, lines: str) -> str:
     """The plan with top-level keys added (before its first table)."""
     return plan_text.replace("seeds = [0, 1]", f"seeds = [0, 1]\n{lines}")
@@ -102,9 +98,10 @@ def study(tmp_path_factory):
         with_keys(PLAN.format(dataset=dataset), f'out = "{out}"\ndataset_config = "configs/dataset/x.toml"')
     )
     heads, started = [_head()], datetime.now(UTC).replace(microsecond=0)
-    done = marvis("results", "--config", str(plan), cwd=root)
+    done = run_marvis("results", "--config", str(plan), cwd=root)
     heads, finished = [*heads, _head()], datetime.now(UTC)  # another commit may land while it runs
     assert done.returncode == 0, done.stderr
+    assert "epoch 1/1" in done.stderr  # training shows progress, so the reruns' lack of it means none trained
     return SimpleNamespace(
         root=root, dataset=dataset, plan=plan, out=out, done=done, started=started, finished=finished, heads=heads,
         readme=plan.parent / "README.md", figure=plan.parent / "iou.png", results=plan.parent / "results.json",
@@ -239,7 +236,7 @@ def test_another_plan_shares_the_runs_and_adds_other_scorings_without_training_m
     plan.parent.mkdir(parents=True, exist_ok=True)
     extra = 'score_last = true\nscale_resolutions = ["128x72", "64x36"]'
     plan.write_text(with_keys(PLAN.format(dataset=study.dataset), f'out = "{study.out}"\n{extra}'))
-    done = marvis("results", "--config", str(plan), cwd=study.root)
+    done = run_marvis("results", "--config", str(plan), cwd=study.root)
     assert done.returncode == 0, done.stderr
     assert "epoch 1/1" not in done.stderr  # nothing retrained
     results = {r["name"]: r for r in json.loads((plan.parent / "results.json").read_text())["runs"]}
@@ -277,7 +274,7 @@ def _body(text: str) -> str:
 
 def test_a_rerun_trains_nothing_retime_measures_again_and_another_build_is_refused(study, capsys):
     def results(*extra):
-        return marvis("results", "--config", str(study.plan), *extra, cwd=study.root)
+        return run_marvis("results", "--config", str(study.plan), *extra, cwd=study.root)
 
     def stamps():
         return {path: path.stat().st_mtime_ns for path in study.out.glob("*/seed_*/result.json")}

@@ -1,7 +1,7 @@
 """The shipped model (marvis/weights/marvis.pt) and `marvis pack`, which makes it.
 
 The shipped file's tests need the file; they skip, saying so, only where it is absent (it is made by
-`make weights`). The pack test trains a real one-epoch run on a synthetic dataset in a subprocess.
+`make weights`). The pack test trains a real one-epoch run on a synthetic dataset.
 """
 
 import hashlib
@@ -23,23 +23,13 @@ from marvis.studies.results import read_plan, same_train_config
 from marvis.training import checkpoint as checkpoint_module
 from marvis.training.checkpoint import SHIPPED_WEIGHTS, load_model
 from marvis.training.train import config_with_overrides
+from tests.marvis.helpers import run_marvis
 from tests.marvis.synthetic_dataset import write_dataset
 
 FOUR_MB = 4_000_000
 needs_shipped = pytest.mark.skipif(
     not SHIPPED_WEIGHTS.is_file(), reason=f"{SHIPPED_WEIGHTS} is absent: make it with `make weights`"
 )
-
-
-def marvis(*args, cwd=None, timeout=600):
-    return subprocess.run(
-        [sys.executable, "-m", "marvis.cli", *map(str, args)],
-        check=False,
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=timeout,
-    )
 
 
 def float_tensors(state: dict) -> dict:
@@ -100,7 +90,7 @@ def test_predict_without_a_checkpoint_segments_a_rendered_frame_pair(rendered_ha
     manifest = json.loads((rendered_harbor / "manifest.json").read_text())
     (sequence,) = manifest["sequences"]
     frames_dir = rendered_harbor / sequence["id"] / "cam0" / "rgb"
-    done = marvis("predict", "--input", frames_dir, "--out", tmp_path / "pred")
+    done = run_marvis("predict", "--input", frames_dir, "--out", tmp_path / "pred")
     assert done.returncode == 0, done.stderr
     predicted = [cv2.imread(str(p), cv2.IMREAD_UNCHANGED) for p in sorted((tmp_path / "pred" / "masks").glob("*.png"))]
     truth = [cv2.imread(str(rendered_harbor / f["cam0"]["mask"]), cv2.IMREAD_UNCHANGED) for f in sequence["frames"]]
@@ -116,10 +106,10 @@ def test_predict_without_a_checkpoint_segments_a_rendered_frame_pair(rendered_ha
 
 @needs_shipped
 def test_bench_and_export_without_a_checkpoint_use_the_shipped_file(tmp_path):
-    benched = marvis("bench", "--resolution", "64x36", "--frames", "3", "--runtime", "torch", "--no-compile")
+    benched = run_marvis("bench", "--resolution", "64x36", "--frames", "3", "--runtime", "torch", "--no-compile")
     assert benched.returncode == 0, benched.stderr
     assert benched.stdout.startswith(f"{SHIPPED_WEIGHTS}: marvis")
-    exported = marvis("export", "--out", tmp_path / "marvis.onnx")
+    exported = run_marvis("export", "--out", tmp_path / "marvis.onnx")
     assert exported.returncode == 0, exported.stderr
     sidecar = json.loads((tmp_path / "marvis.json").read_text())
     assert sidecar["checkpoint"]["sha256"] == hashlib.sha256(SHIPPED_WEIGHTS.read_bytes()).hexdigest()
@@ -156,7 +146,7 @@ def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path)
         scenes=("harbor", "harbor", "harbor", "harbor", "pond", "pond"),
     )
     cache, run = tmp_path / "cache", tmp_path / "run"
-    trained = marvis(
+    trained = run_marvis(
         "train", "--data", dataset, "--scenes", "harbor", "--epochs", "1", "--batch-size", "2", "--workers", "0",
         "--threads", "1", "--cache-dir", cache, "--out", run,
     )  # fmt: skip
@@ -164,7 +154,7 @@ def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path)
     plan = tmp_path / "plan.toml"
     plan.write_text(PLAN.format(dataset=dataset, seen='["harbor"]', unseen='["pond"]'))
     shipped = tmp_path / "weights" / "marvis.pt"
-    packed = marvis("pack", "--checkpoint", run / "best.pt", "--plan", plan, "--out", shipped, "--cache-dir", cache)
+    packed = run_marvis("pack", "--checkpoint", run / "best.pt", "--plan", plan, "--out", shipped, "--cache-dir", cache)
     assert packed.returncode == 0, packed.stderr
 
     assert shipped.stat().st_size <= FOUR_MB
@@ -186,7 +176,7 @@ def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path)
     # The card's IoU figures are `marvis eval`'s on the float16 file.
     for split, scenes, label in (("test", "harbor", "in-domain test"), ("all", "pond", "unseen, all sequences")):
         report_path = tmp_path / f"{split}.json"
-        evaluated = marvis(
+        evaluated = run_marvis(
             "eval", "--checkpoint", shipped, "--data", dataset, "--split", split, "--scenes", scenes,
             "--cache-dir", cache, "--workers", "0", "--json", report_path,
         )  # fmt: skip
@@ -211,7 +201,7 @@ def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path)
 
     # A checkpoint trained on scenes other than the plan's seen ones is refused: its unseen figure would lie.
     plan.write_text(PLAN.format(dataset=dataset, seen='["pond"]', unseen='["harbor"]'))
-    refused = marvis("pack", "--checkpoint", run / "best.pt", "--plan", plan, "--out", tmp_path / "other.pt")
+    refused = run_marvis("pack", "--checkpoint", run / "best.pt", "--plan", plan, "--out", tmp_path / "other.pt")
     assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
     assert "--scenes" in refused.stderr and not (tmp_path / "other.pt").exists()
     assert Path(shipped).is_file()
