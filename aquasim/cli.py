@@ -93,7 +93,9 @@ def _add_view(commands) -> None:
 
 
 def _add_export(commands) -> None:
-    export = commands.add_parser("export", help="export for other tools: euroc, rosbag (ROS 2), blend (Blender)")
+    export = commands.add_parser(
+        "export", help="export for other tools: euroc, rosbag (ROS 2), coco, folders (image/mask), blend (Blender)"
+    )
     formats = export.add_subparsers(dest="format", required=True, parser_class=_Parser)
     euroc = formats.add_parser("euroc", help="the EuRoC ASL layout (mav0/...)")
     euroc.add_argument("sequence", type=Path, help="a sequence directory, e.g. DATASET/harbor/seq_0000")
@@ -104,6 +106,16 @@ def _add_export(commands) -> None:
     rosbag.add_argument("out", type=Path, help="the bag: a directory holding metadata.yaml and one .mcap file")
     rosbag.add_argument("--mask", action="store_true", help="also write /cam0/mask (mono8, 255 = virtual)")
     rosbag.add_argument("--overwrite", action="store_true", help="replace an existing bag at OUT")
+    coco = formats.add_parser("coco", help="cam0 frames and COCO instance annotations (RLE) per split")
+    folders = formats.add_parser("folders", help="cam0 frames and masks as images/SPLIT/ and masks/SPLIT/")
+    for sub in (coco, folders):
+        sub.add_argument("dataset", type=Path, help="dataset root (holds manifest.json)")
+        sub.add_argument("out", type=Path, help="output directory, written beside and renamed when complete")
+        sub.add_argument("--overwrite", action="store_true", help="replace an earlier export of this kind at OUT")
+    folders.add_argument(
+        "--mask-values", type=int, choices=(1, 255), default=1,
+        help="a virtual pixel's value: 1 (class indices, default) or 255 (the dataset's mask files as they are)",
+    )  # fmt: skip
     blend = formats.add_parser("blend", help="the sequence `aquasim render` draws, as a .blend to open in Blender")
     blend.add_argument("--scene", required=True, help="scene name (see `aquasim scenes`)")
     blend.add_argument("--n", type=int, default=120, help="frames (default 120)")
@@ -272,6 +284,14 @@ def _export(args) -> int:
 
         bag = export_rosbag(args.sequence, args.out, mask=args.mask, overwrite=args.overwrite)
         print(f"wrote {bag}; play it: ros2 bag play {bag}")
+    elif args.format == "coco":
+        from aquasim.dataset.export_coco import export_coco
+
+        print(f"wrote {export_coco(args.dataset, args.out, overwrite=args.overwrite)} (annotations/instances_*.json)")
+    elif args.format == "folders":
+        from aquasim.dataset.export_folders import export_folders
+
+        print(f"wrote {export_folders(args.dataset, args.out, args.mask_values, args.overwrite)} (images/, masks/)")
     else:
         from aquasim.render.blend_export import export_blend
 
