@@ -155,6 +155,9 @@ def test_readers_name_the_layer_a_dataset_lacks(tmp_path):
     (mono / "manifest.json").write_text(json.dumps(rewritten))
     line = refused(marvis_main, "eval", "--checkpoint", SHIPPED_WEIGHTS, "--data", mono, "--workers", "0")
     assert "sequence clip_2 frame 1 has no cam0 mask, which scoring and training needs" in line
+    for verb, *more in (("train-flow", "--out", tmp_path / "flow"), ("flow-eval", "--split", "train")):
+        line = refused(marvis_main, verb, "--data", mono, *more)
+        assert f"sequence clip_0 frame 0 has no cam0 flow, which marvis {verb} needs" in line
     line = refused(aquasim_main, "export", "rosbag", mono / "clip_0", tmp_path / "bag")
     assert "sequence clip_0 has no fps, which a bag's timestamps need" in line
 

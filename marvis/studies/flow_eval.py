@@ -313,6 +313,9 @@ def evaluate_flow(
     work = []
     for dataset, sequence in chosen:
         present = [camera for camera in cameras if all(frame.get(camera) for frame in sequence.frames)]
+        dataset.require(
+            [sequence], tuple((c, layer, "marvis flow-eval") for c in present for layer in ("flow", "mask"))
+        )
         work.append((dataset, sequence, present, pair_starts(len(sequence.frames), max_pairs_per_sequence)))
     total = sum(len(present) * len(starts) for _, _, present, starts in work)
     if not total:

@@ -156,6 +156,9 @@ class FlowPairs:
             for sequence in dataset.sequences:
                 if sequence.split != split or (scenes and sequence.scene not in scenes) or len(sequence.frames) < 2:
                     continue
+                dataset.require(
+                    [sequence], tuple((c, layer, "marvis train-flow") for c in cameras for layer in ("flow", "mask"))
+                )
                 for camera in cameras:
                     self._add_stream(dataset, [frame[camera] for frame in sequence.frames])
         if not self.items:
