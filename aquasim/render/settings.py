@@ -10,6 +10,7 @@ ENGINES = ("cycles", "eevee")
 DEVICES = ("auto", "cpu", "gpu")
 DENOISE_QUALITIES = ("high", "balanced", "fast")  # OpenImageDenoise's quality: its network's size
 DENOISE_PREFILTERS = ("accurate", "fast", "none")  # how the albedo and normal guides are cleaned first
+WATER_MESHES = ("adaptive", "grid")  # the water's top: cells sized to what the cameras see, or the uniform grid
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,10 @@ class RenderSettings:
     persistent_data: bool = True
     sun_caustics: bool = False  # the floor's sunlit caustic pattern, traced through the waves (render/caustics.py)
     device: str = "auto"
+    water_mesh: str = "adaptive"
+    # The adaptive top's cells keep the grid's step near the cameras and grow with distance, never spanning more
+    # than this many pixels (at the image centre) seen from any camera position of the sequence.
+    water_cell_pixels: float = 4.0
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -44,6 +49,10 @@ class RenderSettings:
             raise AquaSimError(
                 f"denoise_prefilter {self.denoise_prefilter!r}: allowed are {', '.join(DENOISE_PREFILTERS)}"
             )
+        if self.water_mesh not in WATER_MESHES:
+            raise AquaSimError(f"water_mesh {self.water_mesh!r}: allowed are {', '.join(WATER_MESHES)}")
+        if not self.water_cell_pixels > 0:
+            raise AquaSimError(f"water_cell_pixels {self.water_cell_pixels}: must be more than 0")
         if self.samples < 1:
             raise AquaSimError(f"--samples {self.samples}: must be at least 1")
         if self.adaptive_threshold < 0:
@@ -96,13 +105,18 @@ PRESETS = {
 }
 
 
+#: Added fields whose default renders other than the versions before them did: what those rendered.
+BEFORE_THE_FIELD = {"water_mesh": "grid"}
+
+
 def with_added_fields(recorded: dict) -> dict:
     """A RenderSettings dict written by an older aquasim, completed with the fields added since.
 
-    Each added field's default renders what the older version did (the bounce limits and caustics
-    it hard-coded), so a job recorded before a field existed still resumes.
+    Each added field gets what the older version rendered (its default, or BEFORE_THE_FIELD's value),
+    so a job recorded before a field existed still resumes as it was.
     """
-    return {**{k: v for k, v in asdict(RenderSettings()).items() if k not in recorded}, **recorded}
+    added = {k: BEFORE_THE_FIELD.get(k, v) for k, v in asdict(RenderSettings()).items() if k not in recorded}
+    return {**added, **recorded}
 
 
 def preset(name: str, **overrides) -> RenderSettings:

@@ -33,7 +33,7 @@ from aquasim.scene.description import (
     Water,
 )
 from aquasim.scene.floating import float_on_surface, footprint
-from aquasim.scene.water import water_body_mesh
+from aquasim.scene.water import adaptive_water_body_mesh, grid_top_vertices, water_body_mesh
 
 
 @dataclass
@@ -73,23 +73,27 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     scene.frame_start, scene.frame_end = blender_frame(0), blender_frame(desc.n_frames - 1)
     _add_world(scene, desc.light, desc.environment)
     sun = _add_sun(scene, desc.light)
-    water = None
+    water = grid = None
     if desc.water is not None:
-        water = _add_water(scene, desc.water, desc.fps, desc.n_frames)
+        water, grid = _add_water(scene, desc, settings)
     if desc.floor is not None:
         size = desc.water.size_m if desc.water is not None else 200.0
         _add_floor(scene, desc.floor.depth_m, size, desc.floor.colour)
     object_poses = {obj.instance_id: obj.poses for obj in desc.objects}
     floating = [o for o in desc.objects if o.medium == "floating"]
-    if water is not None and water.modifiers and floating:
-        object_poses |= _ride_the_waves(scene, water, desc.water.size_m, floating, desc.n_frames)
+    if grid is not None and grid.modifiers and floating:
+        object_poses |= _ride_the_waves(scene, grid, desc.water.size_m, floating, desc.n_frames)
     for obj in desc.objects:
         _add_object(scene, obj, object_poses[obj.instance_id])
     cameras = tuple(_add_camera(scene, f"{CAMERA_BASE_NAME}{c}", desc, c) for c in range(2))
     caustic_maps, caustic_image = [], None
-    if settings.sun_caustics and water is not None and water.modifiers and desc.floor is not None:
-        caustic_maps = _sun_caustic_maps(scene, water, desc, sun)
+    if settings.sun_caustics and grid is not None and grid.modifiers and desc.floor is not None:
+        caustic_maps = _sun_caustic_maps(scene, grid, desc, sun)
         caustic_image = _add_caustic_image(water.data.materials[0], desc.water.size_m, caustic_maps[0].shape)
+    if grid is not water:  # the wave field has been read from it: only the adaptive surface is rendered
+        mesh = grid.data
+        bpy.data.objects.remove(grid)
+        bpy.data.meshes.remove(mesh)
     volume_scales = [
         m.node_tree.nodes[VOLUME_SCALE]
         for m in bpy.data.materials
@@ -471,6 +475,9 @@ def _virtual_source_material(ior: float) -> bpy.types.Material:
     interface is a perfect mirror or refractor, whichever of the two Fresnel weighs more, and the
     closing faces stay transparent. A virtual pixel then reads the id of what its image shows."""
     mat = bpy.data.materials.new("virtual_source")
+    # Camera rays read the emission where they hit it; sampled as lights, every object would be one, and Cycles
+    # built a light tree over all their triangles at every render (1.5 s of a 192x108 stereo frame).
+    mat.cycles.emission_sampling = "NONE"
     tree = _node_tree(mat)
     info = tree.nodes.new("ShaderNodeObjectInfo")
     emission = tree.nodes.new("ShaderNodeEmission")
@@ -512,23 +519,82 @@ def _virtual_source_material(ior: float) -> bpy.types.Material:
     return mat
 
 
-def _add_water(scene, water: Water, fps: float, n_frames: int):
-    vertices, faces, materials = water_body_mesh(water.size_m, water.grid_step_m, water.bottom_m)
-    mesh = bpy.data.meshes.new("water")
-    mesh.from_pydata(vertices.tolist(), [], faces)
-    mesh.materials.append(_interface_material(water))
-    mesh.materials.append(_closing_material(water))
-    mesh.polygons.foreach_set("material_index", materials)
-    mesh.validate()
-    closing = mesh.attributes.new(CLOSING_ATTRIBUTE, "FLOAT", "FACE")
-    closing.data.foreach_set("value", [float(m) for m in materials])
-    mesh["aquasim_top_vertices"] = int(np.sum(vertices[:, 2] == 0.0))  # the top grid comes first
-    obj = bpy.data.objects.new("water", mesh)
-    obj.pass_index = INTERFACE_ID
-    scene.collection.objects.link(obj)
+def _add_water(scene, desc: SceneDescription, settings: RenderSettings):
+    """(rendered water body, uniform grid): one object with water_mesh "grid"; with "adaptive" the grid is a second,
+    unrendered object of its top's vertices with the same waves, from which the wave height, the floating objects'
+    poses and the sun caustics are read during the build (as with the grid), and which build_scene then removes."""
+    water = desc.water
+    materials = (_interface_material(water), _closing_material(water))
+    if settings.water_mesh == "grid":
+        body = water_body_mesh(water.size_m, water.grid_step_m, water.bottom_m)
+        rendered = grid = _water_object(scene, "water", body, materials)
+    else:
+        grid = _grid_points_object(scene, water)
+        body = adaptive_water_body_mesh(
+            water.size_m,
+            water.grid_step_m,
+            water.bottom_m,
+            desc.cam_poses[:, :, :3, 3].reshape(-1, 3),
+            settings.water_cell_pixels / float(desc.intrinsics.K[0, 0]),
+            _floating_boxes(desc, water),
+        )
+        rendered = _water_object(scene, "water", body, materials)
+    grid.data["aquasim_top_vertices"] = len(grid_top_vertices(water.size_m, water.grid_step_m))  # they come first
     waves = water.waves
     if waves.height_m <= 0.0:
-        return obj
+        return rendered, grid
+    oceans = [
+        _add_ocean(obj, waves, desc.fps, desc.n_frames) for obj in ([grid] if rendered is grid else [grid, rendered])
+    ]
+    scale = _wave_scale_for_height(scene, grid, waves.height_m)
+    for ocean in oceans:
+        ocean.wave_scale = scale
+    return rendered, grid
+
+
+def _water_object(scene, name: str, body, materials):
+    """A water body mesh (vertices, faces, per-face material) as an object with the interface's pass index."""
+    vertices, faces, face_materials = body
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(vertices.tolist(), [], faces)
+    for material in materials:
+        mesh.materials.append(material)
+    mesh.polygons.foreach_set("material_index", face_materials)
+    mesh.validate()
+    closing = mesh.attributes.new(CLOSING_ATTRIBUTE, "FLOAT", "FACE")
+    closing.data.foreach_set("value", [float(m) for m in face_materials])
+    obj = bpy.data.objects.new(name, mesh)
+    obj.pass_index = INTERFACE_ID
+    scene.collection.objects.link(obj)
+    return obj
+
+
+def _grid_points_object(scene, water: Water):
+    """The uniform grid's top as loose, unrendered vertices: the Ocean modifier displaces them as the grid's."""
+    vertices = grid_top_vertices(water.size_m, water.grid_step_m)
+    mesh = bpy.data.meshes.new("water_grid")
+    mesh.vertices.add(len(vertices))
+    mesh.vertices.foreach_set("co", vertices.ravel())
+    mesh.update()
+    obj = bpy.data.objects.new("water_grid", mesh)
+    obj.hide_render = True
+    scene.collection.objects.link(obj)
+    return obj
+
+
+def _floating_boxes(desc: SceneDescription, water: Water) -> np.ndarray:
+    """(k, 4) xy boxes that hold each floating object's footprint over the sequence, one grid step wider:
+    the adaptive surface keeps the grid's cells there, so the objects sit on the surface they are posed on."""
+    boxes = []
+    for obj in (o for o in desc.objects if o.medium == "floating"):
+        points = footprint(obj.vertices)
+        world = np.concatenate([points @ pose[:2, :2].T + pose[:2, 3] for pose in obj.poses])
+        boxes.append([*(world.min(axis=0) - water.grid_step_m), *(world.max(axis=0) + water.grid_step_m)])
+    return np.reshape(boxes, (-1, 4))
+
+
+def _add_ocean(obj, waves, fps: float, n_frames: int):
+    """The Ocean modifier of the waves on obj, its time keyed on every frame, at wave_scale 1."""
     ocean = obj.modifiers.new("ocean", "OCEAN")
     ocean.geometry_mode = "DISPLACE"
     ocean.spectrum = waves.spectrum
@@ -545,8 +611,7 @@ def _add_water(scene, water: Water, fps: float, n_frames: int):
     for frame in range(0, blender_frame(n_frames) + 1):
         ocean.time = (frame - blender_frame(0)) / fps * waves.time_scale
         ocean.keyframe_insert("time", frame=frame)
-    ocean.wave_scale = _wave_scale_for_height(scene, obj, waves.height_m)
-    return obj
+    return ocean
 
 
 def _top_grid_points(water_obj) -> np.ndarray:
