@@ -3,7 +3,8 @@
 Two renders per frame: the colour images (Cycles or EEVEE, with all the
 samples), then the ground truth (depth, vector, object index) from a
 one-sample Cycles render of the same scene state with the water's volume
-densities at zero and its one sample at the pixel centre. Cycles takes data
+densities at zero and its one sample at the pixel centre; the virtual labels'
+source ids come from that same render's colour, under an override material. Cycles takes data
 passes from the first camera sample only, and in the colour render a ray that
 scatters in the water records no hit; the separate render makes the masks
 exact, unfiltered, and the same for both engines. Both cameras of the rig are
@@ -242,26 +243,17 @@ def render_views(
     region: tuple[int, int, int, int] | None = None,
 ) -> list[dict[str, np.ndarray]]:
     """render_view's arrays for each of the cameras, in their order."""
-    scene, settings = built.scene, built.settings
+    scene = built.scene
     use_views(built, cameras)
     scene.frame_set(blender_frame(frame))
     show_caustics(built, frame)
     with tempfile.TemporaryDirectory(prefix="aquasim_") as scratch, blender_output_to(log_path):
-        layer = scene.view_layers[0]
         configure_colour_render(built, seed, region)
         pngs = _render_stills(built, cameras, Path(scratch) / "rgb", "png")
         outs = [{"rgb": cv2.imread(str(png), cv2.IMREAD_COLOR)[..., ::-1].copy()} for png in pngs]
         if not ground_truth:
             return outs
-        _configure_cycles(scene, settings, samples=1, denoise=False, max_bounces=0, device=built.compute_device)
-        scene.cycles.filter_width = 0.01  # the one ground-truth sample sits at the pixel centre
-        scene.render.use_motion_blur = False  # and at the frame's time: the vector pass needs it off
-        _enable_ground_truth_passes(layer, True)
-        _set_volume_scale(built, 0.0)
-        try:
-            exrs = _render_stills(built, cameras, Path(scratch) / "passes", "exr")
-        finally:
-            _set_volume_scale(built, 1.0)
+        exrs = _render_ground_truth(built, cameras, Path(scratch) / "passes", virtual_source)
         for out, exr in zip(outs, exrs):
             channels = read_exr(exr)
             passes = {name: np.stack([channels[c] for c in names], axis=-1) for name, names in PASS_CHANNELS.items()}
@@ -270,31 +262,34 @@ def render_views(
                 "vector": passes["vector"],
                 "object_index": passes["object_index"][..., 0],
             }
-        if virtual_source:
-            for out, source in zip(outs, _render_virtual_source(built, cameras, Path(scratch) / "source")):
-                out["virtual_source"] = source
+            if virtual_source:
+                out["virtual_source"] = channels["ViewLayer.Combined.R"]
     return outs
 
 
-def _render_virtual_source(built: BuiltScene, cameras: tuple[int, ...], base: Path) -> list[np.ndarray]:
-    """One sample at the pixel centre with the virtual-source override, no sky, no sun, no volumes:
-    the red channel is the instance id the camera ray reaches after the interface (0 for nothing)."""
+def _render_ground_truth(built: BuiltScene, cameras: tuple[int, ...], base: Path, virtual_source: bool) -> list[Path]:
+    """One sample at the pixel centre, at the frame's time, with no sky, no sun and the water's volume densities at
+    zero: its depth, vector and object index passes are the first hit's. With virtual_source the same render also
+    uses the virtual-source override, so its red channel is the instance id the camera ray reaches after the
+    interface (0 for nothing); the override changes no first hit, so the passes stay the same."""
     scene = built.scene
     layer = scene.view_layers[0]
     world = scene.world
-    _enable_ground_truth_passes(layer, False)
-    _configure_cycles(scene, built.settings, samples=1, denoise=False, max_bounces=8, device=built.compute_device)
-    scene.cycles.transmission_bounces = 8
+    bounces = 8 if virtual_source else 0
+    _configure_cycles(scene, built.settings, samples=1, denoise=False, max_bounces=bounces, device=built.compute_device)
+    scene.cycles.transmission_bounces = bounces
     scene.cycles.filter_width = 0.01
-    layer.material_override = built.virtual_source_material
-    scene.world = None
+    scene.render.use_motion_blur = False  # the vector pass needs it off
+    _enable_ground_truth_passes(layer, True)
+    if virtual_source:
+        layer.material_override = built.virtual_source_material
+    scene.world = None  # no first hit depends on the lights, and without them Cycles syncs and samples less
     built.sun.hide_render = True
     _set_volume_scale(built, 0.0)
     try:
-        exrs = _render_stills(built, cameras, base, "exr")
+        return _render_stills(built, cameras, base, "exr")
     finally:
         layer.material_override = None
         scene.world = world
         built.sun.hide_render = False
         _set_volume_scale(built, 1.0)
-    return [read_exr(exr)["ViewLayer.Combined.R"] for exr in exrs]
