@@ -42,13 +42,14 @@ from marvis.deploy.bench import CPU, time_pipeline
 from marvis.errors import MarvisError
 from marvis.files import atomic_path, write_text
 from marvis.nn.model import count_parameters
+from marvis.studies.selection import add_leave_one_look_out, last_epoch_val_iou, selection, selection_section
 from marvis.training.checkpoint import load_model, read_checkpoint
 from marvis.training.evaluate import evaluate, finite
 from marvis.training.train import TrainConfig, train
 
 PLAN_KEYS = {
     "dataset", "seen_scenes", "unseen_scenes", "fps_resolution", "fps_frames", "seeds", "reference", "train", "run",
-    "note", "score_last", "scale_resolutions", "dataset_config", "out",
+    "note", "score_last", "scale_resolutions", "dataset_config", "out", "leave_one_look_out",
 }  # fmt: skip
 RUN_KEYS = {"name", "group"}  # besides TrainConfig fields
 # Set by the plan for every run: a run may not change them.
@@ -90,6 +91,7 @@ class ResultsPlan:
     note: str = ""  # printed under the report's data line: what is held out, and why
     score_last: bool = False  # also score each seed's last epoch (what choosing the best epoch by val is worth)
     scale_resolutions: tuple[tuple[int, int], ...] = ()  # also score the best epoch at these (width, height)
+    leave_one_look_out: bool = False  # also train each run once per seen look held out (marvis/studies/selection.py)
 
     def seeds_of(self, run: dict) -> tuple[int, ...]:
         return (run["seed"],) if "seed" in run else self.seeds
@@ -147,8 +149,11 @@ def read_plan(path: str | Path) -> ResultsPlan:
     ):
         raise MarvisError(f"{path}: seeds must be a non-empty list of distinct integers >= 0, got {seeds!r}")
     reference = values.get("reference", "")
-    if not isinstance(values.get("score_last", False), bool):
-        raise MarvisError(f"{path}: score_last must be true or false, got {values['score_last']!r}")
+    for key in ("score_last", "leave_one_look_out"):
+        if not isinstance(values.get(key, False), bool):
+            raise MarvisError(f"{path}: {key} must be true or false, got {values[key]!r}")
+    if values.get("leave_one_look_out") and len(seen) < 2:
+        raise MarvisError(f"{path}: leave_one_look_out needs two or more seen_scenes to hold out, got {list(seen)}")
     resolutions = values.get("scale_resolutions", [])
     if not isinstance(resolutions, list) or not all(isinstance(text, str) for text in resolutions):
         raise MarvisError(f"{path}: scale_resolutions must be a list of WIDTHxHEIGHT strings, got {resolutions!r}")
@@ -174,6 +179,7 @@ def read_plan(path: str | Path) -> ResultsPlan:
         note=values.get("note", ""),
         score_last=values.get("score_last", False),
         scale_resolutions=tuple(parse_resolution(text, "scale_resolutions") for text in resolutions),
+        leave_one_look_out=values.get("leave_one_look_out", False),
     )
     for run in plan.runs:  # every run's settings are valid before anything starts
         try:
@@ -233,7 +239,9 @@ def run_one(
             if retime:
                 network, settings, _ = load_model(run_dir / "best.pt")
                 result["cpu"] = cpu_fps(network, settings, *plan.fps_resolution, plan.fps_frames)
-            if retime or _add_other_scorings(plan, config, run_dir, result, device):
+            added = [_add_other_scorings(plan, config, run_dir, result, device)]
+            added.append(_add_selection_signals(plan, config, run_dir, result, device))
+            if retime or any(added):
                 _write_json(result_path, result)
             return result
     last = run_dir / "last.pt"
@@ -283,8 +291,21 @@ def run_one(
         }
     )
     _add_other_scorings(plan, config, run_dir, result, device)
-    _write_json(result_path, result)
+    _write_json(result_path, result)  # the run's own figures are safe before any fold trains
+    if _add_selection_signals(plan, config, run_dir, result, device):
+        _write_json(result_path, result)
     return result
+
+
+def _add_selection_signals(plan: ResultsPlan, config: TrainConfig, run_dir: Path, result: dict, device: str) -> bool:
+    """Adds what result.json lacks of the selection signals (marvis/studies/selection.py): the last epoch's val IoU,
+    and, where the plan asks, the leave-one-look-out folds; whether anything was added."""
+    added = "last_val_iou" not in result
+    if added:
+        result["last_val_iou"] = last_epoch_val_iou(run_dir)
+    if plan.leave_one_look_out:
+        added |= add_leave_one_look_out(config, plan.dataset, result, device)
+    return added
 
 
 def _check_same_build(result: dict, run_dir: Path, dataset: DatasetIndex | None) -> None:
@@ -494,6 +515,7 @@ def write_results(plan: ResultsPlan, summaries: list[dict], path: Path, data: Da
         "unseen_scenes": list(plan.unseen_scenes),
         "bootstrap": {"resamples": RESAMPLES, "seed": BOOTSTRAP_SEED, "level": LEVEL, "over": "test sequences"},
         "runs": summaries,
+        "selection": selection(summaries),
     }
     _write_json(path, value)
 
@@ -540,12 +562,28 @@ def summarize(plan: ResultsPlan, per_run: list[list[dict]]) -> list[dict]:
                 seeds, part, lambda row: view_bin(row.get("camera", "unknown"), row.get("pitch_deg"))
             )
         summary["other"] = _summarize_other(seeds)
+        summary["leave_one_look_out"] = _summarize_folds(seeds)
         summary["val_iou"] = seed_statistics([result.get("val_iou") for result in seeds])
         summary["cpu_fps"] = seed_statistics([result["cpu"]["fps"] for result in seeds])
         summary["train_minutes"] = seed_statistics([result["train_seconds"] / 60 for result in seeds])
         summary["per_seed"] = seeds
         summaries.append(summary)
     return summaries
+
+
+def _summarize_folds(seeds: list[dict]) -> dict | None:
+    """A run's new-domain IoU (the mean over its leave-one-look-out folds) over seeds, and each look's; None where
+    a seed lacks its folds."""
+    if not all(result.get("leave_one_look_out", {}).get("folds") for result in seeds):
+        return None
+    looks = list(seeds[0]["leave_one_look_out"]["folds"])
+    return {
+        **seed_statistics([result["leave_one_look_out"]["iou"] for result in seeds]),
+        "per_look": {
+            look: seed_statistics([result["leave_one_look_out"]["folds"][look]["iou"] for result in seeds])
+            for look in looks
+        },
+    }
 
 
 def _summarize_other(seeds: list[dict]) -> dict:
@@ -765,6 +803,8 @@ def write_report(plan: ResultsPlan, summaries: list[dict], doc: Path, data: Data
         f"Each seed: in-domain / unseen IoU (best epoch):\n\n{_per_seed_table(summaries)}",
         _breakdowns(summaries),
         _other_section(summaries),
+        _folds_section(summaries),
+        selection_section(selection(summaries)),
         CLOSING,
     ]
     write_text(doc, "\n\n".join(section for section in sections if section) + "\n")
@@ -977,6 +1017,28 @@ Other scorings of the same trainings: the last epoch's checkpoint instead of the
 one at another resolution (frames area-averaged down or bilinearly enlarged, masks nearest), with the LME windows
 fixed in pixels or scaled by the change of width. "vs main" is the paired difference from the run's main figure
 in IoU points on the same drawn sequences, n.s. where its {100 * LEVEL:.0f}% interval includes 0:
+
+{table}"""
+
+
+def _folds_section(summaries: list[dict]) -> str:
+    """Each run's leave-one-look-out figures: the new-domain IoU and every held-out look's, or nothing."""
+    rows = [s for s in summaries if s.get("leave_one_look_out")]
+    if not rows:
+        return ""
+    looks = list(rows[0]["leave_one_look_out"]["per_look"])
+    table = _table(
+        ["Model", "New-domain IoU", *(f"without {look}" for look in looks)],
+        [
+            [s["name"], _mean_std(s["leave_one_look_out"]),
+             *(_mean_std(s["leave_one_look_out"]["per_look"][look]) for look in looks)]
+            for s in rows
+        ],
+    )  # fmt: skip
+    return f"""\
+Leave-one-look-out validation: every run trained once more per seen look with that look held out (training and
+validation alike), each fold scored on its held-out look's train and val sequences, never its test split; the
+new-domain IoU is the mean over the folds (mean ± std over seeds):
 
 {table}"""
 

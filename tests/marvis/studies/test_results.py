@@ -268,8 +268,10 @@ def test_another_plan_shares_the_runs_and_adds_other_scorings_without_training_m
 
 
 def _body(text: str) -> str:
-    """A report without its first paragraph (command, date, commit) and other scorings: its data and figures."""
-    return re.sub(r"\nOther scorings.*?(?=\nThis is a small-scale)", "", text[text.index("- **Data**") :], flags=re.S)
+    """A report without its first paragraph (command, date, commit), other scorings and model selection (which
+    another plan's scorings of the same runs add to): its data and figures."""
+    body = text[text.index("- **Data**") :]
+    return re.sub(r"\n(Other scorings|## Model selection).*?(?=\nThis is a small-scale)", "", body, flags=re.S)
 
 
 def test_a_rerun_trains_nothing_retime_measures_again_and_another_build_is_refused(study, capsys):
