@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: help install demo lint test test-all bench dataset train train-flow study weights clean
+.PHONY: help install demo lint test test-slow test-all bench dataset train train-flow study weights clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,10 +18,13 @@ demo: $(STAMP)
 	$(BIN)/aquasim render --scene harbor --n 8 --preset tiny --out data/demo_harbor --overwrite
 	$(BIN)/aquasim preview data/demo_harbor
 
-# One pytest process over tests/: the fast checks (about 10 minutes on 2 cores). test-all adds the checks
-# marked slow (longer training, compiled benches, many renders).
+# One pytest process over tests/: the fast checks (about 10 minutes on 2 cores). test-slow runs only the checks
+# marked slow (longer training, compiled benches, many renders; about 8 minutes), test-all both in one process.
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m ''
@@ -36,7 +39,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/run.py render
 
 # A multi-scene dataset from configs/dataset/CONFIG.toml (docs/datasets.md) into data/dataset (CONFIG=default,
-# plain `make dataset`) or data/dataset_CONFIG, then validated; rerun to resume after an interruption.
+# plain `make dataset`) or data/dataset_CONFIG, then validated at the complete level (every layer aquasim writes); rerun to resume after an interruption.
 CONFIG ?= default
 DATASET_CONFIGS := $(sort $(basename $(notdir $(wildcard configs/dataset/*.toml))))
 dataset_dir = data/dataset$(if $(filter default,$(1)),,_$(1))
@@ -45,7 +48,7 @@ dataset: $(STAMP)
 	@test -f configs/dataset/$(CONFIG).toml || { echo "make dataset: no configs/dataset/$(CONFIG).toml; \
 	CONFIG is one of: $(DATASET_CONFIGS)" >&2; exit 2; }
 	$(BIN)/aquasim dataset build --config configs/dataset/$(CONFIG).toml --out $(call dataset_dir,$(CONFIG))
-	$(BIN)/aquasim validate $(call dataset_dir,$(CONFIG))
+	$(BIN)/aquasim validate --complete $(call dataset_dir,$(CONFIG))
 
 # RAFT-small from scratch on `make dataset CONFIG=flow`'s pairs, virtual pixels left out of the loss (docs/flow.md);
 # the result feeds `marvis train --flow raft_small --flow-weights runs/raft_small_ignore/raft_small.pt` and
@@ -75,7 +78,7 @@ study: $(STAMP)
 	@test -f $(PLAN) || { echo "make study: no $(PLAN); NAME is one of: $(STUDIES)" >&2; exit 2; }
 	$(BIN)/aquasim dataset build --config $(call plan_value,$(PLAN),dataset_config) \
 		--out $(call plan_value,$(PLAN),dataset)
-	$(BIN)/aquasim validate $(call plan_value,$(PLAN),dataset)
+	$(BIN)/aquasim validate --complete $(call plan_value,$(PLAN),dataset)
 	$(BIN)/marvis results --config $(PLAN)
 
 # The shipped model, marvis/weights/ (docs/marvis.md "Shipped weights"): seed 0 of the horizon study's MARVIS,
@@ -92,7 +95,8 @@ weights: $(STAMP)
 help:
 	@echo "make install                 the virtual environment .venv (every target makes it first)"
 	@echo "make demo                    render 8 harbor frames into data/demo_harbor and preview them"
-	@echo "make test | test-all | lint  the fast tests | every test (renders, slow ones) | ruff's checks"
+	@echo "make test | test-slow        the fast tests (README) | the checks marked slow (CI runs both)"
+	@echo "make test-all | lint         every test in one process | ruff's checks"
 	@echo "make bench                   seconds per stereo frame per preset (bench/results/render.txt)"
 	@echo "make dataset [CONFIG=NAME]   build configs/dataset/NAME.toml (default: default) into data/dataset[_NAME]"
 	@echo "                             CONFIG: $(DATASET_CONFIGS)"
