@@ -39,7 +39,8 @@ bench: $(STAMP)
 	$(BIN)/python bench/run.py render
 
 # A multi-scene dataset from configs/dataset/CONFIG.toml (docs/datasets.md) into data/dataset (CONFIG=default,
-# plain `make dataset`) or data/dataset_CONFIG, then validated at the complete level (every layer aquasim writes); rerun to resume after an interruption.
+# plain `make dataset`) or data/dataset_CONFIG, then validated at the complete level (every layer aquasim
+# writes); rerun to resume after an interruption.
 CONFIG ?= default
 DATASET_CONFIGS := $(sort $(basename $(notdir $(wildcard configs/dataset/*.toml))))
 dataset_dir = data/dataset$(if $(filter default,$(1)),,_$(1))
