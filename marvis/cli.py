@@ -10,7 +10,8 @@ from pathlib import Path
 
 from marvis.errors import MarvisError
 
-MODELS = ("marvis", "unet", "fpn", "pspnet", "deeplabv3", "pan")  # marvis.nn.networks.MODELS, without importing torch
+# marvis.nn.networks.MODELS, without importing torch
+MODELS = ("marvis", "marvis-s", "marvis-xs", "marvis-xxs", "marvis-t", "unet", "fpn", "pspnet", "deeplabv3", "pan")
 # marvis.data.features.FLOW_FRONT_ENDS, without importing torch
 FLOW_FRONT_ENDS = ("dis", "farneback", "deepflow", "dualtvl1", "rlof", "pcaflow", "raft_small", "ground_truth")
 RUNTIMES = ("torch", "onnxruntime", "openvino")  # marvis.deploy.runtimes.RUNTIMES, without importing torch
@@ -33,7 +34,7 @@ def _build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for add_command in (
         _add_train, _add_train_flow, _add_flow_eval, _add_eval, _add_predict, _add_import,
-        _add_bench, _add_export, _add_pack, _add_results, _add_compare,
+        _add_bench, _add_export, _add_calibrate, _add_pack, _add_results, _add_compare,
     ):  # fmt: skip
         add_command(commands)
     return parser
@@ -111,7 +112,8 @@ def _add_network_inputs(train: argparse.ArgumentParser) -> None:
     train.add_argument("--flow", choices=FLOW_FRONT_ENDS, help="flow front end (default dis; docs/flow.md)")
     train.add_argument("--flow-weights", help="RAFT-small state_dict for --flow raft_small (marvis train-flow's)")
     train.add_argument(
-        "--model", choices=MODELS, help="marvis (default) or a baseline from segmentation_models_pytorch"
+        "--model", choices=MODELS,
+        help="marvis (default), a faster MARVIS (marvis/nn/networks.py) or a baseline from segmentation_models_pytorch",
     )
     train.add_argument("--image", choices=["gray", "rgb"], help="frame channels the network sees (default gray)")
     train.add_argument(
@@ -272,6 +274,23 @@ def _add_export(commands) -> None:
     export.add_argument("--checkpoint", type=Path, help=CHECKPOINT_HELP)
     export.add_argument("--out", type=Path, required=True, help="the .onnx file; the sidecar is OUT with .json")
     export.add_argument("--opset", type=int, default=17, help="ONNX opset, 17 or newer (default 17)")
+
+
+def _add_calibrate(commands) -> None:
+    calibrate = commands.add_parser(
+        "calibrate", help="keep real frame pairs beside a checkpoint that calibrate its INT8 network without a dataset"
+    )
+    calibrate.add_argument("--checkpoint", type=Path, help=CHECKPOINT_HELP)
+    calibrate.add_argument(
+        "--data", type=Path, action="append", required=True, help="a dataset whose train split gives the pairs"
+    )
+    calibrate.add_argument(
+        "--scenes", type=_names, help="comma-separated scenes to draw from (default: those the checkpoint trained on)"
+    )
+    calibrate.add_argument("--pairs", type=int, default=16, help="frame pairs to keep (default 16)")
+    calibrate.add_argument(
+        "--int8-cache", type=Path, default=Path("runs/int8_cache"), help="where the INT8 model is kept"
+    )
 
 
 def _add_pack(commands) -> None:
@@ -564,7 +583,7 @@ def _bench(args) -> int:
     checkpoint = checkpoint_or_shipped(args.checkpoint)
     model, settings, payload = load_model(checkpoint)
     print(f"{checkpoint}: {payload['architecture']}, {count_parameters(model):,} parameters")
-    calibration = int8_calibration(model, settings.in_channels, payload, (), "runs/int8_cache")  # as predict's
+    calibration = int8_calibration(checkpoint, model, settings.in_channels, payload, (), "runs/int8_cache")
     for line in bench(
         model,
         network_settings(checkpoint, settings, payload),  # the size predict runs the network at
@@ -584,12 +603,37 @@ def _bench(args) -> int:
     return 0
 
 
+def _calibrate(args) -> int:
+    from marvis.deploy.auto import installed_packages
+    from marvis.deploy.export import onnx_bytes
+    from marvis.deploy.quantize import FramePairInputs, calibration_frames_path, int8_model, write_calibration_frames
+    from marvis.training.checkpoint import checkpoint_or_shipped, load_model
+    from marvis.training.evaluate import network_settings
+
+    if args.pairs < 1:
+        raise MarvisError(f"--pairs must be >= 1, got {args.pairs}")
+    checkpoint = checkpoint_or_shipped(args.checkpoint)
+    model, settings, payload = load_model(checkpoint)
+    settings = network_settings(checkpoint, settings, payload)
+    scenes = args.scenes if args.scenes is not None else tuple((payload.get("train_config") or {}).get("scenes") or ())
+    path = calibration_frames_path(checkpoint)
+    origin = write_calibration_frames(args.data, scenes, settings, path, args.pairs)
+    line = f"wrote {path} ({origin})"
+    if {"openvino", "nncf"} <= installed_packages():
+        inputs = FramePairInputs(path, settings)
+        quantized = int8_model(onnx_bytes(model, settings.in_channels), inputs, args.int8_cache)
+        line += f"; the INT8 network calibrated on them is {quantized.parent}"
+    print(line)
+    return 0
+
+
 def _pack(args) -> int:
     from marvis.studies.pack import pack
 
     result = pack(args.checkpoint, args.plan, args.out, args.cache_dir, args.workers, _chosen_device(args.device).type)
     print(
-        f"wrote {result.weights} ({result.size_bytes:,} bytes, float16) and {result.card}: IoU "
+        f"wrote {result.weights} ({result.size_bytes:,} bytes, float16), {result.calibration_frames} and "
+        f"{result.card}: IoU "
         f"{result.in_domain['overall']['iou']:.4f} in-domain test, {result.unseen['overall']['iou']:.4f} unseen"
     )
     return 0
@@ -623,7 +667,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     handlers = {
         "train": _train, "train-flow": _train_flow, "flow-eval": _flow_eval, "eval": _eval, "predict": _predict,
-        "import": _import, "bench": _bench, "export": _export, "pack": _pack,
+        "import": _import, "bench": _bench, "export": _export, "calibrate": _calibrate, "pack": _pack,
         "results": _results, "compare": _compare,
     }  # fmt: skip
     try:

@@ -10,7 +10,8 @@ and the logits resized back, so any frame size works; masks and a dataset's IoU 
 size. The network runs in the chosen runtime (marvis/deploy/runtimes.py; "auto", the command line's default,
 takes the fastest this CPU runs natively: marvis/deploy/auto.py); flow (OpenCV) and LME stay on the CPU, as in
 the feature cache. INT8 calibrates on the train split of --calibration-data, else of the checkpoint's own training
-data where it is on disk, else reuses a model calibrated so before (int8_calibration). A dataset's cam0 frames are
+data where it is on disk, else on the frame pairs kept beside the checkpoint (`marvis calibrate`; the shipped
+model has them), else reuses a model calibrated so before (int8_calibration). A dataset's cam0 frames are
 predicted sequence by sequence and scored against its masks.
 Without a checkpoint the shipped model (marvis/weights/marvis.pt) is used.
 """
@@ -20,7 +21,7 @@ import sys
 import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -31,12 +32,19 @@ import torch.nn.functional as F
 from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
 from marvis.data.manifest import read_manifest
 from marvis.deploy.auto import RuntimeChoice, choose_runtime, cpu_features, installed_packages
+from marvis.deploy.background_io import MaskWriter, read_ahead
 from marvis.deploy.export import onnx_bytes
-from marvis.deploy.quantize import SampleInputs, cached_int8_model, dataset_calibration
+from marvis.deploy.quantize import (
+    FramePairInputs,
+    cached_int8_model,
+    calibration_frames_path,
+    dataset_calibration,
+    read_calibration_frames,
+)
 from marvis.deploy.runtimes import make_runtime
 from marvis.device import resolve_device
 from marvis.errors import MarvisError
-from marvis.files import atomic_path, write_bytes
+from marvis.files import atomic_path
 from marvis.nn.metrics import PixelCounts
 from marvis.training.checkpoint import checkpoint_or_shipped, load_model
 from marvis.training.evaluate import network_settings
@@ -131,20 +139,24 @@ class Int8Calibration:
     origin: str | None
     data: tuple = ()
     scenes: tuple[str, ...] = ()
+    frames: str = ""  # the frame pairs kept beside the checkpoint (quantize.write_calibration_frames)
     missing: str = ""  # why there is none, and how to get one
 
-    def inputs(self, settings: FeatureSettings, feature_cache: str | Path) -> SampleInputs | None:
+    def inputs(self, settings: FeatureSettings, feature_cache: str | Path) -> Sequence[torch.Tensor] | None:
         """The calibration inputs (None: the cached model needs none)."""
-        return dataset_calibration(self.data, settings, feature_cache, "train", self.scenes) if self.data else None
+        if self.data:
+            return dataset_calibration(self.data, settings, feature_cache, "train", self.scenes)
+        return FramePairInputs(self.frames, settings) if self.frames else None
 
 
 def int8_calibration(
-    model: torch.nn.Module, in_channels: int, payload: dict, calibration_data: Sequence[str | Path],
-    int8_cache: str | Path,
+    checkpoint: str | Path, model: torch.nn.Module, in_channels: int, payload: dict,
+    calibration_data: Sequence[str | Path], int8_cache: str | Path,
 ) -> Int8Calibration:  # fmt: skip
     """The train split of --calibration-data, else of the checkpoint's own training data where it is on disk, else
-    the newest model in `int8_cache` calibrated on real frames for this network. Synthetic frames are never used:
-    their INT8 masks are too far from float32's (quantize.synthetic_calibration)."""
+    the frame pairs kept beside the checkpoint, else the newest model in `int8_cache` calibrated on real frames for
+    this network. Synthetic frames are never used: their INT8 masks are too far from float32's
+    (quantize.synthetic_calibration)."""
     trained = payload.get("train_config") or {}
     data = tuple(calibration_data) or tuple(trained.get("data") or ())
     on_disk = bool(data) and all((Path(root) / "manifest.json").is_file() for root in data)
@@ -158,6 +170,9 @@ def int8_calibration(
         return Int8Calibration(f"the train split of {', '.join(map(str, data))}", data, scenes)
     if not {"openvino", "nncf"} <= installed_packages():
         return Int8Calibration(None, missing="it needs the openvino and nncf packages")
+    frames = calibration_frames_path(checkpoint)
+    if frames.is_file():
+        return Int8Calibration(f"{read_calibration_frames(frames)[1]}, kept in {frames}", frames=str(frames))
     cached = cached_int8_model(onnx_bytes(model, in_channels), int8_cache)
     if cached is None:
         recorded = f"its training data {', '.join(map(str, data))} is not on disk" if data else "no training data"
@@ -191,7 +206,7 @@ class MaskPredictor:
         self.settings = network_settings(checkpoint, settings, payload, resolution)
         wants_int8 = runtime == "auto" or precision == "int8"
         calibration = (
-            int8_calibration(model, self.settings.in_channels, payload, calibration_data, int8_cache)
+            int8_calibration(checkpoint, model, self.settings.in_channels, payload, calibration_data, int8_cache)
             if wants_int8
             else Int8Calibration(None)
         )
@@ -400,13 +415,20 @@ def predict(
 
 
 def _predict_sources(sources, source, out, predictor, video, bar, counts) -> None:
-    for stream in sources:
-        label = f"{source}: sequence {stream.name}" if stream.name else str(source)
-        masks_dir = out / stream.name / "masks" if stream.name else out / "masks"
-        for index, previous, frame in _pairs(stream, label):
+    """Every stream's masks, its frames decoded ahead and its masks written behind on threads of their own."""
+    with MaskWriter() as writer:
+        for stream in sources:
+            _predict_stream(stream, source, out, predictor, video, bar, counts, writer)
+
+
+def _predict_stream(stream, source, out, predictor, video, bar, counts, writer) -> None:
+    label = f"{source}: sequence {stream.name}" if stream.name else str(source)
+    masks_dir = out / stream.name / "masks" if stream.name else out / "masks"
+    frames = read_ahead(stream.frames)
+    try:
+        for index, previous, frame in _pairs(replace(stream, frames=frames), label):
             mask = predictor.stream_mask(previous, frame)
-            _, png = cv2.imencode(".png", mask.astype(np.uint8) * 255)
-            write_bytes(masks_dir / f"{index:06d}.png", png.tobytes())
+            writer.write(masks_dir / f"{index:06d}.png", mask)
             if video is not None:
                 video.write(frame, mask, stream.fps)
             if stream.truth:
@@ -415,3 +437,5 @@ def _predict_sources(sources, source, out, predictor, video, bar, counts) -> Non
                     raise MarvisError(f"cannot read mask {stream.truth[index]}")
                 counts.update(torch.from_numpy(mask), torch.from_numpy(truth > 127))
             bar.advance()
+    finally:
+        frames.close()  # stops the reader thread where a stream ends early, on an error

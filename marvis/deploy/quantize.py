@@ -16,6 +16,7 @@ same network and data reads it back, and any change calibrates anew.
 import functools
 import hashlib
 import importlib.util
+import io
 import json
 import os
 import shutil
@@ -32,6 +33,7 @@ from marvis.data.manifest import read_manifest
 from marvis.data.samples import MarvisSamples
 from marvis.data.synthetic import synthetic_sequence
 from marvis.errors import MarvisError
+from marvis.files import write_bytes
 
 CALIBRATION_SPLITS = ("train", "val")
 CALIBRATION_SAMPLES = 50  # on data/dataset 10 were within 0.02 IoU points of all 99 train samples, 30 within 0.01
@@ -40,6 +42,8 @@ MODEL_FILE = "model.xml"  # OpenVINO writes the weights beside it as model.bin
 #: What decides the quantised model besides the network and the data; part of the cache key.
 QUANTISATION = {"preset": "performance", "fast_bias_correction": True, "cache_format": 2}
 ORIGIN_FILE = "calibration.json"  # beside a model calibrated on real inputs: its network and what calibrated it
+FRAMES_SUFFIX = ".calibration.npz"  # beside a checkpoint: real frame pairs that calibrate its INT8 network
+CALIBRATION_PAIRS = 16  # 21 rendered pairs flipped 0.7 % of float32's mask pixels (synthetic_calibration)
 
 
 class SampleInputs(Sequence):
@@ -93,6 +97,78 @@ def openvino_core():
     core = openvino.Core()
     core.get_property("CPU", "FULL_DEVICE_NAME")  # loads the CPU plugin now, before NNCF loads one of its own
     return core
+
+
+def calibration_frames_path(checkpoint: str | Path) -> Path:
+    """Where a checkpoint's calibration frames sit: beside it, CHECKPOINT.calibration.npz."""
+    return Path(checkpoint).with_suffix(FRAMES_SUFFIX)
+
+
+def write_calibration_frames(
+    data: Sequence[str | Path], scenes: Sequence[str], settings: FeatureSettings, path: str | Path,
+    pairs: int = CALIBRATION_PAIRS,
+) -> str:  # fmt: skip
+    """`pairs` (t-1, t) pairs of cam0 frames spread evenly over the train split of `data` (of `scenes`, all where
+    empty), at the network's resolution, into one .npz with their origin, so that INT8 can be calibrated on real
+    frames where no dataset is on disk (a fresh install of the shipped model); returns the origin."""
+    if settings.resolution is None:
+        raise MarvisError("the checkpoint records no training resolution; retrain it with this marvis first")
+    datasets = [read_manifest(root) for root in data]
+    items = [
+        (dataset, sequence, t)
+        for dataset in datasets
+        for sequence in dataset.sequences
+        if sequence.split == "train" and (not scenes or sequence.scene in scenes)
+        for t in range(1, len(sequence.frames))
+    ]
+    if not items:
+        among = f" of scenes {', '.join(scenes)}" if scenes else ""
+        raise MarvisError(f"--data {', '.join(map(str, data))}: no train frame pair{among} to calibrate on")
+    extractor, frames = FeatureExtractor(settings), []
+    for k in np.unique(np.linspace(0, len(items) - 1, min(pairs, len(items))).round().astype(int)):
+        dataset, sequence, t = items[k]
+        pair = []
+        for index in (t - 1, t):
+            file = dataset.path(sequence.frames[index]["cam0"]["rgb"])
+            image = cv2.imread(str(file), cv2.IMREAD_COLOR)
+            if image is None:
+                raise MarvisError(f"cannot read image {file}")
+            pair.append(extractor.resize(image))
+        frames.append(pair)
+    among = f" (scenes {', '.join(scenes)})" if scenes else ""
+    origin = f"{len(frames)} pairs of the train split of {', '.join(map(str, data))}{among}"
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, frames=np.array(frames, dtype=np.uint8), origin=np.array(origin))
+    write_bytes(Path(path), buffer.getvalue())
+    return origin
+
+
+def read_calibration_frames(path: str | Path) -> tuple[np.ndarray, str]:
+    """The frame pairs (pairs x 2 x H x W x 3 uint8 BGR) that write_calibration_frames kept, and their origin."""
+    try:
+        with np.load(path, allow_pickle=False) as arrays:
+            frames, origin = arrays["frames"], str(arrays["origin"])
+    except (OSError, ValueError, KeyError) as exc:
+        raise MarvisError(f"{path}: not calibration frames ({exc}); write them again with `marvis calibrate`") from None
+    if frames.ndim != 5 or frames.shape[1] != 2 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
+        raise MarvisError(f"{path}: frames of shape {frames.shape}, not pairs x 2 x H x W x 3 uint8")
+    return frames, origin
+
+
+class FramePairInputs(Sequence):
+    """The network inputs of the frame pairs that write_calibration_frames kept, built as predict builds them."""
+
+    def __init__(self, path: str | Path, settings: FeatureSettings):
+        self.frames, self.origin = read_calibration_frames(path)
+        self.extractor = FeatureExtractor(settings)
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, index: int) -> torch.Tensor:
+        previous, current = self.frames[index]
+        features = self.extractor.pair_features(previous, current)
+        return network_input(features["image"], features["lme"])[None]
 
 
 def synthetic_calibration(settings: FeatureSettings, count: int) -> list[torch.Tensor]:

@@ -17,11 +17,12 @@ from pathlib import Path
 
 from marvis.data.features import FeatureSettings
 from marvis.data.manifest import DatasetIndex, read_manifest
+from marvis.deploy.quantize import calibration_frames_path, write_calibration_frames
 from marvis.errors import MarvisError
 from marvis.files import write_text
 from marvis.studies.results import git_commit, read_plan
 from marvis.training.checkpoint import network_resolution, read_checkpoint, save_checkpoint, shipped_payload
-from marvis.training.evaluate import evaluate
+from marvis.training.evaluate import evaluate, network_settings
 from marvis.training.train import TrainConfig
 
 MAX_SHIPPED_BYTES = 4_000_000
@@ -44,6 +45,7 @@ class PackResult:
     size_bytes: int
     in_domain: dict  # evaluate() reports of the float16 file
     unseen: dict
+    calibration_frames: Path  # the frame pairs beside it that calibrate its INT8 network
 
 
 def train_command(train_config: dict) -> str:
@@ -107,9 +109,14 @@ def pack(
     scoring = {"cache_dir": cache_dir, "workers": workers, "device": device}
     in_domain = evaluate(out, [plan.dataset], "test", scenes=plan.seen_scenes, **scoring)
     unseen = evaluate(out, [plan.dataset], "all", scenes=plan.unseen_scenes, **scoring)
+    # Real frames of the training distribution beside it, so that INT8 calibrates without the dataset on disk.
+    frames = calibration_frames_path(out)
+    shipped = read_checkpoint(out)
+    settings = network_settings(out, FeatureSettings(**shipped["feature_settings"]), shipped)
+    calibration = write_calibration_frames([plan.dataset], plan.seen_scenes, settings, frames)
     card = out.parent / CARD_NAME
-    write_text(card, model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir, commit))
-    return PackResult(out, card, size, in_domain, unseen)
+    write_text(card, model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir, commit, calibration))
+    return PackResult(out, card, size, in_domain, unseen, frames)
 
 
 def build_config(dataset: DatasetIndex) -> dict | None:
@@ -122,7 +129,7 @@ def build_config(dataset: DatasetIndex) -> dict | None:
     return record.get("config") if isinstance(record, dict) and record.get("kind") == "aquasim dataset build" else None
 
 
-def model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir, commit) -> str:
+def model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir, commit, calibration) -> str:
     """The Markdown card: what the model was trained on, how, and how well it does, seen and unseen."""
     generator = json.loads((dataset.root / "manifest.json").read_text()).get("generator", {})
     data_config = build_config(dataset)
@@ -182,6 +189,8 @@ when no `--checkpoint` is given; loading casts the weights to float32. Packed by
 - Checkpoint: epoch {payload.get("epoch")} of {config["epochs"]}, chosen on validation IoU only (best.pt:
   val IoU {_percent(payload.get("best_val_iou"))}%{_train_iou(best)}).
 - Code: marvis {payload.get("code_version")}, git commit {commit}.
+- INT8 calibration (`marvis predict --runtime auto` or `--precision int8`): {calibration}, kept in
+  `{calibration_frames_path(out).name}` beside this file (`marvis calibrate` writes them anew).
 
 ## Figures (`marvis eval` on this float16 file)
 

@@ -3,6 +3,7 @@ CPU reports against /proc/cpuinfo, and every runtime's masks against eager float
 docs/marvis.md (Prediction): the float32 runtimes write the same masks, bfloat16 and INT8 flip at most 2 % of the
 pixels."""
 
+import shutil
 from pathlib import Path
 
 import cv2
@@ -164,6 +165,45 @@ def test_without_its_training_data_int8_reuses_a_model_calibrated_before_and_nev
     )
     np.testing.assert_array_equal(reused, calibrated)  # the same quantised model
     assert np.mean(reused != expected) <= LOW_PRECISION_FLIPS
+
+
+def test_frames_kept_beside_a_checkpoint_calibrate_int8_where_its_training_data_is_gone(
+    eager_masks, synthetic_dataset, tmp_path, capsys
+):
+    """As a fresh install of the shipped model finds it: no dataset on disk, no INT8 cache, the frame pairs that
+    `marvis calibrate` (or `marvis pack`) kept beside the checkpoint."""
+    checkpoint, sequence_id, expected = eager_masks
+    moved = read_checkpoint(checkpoint)
+    moved["train_config"] = {**moved["train_config"], "data": (str(tmp_path / "elsewhere"),)}
+    save_checkpoint(moved, tmp_path / "moved.pt")
+    cache = tmp_path / "int8_cache"
+    argv = ["calibrate", "--checkpoint", tmp_path / "moved.pt", "--data", synthetic_dataset, "--pairs", "4"]
+    assert main([*map(str, argv), "--int8-cache", str(cache)]) == 0
+    frames_file = tmp_path / "moved.calibration.npz"
+    assert f"wrote {frames_file} (4 pairs of the train split of {synthetic_dataset}" in capsys.readouterr().out
+    # The kept pairs are the dataset's own train frames, (t-1, t), at the network's resolution (64x36 here).
+    dataset = read_manifest(synthetic_dataset)
+    train_pairs = [
+        tuple(cv2.imread(str(dataset.path(s.frames[t + k]["cam0"]["rgb"]))) for k in (-1, 0))
+        for s in dataset.sequences
+        if s.split == "train"
+        for t in range(1, len(s.frames))
+    ]
+    with np.load(frames_file) as arrays:
+        kept = arrays["frames"]
+    assert kept.shape == (4, 2, 36, 64, 3)
+    assert all(any(np.array_equal(pair[0], a) and np.array_equal(pair[1], b) for a, b in train_pairs) for pair in kept)
+    shutil.rmtree(cache)  # nothing calibrated before: predict calibrates on the kept frames itself
+    lines = []
+    summary = predict(tmp_path / "moved.pt", synthetic_dataset, tmp_path / "out", runtime="auto", split="test",
+                      progress=False, log=lines.append, int8_cache=cache)  # fmt: skip
+    if cpu_features().amx:
+        pytest.skip("auto chooses bfloat16 on AMX, not INT8")
+    assert summary.runtime == "openvino int8" and f"kept in {frames_file}" in lines[0], lines
+    assert np.mean(written(tmp_path / "out", sequence_id) != expected) <= LOW_PRECISION_FLIPS
+    frames_file.write_bytes(b"not an npz")
+    with pytest.raises(MarvisError, match="not calibration frames"):
+        predict(tmp_path / "moved.pt", synthetic_dataset, tmp_path / "bad", runtime="auto", split="test")
 
 
 def test_the_command_line_prints_its_choice_in_one_line_and_refuses_emulated_bfloat16(

@@ -172,6 +172,12 @@ def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path)
 
     card = (shipped.parent / "MODEL_CARD.md").read_text()
     assert hashlib.sha256((dataset / "manifest.json").read_bytes()).hexdigest() in card
+    # Beside it, real frame pairs of the seen scenes' train split (harbor's two train sequences: 6 pairs) that
+    # calibrate INT8 where the dataset is not on disk; the card says where they came from.
+    with np.load(shipped.with_suffix(".calibration.npz")) as arrays:
+        assert arrays["frames"].shape == (6, 2, 36, 64, 3)
+        assert str(arrays["origin"]) == f"6 pairs of the train split of {dataset} (scenes harbor)"
+    assert "INT8 calibration (`marvis predict --runtime auto` or `--precision int8`): 6 pairs of the train" in card
     assert "`marvis predict` resizes frames to 64x36 for the network" in card
     # The card's IoU figures are `marvis eval`'s on the float16 file.
     for split, scenes, label in (("test", "harbor", "in-domain test"), ("all", "pond", "unseen, all sequences")):
