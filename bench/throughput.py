@@ -2,16 +2,18 @@
 
 Run: git worktree add /tmp/aquasim_before <commit>
      .venv/bin/python bench/throughput.py --before /tmp/aquasim_before [--scenes reef pond] [--n 4]
-             [--settings dataset preview] [--rounds 2]
+             [--settings dataset 384x216 preview] [--rounds 2] [--no-virtual-labels]
 
 Both trees render the same jobs with this venv's Python (the old tree first on sys.path), one after the
 other in alternating rounds, so a drifting machine load falls on both alike. `dataset` is `make dataset`'s
-settings (tiny preset at 192x108, 4 samples); `preview` and `final` are the presets. Each job is a fresh
+settings (tiny preset at 192x108, 4 samples), `384x216` the tiny preset at 384x216 and 8 samples; `preview` and
+`final` are the presets. Each job is a fresh
 `aquasim render` process, so start-up, scene build and file writing count as they do for a user.
 CPU-hours are the children's user + system time (every thread); wall time is printed beside them.
 
-Then every file the two trees wrote is compared: labels, masks, depth, flow and virtual labels must be
-identical (counted per layer), and colour is scored by PSNR of the new image against the old. Two renders
+Then every file the two trees wrote is compared: labels, masks, depth, flow and virtual labels are counted
+identical per layer (all of them, unless the geometry changed: the adaptive water surface moves the water's
+pixels by its interpolation), and colour is scored by PSNR of the new image against the old. Two renders
 of the same view with other seeds give the PSNR that noise alone allows (`noise floor`): a colour change
 within it is a change of noise, not of the picture.
 """
@@ -34,6 +36,7 @@ from aquasim.contract.files import read_exr
 
 SETTINGS = {
     "dataset": ["--preset", "tiny", "--resolution", "192x108", "--samples", "4"],
+    "384x216": ["--preset", "tiny", "--resolution", "384x216", "--samples", "8"],
     "preview": ["--preset", "preview"],
     "final": ["--preset", "final"],
 }
@@ -41,7 +44,9 @@ HERE = Path(__file__).resolve().parents[1]
 LAYERS = ("labels", "mask", "depth", "flow", "virtual_labels")
 
 
-def render(tree: Path, scene: str, n: int, settings: str, out: Path, seed: int = 0) -> tuple[float, float]:
+def render(
+    tree: Path, scene: str, n: int, settings: str, out: Path, virtual_labels: bool, seed: int = 0
+) -> tuple[float, float]:
     """(CPU seconds, wall seconds) of one `aquasim render` job run from the given source tree."""
     code = f"import sys; sys.path.insert(0, {str(tree)!r}); from aquasim.cli import main; sys.exit(main())"
     command = [
@@ -57,7 +62,7 @@ def render(tree: Path, scene: str, n: int, settings: str, out: Path, seed: int =
         str(out),
         "--seed",
         str(seed),
-        "--virtual-labels",
+        *(["--virtual-labels"] if virtual_labels else []),
         "--overwrite",
         *SETTINGS[settings],
     ]
@@ -100,12 +105,13 @@ def noise_floor(scene: str, settings: str, log: Path) -> float:
     """PSNR between two renders of one view that differ only in Cycles' sampling seed."""
     from aquasim.dataset.config import CONFIGS_DIR, load_dataset_config
     from aquasim.render.blender import build_scene, render_view
-    from aquasim.render.settings import PRESETS
+    from aquasim.render.settings import PRESETS, preset
     from aquasim.scene.spec import load_scene, sample_scene
 
-    render_settings = (
-        load_dataset_config(CONFIGS_DIR / "default.toml").settings if settings == "dataset" else PRESETS[settings]
-    )
+    render_settings = {
+        "dataset": lambda: load_dataset_config(CONFIGS_DIR / "default.toml").settings,
+        "384x216": lambda: preset("tiny", width=384, height=216, samples=8),
+    }.get(settings, lambda: PRESETS[settings])()
     desc = sample_scene(load_scene(scene), 0, 3, render_settings.width, render_settings.height)
     built = build_scene(desc, render_settings)
     return float(
@@ -125,8 +131,12 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=4, help="frames per job")
     parser.add_argument("--settings", nargs="+", default=["dataset", "preview"], choices=list(SETTINGS))
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument(
+        "--no-virtual-labels", action="store_true", help="render without the optional layer, as `make dataset` does"
+    )
     args = parser.parse_args()
     trees = {"before": args.before.resolve(), "after": HERE}
+    labels = not args.no_virtual_labels
     with tempfile.TemporaryDirectory() as scratch:
         root = Path(scratch)
         for settings in args.settings:
@@ -134,13 +144,13 @@ def main() -> None:
             for round_ in range(args.rounds):
                 for name in ("before", "after") if round_ % 2 == 0 else ("after", "before"):
                     for scene in args.scenes:
-                        c, w = render(trees[name], scene, args.n, settings, root / settings / name / scene)
+                        c, w = render(trees[name], scene, args.n, settings, root / settings / name / scene, labels)
                         cpu[name] += c
                         wall[name] += w
             frames = args.rounds * len(args.scenes) * args.n
             print(
                 f"\n{settings} ({' '.join(SETTINGS[settings])}), scenes {' '.join(args.scenes)}, "
-                f"{frames} stereo frames each, with virtual labels"
+                f"{frames} stereo frames each, {'with' if labels else 'without'} virtual labels"
             )
             for name in trees:
                 print(
