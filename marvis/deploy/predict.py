@@ -351,6 +351,19 @@ class OverlayVideo:
             self.writer.release()
 
 
+def _label(source: Path, stream: FrameSource) -> str:
+    return f"{source}: sequence {stream.name}" if stream.name else str(source)
+
+
+def _first_pair_read(stream: FrameSource, label: str) -> FrameSource:
+    """The stream with its first two frames read already, so that an unreadable input, or one of a single frame,
+    fails in one line before the runtime is set up (OpenVINO compiling, INT8 calibrating: seconds)."""
+    first = list(itertools.islice(stream.frames, 2))
+    if len(first) < 2:
+        raise MarvisError(f"{label} has fewer than two frames; MARVIS needs two consecutive frames for the flow")
+    return replace(stream, frames=itertools.chain(first, stream.frames))
+
+
 def _pairs(source: FrameSource, label: str) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """(index, previous frame, frame) for every frame; frame 0 pairs with frame 1 (the flow 1 -> 0)."""
     first, second = next(source.frames, None), next(source.frames, None)
@@ -391,6 +404,7 @@ def predict(
     if overlay_path is not None and overlay_path.suffix.lower() not in OVERLAY_SUFFIXES:
         raise MarvisError(f"--overlay {overlay_path}: the video must end in {' or '.join(OVERLAY_SUFFIXES)}")
     sources = frame_sources(source, split)
+    sources[0] = _first_pair_read(sources[0], _label(source, sources[0]))
     predictor = MaskPredictor(
         checkpoint, device, runtime, threads, precision, calibration_data, int8_cache=int8_cache, resolution=resolution,
         log=log,
@@ -422,7 +436,7 @@ def _predict_sources(sources, source, out, predictor, video, bar, counts) -> Non
 
 
 def _predict_stream(stream, source, out, predictor, video, bar, counts, writer) -> None:
-    label = f"{source}: sequence {stream.name}" if stream.name else str(source)
+    label = _label(source, stream)
     masks_dir = out / stream.name / "masks" if stream.name else out / "masks"
     frames = read_ahead(stream.frames)
     try:
