@@ -5,8 +5,12 @@ Encoder: three convolutional stages (CBAM on the pooled outputs of stages 2 and 
 tokenized-MLP stages (CBAM after stage 4), each halving the resolution. Decoder: two tokenized-MLP blocks and three
 convolutional blocks, each doubling it, with the matching encoder stage added as a skip.
 Output: one logit map, positive = virtual.
+The config's downsampling, separable and head_scale give the faster variants (marvis/nn/networks.py names them):
+strided convolutions instead of convolving at full size and pooling, depth-wise separable convolutional blocks, and
+the head at a quarter of the resolution instead of a half. Their defaults are the paper's network.
 """
 
+import functools
 from dataclasses import dataclass
 
 import torch
@@ -14,6 +18,8 @@ import torch.nn.functional as F
 from torch import nn
 
 DOWNSAMPLING = 32  # five stages, each halving the resolution
+DOWNSAMPLINGS = ("pool", "stride")
+HEAD_SCALES = (2, 4)
 
 
 @dataclass(frozen=True)
@@ -26,6 +32,10 @@ class MarvisConfig:
     shift_groups: int = 5  # channel groups shifted by -2..2 pixels in the shifted MLP
     cbam_reduction: int = 4  # channel-attention bottleneck = width // reduction
     cbam_kernel: int = 7  # spatial-attention convolution size
+    downsampling: str = "pool"  # convolutional stages: "pool" convolves, then max-pools 2x2; "stride": conv stride 2
+    separable: bool = False  # every 3x3 conv but stage 1's and CBAM's: depth-wise 3x3, then point-wise 1x1
+    stage2_attention: bool = True  # CBAM on stage 2's output (a quarter of the input's resolution)
+    head_scale: int = 2  # the last decoder block and the head run at 1/head_scale of the input (2 or 4)
 
     def __post_init__(self):
         # Widths read back from a JSON checkpoint arrive as lists.
@@ -48,11 +58,26 @@ class MarvisConfig:
             )
         if self.cbam_kernel % 2 == 0:
             raise ValueError(f"cbam_kernel must be odd, got {self.cbam_kernel}")
+        if self.downsampling not in DOWNSAMPLINGS or self.head_scale not in HEAD_SCALES:
+            raise ValueError(
+                f"downsampling must be one of {DOWNSAMPLINGS} and head_scale one of {HEAD_SCALES}, "
+                f"got {self.downsampling!r} and {self.head_scale!r}"
+            )
 
 
-def conv_bn_relu(in_channels: int, out_channels: int) -> nn.Sequential:
+def conv_bn_relu(in_channels: int, out_channels: int, stride: int = 1, separable: bool = False) -> nn.Sequential:
+    """A 3x3 convolution, BatchNorm and ReLU; separable: a depth-wise 3x3 and a point-wise 1x1 in its place, about
+    a ninth of the multiply-accumulates for wide maps. Nothing between the two: with MobileNet's BatchNorm and ReLU
+    there as well, marvis-xs reached a val IoU of 0.51 after 10 epochs on the tests' synthetic scene, 0.83 without."""
+    if not separable:
+        return nn.Sequential(
+            nn.Conv2d(in_channels, out_channels, 3, stride=stride, padding=1, bias=False),
+            nn.BatchNorm2d(out_channels),
+            nn.ReLU(inplace=True),
+        )
     return nn.Sequential(
-        nn.Conv2d(in_channels, out_channels, 3, padding=1, bias=False),
+        nn.Conv2d(in_channels, in_channels, 3, stride=stride, padding=1, groups=in_channels, bias=False),
+        nn.Conv2d(in_channels, out_channels, 1, bias=False),
         nn.BatchNorm2d(out_channels),
         nn.ReLU(inplace=True),
     )
@@ -93,6 +118,21 @@ def shift_channel_groups(x: torch.Tensor, dim: int, groups: int) -> torch.Tensor
     return torch.cat([chunk.narrow(dim, half - (i - half), size) for i, chunk in enumerate(chunks)], dim=1)
 
 
+def shift_by_convolution(x: torch.Tensor, dim: int, groups: int, channels: int) -> torch.Tensor:
+    """shift_channel_groups(x, dim, groups) as one depth-wise convolution with one-hot kernels, for an ONNX export.
+
+    The same values: OpenVINO runs the padding, split, slices and concatenation of the shift in its reference
+    (scalar) kernels, a depth-wise convolution in its vectorised ones. `channels` is passed as a number so that an
+    exported graph knows the kernel's shape.
+    """
+    half = groups // 2
+    chunk = -(-channels // groups)  # torch.chunk's size: the last chunk may be smaller, and fewer than `groups`
+    taps = 2 * half - torch.arange(channels, device=x.device) // chunk  # channel c shifts by its chunk's i - half
+    kernel = F.one_hot(taps, 2 * half + 1).to(x.dtype)
+    shape, padding = ((channels, 1, 1, -1), (0, half)) if dim == 3 else ((channels, 1, -1, 1), (half, 0))
+    return F.conv2d(x, kernel.reshape(shape), padding=padding, groups=channels)
+
+
 class TokenizedMLPBlock(nn.Module):
     """Paper Eq. 3: width shift, MLP, depth-wise conv, GELU, height shift, MLP, residual, LayerNorm."""
 
@@ -100,15 +140,21 @@ class TokenizedMLPBlock(nn.Module):
         super().__init__()
         hidden = max(1, round(dim * mlp_ratio))
         self.shift_groups = shift_groups
+        self.dim, self.hidden = dim, hidden
         self.fc1 = nn.Conv2d(dim, hidden, 1)  # a per-token Linear, kept as a 1x1 conv to avoid reshapes
         self.dwconv = nn.Conv2d(hidden, hidden, 3, padding=1, groups=hidden)
         self.fc2 = nn.Conv2d(hidden, dim, 1)
         self.norm = LayerNorm2d(dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = self.dwconv(self.fc1(shift_channel_groups(x, 3, self.shift_groups)))
-        y = self.fc2(shift_channel_groups(F.gelu(y), 2, self.shift_groups))
+        y = self.dwconv(self.fc1(self.shift(x, 3, self.dim)))
+        y = self.fc2(self.shift(F.gelu(y), 2, self.hidden))
         return self.norm(x + y)
+
+    def shift(self, x: torch.Tensor, dim: int, channels: int) -> torch.Tensor:
+        if torch.onnx.is_in_onnx_export():
+            return shift_by_convolution(x, dim, self.shift_groups, channels)
+        return shift_channel_groups(x, dim, self.shift_groups)
 
 
 class LayerNorm2d(nn.LayerNorm):
@@ -133,11 +179,18 @@ def channel_layer_norm(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor
 
 
 class TokenizedStage(nn.Module):
-    """Overlapping patch embedding (3x3 conv, stride 2) then one tokenized-MLP block."""
+    """Overlapping patch embedding (3x3 conv, stride 2; separable: depth-wise and point-wise) then one tokenized-MLP
+    block."""
 
     def __init__(self, in_channels: int, dim: int, config: MarvisConfig):
         super().__init__()
-        self.embed = nn.Conv2d(in_channels, dim, 3, stride=2, padding=1)
+        if config.separable:
+            self.embed = nn.Sequential(
+                nn.Conv2d(in_channels, in_channels, 3, stride=2, padding=1, groups=in_channels),
+                nn.Conv2d(in_channels, dim, 1),
+            )
+        else:
+            self.embed = nn.Conv2d(in_channels, dim, 3, stride=2, padding=1)
         self.embed_norm = LayerNorm2d(dim)
         self.block = TokenizedMLPBlock(dim, config.mlp_ratio, config.shift_groups)
 
@@ -158,21 +211,24 @@ class Marvis(nn.Module):
         c1, c2, c3 = config.conv_widths
         t4, t5 = config.token_widths
         cbam = dict(reduction=config.cbam_reduction, kernel_size=config.cbam_kernel)
-        self.stage1 = conv_bn_relu(config.in_channels, c1)
-        self.stage2 = conv_bn_relu(c1, c2)
-        self.stage2_attention = CBAM(c2, **cbam)
-        self.stage3 = conv_bn_relu(c2, c3)
+        stride = 2 if config.downsampling == "stride" else 1
+        conv = functools.partial(conv_bn_relu, separable=config.separable)
+        self.stage1 = conv_bn_relu(config.in_channels, c1, stride)  # two input channels: nothing to separate
+        self.stage2 = conv(c1, c2, stride)
+        self.stage2_attention = CBAM(c2, **cbam) if config.stage2_attention else nn.Identity()
+        self.stage3 = conv(c2, c3, stride)
         self.stage3_attention = CBAM(c3, **cbam)
         self.stage4 = TokenizedStage(c3, t4, config)
         self.stage4_attention = CBAM(t4, **cbam)
         self.stage5 = TokenizedStage(t4, t5, config)
-        self.up5 = conv_bn_relu(t5, t4)
+        self.up5 = conv(t5, t4)
         self.up5_block = TokenizedMLPBlock(t4, config.mlp_ratio, config.shift_groups)
-        self.up4 = conv_bn_relu(t4, c3)
+        self.up4 = conv(t4, c3)
         self.up4_block = TokenizedMLPBlock(c3, config.mlp_ratio, config.shift_groups)
-        self.up3 = conv_bn_relu(c3, c2)
-        self.up2 = conv_bn_relu(c2, c1)
-        self.up1 = conv_bn_relu(c1, c1)
+        self.up3 = conv(c3, c2)
+        self.up2 = conv(c2, c1)
+        if config.head_scale == 2:
+            self.up1 = conv(c1, c1)
         self.head = nn.Conv2d(c1, config.out_channels, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -184,18 +240,28 @@ class Marvis(nn.Module):
         height, width = x.shape[-2:]
         x = F.pad(x, (0, -width % DOWNSAMPLING, 0, -height % DOWNSAMPLING), mode="replicate")
         # Attention weighs each stage's pooled output: the same role at a quarter of the cost.
-        skip1 = F.max_pool2d(self.stage1(x), 2)
-        skip2 = self.stage2_attention(F.max_pool2d(self.stage2(skip1), 2))
-        skip3 = self.stage3_attention(F.max_pool2d(self.stage3(skip2), 2))
+        skip1 = self.halve(self.stage1(x))
+        skip2 = self.stage2_attention(self.halve(self.stage2(skip1)))
+        skip3 = self.stage3_attention(self.halve(self.stage3(skip2)))
         skip4 = self.stage4_attention(self.stage4(skip3))
         y = self.stage5(skip4)
         y = self.up5_block(upsample(self.up5(y)) + skip4)
         y = self.up4_block(upsample(self.up4(y)) + skip3)
         y = upsample(self.up3(y)) + skip2
-        y = upsample(self.up2(y)) + skip1
+        if self.config.head_scale == 2:
+            y = self.up1(upsample(self.up2(y)) + skip1)
+        else:  # the head at a quarter of the resolution: stage 1 only feeds stage 2
+            y = self.up2(y)
         # The 1x1 head and bilinear upsampling are both linear, so heading first gives the same
         # logits as upsampling the features first, at 1/c1 of the upsampling work.
-        return self.upsample_logits(self.head(self.up1(y)))[..., :height, :width]
+        logits = self.head(y)
+        for _ in range(self.config.head_scale // 2):
+            logits = self.upsample_logits(logits)
+        return logits[..., :height, :width]
+
+    def halve(self, x: torch.Tensor) -> torch.Tensor:
+        """A convolutional stage's output at half its input's resolution: pooled, or as it is when the stage strides."""
+        return x if self.config.downsampling == "stride" else F.max_pool2d(x, 2)
 
     def upsample_logits(self, logits: torch.Tensor) -> torch.Tensor:
         """Bilinear x2 upsampling of the head's logits, in an ONNX export as phase_upsample.

@@ -13,20 +13,40 @@ from marvis.nn.baselines import ARCHITECTURES as BASELINES
 from marvis.nn.baselines import Baseline, BaselineConfig
 from marvis.nn.model import Marvis, MarvisConfig
 
-MODELS = ("marvis", *BASELINES)
+#: The MARVIS network (the paper's) and its faster variants for one CPU thread, shaped by bench/marvis_layers.py's
+#: profile at 960x540 (docs/benchmarks.md): the MarvisConfig fields each changes. All record one architecture.
+MARVIS_NETWORKS = {
+    "marvis": {},
+    "marvis-s": {"downsampling": "stride"},
+    "marvis-xs": {"downsampling": "stride", "separable": True},
+    "marvis-xxs": {
+        "downsampling": "stride", "separable": True, "head_scale": 4, "conv_widths": (16, 32, 64),
+        "stage2_attention": False,
+    },
+    "marvis-t": {
+        "downsampling": "stride", "separable": True, "head_scale": 4, "conv_widths": (16, 32, 48),
+        "token_widths": (96, 160), "stage2_attention": False,
+    },
+}  # fmt: skip
+MODELS = (*MARVIS_NETWORKS, *BASELINES)
 MARVIS_ARCHITECTURE = "marvis-unext-lme"
 
 
 def build_network(model: str, in_channels: int, encoder: str = "resnet18") -> nn.Module:
     """A freshly initialised network: `model` is one of MODELS (encoder applies to the baselines)."""
-    if model == "marvis":
-        return Marvis(MarvisConfig(in_channels=in_channels))
+    if model in MARVIS_NETWORKS:
+        return Marvis(marvis_config(model, in_channels))
     if model in BASELINES:
         try:
             return Baseline(BaselineConfig(architecture=model, encoder=encoder, in_channels=in_channels))
         except ValueError as exc:
             raise MarvisError(str(exc)) from None
     raise MarvisError(f"model {model!r}: allowed are {', '.join(MODELS)}")
+
+
+def marvis_config(model: str, in_channels: int) -> MarvisConfig:
+    """The configuration of the named MARVIS network (one of MARVIS_NETWORKS) for `in_channels` input channels."""
+    return MarvisConfig(in_channels=in_channels, **MARVIS_NETWORKS[model])
 
 
 def architecture_of(network: nn.Module) -> tuple[str, dict]:

@@ -78,7 +78,7 @@ def test_fpn_has_the_papers_size_and_pspnet_keeps_only_the_stages_it_runs():
 
 def test_names_agree_and_unknown_ones_are_refused():
     assert CLI_MODELS == MODELS
-    with pytest.raises(MarvisError, match="allowed are marvis, unet"):
+    with pytest.raises(MarvisError, match="allowed are marvis, marvis-s, .*, unet"):
         build_network("segformer", 1)
     with pytest.raises(MarvisError, match="unknown encoder 'resnet9'"):
         build_network("unet", 1, encoder="resnet9")

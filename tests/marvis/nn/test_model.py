@@ -1,4 +1,5 @@
-"""The MARVIS network: the shared model contract plus its own size and configuration checks."""
+"""The MARVIS network and its named faster variants: the shared model contract plus their own size, configuration
+and export checks, and (slow) a short training of each on the synthetic dataset."""
 
 import dataclasses
 import json
@@ -14,9 +15,13 @@ from marvis.nn.model import (
     channel_layer_norm,
     count_parameters,
     phase_upsample,
+    shift_by_convolution,
     shift_channel_groups,
 )
+from marvis.nn.networks import MARVIS_NETWORKS, architecture_of, build_network, rebuild_network
 from tests.marvis.model_contract import ModelContract
+
+CANDIDATES = [name for name in MARVIS_NETWORKS if name != "marvis"]
 
 
 class TestMarvis(ModelContract):
@@ -31,6 +36,56 @@ class TestMarvisWithThreeLMEWindows(ModelContract):
 
     def make_model(self):
         return Marvis(MarvisConfig(in_channels=self.in_channels, conv_widths=(8, 16, 32), token_widths=(48, 64)))
+
+
+class TestMarvisS(ModelContract):
+    in_channels = 2
+
+    def make_model(self):
+        return build_network("marvis-s", self.in_channels)
+
+
+class TestMarvisXS(ModelContract):
+    in_channels = 2
+
+    def make_model(self):
+        return build_network("marvis-xs", self.in_channels)
+
+
+class TestMarvisXXS(ModelContract):
+    in_channels = 2
+
+    def make_model(self):
+        return build_network("marvis-xxs", self.in_channels)
+
+
+class TestMarvisT(ModelContract):
+    in_channels = 4  # three LME windows
+
+    def make_model(self):
+        return build_network("marvis-t", self.in_channels)
+
+
+def test_every_named_network_has_its_contract_class():
+    tested = {TestMarvisS: "marvis-s", TestMarvisXS: "marvis-xs", TestMarvisXXS: "marvis-xxs", TestMarvisT: "marvis-t"}
+    assert sorted(tested.values()) == sorted(CANDIDATES)
+
+
+def test_the_named_marvis_is_the_papers_network():
+    # The shipped checkpoint's config is the default one: its state dict must load into build_network("marvis").
+    default, named = Marvis(MarvisConfig(in_channels=2)), build_network("marvis", 2)
+    assert named.config == default.config
+    assert {k: v.shape for k, v in named.state_dict().items()} == {k: v.shape for k, v in default.state_dict().items()}
+
+
+@pytest.mark.parametrize("name", CANDIDATES)
+def test_a_candidate_is_smaller_and_rebuilds_from_its_checkpoint_record(name):
+    network = build_network(name, 2)
+    assert count_parameters(network) <= count_parameters(build_network("marvis", 2))
+    architecture, config = architecture_of(network)
+    rebuilt = rebuild_network(architecture, json.loads(json.dumps(config)))  # as a checkpoint carries it
+    assert rebuilt.config == network.config
+    assert rebuilt.load_state_dict(network.state_dict()) is not None
 
 
 def test_default_has_the_papers_size():
@@ -55,6 +110,8 @@ def test_widths_come_from_the_config():
         ({"shift_groups": 4}, "shift_groups"),
         ({"in_channels": 0}, "in_channels"),
         ({"token_widths": (3, 8)}, "shift_groups"),
+        ({"downsampling": "average"}, "downsampling"),
+        ({"head_scale": 8}, "head_scale"),
     ],
 )
 def test_bad_config_is_refused_with_a_clear_message(options, message):
@@ -101,3 +158,44 @@ def test_channel_layer_norm_is_layer_norm_over_each_pixels_channels():
     x = 5 + 3 * torch.randn(2, 24, 7, 9, generator=generator)
     expected = F.layer_norm(x.permute(0, 2, 3, 1), (24,), weight, bias, 1e-5).permute(0, 3, 1, 2)
     torch.testing.assert_close(channel_layer_norm(x, weight, bias, 1e-5), expected, atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("channels, groups", [(5, 5), (7, 5), (13, 5), (16, 3), (4, 1)])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_shift_by_convolution_is_the_shift(channels, groups, dim):
+    # The exported graph's shift must give the same values, also where torch.chunk makes fewer or uneven groups.
+    x = torch.randn(2, channels, 6, 9, generator=torch.Generator().manual_seed(channels))
+    expected = shift_channel_groups(x, dim, groups)
+    torch.testing.assert_close(shift_by_convolution(x, dim, groups, channels), expected, atol=0, rtol=0)
+
+
+@pytest.mark.parametrize("name", list(MARVIS_NETWORKS))
+def test_the_onnx_export_gives_eagers_logits(name):
+    # ONNX Runtime runs the graph the export writes (phase upsampling, shifts as convolutions) at a size the export
+    # did not see, odd in both directions.
+    onnxruntime = pytest.importorskip("onnxruntime")
+    from marvis.deploy.export import INPUT_NAME, onnx_bytes
+
+    torch.manual_seed(0)
+    network = build_network(name, 2).eval()
+    x = torch.rand(1, 2, 45, 77, generator=torch.Generator().manual_seed(4))
+    session = onnxruntime.InferenceSession(onnx_bytes(network, 2), providers=["CPUExecutionProvider"])
+    exported = session.run(None, {INPUT_NAME: x.numpy()})[0]
+    with torch.no_grad():
+        np.testing.assert_allclose(exported, network(x).numpy(), atol=1e-4, rtol=1e-4)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", CANDIDATES)
+def test_a_candidate_learns_the_synthetic_scene(name, synthetic_dataset, tmp_path):
+    # test_train's MARVIS check with the candidate's network, over 10 epochs rather than 4: the separable ones start
+    # later. Measured val IoU after 10 epochs: marvis 0.93, -s 0.93, -xs 0.83, -xxs 0.87, -t 0.89 (MARVIS 0.79 after
+    # 4, the separable ones 0.0 to 0.78; 2-core Intel Xeon, 2026-12-22).
+    from marvis.training.train import train
+    from tests.marvis.helpers import tiny_train_config
+    from tests.marvis.training.test_train import _trivial_val_ious
+
+    trivial = _trivial_val_ious(synthetic_dataset)
+    result = train(tiny_train_config(synthetic_dataset, tmp_path / "run", epochs=10, model=name))
+    assert result.history[-1]["train_loss"] < result.history[0]["train_loss"]
+    assert result.history[-1]["val_iou"] > max(trivial.values()) + 0.15, (result.history[-1], trivial)
