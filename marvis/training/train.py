@@ -45,7 +45,7 @@ from marvis.errors import MarvisError
 from marvis.files import atomic_path, write_csv
 from marvis.nn.losses import MarvisLoss
 from marvis.nn.metrics import PixelCounts
-from marvis.nn.networks import MARVIS_ARCHITECTURE, MODELS, build_network
+from marvis.nn.networks import MARVIS_ARCHITECTURE, MARVIS_NETWORKS, MODELS, build_network, marvis_config
 from marvis.training.checkpoint import (
     checkpoint_or_shipped,
     checkpoint_payload,
@@ -271,7 +271,7 @@ def _initial_network(config: TrainConfig, features: FeatureSettings) -> torch.nn
         return build_network(config.model, features.in_channels, config.encoder)
     path = checkpoint_or_shipped(None if config.init == "shipped" else config.init)
     network, trained, payload = load_model(path)
-    expected = MARVIS_ARCHITECTURE if config.model == "marvis" else f"smp-{config.model}"
+    expected = MARVIS_ARCHITECTURE if config.model in MARVIS_NETWORKS else f"smp-{config.model}"
     if payload["architecture"] != expected:
         raise MarvisError(f"--init {path} is a {payload['architecture']} network; this run trains {expected} (--model)")
     for name in INPUT_SETTINGS:
@@ -280,6 +280,8 @@ def _initial_network(config: TrainConfig, features: FeatureSettings) -> torch.nn
                 f"--init {path} was trained with {name} {getattr(trained, name)!r}, this run asks for "
                 f"{getattr(features, name)!r}; fine-tune with the checkpoint's {name}"
             )
+    if config.model in MARVIS_NETWORKS and network.config != marvis_config(config.model, features.in_channels):
+        raise MarvisError(f"--init {path} is a MARVIS network of another configuration than {config.model} (--model)")
     return network.train()
 
 
