@@ -171,6 +171,9 @@ def rotation_flow(R_c1_c0: np.ndarray, K, size: tuple[int, int], D=None) -> np.n
     width, height = size
     K, D = np.asarray(K, dtype=np.float64), _distortion(D)
     pixels = _pixel_grid(height, width).reshape(-1, 1, 2)
+    if not np.any(D):  # a pinhole: the homography K R K^-1 alone
+        moved = cv2.perspectiveTransform(pixels, K @ np.asarray(R_c1_c0, dtype=np.float64) @ np.linalg.inv(K))
+        return (moved - pixels).reshape(height, width, 2).astype(np.float32)
     rays = cv2.undistortPointsIter(pixels, K, D, None, None, UNDISTORT_CRITERIA).reshape(-1, 2)
     turned = np.hstack([rays, np.ones((len(rays), 1))]) @ np.asarray(R_c1_c0, dtype=np.float64).T
     moved, _ = cv2.projectPoints(turned, np.zeros(3), np.zeros(3), K, D)
