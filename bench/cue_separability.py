@@ -28,6 +28,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import OpenEXR
 import torch
 import yaml
 from sklearn.metrics import roc_auc_score
@@ -117,6 +118,12 @@ def gray(dataset, files: dict) -> np.ndarray:
     return cv2.cvtColor(read_bgr(dataset.path(files["rgb"])), cv2.COLOR_BGR2GRAY)
 
 
+def read_depth(path: Path) -> np.ndarray:
+    """A dataset depth EXR (channel Z, metres, inf where nothing) as H x W float32."""
+    with OpenEXR.File(str(path), separate_channels=True) as exr:
+        return exr.channels()["Z"].pixels.astype(np.float32)
+
+
 def read_gyroscope(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """EuRoC imu0.csv: timestamps [ns] and the N x 3 body rates [rad/s]."""
     table = np.loadtxt(path, delimiter=",", comments="#", dtype=np.float64)
@@ -125,7 +132,8 @@ def read_gyroscope(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 def sequence_cues(maker: CueMaps, dataset, sequence, files: dict) -> tuple[dict, np.ndarray, list]:
     """Every cue at frame 0 of cam0 ({name: H x W}), the virtual mask, and a check of the gyroscope: the median
-    length on real pixels of the dataset's flow, and of what is left of it once the rotation is taken out."""
+    length on real pixels at a finite depth of the dataset's flow, and of what is left once the rotation of the
+    noisy gyroscope (imu0.csv, what the cues use) and of the noise-free one (imu0_gt.csv) is out."""
     frames = sequence.frames
     grays = [gray(dataset, frame["cam0"]) for frame in frames[: TEMPORAL_PAIRS + 1]]
     right = gray(dataset, frames[0]["cam1"])
@@ -148,9 +156,12 @@ def sequence_cues(maker: CueMaps, dataset, sequence, files: dict) -> tuple[dict,
         "homography_residual_mean3": cues.temporal_mean(residuals),
     }
     mask = cv2.imread(str(dataset.path(frames[0]["cam0"]["mask"])), cv2.IMREAD_GRAYSCALE) > 127
-    real = ~mask
-    unexplained = cues.magnitude(cues.flow_residual(exact, maker.rotation(R_b1_b0, rig)))
-    check = [float(np.median(cues.magnitude(exact)[real])), float(np.median(unexplained[real]))] if real.any() else []
+    # the renderer's flow is 0 on the sky (no surface there), so the check keeps real pixels at a finite depth
+    real = ~mask & np.isfinite(read_depth(dataset.path(frames[0]["cam0"]["depth"])))
+    times, rates = read_gyroscope(dataset.path(files["imu_gt"]))
+    R_true = cues.integrate_gyroscope(times, rates, frames[0]["timestamp_ns"], frames[1]["timestamp_ns"])
+    lengths = [exact, *(cues.flow_residual(exact, maker.rotation(R, rig)) for R in (R_b1_b0, R_true))]
+    check = [float(np.median(cues.magnitude(field)[real])) for field in lengths] if real.any() else []
     return maps, mask, check
 
 
@@ -172,7 +183,7 @@ def collect(data: Path, scenes: list[str]) -> tuple[dict, dict, list]:
             ("cam1", "rgb", needs),
         ),
     )
-    missing = [s.id for s in chosen if "imu" not in files_of[s.id] or "calib" not in files_of[s.id]]
+    missing = [s.id for s in chosen if not {"imu", "imu_gt"} <= set(files_of[s.id]) or "calib" not in files_of[s.id]]
     if missing:
         raise SystemExit(f"{data}: sequence {missing[0]} names no imu or calib file, which the gyroscope cue needs")
     maker = CueMaps()
@@ -306,8 +317,9 @@ def main() -> None:
     print_table(scores)
     explained = np.array([row[1:] for row in gyro_checks])
     print(
-        f"\nreal pixels' exact flow (median of the frames' medians): {np.median(explained[:, 0]):.3f} px; "
-        f"less the gyroscope's rotation: {np.median(explained[:, 1]):.3f} px"
+        f"\nreal pixels' exact flow at a finite depth (median of medians): {np.median(explained[:, 0]):.3f} px; "
+        f"less the gyroscope's rotation: {np.median(explained[:, 1]):.3f} px "
+        f"(noise-free gyroscope: {np.median(explained[:, 2]):.3f} px)"
     )
     if stage_costs:
         print(f"\nms per {COST_SIZE[0]}x{COST_SIZE[1]} pair, one thread:", json.dumps(stage_costs))
@@ -321,7 +333,7 @@ def main() -> None:
             "scored": "frame 0 of cam0 of every sequence; *_mean3 over pairs (0,1), (1,2), (2,3)",
             "auc": scores,
             "gyroscope_check_real_pixels_px": {
-                "columns": ["sequence", "exact flow", "less rotation"],
+                "columns": ["sequence", "exact flow", "less rotation", "less noise-free rotation"],
                 "rows": gyro_checks,
             },
             "ms_per_960x540_pair_one_thread": stage_costs,
