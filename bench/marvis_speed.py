@@ -3,7 +3,10 @@
 Run: .venv/bin/python bench/marvis_speed.py  (about 3 minutes on one core, most of it torch.compile;
 --no-compile skips the compiled variants). Every installed runtime (torch eager and compiled,
 ONNX Runtime, OpenVINO) times the same synthetic frames in this one run, each line with its ratio
-to the eager float32 pipeline. The paper reports 8.06 FPS on one i9 core and 43.48 FPS on an
+to the eager float32 pipeline. Then a table of the named MARVIS networks (marvis/nn/networks.py; --candidates),
+each in torch eager float32 and OpenVINO float32 and INT8, all rows taking turns pair by pair, with the flow and
+LME at half and a quarter of the frame's size beside them (--candidates-only: only that table, about 2 minutes).
+The paper reports 8.06 FPS on one i9 core and 43.48 FPS on an
 RTX 4070, with 1.56M parameters (2.56M with RAFT-S). An untrained network times the same as a
 trained one; for a checkpoint use `marvis bench --checkpoint C`. "max |p - p_eager|" is each
 runtime's largest probability difference from eager float32 on the first frame pair. The timing code is
@@ -14,6 +17,7 @@ them and `marvis predict` without flags on a 960x540 video, with its FPS's ratio
 """
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -24,18 +28,23 @@ import cv2
 import torch
 from torchvision.models.optical_flow import raft_small
 
-from marvis.data.features import FeatureSettings
+from marvis.data.features import FeatureExtractor, FeatureSettings
 from marvis.data.synthetic import synthetic_sequence
-from marvis.deploy.bench import bench
+from marvis.deploy.bench import BENCH_CALIBRATION, bench, stage_samples
+from marvis.deploy.export import onnx_bytes
 from marvis.deploy.predict import int8_calibration, predict
+from marvis.deploy.quantize import synthetic_calibration
+from marvis.deploy.runtimes import OpenVinoRuntime, TorchRuntime
 from marvis.files import write_bytes
 from marvis.nn.flow import FarnebackFlow, RAFTSmallFlow
 from marvis.nn.model import Marvis, MarvisConfig, count_parameters
+from marvis.nn.networks import MARVIS_NETWORKS, build_network
 from marvis.training.checkpoint import checkpoint_or_shipped, load_model
 from marvis.training.evaluate import network_settings
 
 HEIGHT, WIDTH = 540, 960
 PAPER_FPS_CPU, PAPER_FPS_GPU = 8.06, 43.48
+FRONT_END_SCALES = (2, 4)  # flow and LME at 1/2 and 1/4 of the frame's size, for the candidates' table
 
 
 def time_flow_only(name: str, front_end, frames) -> None:
@@ -45,6 +54,78 @@ def time_flow_only(name: str, front_end, frames) -> None:
         front_end(gray_prev, gray_curr)
         samples.append(time.perf_counter() - start)
     print(f"flow front end {name:<20} {1000 * statistics.median(samples):7.1f} ms per 960x540 pair")
+
+
+def candidate_runtimes(names, calibration, int8_cache: str) -> dict[tuple[str, str], object]:
+    """Each named MARVIS network (untrained, seed 0) in torch eager float32 and OpenVINO float32 and INT8."""
+    runtimes = {}
+    for name in names:
+        torch.manual_seed(0)
+        network = build_network(name, 2).eval()
+        model = onnx_bytes(network, 2)
+        runtimes[name, "torch eager f32"] = TorchRuntime(network)
+        runtimes[name, "openvino f32"] = OpenVinoRuntime(model, 1, "f32")
+        runtimes[name, "openvino int8"] = OpenVinoRuntime(model, 1, "int8", calibration, int8_cache)
+    return runtimes
+
+
+def front_end_sample(extractor: FeatureExtractor, gray_prev, gray_curr, scale: int) -> float:
+    """CPU seconds of the flow and LME computed at 1/scale of the frames' size, the LME map resized back to it: what
+    the network's input costs when the front end runs at the network's working resolution."""
+    start = time.process_time()
+    size = (WIDTH // scale, HEIGHT // scale)
+    small = [cv2.resize(gray, size, interpolation=cv2.INTER_AREA) for gray in (gray_prev, gray_curr)]
+    lme = extractor.motion_entropy(extractor.estimate_flow(*small))
+    cv2.resize(lme[0], (WIDTH, HEIGHT), interpolation=cv2.INTER_LINEAR)
+    return time.process_time() - start
+
+
+def candidate_rows(names, frames: int, int8_cache: str) -> list[str]:
+    """A row per candidate and runtime: the stages of the 960x540 pipeline (flow and LME at full size), timed in
+    rounds that visit every row once per frame pair so that a change of the machine's load hits all alike; then
+    the flow and LME at half and a quarter of the size, and each row's FPS with them."""
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    settings = FeatureSettings()
+    extractor = FeatureExtractor(settings)
+    runtimes = candidate_runtimes(names, synthetic_calibration(settings, BENCH_CALIBRATION), int8_cache)
+    sequence = synthetic_sequence(frames, WIDTH, HEIGHT)
+    flow, lme = extractor.flow_front_end, extractor.lme
+    samples = {key: {} for key in runtimes}
+    front_end = {scale: [] for scale in FRONT_END_SCALES}
+    start_load = os.getloadavg()[0]
+    for runtime in runtimes.values():  # warm-up: OpenVINO compiles for the shape
+        stage_samples(flow, lme, runtime, sequence[:2])
+    for first in range(frames - 1):
+        pair = sequence[first : first + 2]
+        for key, runtime in runtimes.items():
+            for stage, values in stage_samples(flow, lme, runtime, pair).items():
+                samples[key].setdefault(stage, []).extend(values)
+        for scale in FRONT_END_SCALES:
+            front_end[scale].append(front_end_sample(extractor, *pair, scale))
+    load = f"load average {start_load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end on {os.cpu_count()} cores"
+    front_ms = {scale: 1000 * statistics.median(values) for scale, values in front_end.items()}
+    sizes = ", ".join(f"{WIDTH // scale}x{HEIGHT // scale} {ms:.1f} ms" for scale, ms in front_ms.items())
+    lines = [
+        f"Candidates, one thread, median ms CPU per 960x540 frame over {frames - 1} pairs, all rows in one run taking "
+        f"turns pair by pair ({load}); flow + LME at 1/2 and 1/4 of the size (the LME map resized back to 960x540): "
+        f"{sizes}",
+        f"{'network':<11} {'runtime':<16} {'params':>9} {'flow':>5} {'LME':>5} {'network':>7} {'post':>5} "
+        f"{'total':>6}  {'FPS':>5} {'vs eager':>8}  " + "  ".join(f"FPS, front end 1/{s}" for s in FRONT_END_SCALES),
+    ]
+    eager_total = 1000 * statistics.median(samples[names[0], "torch eager f32"]["total"])
+    for (name, label), stages in samples.items():
+        ms = {stage: 1000 * statistics.median(values) for stage, values in stages.items()}
+        parameters = count_parameters(runtimes[name, "torch eager f32"].network)
+        projected = "  ".join(
+            f"{1000 / (ms['network'] + ms['post'] + front_ms[scale]):17.2f}" for scale in FRONT_END_SCALES
+        )
+        lines.append(
+            f"{name:<11} {label:<16} {parameters:>9,} {ms['flow']:5.1f} {ms['lme']:5.1f} {ms['network']:7.1f} "
+            f"{ms['post']:5.1f} {ms['total']:6.1f}  {1000 / ms['total']:5.2f} {eager_total / ms['total']:7.2f}x  "
+            f"{projected}"
+        )
+    return lines
 
 
 def write_video(path: Path, frames: int) -> Path:
@@ -94,7 +175,7 @@ def shipped_model_and_predict(args, fastest_full_size: float) -> list[str]:
             lines.append(f"one run with --calibration-data {' '.join(args.calibration_data)}:")
             no_flags("calibrating", calibration_data=args.calibration_data)
             runs.append(("after that run", no_flags("calibrated")))
-        calibration = int8_calibration(model, settings.in_channels, payload, (), args.int8_cache)
+        calibration = int8_calibration(checkpoint, model, settings.in_channels, payload, (), args.int8_cache)
         rows = bench(
             model, settings, WIDTH, HEIGHT, args.frames, threads=1, compile_network=False, int8_cache=args.int8_cache,
             int8_origin=calibration.origin, int8_missing=calibration.missing,
@@ -141,12 +222,26 @@ def main() -> None:
     parser.add_argument("--flow-front-ends", action="store_true", help="also time Farneback and RAFT-small")
     parser.add_argument("--int8-cache", default="runs/int8_cache", help="where the INT8 network is kept")
     parser.add_argument("--predict", action="store_true", help="also the shipped model and `marvis predict` on a video")
+    parser.add_argument(
+        "--candidates", nargs="*", default=list(MARVIS_NETWORKS), choices=MARVIS_NETWORKS,
+        help="the named MARVIS networks of the candidates' table (default all; none: no table)",
+    )  # fmt: skip
+    parser.add_argument("--candidates-only", action="store_true", help="only the candidates' table")
     parser.add_argument("--video-frames", type=int, default=200, help="frames of the video predicted (default 200)")
     parser.add_argument(
         "--calibration-data", action="append", default=[], help="--predict: a dataset whose train split calibrates INT8"
     )
     args = parser.parse_args()
+    if not args.candidates_only:
+        runtime_rows(args)
+    if args.candidates:
+        for line in candidate_rows(args.candidates, args.frames, args.int8_cache):
+            print(line, flush=True)
 
+
+def runtime_rows(args) -> None:
+    """The MARVIS network in every installed runtime, the shipped model and predict (--predict), the flow front
+    ends (--flow-front-ends)."""
     torch.manual_seed(0)
     network = Marvis(MarvisConfig(in_channels=2)).eval()
     with warnings.catch_warnings():
