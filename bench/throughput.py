@@ -5,7 +5,8 @@ Run: git worktree add /tmp/aquasim_before <commit>
              [--settings dataset 384x216 preview] [--rounds 2] [--no-virtual-labels]
 
 Both trees render the same jobs with this venv's Python (the old tree first on sys.path), one after the
-other in alternating rounds, so a drifting machine load falls on both alike. `dataset` is `make dataset`'s
+other in alternating rounds, so a drifting machine load falls on both alike; each round renders into new
+folders (a job rerun into its finished output resumes and renders nothing). `dataset` is `make dataset`'s
 settings (tiny preset at 192x108, 4 samples), `384x216` the tiny preset at 384x216 and 8 samples; `preview` and
 `final` are the presets. Each job is a fresh
 `aquasim render` process, so start-up, scene build and file writing count as they do for a user.
@@ -144,7 +145,9 @@ def main() -> None:
             for round_ in range(args.rounds):
                 for name in ("before", "after") if round_ % 2 == 0 else ("after", "before"):
                     for scene in args.scenes:
-                        c, w = render(trees[name], scene, args.n, settings, root / settings / name / scene, labels)
+                        # A fresh folder every round: a rerun into a finished one resumes, rendering nothing.
+                        out = root / settings / str(round_) / name / scene
+                        c, w = render(trees[name], scene, args.n, settings, out, labels)
                         cpu[name] += c
                         wall[name] += w
             frames = args.rounds * len(args.scenes) * args.n
@@ -164,7 +167,7 @@ def main() -> None:
             same, colour = defaultdict(lambda: [0, 0]), []
             for scene in args.scenes:
                 scene_same, scene_colour = compare(
-                    root / settings / "before" / scene, root / settings / "after" / scene
+                    root / settings / "0" / "before" / scene, root / settings / "0" / "after" / scene
                 )
                 for layer, (equal, total) in scene_same.items():
                     same[layer][0] += equal
