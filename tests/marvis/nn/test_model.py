@@ -187,7 +187,7 @@ def test_the_onnx_export_gives_eagers_logits(name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", CANDIDATES)
-def test_a_candidate_learns_the_synthetic_scene(name, synthetic_dataset, tmp_path):
+def test_a_candidate_learns_the_synthetic_scene_and_keeps_its_masks_in_int8(name, synthetic_dataset, tmp_path):
     # test_train's MARVIS check with the candidate's network, over 10 epochs rather than 4: the separable ones start
     # later. Measured val IoU after 10 epochs: marvis 0.93, -s 0.93, -xs 0.83, -xxs 0.87, -t 0.89 (MARVIS 0.79 after
     # 4, the separable ones 0.0 to 0.78; 2-core Intel Xeon, 2026-12-22).
@@ -199,3 +199,33 @@ def test_a_candidate_learns_the_synthetic_scene(name, synthetic_dataset, tmp_pat
     result = train(tiny_train_config(synthetic_dataset, tmp_path / "run", epochs=10, model=name))
     assert result.history[-1]["train_loss"] < result.history[0]["train_loss"]
     assert result.history[-1]["val_iou"] > max(trivial.values()) + 0.15, (result.history[-1], trivial)
+    flipped, mean_difference, spread = int8_against_float32(result.last_checkpoint, synthetic_dataset, tmp_path)
+    # As tests/marvis/deploy/test_quantize.py asks of MARVIS: INT8 keeps the signal and flips few mask pixels.
+    # Measured: 0.12 to 0.45 % of the pixels flipped, mean differences 0.006 to 0.014 of the spread (marvis 0.19 %).
+    assert mean_difference < 0.1 * spread and flipped < 0.02, (mean_difference, spread, flipped)
+
+
+def int8_against_float32(checkpoint, dataset, tmp_path) -> tuple[float, float, float]:
+    """OpenVINO INT8 (calibrated on 6 train samples) against float32 on the test split: the share of mask pixels
+    flipped, the mean probability difference and the spread of float32's probabilities."""
+    pytest.importorskip("nncf")
+    from marvis.data.manifest import read_manifest
+    from marvis.data.samples import MarvisSamples
+    from marvis.deploy.quantize import dataset_calibration
+    from marvis.deploy.runtimes import make_runtime
+    from marvis.training.checkpoint import load_model
+
+    model, settings, _ = load_model(checkpoint)
+    model = model.float()
+    calibration = dataset_calibration([dataset], settings, tmp_path / "features", "train", count=6)
+    int8 = make_runtime("openvino", model, settings.in_channels, precision="int8", calibration=calibration,
+                        cache_dir=tmp_path / "int8")  # fmt: skip
+    float32 = make_runtime("openvino", model, settings.in_channels, precision="f32")
+    test = MarvisSamples([read_manifest(dataset)], "test", settings, tmp_path / "features")
+    pairs = [
+        tuple(torch.sigmoid(runtime(test[index]["input"][None])).flatten() for runtime in (int8, float32))
+        for index in range(len(test))
+    ]
+    p_int8, p_float = (torch.cat(side) for side in zip(*pairs, strict=True))
+    flipped = ((p_int8 > 0.5) != (p_float > 0.5)).float().mean().item()
+    return flipped, (p_int8 - p_float).abs().mean().item(), p_float.std().item()
