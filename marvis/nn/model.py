@@ -5,9 +5,10 @@ Encoder: three convolutional stages (CBAM on the pooled outputs of stages 2 and 
 tokenized-MLP stages (CBAM after stage 4), each halving the resolution. Decoder: two tokenized-MLP blocks and three
 convolutional blocks, each doubling it, with the matching encoder stage added as a skip.
 Output: one logit map, positive = virtual.
-The config's downsampling, separable and head_scale give the faster variants (marvis/nn/networks.py names them):
-strided convolutions instead of convolving at full size and pooling, depth-wise separable convolutional blocks, and
-the head at a quarter of the resolution instead of a half. Their defaults are the paper's network.
+The config's downsampling, separable, head_scale and stage2_attention give the faster variants (marvis/nn/networks.py
+names them): strided convolutions instead of convolving at full size and pooling, depth-wise separable convolutions,
+the head at a quarter of the resolution instead of a half, and no CBAM on stage 2. Their defaults are the paper's
+network.
 """
 
 import functools
