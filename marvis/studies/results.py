@@ -91,7 +91,9 @@ class ResultsPlan:
     note: str = ""  # printed under the report's data line: what is held out, and why
     score_last: bool = False  # also score each seed's last epoch (what choosing the best epoch by val is worth)
     scale_resolutions: tuple[tuple[int, int], ...] = ()  # also score the best epoch at these (width, height)
-    leave_one_look_out: bool = False  # also train each run once per seen look held out (marvis/studies/selection.py)
+    # Also train each run once per look held out (marvis/studies/selection.py): each a seen scene or a family of
+    # them held out together; () for none.
+    leave_one_look_out: tuple[tuple[str, ...], ...] = ()
 
     def seeds_of(self, run: dict) -> tuple[int, ...]:
         return (run["seed"],) if "seed" in run else self.seeds
@@ -149,11 +151,9 @@ def read_plan(path: str | Path) -> ResultsPlan:
     ):
         raise MarvisError(f"{path}: seeds must be a non-empty list of distinct integers >= 0, got {seeds!r}")
     reference = values.get("reference", "")
-    for key in ("score_last", "leave_one_look_out"):
-        if not isinstance(values.get(key, False), bool):
-            raise MarvisError(f"{path}: {key} must be true or false, got {values[key]!r}")
-    if values.get("leave_one_look_out") and len(seen) < 2:
-        raise MarvisError(f"{path}: leave_one_look_out needs two or more seen_scenes to hold out, got {list(seen)}")
+    if not isinstance(values.get("score_last", False), bool):
+        raise MarvisError(f"{path}: score_last must be true or false, got {values['score_last']!r}")
+    looks = held_out_looks(path, values.get("leave_one_look_out", False), seen)
     resolutions = values.get("scale_resolutions", [])
     if not isinstance(resolutions, list) or not all(isinstance(text, str) for text in resolutions):
         raise MarvisError(f"{path}: scale_resolutions must be a list of WIDTHxHEIGHT strings, got {resolutions!r}")
@@ -179,7 +179,7 @@ def read_plan(path: str | Path) -> ResultsPlan:
         note=values.get("note", ""),
         score_last=values.get("score_last", False),
         scale_resolutions=tuple(parse_resolution(text, "scale_resolutions") for text in resolutions),
-        leave_one_look_out=values.get("leave_one_look_out", False),
+        leave_one_look_out=looks,
     )
     for run in plan.runs:  # every run's settings are valid before anything starts
         try:
@@ -188,6 +188,27 @@ def read_plan(path: str | Path) -> ResultsPlan:
         except MarvisError as exc:
             raise MarvisError(f"{path}: [[run]] {run['name']!r}: {exc}") from None
     return plan
+
+
+def held_out_looks(path: Path, value, seen: tuple[str, ...]) -> tuple[tuple[str, ...], ...]:
+    """A plan's leave_one_look_out: false (none), true (each seen scene alone) or a list of families, lists of
+    seen scenes held out together, that share out every seen scene once (a look and its Jerlov twin are one
+    domain: holding out one while training on the other tests nothing new)."""
+    if value is False:
+        return ()
+    if value is True:
+        looks = tuple((scene,) for scene in seen)
+    elif isinstance(value, list) and all(isinstance(g, list) and all(isinstance(x, str) for x in g) for g in value):
+        looks = tuple(tuple(group) for group in value if group)
+    else:
+        raise MarvisError(f"{path}: leave_one_look_out must be true, false or a list of lists of seen scenes")
+    flat = [scene for look in looks for scene in look]
+    if sorted(flat) != sorted(seen) or len(looks) < 2:
+        raise MarvisError(
+            f"{path}: leave_one_look_out must share out the seen_scenes {list(seen)} into two or more looks, each "
+            f"scene once; got {[list(look) for look in looks]}"
+        )
+    return looks
 
 
 def cpu_fps(network, settings, width: int, height: int, frames: int) -> dict:
@@ -304,7 +325,7 @@ def _add_selection_signals(plan: ResultsPlan, config: TrainConfig, run_dir: Path
     if added:
         result["last_val_iou"] = last_epoch_val_iou(run_dir)
     if plan.leave_one_look_out:
-        added |= add_leave_one_look_out(config, plan.dataset, result, device)
+        added |= add_leave_one_look_out(config, plan.dataset, result, device, plan.leave_one_look_out)
     return added
 
 
@@ -1036,9 +1057,9 @@ def _folds_section(summaries: list[dict]) -> str:
         ],
     )  # fmt: skip
     return f"""\
-Leave-one-look-out validation: every run trained once more per seen look with that look held out (training and
-validation alike), each fold scored on its held-out look's train and val sequences, never its test split; the
-new-domain IoU is the mean over the folds (mean ± std over seeds):
+Leave-one-look-out validation: every run trained once more per look (a seen scene, or a family of them) with that
+look held out (training and validation alike), each fold scored on its held-out look's train and val sequences,
+never its test split; the new-domain IoU is the mean over the folds (mean ± std over seeds):
 
 {table}"""
 

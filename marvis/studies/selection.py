@@ -32,20 +32,25 @@ SELECTION_SEED = 0
 COUNT_FIELDS = tuple(f.name for f in fields(PixelCounts))
 
 
-def fold_dir(run_dir: Path, look: str) -> Path:
+def fold_name(look: tuple[str, ...]) -> str:
+    """A held-out look's name: its scene, or its scenes joined by '+' (a family, as harbor and harbor_jerlov)."""
+    return "+".join(look)
+
+
+def fold_dir(run_dir: Path, look: tuple[str, ...]) -> Path:
     """Where the fold that holds `look` out is trained: beside the run's own checkpoints."""
-    return Path(run_dir) / f"without_{look}"
+    return Path(run_dir) / f"without_{fold_name(look)}"
 
 
-def fold_config(config: TrainConfig, look: str) -> TrainConfig:
-    """The run's training config with `look` left out of its scenes (training and validation alike)."""
-    scenes = tuple(scene for scene in config.scenes if scene != look)
-    if len(scenes) == len(config.scenes):
-        raise MarvisError(f"leave-one-look-out: {look!r} is not one of the run's scenes {list(config.scenes)}")
+def fold_config(config: TrainConfig, look: tuple[str, ...]) -> TrainConfig:
+    """The run's training config with the scenes of `look` left out (training and validation alike)."""
+    if not set(look) <= set(config.scenes):
+        raise MarvisError(f"leave-one-look-out: {list(look)} are not all among the run's scenes {list(config.scenes)}")
+    scenes = tuple(scene for scene in config.scenes if scene not in look)
     return replace(config, scenes=scenes, out=str(fold_dir(Path(config.out), look)))
 
 
-def score_fold(config: TrainConfig, look: str, data: str, device: str) -> dict:
+def score_fold(config: TrainConfig, look: tuple[str, ...], data: str, device: str) -> dict:
     """Train (or resume) the fold without `look`, then score its best checkpoint on the look's train and val
     sequences: IoU, F1, the fold's own val IoU and every scored sequence's pixel counts."""
     fold = fold_config(config, look)
@@ -54,16 +59,16 @@ def score_fold(config: TrainConfig, look: str, data: str, device: str) -> dict:
         train(replace(fold, resume=last.is_file(), device=device))
     best = Path(fold.out) / "best.pt"
     common = {"cache_dir": fold.cache_dir, "batch_size": fold.batch_size, "workers": fold.workers, "device": device}
-    held_out = {s.split for s in read_manifest(data).sequences if s.scene == look}
-    reports = [evaluate(best, [data], split, scenes=(look,), **common) for split in FOLD_SPLITS if split in held_out]
+    held_out = {s.split for s in read_manifest(data).sequences if s.scene in look}
+    reports = [evaluate(best, [data], split, scenes=look, **common) for split in FOLD_SPLITS if split in held_out]
     if not reports:
-        raise MarvisError(f"leave-one-look-out: {data} has no {' or '.join(FOLD_SPLITS)} sequence of {look!r}")
+        raise MarvisError(f"leave-one-look-out: {data} has no {' or '.join(FOLD_SPLITS)} sequence of {list(look)}")
     rows = sorted((row for report in reports for row in report["per_sequence"]), key=lambda row: row["id"])
     counts = sum((PixelCounts(*(row[key] for key in COUNT_FIELDS)) for row in rows), PixelCounts())
     payload = read_checkpoint(best)
     return finite(
         {
-            "look": look,
+            "look": list(look),
             "scenes": list(fold.scenes),
             "iou": counts.iou(),
             "f1": counts.f1(),
@@ -74,16 +79,19 @@ def score_fold(config: TrainConfig, look: str, data: str, device: str) -> dict:
     )
 
 
-def add_leave_one_look_out(config: TrainConfig, data: str, result: dict, device: str) -> bool:
-    """Adds the folds that result["leave_one_look_out"] lacks (one per scene of the run) and their mean, the run's
-    new-domain IoU; whether anything was added. A rerun resumes an interrupted fold and skips finished ones."""
+def add_leave_one_look_out(
+    config: TrainConfig, data: str, result: dict, device: str, looks: tuple[tuple[str, ...], ...]
+) -> bool:
+    """Adds the folds that result["leave_one_look_out"] lacks (one per look: a scene, or a family of scenes held
+    out together) and their mean, the run's new-domain IoU; whether anything was added. A rerun resumes an
+    interrupted fold and skips finished ones."""
+    if len(looks) < 2:
+        raise MarvisError(f"leave-one-look-out needs two or more looks to hold out, got {[list(x) for x in looks]}")
     folds = result.setdefault("leave_one_look_out", {}).setdefault("folds", {})
-    missing = [look for look in config.scenes if look not in folds]
-    if len(config.scenes) < 2:
-        raise MarvisError(f"leave-one-look-out needs two or more seen looks, got {list(config.scenes)}")
+    missing = [look for look in looks if fold_name(look) not in folds]
     for look in missing:
-        folds[look] = score_fold(config, look, data, device)
-    values = [folds[look]["iou"] for look in config.scenes if folds[look]["iou"] is not None]
+        folds[fold_name(look)] = score_fold(config, look, data, device)
+    values = [folds[fold_name(look)]["iou"] for look in looks if folds[fold_name(look)]["iou"] is not None]
     result["leave_one_look_out"]["iou"] = float(np.mean(values)) if values else None
     result["leave_one_look_out"]["std"] = float(np.std(values, ddof=1)) if len(values) > 1 else None
     return bool(missing)

@@ -8,10 +8,18 @@ import pytest
 
 from marvis.errors import MarvisError
 from marvis.nn.metrics import PixelCounts
-from marvis.studies.results import read_plan
-from marvis.studies.selection import SIGNALS, selection, selection_section, spearman, spearman_interval
+from marvis.studies.results import held_out_looks, read_plan
+from marvis.studies.selection import (
+    SIGNALS,
+    fold_config,
+    selection,
+    selection_section,
+    spearman,
+    spearman_interval,
+)
 from marvis.training.checkpoint import read_checkpoint
 from marvis.training.evaluate import evaluate
+from marvis.training.train import TrainConfig
 from tests.marvis.helpers import run_marvis
 from tests.marvis.synthetic_dataset import write_dataset
 
@@ -97,11 +105,25 @@ def test_a_rerun_trains_no_fold_again(study):
     assert {path: path.stat().st_mtime_ns for path in stamps} == stamps
 
 
-def test_a_plan_with_one_seen_look_cannot_hold_one_out(tmp_path):
+def test_looks_are_each_seen_scene_or_families_that_share_them_out(tmp_path):
+    seen = ("harbor", "harbor_jerlov", "reef")
+    assert held_out_looks(tmp_path, True, seen) == (("harbor",), ("harbor_jerlov",), ("reef",))
+    families = [["harbor", "harbor_jerlov"], ["reef"]]
+    assert held_out_looks(tmp_path, families, seen) == (("harbor", "harbor_jerlov"), ("reef",))
+    assert held_out_looks(tmp_path, False, seen) == ()
+    for bad in ([["harbor"], ["reef"]], [["harbor", "harbor_jerlov", "reef"]], [["harbor", "harbor"], ["reef"]], 3):
+        with pytest.raises(MarvisError, match="leave_one_look_out must"):
+            held_out_looks(tmp_path, bad, seen)
     plan = tmp_path / "plan.toml"
     plan.write_text(PLAN.replace('["harbor", "reef"]', '["harbor"]').format(dataset="d", out="o"))
-    with pytest.raises(MarvisError, match="leave_one_look_out needs two or more seen_scenes"):
+    with pytest.raises(MarvisError, match="into two or more looks"):
         read_plan(plan)
+
+
+def test_a_family_is_held_out_whole(tmp_path):
+    config = TrainConfig(data=("d",), scenes=("harbor", "harbor_jerlov", "reef"), out=str(tmp_path / "run"))
+    fold = fold_config(config, ("harbor", "harbor_jerlov"))
+    assert fold.scenes == ("reef",) and fold.out == str(tmp_path / "run" / "without_harbor+harbor_jerlov")
 
 
 def test_spearman_is_the_correlation_of_ranks():
