@@ -112,7 +112,8 @@ def _add_network_inputs(train: argparse.ArgumentParser) -> None:
     train.add_argument("--flow", choices=FLOW_FRONT_ENDS, help="flow front end (default dis; docs/flow.md)")
     train.add_argument("--flow-weights", help="RAFT-small state_dict for --flow raft_small (marvis train-flow's)")
     train.add_argument(
-        "--model", choices=MODELS,
+        "--model",
+        choices=MODELS,
         help="marvis (default), a faster MARVIS (marvis/nn/networks.py) or a baseline from segmentation_models_pytorch",
     )
     train.add_argument("--image", choices=["gray", "rgb"], help="frame channels the network sees (default gray)")
@@ -122,6 +123,9 @@ def _add_network_inputs(train: argparse.ArgumentParser) -> None:
     train.add_argument("--lme-bins", type=int, help="LME histogram bins for magnitude and angle (default 8)")
     train.add_argument(
         "--lme-scale", help="LME magnitude normalisation: max (default), pNN, px:V, width:F or log:F (docs/marvis.md)"
+    )
+    train.add_argument(
+        "--cues", type=_names, help="comma-separated motion cues beside the LME: flow_magnitude, homography_residual"
     )
     train.add_argument("--egc-weight", type=float, help="weight of the EGC loss term; 0 turns it off (default 0.1)")
 
@@ -398,6 +402,7 @@ def _train(args) -> int:
         lme_windows=args.lme_windows,
         lme_bins=args.lme_bins,
         lme_scale=args.lme_scale,
+        cues=args.cues,
         egc_weight=args.egc_weight,
         scenes=args.scenes,
         train_share=args.train_share,

@@ -1,7 +1,8 @@
 """Per-sample network inputs: flow, LME and EGC maps computed from a sequence's frames.
 
 A sample is the pair (t-1, t) of cam0: the network sees gray (or RGB) t and the LME of the forward
-flow t-1 -> t; training adds the EGC map of the stereo pair (cam0 t, cam1 t).
+flow t-1 -> t, and optionally motion cues of the same flow (CUES); training adds the EGC map of the stereo pair
+(cam0 t, cam1 t).
 """
 
 import hashlib
@@ -16,6 +17,7 @@ import torch
 
 from marvis.data.manifest import DatasetIndex, SequenceEntry
 from marvis.errors import MarvisError
+from marvis.nn.cues import flow_residual, homography_flow, magnitude
 from marvis.nn.egc import LOWE_RATIO, SATURATION_PX, epipolar_error_map
 from marvis.nn.flow import DISFlow, RAFTSmallFlow, make_flow_front_end, read_flow_exr
 from marvis.nn.lme import LocalMotionEntropy, parse_magnitude_scale
@@ -23,6 +25,12 @@ from marvis.nn.lme import LocalMotionEntropy, parse_magnitude_scale
 IMAGE_KINDS = ("gray", "rgb")
 FEATURE_CODE_VERSION = 3  # bump when compute_features changes what it writes, so old caches are not reused
 FLOW_FRONT_ENDS = ("dis", "farneback", "deepflow", "dualtvl1", "rlof", "pcaflow", "raft_small", "ground_truth")
+#: Motion cues of the pair's flow a network may see beside the LME, each a map in [0, 1): the flow's length, and the
+#: length of what a homography fitted to the flow (RANSAC: the camera turning, or one plane) leaves unexplained.
+#: Alone, on the unseen looks of studies/cues, their ROC AUC for "virtual" is 0.63 (0.89 and 0.84 from above
+#: looking down) against the LME's 0.51.
+CUES = ("flow_magnitude", "homography_residual")
+CUE_SCALE_PX = 1.0  # a cue's length in pixels at the network's resolution maps to tanh(length / CUE_SCALE_PX)
 
 
 @dataclass(frozen=True)
@@ -43,9 +51,13 @@ class FeatureSettings:
     egc_ratio: float = LOWE_RATIO
     egc_saturation_px: float = SATURATION_PX
     resolution: tuple[int, int] | None = None  # (width, height) the frames are resized to; None: as rendered
+    cues: tuple[str, ...] = ()  # CUES names: motion maps of the flow beside the LME
 
     def __post_init__(self):
         object.__setattr__(self, "lme_windows", tuple(self.lme_windows))
+        object.__setattr__(self, "cues", tuple(self.cues))
+        if any(cue not in CUES for cue in self.cues) or len(set(self.cues)) != len(self.cues):
+            raise MarvisError(f"cues must be distinct names among {', '.join(CUES)}, got {list(self.cues)}")
         if self.resolution is not None:
             object.__setattr__(self, "resolution", tuple(self.resolution))
         if self.flow not in FLOW_FRONT_ENDS:
@@ -78,7 +90,11 @@ class FeatureSettings:
 
     @property
     def in_channels(self) -> int:
-        return self.image_channels + len(self.lme_windows)
+        return self.image_channels + len(self.lme_windows) + len(self.cues)
+
+    @property
+    def uses_flow(self) -> bool:
+        return bool(self.lme_windows or self.cues)
 
     def windows_at(self, width: int) -> tuple[int, ...]:
         """The LME windows for an image `width` pixels wide: lme_windows, or with lme_window_width each scaled by
@@ -93,6 +109,8 @@ class FeatureSettings:
         features = asdict(self)
         if self.lme_window_width is None:  # settings from before the field existed keep their caches
             del features["lme_window_width"]
+        if not self.cues:
+            del features["cues"]
         if self.flow_weights is not None:  # the same weights anywhere on disk give the same features
             features["flow_weights"] = hashlib.sha256(Path(self.flow_weights).read_bytes()).hexdigest()
         text = json.dumps({"features": features, "code": FEATURE_CODE_VERSION}, sort_keys=True)
@@ -122,7 +140,7 @@ class FeatureExtractor:
         self.settings = settings
         self.lme = settings.make_lme()
         self._lme_by_width = {}  # with lme_window_width: one layer per image width seen
-        self.flow_front_end = settings.make_flow_front_end() if settings.lme_windows else None
+        self.flow_front_end = settings.make_flow_front_end() if settings.uses_flow else None
 
     def resize(self, image: np.ndarray, interpolation: int = cv2.INTER_AREA) -> np.ndarray:
         """`image` at the settings' resolution. Area averaging shrinks; enlarging with it would copy pixels into
@@ -143,6 +161,14 @@ class FeatureExtractor:
             lme = self._lme_by_width.setdefault(width, self.settings.make_lme(width))
         with torch.inference_mode():
             return lme(torch.from_numpy(flow).permute(2, 0, 1)[None])[0].numpy()
+
+    def motion_cues(self, flow: np.ndarray) -> np.ndarray:
+        """The settings' CUES maps (cues x H x W float32 in [0, 1)) of an H x W x 2 flow."""
+        maps = []
+        for cue in self.settings.cues:
+            vectors = flow if cue == "flow_magnitude" else flow_residual(flow, homography_flow(flow))
+            maps.append(np.tanh(magnitude(vectors) / CUE_SCALE_PX))
+        return np.stack(maps).astype(np.float32) if maps else np.zeros((0, *flow.shape[:2]), np.float32)
 
     def estimate_flow(self, gray_prev: np.ndarray, gray_curr: np.ndarray) -> np.ndarray:
         return self.flow_front_end(gray_prev, gray_curr)
@@ -173,8 +199,9 @@ class FeatureExtractor:
         calibration: dict | None = None,
     ) -> dict[str, np.ndarray]:
         """What the network sees of frame t, from BGR frames t-1 and t of any size, at the settings' resolution:
-        image (C x H x W uint8), lme (windows x H x W float16, the precision the feature cache keeps) and egc
-        (H x W float16, zeros without EGC or without `right`, cam1's frame t, and the rig's `calibration`).
+        image (C x H x W uint8), lme (windows x H x W float16, the precision the feature cache keeps), cues (the
+        settings' motion cues, cues x H x W float16) and egc (H x W float16, zeros without EGC or without `right`,
+        cam1's frame t, and the rig's `calibration`).
 
         The LME is of `flow`, the renderer's t-1 -> t on t-1's grid (resized, its vectors scaled), or else of
         the flow estimated between the gray frames (`previous` is then needed). Training and eval (through
@@ -184,15 +211,18 @@ class FeatureExtractor:
         bgr = self.resize(current)
         gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
         height, width = gray.shape
-        if self.lme is None:
-            lme = np.zeros((0, height, width), dtype=np.float16)
-        else:
+        lme = np.zeros((0, height, width), dtype=np.float16)
+        cues = np.zeros((0, height, width), dtype=np.float16)
+        if self.settings.uses_flow:
             if flow is None:
                 flow = self.estimate_flow(cv2.cvtColor(self.resize(previous), cv2.COLOR_BGR2GRAY), gray)
             else:
                 scale = np.float32([width / flow.shape[1], height / flow.shape[0]])
                 flow = self.resize(flow, cv2.INTER_LINEAR) * scale
-            lme = self.motion_entropy(np.ascontiguousarray(flow, dtype=np.float32)).astype(np.float16)
+            flow = np.ascontiguousarray(flow, dtype=np.float32)
+            if self.lme is not None:
+                lme = self.motion_entropy(flow).astype(np.float16)
+            cues = self.motion_cues(flow).astype(np.float16)
         egc = np.zeros((height, width), dtype=np.float16)
         if self.settings.egc and right is not None:
             # K is scaled by the resize from the frames' own size to the settings' resolution.
@@ -208,17 +238,28 @@ class FeatureExtractor:
                 D0=calibration.get("D0"),  # lens distortion: absent for pinholes, and unchanged by resizing
                 D1=calibration.get("D1"),
             ).astype(np.float16)
-        return {"image": self.network_image(bgr), "lme": lme, "egc": egc}
+        return {"image": self.network_image(bgr), "lme": lme, "cues": cues, "egc": egc}
 
 
-def network_input(image: np.ndarray | torch.Tensor, lme_maps: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """(channels + windows) x H x W: the image (C x H x W, or H x W gray) in [0, 1], then the LME maps.
+def network_input(
+    image: np.ndarray | torch.Tensor, lme_maps: np.ndarray | torch.Tensor, cues: np.ndarray | torch.Tensor | None = None
+) -> torch.Tensor:
+    """(channels + windows + cues) x H x W: the image (C x H x W, or H x W gray) in [0, 1], the LME maps, then the
+    motion cues (none where None: features cached before cues existed hold none).
 
     uint8 images are divided by 255; float ones are taken as already in [0, 1].
     """
     image = torch.as_tensor(image)
     image = image.float().div(255) if image.dtype == torch.uint8 else image.float()
-    return torch.cat([image[None] if image.ndim == 2 else image, torch.as_tensor(lme_maps).float()])
+    parts = [image[None] if image.ndim == 2 else image, torch.as_tensor(lme_maps).float()]
+    if cues is not None:
+        parts.append(torch.as_tensor(cues).float())
+    return torch.cat(parts)
+
+
+def features_input(features: dict) -> torch.Tensor:
+    """network_input of pair_features' (or the feature cache's) arrays."""
+    return network_input(features["image"], features["lme"], features.get("cues"))
 
 
 def read_bgr(path: Path) -> np.ndarray:
@@ -244,10 +285,10 @@ def compute_features(dataset: DatasetIndex, sequence: SequenceEntry, t: int, ext
     settings = extractor.settings
     previous, current = sequence.frames[t - 1]["cam0"], sequence.frames[t]["cam0"]
     flow = None
-    if settings.lme_windows and settings.flow == "ground_truth":
+    if settings.uses_flow and settings.flow == "ground_truth":
         # The dataset's flow of frame t-1 is the forward flow t-1 -> t on t-1's grid.
         flow = read_flow_exr(dataset.path(previous["flow"]))
-    estimated = bool(settings.lme_windows) and flow is None  # only an estimated flow needs frame t-1
+    estimated = settings.uses_flow and flow is None  # only an estimated flow needs frame t-1
     right = (sequence.frames[t].get("cam1") or {}).get("rgb") if settings.egc else None
     arrays = extractor.pair_features(
         read_bgr(dataset.path(previous["rgb"])) if estimated else None,

@@ -20,7 +20,7 @@ from marvis.data.features import (
     FeatureExtractor,
     FeatureSettings,
     compute_features,
-    network_input,
+    features_input,
 )
 from marvis.data.manifest import SPLITS, DatasetIndex, SequenceEntry
 from marvis.errors import MarvisError
@@ -101,9 +101,7 @@ def share_of_sequences(sequences: list[SequenceEntry], share: float) -> list[int
 
 def _layers_read(settings: FeatureSettings) -> tuple[tuple[str, str, str], ...]:
     """(camera, layer, what needs it) of every layer a sample reads besides cam0's rgb (docs/dataset.md#levels)."""
-    flow = (
-        (("cam0", "flow", "--flow ground_truth"),) if settings.flow == "ground_truth" and settings.lme_windows else ()
-    )
+    flow = (("cam0", "flow", "--flow ground_truth"),) if settings.flow == "ground_truth" and settings.uses_flow else ()
     egc = "the EGC term of training (--egc-weight 0 trains without it)"
     stereo = (("cam1", "rgb", egc), ("cam1", "calibration", egc)) if settings.egc else ()
     return (("cam0", "mask", "scoring and training"), *flow, *stereo)
@@ -207,7 +205,7 @@ class MarvisSamples(torch.utils.data.Dataset):
         if self.augmentation is not None:
             arrays = self.augmentation(arrays, np.random.default_rng([self.seed, self.epoch, index]))
         return {
-            "input": network_input(torch.from_numpy(arrays["image"]), torch.from_numpy(arrays["lme"])),
+            "input": features_input(arrays),
             "mask": torch.from_numpy(arrays["mask"]).float()[None],
             "egc": torch.from_numpy(arrays["egc"]).float()[None],
             "index": index,

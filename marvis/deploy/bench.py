@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
+from marvis.data.features import FeatureExtractor, FeatureSettings, features_input
 from marvis.data.synthetic import synthetic_sequence
 from marvis.deploy.auto import RuntimeChoice, choose_runtime, cpu_features, installed_packages
 from marvis.deploy.export import onnx_bytes
@@ -48,12 +48,14 @@ def stage_samples(
     batch: int = 1,
     image_channels: int = 1,
     resize: Callable[[np.ndarray], np.ndarray] | None = None,
+    cues: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[str, list[float]]:
     """Seconds per frame of each stage, one sample per batch of `batch` consecutive pairs.
 
     `network` is a runtime: a float32 CPU input tensor in, float32 CPU logits out. Without an LME
-    layer (the baselines) no flow is computed; with image_channels 3 the gray frame is repeated
-    into three channels, which costs the network what an RGB frame does.
+    layer or `cues` (the baselines) no flow is computed; `cues` (a FeatureExtractor's motion_cues) is timed with
+    the LME; with image_channels 3 the gray frame is repeated into three channels, which costs the network what
+    an RGB frame does.
 
     On the CPU stages are timed in CPU time of this process (all its threads), so other jobs on
     a shared machine do not inflate them and a runtime's helper threads are not hidden. `resize` (a
@@ -79,7 +81,7 @@ def stage_samples(
         wall_start, start = time.perf_counter(), now()
         if resize is not None:
             group = [(resize(gray_prev), resize(gray_curr)) for gray_prev, gray_curr in group]
-        if lme is not None:
+        if lme is not None or cues is not None:
             flows = np.stack([flow_front_end(gray_prev, gray_curr) for gray_prev, gray_curr in group])
         after_flow = now()
         with torch.inference_mode():
@@ -88,6 +90,8 @@ def stage_samples(
                 lme_maps = gray.new_zeros((len(group), 0, *gray.shape[-2:]), dtype=torch.float32)
             else:
                 lme_maps = lme(torch.from_numpy(flows).permute(0, 3, 1, 2).to(device)).cpu()
+            if cues is not None:
+                lme_maps = torch.cat([lme_maps, torch.from_numpy(np.stack([cues(flow) for flow in flows]))], dim=1)
             after_lme = now()
             image = gray.float().div_(255).expand(-1, image_channels, -1, -1)
             logits = network(torch.cat([image, lme_maps], dim=1))
@@ -122,9 +126,10 @@ def time_pipeline(
     batch: int = 1,
     image_channels: int = 1,
     resize: Callable[[np.ndarray], np.ndarray] | None = None,
+    cues: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[str, float]:
     """Median milliseconds per frame of each stage over batches of `batch` consecutive pairs (see stage_samples)."""
-    return medians(stage_samples(flow_front_end, lme, network, frames, device, batch, image_channels, resize))
+    return medians(stage_samples(flow_front_end, lme, network, frames, device, batch, image_channels, resize, cues))
 
 
 def format_times(
@@ -145,7 +150,7 @@ def _probe_input(extractor: FeatureExtractor, gray_prev: np.ndarray, gray_curr: 
     """The network input of one frame pair as `marvis predict` builds it, to compare each runtime's probabilities
     with eager float32's."""
     features = extractor.pair_features(*(cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR) for gray in (gray_prev, gray_curr)))
-    return network_input(features["image"], features["lme"])[None]
+    return features_input(features)[None]
 
 
 def runtime_variants(
@@ -241,7 +246,7 @@ def bench(
     where = torch.cuda.get_device_name(device) if device.type == "cuda" else "the CPU"
     lines = [
         f"torch {torch.__version__}, OpenCV {cv2.__version__}, {threads} thread(s); flow {describe_flow(settings)}; "
-        f"LME windows {settings.lme_windows}"
+        f"LME windows {settings.lme_windows}{f', cues {list(settings.cues)}' if settings.cues else ''}"
         f"{f', {lme.bins} bins, magnitude scale {lme.magnitude_scale}' if lme else ' (no flow)'}; "
         f"{settings.image_channels} image channel(s); network on {where}, batch {batch}; "
         f"median ms per {width}x{height} frame{network_size} over {frames - 1} pairs; runtimes: {', '.join(runtimes)}"
@@ -271,20 +276,21 @@ def _timed_rows(extractor, variants, width, height, frames, device, batch) -> tu
     """One line per (label, runtime), all timed on the same synthetic frames, and each label's total ms."""
     lme, flow, resize = extractor.lme, extractor.flow_front_end, extractor.resize
     image_channels = extractor.settings.image_channels
+    cues = extractor.motion_cues if extractor.settings.cues else None
     sequence = synthetic_sequence(frames, width, height)
     probe = _probe_input(extractor, sequence[0], sequence[1])
     clock = "wall" if device.type == "cuda" else "CPU"
     warm_ups = {}
     for label, runtime in variants:
         start = time.perf_counter()  # the first batch compiles (torch.compile, OpenVINO) or warms up
-        stage_samples(flow, lme, runtime, sequence[: batch + 1], device, batch, image_channels, resize)
+        stage_samples(flow, lme, runtime, sequence[: batch + 1], device, batch, image_channels, resize, cues)
         warm_ups[label] = time.perf_counter() - start
     # Variants take turns batch by batch, so a change in the machine's load hits them all alike.
     samples = {label: {} for label, _ in variants}
     for first in range(0, frames - batch, batch):
         for label, runtime in variants:
             batch_samples = stage_samples(
-                flow, lme, runtime, sequence[first : first + batch + 1], device, batch, image_channels, resize
+                flow, lme, runtime, sequence[first : first + batch + 1], device, batch, image_channels, resize, cues
             )
             for name, values in batch_samples.items():
                 samples[label].setdefault(name, []).extend(values)

@@ -20,9 +20,10 @@ import onnx
 import torch
 from torch import nn
 
-from marvis.data.features import FeatureSettings
+from marvis.data.features import CUE_SCALE_PX, FeatureSettings
 from marvis.errors import MarvisError
 from marvis.files import write_bytes, write_text
+from marvis.nn.cues import HOMOGRAPHY_GRID, HOMOGRAPHY_RANSAC_PX
 from marvis.training.checkpoint import load_model
 from marvis.training.evaluate import network_settings
 
@@ -58,7 +59,7 @@ def onnx_bytes(network: nn.Module, in_channels: int, opset: int = OPSET) -> byte
 
 def input_channels(settings: FeatureSettings) -> list[str]:
     image = ["red", "green", "blue"] if settings.image == "rgb" else ["gray"]
-    return image + [f"lme_k{window}" for window in settings.lme_windows]
+    return image + [f"lme_k{window}" for window in settings.lme_windows] + list(settings.cues)
 
 
 def sidecar(payload: dict, settings: FeatureSettings, checkpoint: Path, model_file: str, opset: int) -> dict:
@@ -109,6 +110,15 @@ def sidecar(payload: dict, settings: FeatureSettings, checkpoint: Path, model_fi
             "beta": lme.beta,
             "magnitude_scale": lme.magnitude_scale,  # marvis/nn/lme.py: max, pNN, px:V, width:F or log:F
         },
+        "cues": {
+            "names": list(settings.cues),
+            "meaning": "tanh(length / scale_px) of the flow (flow_magnitude) or of the flow less the homography "
+            f"RANSAC fits to it on a {HOMOGRAPHY_GRID}x{HOMOGRAPHY_GRID} grid with {HOMOGRAPHY_RANSAC_PX} px inliers "
+            "(homography_residual); marvis/data/features.py",
+            "scale_px": CUE_SCALE_PX,
+        }
+        if settings.cues
+        else None,
         "resolution": None if settings.resolution is None else list(settings.resolution),
         "checkpoint": {
             "file": checkpoint.name,

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
+from marvis.data.features import FeatureExtractor, FeatureSettings, features_input
 from marvis.data.manifest import read_manifest
 from marvis.deploy.auto import RuntimeChoice, choose_runtime, cpu_features, installed_packages
 from marvis.deploy.background_io import MaskWriter, read_ahead
@@ -250,7 +250,7 @@ class MaskPredictor:
     def network_logits(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> torch.Tensor:
         """1 x 1 x h x w float32 logits at the network's resolution: what `marvis eval` scores."""
         features = self.extractor.pair_features(bgr_prev, bgr_curr)
-        return self.network(network_input(features["image"], features["lme"])[None])
+        return self.network(features_input(features)[None])
 
     def logits(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> torch.Tensor:
         """H x W float32 logits (virtual where > 0) at the frames' own size."""

@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 import torch
 
-from marvis.data.features import FeatureExtractor, FeatureSettings, network_input
+from marvis.data.features import FeatureExtractor, FeatureSettings, features_input
 from marvis.data.manifest import read_manifest
 from marvis.data.samples import MarvisSamples
 from marvis.data.synthetic import synthetic_sequence
@@ -167,8 +167,7 @@ class FramePairInputs(Sequence):
 
     def __getitem__(self, index: int) -> torch.Tensor:
         previous, current = self.frames[index]
-        features = self.extractor.pair_features(previous, current)
-        return network_input(features["image"], features["lme"])[None]
+        return features_input(self.extractor.pair_features(previous, current))[None]
 
 
 def synthetic_calibration(settings: FeatureSettings, count: int) -> list[torch.Tensor]:
@@ -183,7 +182,7 @@ def synthetic_calibration(settings: FeatureSettings, count: int) -> list[torch.T
     inputs = []
     for previous, current in zip(frames, frames[1:], strict=False):
         features = extractor.pair_features(previous, current)
-        inputs.append(network_input(features["image"], features["lme"])[None])
+        inputs.append(features_input(features)[None])
     return inputs
 
 

@@ -36,6 +36,7 @@ import torch
 
 from marvis import __version__
 from marvis.config import read_toml
+from marvis.data.features import FeatureExtractor
 from marvis.data.manifest import DatasetIndex, parse_resolution, read_manifest
 from marvis.data.synthetic import synthetic_sequence
 from marvis.deploy.bench import CPU, time_pipeline
@@ -212,18 +213,20 @@ def held_out_looks(path: Path, value, seen: tuple[str, ...]) -> tuple[tuple[str,
 
 
 def cpu_fps(network, settings, width: int, height: int, frames: int) -> dict:
-    """Milliseconds per frame on one CPU thread, eager float32: flow + LME (when the model uses them) + network."""
+    """Milliseconds per frame on one CPU thread, eager float32: flow + LME and cues (when the model uses them) +
+    network."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     cv2_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
         lme, flow = settings.make_lme(), settings.make_flow_front_end()
+        cues = FeatureExtractor(settings).motion_cues if settings.cues else None
         network = network.eval().to(memory_format=torch.channels_last)
         sequence = synthetic_sequence(frames, width, height)
         timed = [
             # The first pass is a warm-up (oneDNN builds its kernels, buffers are allocated): not reported.
-            time_pipeline(flow, lme, network, pairs, CPU, image_channels=settings.image_channels)
+            time_pipeline(flow, lme, network, pairs, CPU, image_channels=settings.image_channels, cues=cues)
             for pairs in (sequence[:2], sequence)
         ]
         times = timed[-1]
@@ -403,6 +406,7 @@ def _describe_input(settings) -> str:
     if settings.lme_windows:
         windows = ",".join(f"{w}x{w}" for w in settings.lme_windows)
         parts.append(f"LME {windows}" + (" (GT flow)" if settings.flow == "ground_truth" else ""))
+    parts += [cue.replace("_", " ") for cue in settings.cues]
     return " + ".join(parts)
 
 

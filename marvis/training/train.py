@@ -63,7 +63,7 @@ METRIC_COLUMNS = [
 ]  # fmt: skip
 LR_SCHEDULES = ("exponential", "cosine")
 #: The feature settings a network's weights are tied to: a fine-tuned network must see inputs prepared alike.
-INPUT_SETTINGS = ("flow", "dis_preset", "image", "lme_windows", "lme_bins", "lme_scale")
+INPUT_SETTINGS = ("flow", "dis_preset", "image", "lme_windows", "lme_bins", "lme_scale", "cues")
 
 
 @dataclass(frozen=True)
@@ -91,6 +91,7 @@ class TrainConfig:
     lme_windows: tuple[int, ...] = (7,)  # () for no LME input (the baselines, and an ablation)
     lme_bins: int = 8  # histogram bins of the LME's magnitude and angle
     lme_scale: str = "max"  # the LME's magnitude normalisation: max, pNN, px:V, width:F, log:F (marvis/nn/lme.py)
+    cues: tuple[str, ...] = ()  # motion cues of the flow beside the LME (marvis.data.features.CUES)
     augment: bool = True
     device: str = "cpu"  # cpu, cuda, or auto (CUDA when torch sees a device)
     workers: int = 2  # DataLoader worker processes per rank
@@ -105,6 +106,7 @@ class TrainConfig:
         object.__setattr__(self, "data", tuple(str(d) for d in self.data))
         object.__setattr__(self, "scenes", tuple(self.scenes))
         object.__setattr__(self, "lme_windows", tuple(self.lme_windows))
+        object.__setattr__(self, "cues", tuple(self.cues))
         if self.resolution is not None:
             object.__setattr__(self, "resolution", tuple(self.resolution))
         if not self.data:
@@ -140,6 +142,7 @@ class TrainConfig:
             lme_scale=self.lme_scale,
             egc=self.egc_weight > 0,
             resolution=self.resolution,
+            cues=self.cues,
         )
 
 

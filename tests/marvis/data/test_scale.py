@@ -45,8 +45,8 @@ def test_the_extractor_computes_the_lme_with_the_windows_of_the_flows_width():
 def test_a_reference_width_gives_its_own_feature_cache_and_none_keeps_the_old_key():
     fixed, scaled = FeatureSettings(), FeatureSettings(lme_window_width=192)
     assert fixed.key() != scaled.key()
-    # The key of settings without the field is the hash of what they were before it existed.
-    before = {name: value for name, value in asdict(fixed).items() if name != "lme_window_width"}
+    # The key of settings without the field (nor cues) is the hash of what they were before those existed.
+    before = {name: value for name, value in asdict(fixed).items() if name not in ("lme_window_width", "cues")}
     text = json.dumps({"features": before, "code": FEATURE_CODE_VERSION}, sort_keys=True)
     assert fixed.key() == hashlib.sha256(text.encode()).hexdigest()[:16]
     with pytest.raises(MarvisError, match="lme_window_width must be a width in pixels"):
