@@ -542,7 +542,7 @@ def _predict(args) -> int:
     import torch
 
     from marvis.data.manifest import parse_resolution
-    from marvis.deploy.predict import predict
+    from marvis.deploy.predict import WARM_UP_FRAMES, predict
 
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
@@ -553,7 +553,8 @@ def _predict(args) -> int:
         resolution=parse_resolution(args.resolution) if args.resolution else None, log=print,
     )  # fmt: skip
     scored = "" if summary.iou is None else f"; IoU {summary.iou:.4f} against the dataset's masks"
-    print(f"wrote {summary.frames} masks under {args.out} ({summary.runtime}, {summary.fps:.1f} FPS){scored}")
+    steady = "" if summary.steady_fps is None else f"; {summary.steady_fps:.1f} after the first {WARM_UP_FRAMES} frames"
+    print(f"wrote {summary.frames} masks under {args.out} ({summary.runtime}, {summary.fps:.1f} FPS{steady}){scored}")
     if args.overlay:
         print(f"wrote {args.overlay}")
     return 0

@@ -53,6 +53,7 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 OVERLAY_SUFFIXES = (".mp4", ".avi")
 OVERLAY_COLOUR_BGR = np.array([0, 0, 255], dtype=np.float32)  # virtual pixels tinted red
 FOLDER_FPS = 10.0  # overlay frame rate when the frames carry none
+WARM_UP_FRAMES = 10  # the frames left out of the steady frame rate: the runtime's first calls build its kernels
 
 
 @dataclass
@@ -293,9 +294,12 @@ class Progress:
     def __init__(self, total: int | None, enabled: bool):
         self.total, self.enabled, self.done = total, enabled, 0
         self.start, self.cpu_start = time.perf_counter(), time.process_time()
+        self.warm = None  # when frame WARM_UP_FRAMES was done
 
     def advance(self) -> None:
         self.done += 1
+        if self.done == WARM_UP_FRAMES:
+            self.warm = time.perf_counter()
         if not self.enabled:
             return
         if self.total:
@@ -317,6 +321,14 @@ class Progress:
     def cpu_fps(self) -> float:
         return self.done / max(time.process_time() - self.cpu_start, 1e-9)
 
+    @property
+    def steady_fps(self) -> float | None:
+        """Wall-clock FPS after the first WARM_UP_FRAMES (which warm the runtime's kernels and caches up), as
+        `marvis bench` leaves its warm-up out; None for a stream shorter than twice that."""
+        if self.warm is None or self.done < 2 * WARM_UP_FRAMES:
+            return None
+        return (self.done - WARM_UP_FRAMES) / max(time.perf_counter() - self.warm, 1e-9)
+
 
 @dataclass
 class PredictionSummary:
@@ -325,6 +337,7 @@ class PredictionSummary:
     iou: float | None  # datasets only: over every predicted frame, against the dataset's masks
     runtime: str = ""  # what ran the network, e.g. "openvino int8"
     cpu_fps: float = 0.0  # in CPU time of the process (every thread), as `marvis bench` times its rows
+    steady_fps: float | None = None  # wall clock after the first WARM_UP_FRAMES (Progress.steady_fps)
 
 
 class OverlayVideo:
@@ -425,7 +438,9 @@ def predict(
     finally:
         bar.close()
     scored = any(s.truth for s in sources)
-    return PredictionSummary(bar.done, bar.fps, counts.iou() if scored else None, predictor.network.label, bar.cpu_fps)
+    return PredictionSummary(
+        bar.done, bar.fps, counts.iou() if scored else None, predictor.network.label, bar.cpu_fps, bar.steady_fps
+    )
 
 
 def _predict_sources(sources, source, out, predictor, video, bar, counts) -> None:

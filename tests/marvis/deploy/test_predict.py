@@ -9,7 +9,7 @@ from sklearn.metrics import jaccard_score
 from marvis.cli import main
 from marvis.data.features import FeatureExtractor, network_input
 from marvis.data.manifest import read_manifest
-from marvis.deploy.predict import Progress, predict
+from marvis.deploy.predict import WARM_UP_FRAMES, Progress, predict
 from marvis.training.checkpoint import load_model
 
 
@@ -106,6 +106,7 @@ def test_a_frame_folder_gives_masks_at_the_frames_size(trained_run, tmp_path):
         cv2.imwrite(str(frames_dir / f"f{index:03d}.png"), (rng.random((41, 71, 3)) * 255).astype(np.uint8))
     summary = predict(result.last_checkpoint, frames_dir, tmp_path / "out", progress=False)
     assert summary.frames == 3 and summary.iou is None and summary.fps > 0
+    assert summary.steady_fps is None  # too short to leave a warm-up out
     masks = read_masks(tmp_path / "out" / "masks")
     assert len(masks) == 3 and all(m.shape == (41, 71) for m in masks)
 
@@ -221,3 +222,13 @@ def test_the_command_line_offers_every_openvino_precision():
     from marvis.deploy.runtimes import OPENVINO_PRECISIONS
 
     assert CLI_PRECISIONS == OPENVINO_PRECISIONS
+
+
+def test_the_steady_frame_rate_leaves_the_warm_up_frames_out():
+    bar = Progress(None, enabled=False)
+    for _ in range(2 * WARM_UP_FRAMES - 1):
+        bar.advance()
+    assert bar.steady_fps is None
+    bar.warm -= 1.0  # as if the frames after the warm-up had taken a second more
+    bar.advance()
+    assert bar.steady_fps == pytest.approx(WARM_UP_FRAMES / 1.0, rel=0.05)
