@@ -58,8 +58,9 @@ def stage_samples(
     an RGB frame does.
 
     On the CPU stages are timed in CPU time of this process (all its threads), so other jobs on
-    a shared machine do not inflate them and a runtime's helper threads are not hidden. `resize` (a
-    FeatureExtractor's) takes the frames to the network's resolution, timed with the flow. On CUDA
+    a shared machine do not inflate them and a runtime's helper threads are not hidden. `frames` are gray, or BGR
+    as a camera gives them (`marvis bench`), whose conversion to gray is timed with the flow; `resize` (a
+    FeatureExtractor's) takes the frames to the network's resolution, timed with the flow too. On CUDA
     they are wall time with the device synchronised after each stage, since its work is
     asynchronous. "wall" is the wall-clock time of the whole batch. Every time is divided by the batch size.
     """
@@ -75,12 +76,14 @@ def stage_samples(
     if len(pairs) < batch:
         raise ValueError(f"{len(frames)} frames give {len(pairs)} pairs, fewer than a batch of {batch}")
     samples = {name: [] for name in (*STAGES, "total", "wall")}
-    size = frames[0].shape  # post-processing gives masks at the frames' own size
+    size = frames[0].shape[:2]  # post-processing gives masks at the frames' own size
     for first in range(0, len(pairs) - batch + 1, batch):
         group = pairs[first : first + batch]
         wall_start, start = time.perf_counter(), now()
         if resize is not None:
             group = [(resize(gray_prev), resize(gray_curr)) for gray_prev, gray_curr in group]
+        if group[0][1].ndim == 3:  # BGR, as a camera gives them: to gray after the resize, as pair_features does
+            group = [tuple(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) for frame in pair) for pair in group]
         if lme is not None or cues is not None:
             flows = np.stack([flow_front_end(gray_prev, gray_curr) for gray_prev, gray_curr in group])
         after_flow = now()
@@ -146,11 +149,10 @@ def format_times(
     )
 
 
-def _probe_input(extractor: FeatureExtractor, gray_prev: np.ndarray, gray_curr: np.ndarray) -> torch.Tensor:
+def _probe_input(extractor: FeatureExtractor, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> torch.Tensor:
     """The network input of one frame pair as `marvis predict` builds it, to compare each runtime's probabilities
     with eager float32's."""
-    features = extractor.pair_features(*(cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR) for gray in (gray_prev, gray_curr)))
-    return features_input(features)[None]
+    return features_input(extractor.pair_features(bgr_prev, bgr_curr))[None]
 
 
 def runtime_variants(
@@ -277,7 +279,9 @@ def _timed_rows(extractor, variants, width, height, frames, device, batch) -> tu
     lme, flow, resize = extractor.lme, extractor.flow_front_end, extractor.resize
     image_channels = extractor.settings.image_channels
     cues = extractor.motion_cues if extractor.settings.cues else None
-    sequence = synthetic_sequence(frames, width, height)
+    # Colour frames, as `marvis predict` gets them from a camera or a video: their resize and conversion to gray
+    # are timed with the flow.
+    sequence = [cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR) for gray in synthetic_sequence(frames, width, height)]
     probe = _probe_input(extractor, sequence[0], sequence[1])
     clock = "wall" if device.type == "cuda" else "CPU"
     warm_ups = {}
