@@ -18,7 +18,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from aquasim.sensors.trajectory import TrajectoryState, check_field, is_finite_number
 
@@ -306,7 +305,19 @@ def gauss_markov(n: int, std: float, correlation_time_s: float, rate_hz: float, 
     decay = math.exp(-1.0 / (rate_hz * correlation_time_s))
     drive = rng.standard_normal((n, 3)) * (std * math.sqrt(1.0 - decay * decay))
     drive[0] = rng.standard_normal(3) * std  # start in the stationary distribution
-    return lfilter([1.0], [1.0, -decay], drive, axis=0)
+    return first_order_recursion(drive, decay)
+
+
+def first_order_recursion(drive: np.ndarray, decay: float) -> np.ndarray:
+    """y[k] = drive[k] + decay * y[k - 1] (y[-1] = 0) along axis 0: scipy.signal.lfilter([1], [1, -decay]) with
+    the same operations in the same order, without importing scipy.signal, which took 0.9 s of every render
+    process's start-up (2-core Intel Xeon @ 2.60GHz, 2026-12-22)."""
+    out = np.empty_like(drive, dtype=np.float64)
+    previous = np.zeros(drive.shape[1:])
+    for k, row in enumerate(drive):
+        previous = row + decay * previous
+        out[k] = previous
+    return out
 
 
 @dataclass(frozen=True)

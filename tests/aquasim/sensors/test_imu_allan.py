@@ -5,8 +5,9 @@ import math
 import allantools
 import numpy as np
 import pytest
+from scipy.signal import lfilter
 
-from aquasim.sensors.imu import imu_grade, simulate_imu
+from aquasim.sensors.imu import first_order_recursion, imu_grade, simulate_imu
 
 RATE_HZ = 20  # the model is rate-aware; a low rate keeps a 40 000 s record cheap
 DURATION_S = 40_000
@@ -72,3 +73,10 @@ def test_allan_deviation_recovers_the_grade(grade):
         increments = bias[step::step] - bias[:-step:step]
         # Measured: within 0.34% (gyro) and 0.007% (accel) of imu.yaml's random walk.
         assert math.sqrt(increments.var()) == pytest.approx(errors.kalibr_random_walk(), rel=0.01)
+
+
+def test_the_gauss_markov_recursion_is_scipys_first_order_filter_to_the_bit():
+    drive = np.random.default_rng(3).standard_normal((5000, 3))
+    for decay in (0.0, 0.5, 0.999, math.exp(-1.0 / (200.0 * 100.0))):
+        expected = lfilter([1.0], [1.0, -decay], drive, axis=0)
+        np.testing.assert_array_equal(first_order_recursion(drive, decay), expected)
