@@ -14,7 +14,7 @@ from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import spearmanr
+from scipy.stats import rankdata, spearmanr
 
 from marvis.data.manifest import read_manifest
 from marvis.errors import MarvisError
@@ -25,7 +25,7 @@ from marvis.training.train import TrainConfig, train
 
 #: The splits of a held-out look that score its fold: all but test, which stays the in-domain test.
 FOLD_SPLITS = ("train", "val")
-#: The signals a candidate can be chosen by, as result.json holds them: label -> how to read it.
+#: The signals a candidate can be chosen by (signal_values reads each from a result.json).
 SIGNALS = ("in-look val", "in-look val, last epoch", "leave-one-look-out")
 SELECTION_RESAMPLES = 2000
 SELECTION_SEED = 0
@@ -120,13 +120,20 @@ def spearman(signal: np.ndarray, target: np.ndarray) -> float | None:
 
 
 def spearman_interval(signal: np.ndarray, target: np.ndarray) -> list[float] | None:
-    """95% percentile interval of Spearman's rho under resampling the candidates with replacement."""
-    draws = np.random.default_rng(SELECTION_SEED).integers(0, len(signal), size=(SELECTION_RESAMPLES, len(signal)))
-    values = [spearman(signal[d], target[d]) for d in draws]
-    defined = np.array([value for value in values if value is not None])
-    if not defined.size:
+    """95% percentile interval of Spearman's rho under resampling the candidates with replacement: every draw's
+    rho at once, as the correlation of its rows' ranks (ties share their mean rank); a draw with a constant side
+    has none, as in spearman()."""
+    if len(signal) < 3:
         return None
-    return [float(bound) for bound in np.percentile(defined, [2.5, 97.5])]
+    draws = np.random.default_rng(SELECTION_SEED).integers(0, len(signal), size=(SELECTION_RESAMPLES, len(signal)))
+    ranks = [rankdata(np.asarray(side)[draws], axis=1) for side in (signal, target)]
+    centred = [rank - rank.mean(axis=1, keepdims=True) for rank in ranks]
+    spread = np.sqrt((centred[0] ** 2).sum(axis=1) * (centred[1] ** 2).sum(axis=1))
+    defined = spread > 0
+    if not defined.any():
+        return None
+    rho = (centred[0] * centred[1]).sum(axis=1)[defined] / spread[defined]
+    return [float(bound) for bound in np.percentile(rho, [2.5, 97.5])]
 
 
 def selection(summaries: list[dict], target: str = "unseen") -> dict:

@@ -5,11 +5,14 @@ import json
 
 import numpy as np
 import pytest
+from scipy.stats import spearmanr
 
 from marvis.errors import MarvisError
 from marvis.nn.metrics import PixelCounts
 from marvis.studies.results import held_out_looks, read_plan
 from marvis.studies.selection import (
+    SELECTION_RESAMPLES,
+    SELECTION_SEED,
     SIGNALS,
     fold_config,
     selection,
@@ -136,6 +139,11 @@ def test_spearman_is_the_correlation_of_ranks():
     assert spearman(signal, np.ones(9)) is None  # a constant target ranks nothing
     low, high = spearman_interval(signal, target)
     assert low <= spearman(signal, target) <= high
+    # The interval is scipy's rho of each resampled set of candidates, ties included, between its percentiles.
+    tied = np.round(target, 1)
+    draws = np.random.default_rng(SELECTION_SEED).integers(0, 9, size=(SELECTION_RESAMPLES, 9))
+    rhos = [spearmanr(signal[d], tied[d]).statistic for d in draws if np.ptp(signal[d]) and np.ptp(tied[d])]
+    np.testing.assert_allclose(spearman_interval(signal, tied), np.percentile(rhos, [2.5, 97.5]), atol=1e-12)
 
 
 def _candidate(name, seed, unseen, val, last, lolo):
