@@ -134,8 +134,9 @@ def frame_sources(source: Path, split: str = "all") -> list[FrameSource]:
 
 @dataclass(frozen=True)
 class Int8Calibration:
-    """What calibrates INT8 for a checkpoint: the train split of `data` (and `scenes`), else a model calibrated
-    before and kept in the INT8 cache; `origin` says which in words, None where neither is there."""
+    """What calibrates INT8 for a checkpoint: the train split of `data` (and `scenes`), else the frame pairs kept
+    beside it (`frames`), else a model calibrated before and kept in the INT8 cache; `origin` says which in words,
+    None where none is there."""
 
     origin: str | None
     data: tuple = ()
@@ -373,15 +374,19 @@ def _first_pair_read(stream: FrameSource, label: str) -> FrameSource:
     fails in one line before the runtime is set up (OpenVINO compiling, INT8 calibrating: seconds)."""
     first = list(itertools.islice(stream.frames, 2))
     if len(first) < 2:
-        raise MarvisError(f"{label} has fewer than two frames; MARVIS needs two consecutive frames for the flow")
+        raise _too_short(label)
     return replace(stream, frames=itertools.chain(first, stream.frames))
+
+
+def _too_short(label: str) -> MarvisError:
+    return MarvisError(f"{label} has fewer than two frames; MARVIS needs two consecutive frames for the flow")
 
 
 def _pairs(source: FrameSource, label: str) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """(index, previous frame, frame) for every frame; frame 0 pairs with frame 1 (the flow 1 -> 0)."""
     first, second = next(source.frames, None), next(source.frames, None)
     if second is None:
-        raise MarvisError(f"{label} has fewer than two frames; MARVIS needs two consecutive frames for the flow")
+        raise _too_short(label)
     yield 0, second, first
     previous = first
     for index, current in enumerate(itertools.chain([second], source.frames), start=1):
