@@ -60,7 +60,8 @@ def stage_samples(
     On the CPU stages are timed in CPU time of this process (all its threads), so other jobs on
     a shared machine do not inflate them and a runtime's helper threads are not hidden. `frames` are gray, or BGR
     as a camera gives them (`marvis bench`), whose conversion to gray is timed with the flow; `resize` (a
-    FeatureExtractor's) takes the frames to the network's resolution, timed with the flow too. On CUDA
+    FeatureExtractor's) takes the frames to the network's resolution, timed with the flow too, once per frame.
+    On CUDA
     they are wall time with the device synchronised after each stage, since its work is
     asynchronous. "wall" is the wall-clock time of the whole batch. Every time is divided by the batch size.
     """
@@ -77,13 +78,21 @@ def stage_samples(
         raise ValueError(f"{len(frames)} frames give {len(pairs)} pairs, fewer than a batch of {batch}")
     samples = {name: [] for name in (*STAGES, "total", "wall")}
     size = frames[0].shape[:2]  # post-processing gives masks at the frames' own size
+
+    def prepare(frame: np.ndarray) -> np.ndarray:
+        """A frame at the network's resolution, in gray: BGR (a camera's) is converted after the resize, as
+        pair_features does."""
+        frame = frame if resize is None else resize(frame)
+        return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+
     for first in range(0, len(pairs) - batch + 1, batch):
         group = pairs[first : first + batch]
+        # Frame t-1 of the batch's first pair was prepared as frame t of the pair before it, and kept, as
+        # `marvis predict` keeps it (MaskPredictor.stream_mask): each frame is prepared once, in the time of its pair.
+        previous = prepare(group[0][0])
         wall_start, start = time.perf_counter(), now()
-        if resize is not None:
-            group = [(resize(gray_prev), resize(gray_curr)) for gray_prev, gray_curr in group]
-        if group[0][1].ndim == 3:  # BGR, as a camera gives them: to gray after the resize, as pair_features does
-            group = [tuple(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) for frame in pair) for pair in group]
+        currents = [prepare(current) for _, current in group]
+        group = list(zip([previous, *currents[:-1]], currents, strict=True))
         if lme is not None or cues is not None:
             flows = np.stack([flow_front_end(gray_prev, gray_curr) for gray_prev, gray_curr in group])
         after_flow = now()
