@@ -39,6 +39,13 @@ def logits_to_mask(logits: torch.Tensor, size: tuple[int, int]) -> np.ndarray:
     return (logits[:, 0] > 0).numpy().astype(np.uint8) * 255
 
 
+def _prepared(frame: np.ndarray, resize: Callable[[np.ndarray], np.ndarray] | None) -> np.ndarray:
+    """A frame at the network's resolution, in gray: BGR (a camera's) is converted after the resize, as
+    pair_features does."""
+    frame = frame if resize is None else resize(frame)
+    return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+
+
 def stage_samples(
     flow_front_end,
     lme: LocalMotionEntropy | None,
@@ -79,19 +86,13 @@ def stage_samples(
     samples = {name: [] for name in (*STAGES, "total", "wall")}
     size = frames[0].shape[:2]  # post-processing gives masks at the frames' own size
 
-    def prepare(frame: np.ndarray) -> np.ndarray:
-        """A frame at the network's resolution, in gray: BGR (a camera's) is converted after the resize, as
-        pair_features does."""
-        frame = frame if resize is None else resize(frame)
-        return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
-
     for first in range(0, len(pairs) - batch + 1, batch):
         group = pairs[first : first + batch]
         # Frame t-1 of the batch's first pair was prepared as frame t of the pair before it, and kept, as
         # `marvis predict` keeps it (MaskPredictor.stream_mask): each frame is prepared once, in the time of its pair.
-        previous = prepare(group[0][0])
+        previous = _prepared(group[0][0], resize)
         wall_start, start = time.perf_counter(), now()
-        currents = [prepare(current) for _, current in group]
+        currents = [_prepared(current, resize) for _, current in group]
         group = list(zip([previous, *currents[:-1]], currents, strict=True))
         if lme is not None or cues is not None:
             flows = np.stack([flow_front_end(gray_prev, gray_curr) for gray_prev, gray_curr in group])
