@@ -81,10 +81,18 @@ class Water:
         return tuple(self.absorption_per_m * (1.0 - colour)), tuple(self.turbidity_per_m * colour)
 
 
+#: The floor's kinds: a level plane, or a relief of real geometry (aquasim.scene.seabed) that masks and depth follow.
+FLOOR_KINDS = ("flat", "sand", "rock", "mud", "seagrass")
+
+
 @dataclass(frozen=True)
 class Floor:
+    """The bottom: its mean depth, colour and kind; the seed fixes a relief's ripple directions and seagrass."""
+
     depth_m: float = 6.0
     colour: tuple[float, float, float] = (0.45, 0.38, 0.25)
+    kind: str = "flat"  # one of FLOOR_KINDS
+    seed: int = 0
 
 
 @dataclass(frozen=True)

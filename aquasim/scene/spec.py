@@ -20,9 +20,9 @@ from aquasim.scene.camera import PINHOLE, Intrinsics, StereoRig
 from aquasim.scene.description import (
     BUNDLED_HDRIS,
     FIRST_OBJECT_ID,
+    FLOOR_KINDS,
     MEDIA,
     Environment,
-    Floor,
     ImageNoise,
     Light,
     SceneDescription,
@@ -34,6 +34,7 @@ from aquasim.scene.jerlov import TYPES as JERLOV_TYPES
 from aquasim.scene.jerlov import coefficients_rgb
 from aquasim.scene.objects import CATEGORIES, load_mesh_object, make_object, vary_material
 from aquasim.scene.ranges import draw_range, is_number, range_ends, range_problem
+from aquasim.scene.seabed import floor_of
 from aquasim.scene.shore import GROUNDS, Shore, shore_objects
 from aquasim.scene.shore import KINDS as SHORE_KINDS
 from aquasim.sensors.imu import GRADES, imu_grade
@@ -60,6 +61,7 @@ SCHEMA: dict[str, dict[str, object]] = {
         "roughness": "range",
         "ior": "range",
         "jerlov": JERLOV_TYPES,
+        "floor": FLOOR_KINDS,
     },
     "waves": {
         "height_m": "range",
@@ -460,7 +462,7 @@ def sample_scene(
         environment=environment,
         water=water,
         shutter=shutter,
-        floor=Floor(depth_m=floor_depth),
+        floor=floor_of(draw("water", "floor", "flat"), floor_depth, seed),
         objects=objects,
         noise=noise,
         parameters={"drawn": draw.drawn, "T_cam0_imu": T_cam0_imu.tolist(), "T_cam1_imu": T_cam1_imu.tolist()},

@@ -26,6 +26,7 @@ from aquasim.scene.description import (
     BUNDLED_HDRIS,
     INTERFACE_ID,
     Environment,
+    Floor,
     Light,
     Material,
     SceneDescription,
@@ -33,6 +34,7 @@ from aquasim.scene.description import (
     Water,
 )
 from aquasim.scene.floating import float_on_surface, footprint
+from aquasim.scene.seabed import RELIEFS, floor_mesh, seagrass_blades
 from aquasim.scene.water import adaptive_water_body_mesh, grid_top_vertices, water_body_mesh
 
 
@@ -78,7 +80,7 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
         water, grid = _add_water(scene, desc, settings)
     if desc.floor is not None:
         size = desc.water.size_m if desc.water is not None else 200.0
-        _add_floor(scene, desc.floor.depth_m, size, desc.floor.colour)
+        _add_floor(scene, desc.floor, size, desc.cam_poses[:, :, :2, 3].reshape(-1, 2).mean(axis=0))
     object_poses = {obj.instance_id: obj.poses for obj in desc.objects}
     floating = [o for o in desc.objects if o.medium == "floating"]
     if grid is not None and grid.modifiers and floating:
@@ -650,31 +652,65 @@ def _wave_scale_for_height(scene, obj, height_m: float) -> float:
     return height_m / (4.0 * sigma) if sigma > 0 else 0.0
 
 
-def _add_floor(scene, depth_m: float, size_m: float, colour) -> None:
-    half = size_m / 2 - 0.01
+def _add_floor(scene, floor: Floor, size_m: float, centre_xy) -> None:
+    """The floor as scenery (pass index 0: real, no instance): the flat plane, or a relief's height grid and, for
+    seagrass, its blades about centre_xy (the cameras' mean position)."""
+    vertices, quads = floor_mesh(floor, size_m)
     mesh = bpy.data.meshes.new("floor")
-    mesh.from_pydata(
-        [(-half, -half, -depth_m), (half, -half, -depth_m), (half, half, -depth_m), (-half, half, -depth_m)],
-        [],
-        [(0, 1, 2, 3)],
-    )
-    mat = bpy.data.materials.new("floor_sand")
+    _fill_mesh(mesh, vertices, quads)
+    relief = RELIEFS.get(floor.kind)
+    look = (1.5, 0.35, 0.0) if relief is None else (relief.texture_scale, relief.dark, relief.bump_m)
+    mesh.materials.append(_floor_material(f"floor_{floor.kind}", floor.colour, *look))
+    _add_scenery(scene, "floor", mesh)
+    if floor.kind == "seagrass":
+        blades = bpy.data.meshes.new("seagrass")
+        _fill_mesh(blades, *seagrass_blades(floor, centre_xy))
+        blades.materials.append(_surface_material(Material("seagrass", (0.10, 0.22, 0.05), roughness=0.6)))
+        _add_scenery(scene, "seagrass", blades)
+
+
+def _fill_mesh(mesh, vertices: np.ndarray, polygons: np.ndarray) -> None:
+    """Vertices and same-sized polygons into an empty mesh, through foreach_set (from_pydata's lists are slow)."""
+    corners = polygons.shape[1]
+    mesh.vertices.add(len(vertices))
+    mesh.vertices.foreach_set("co", vertices.astype(np.float32).ravel())
+    mesh.loops.add(polygons.size)
+    mesh.loops.foreach_set("vertex_index", polygons.astype(np.int32).ravel())
+    mesh.polygons.add(len(polygons))
+    mesh.polygons.foreach_set("loop_start", np.arange(0, polygons.size, corners, dtype=np.int32))
+    mesh.update()
+    mesh.validate()
+
+
+def _add_scenery(scene, name: str, mesh) -> None:
+    obj = bpy.data.objects.new(name, mesh)
+    obj.pass_index = 0
+    scene.collection.objects.link(obj)
+
+
+def _floor_material(name: str, colour, texture_scale: float, dark: float, bump_m: float) -> bpy.types.Material:
+    """Light and dark patches of the colour (flow and SIFT find texture), with a fine bump where bump_m > 0."""
+    mat = bpy.data.materials.new(name)
     tree = _node_tree(mat)
-    bsdf = _principled(tree, Material("sand", tuple(colour), roughness=0.9))
+    bsdf = _principled(tree, Material(name, tuple(colour), roughness=0.9))
     noise = _metric_noise(tree)
-    noise.inputs["Scale"].default_value = 1.5
+    noise.inputs["Scale"].default_value = texture_scale
     noise.inputs["Detail"].default_value = 6.0
-    ramp = tree.nodes.new("ShaderNodeValToRGB")  # sand with darker patches, so flow and SIFT find texture
-    ramp.color_ramp.elements[0].color = (*[c * 0.35 for c in colour], 1.0)
+    ramp = tree.nodes.new("ShaderNodeValToRGB")
+    ramp.color_ramp.elements[0].color = (*[c * dark for c in colour], 1.0)
     ramp.color_ramp.elements[1].color = (*colour, 1.0)
     tree.links.new(noise.outputs["Fac"], ramp.inputs["Fac"])
     tree.links.new(ramp.outputs["Color"], bsdf.inputs["Base Color"])
+    if bump_m > 0.0:
+        grain = _metric_noise(tree)
+        grain.inputs["Scale"].default_value = 12.0
+        bump = tree.nodes.new("ShaderNodeBump")
+        bump.inputs["Distance"].default_value = bump_m
+        tree.links.new(grain.outputs["Fac"], bump.inputs["Height"])
+        tree.links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
     output = tree.nodes.new("ShaderNodeOutputMaterial")
     tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
-    mesh.materials.append(mat)
-    obj = bpy.data.objects.new("floor", mesh)
-    obj.pass_index = 0  # the floor is scenery: real, but no object instance
-    scene.collection.objects.link(obj)
+    return mat
 
 
 def _matrix(array: np.ndarray) -> Matrix:
