@@ -2,15 +2,16 @@
 
 On one 960x540 frame of the shipped model decoding took 2.5 ms of CPU and writing the mask as a PNG 1.9 ms,
 against 10.5 ms for flow, LME, INT8 network and mask (2-core Intel Xeon @ 2.60GHz, 2026-12-22): in line, they
-add 42 % to each frame's time. OpenCV releases the GIL while it decodes and encodes, so a reader thread that keeps a
-few frames ahead and a writer thread one mask behind overlap them with the network on another core; on one core
-they run in turn as before. Errors raised on either thread reach the caller where the frame or mask is used.
+add 42 % to each frame's time. OpenCV and torch release the GIL while they work, so a reader thread that keeps a
+few frames ahead (and prepares them: decoding and resizing) and a writer thread a few frames behind (finishing
+them: the mask at the frame's size, its PNG) overlap them with the flow, LME and network on another core; on one
+core they run in turn as before. Errors raised on either thread reach the caller where the frame or mask is used.
 """
 
 import collections
 import queue
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
@@ -23,9 +24,10 @@ READ_AHEAD = 4  # frames decoded ahead: 4 x 960x540x3 bytes, 6 MB
 WRITES_IN_FLIGHT = 2  # masks queued for the writer before the caller waits
 
 
-def read_ahead(frames: Iterator[np.ndarray], depth: int = READ_AHEAD) -> Iterator[np.ndarray]:
-    """The frames of `frames` in order, drawn by a thread of its own up to `depth` frames ahead; an exception the
-    source raises is raised here at its place in the stream. Closing this iterator stops and closes the source."""
+def read_ahead(frames: Iterator, depth: int = READ_AHEAD, prepare: Callable | None = None) -> Iterator:
+    """The frames of `frames` in order (each passed through `prepare` where given), drawn by a thread of its own up to
+    `depth` frames ahead; an exception the source or `prepare` raises is raised here at its place in the stream.
+    Closing this iterator stops and closes the source."""
     buffer: queue.Queue = queue.Queue(maxsize=depth)
     stopped, end = threading.Event(), object()
 
@@ -41,7 +43,7 @@ def read_ahead(frames: Iterator[np.ndarray], depth: int = READ_AHEAD) -> Iterato
     def read() -> None:
         try:
             for frame in frames:
-                if not put(frame):
+                if not put(frame if prepare is None else prepare(frame)):
                     return
             put(end)
         except BaseException as exc:  # handed to the consumer, which raises it
@@ -66,7 +68,8 @@ def read_ahead(frames: Iterator[np.ndarray], depth: int = READ_AHEAD) -> Iterato
         reader.join()
 
 
-def _write_png(path: Path, mask: np.ndarray) -> None:
+def write_png(path: Path, mask: np.ndarray) -> None:
+    """An H x W bool mask as a 0/255 PNG, by temporary name and rename."""
     ok, png = cv2.imencode(".png", mask.astype(np.uint8) * 255)
     if not ok:
         raise OSError(f"OpenCV could not encode the mask for {path}")
@@ -74,15 +77,19 @@ def _write_png(path: Path, mask: np.ndarray) -> None:
 
 
 class MaskWriter:
-    """Writes H x W bool masks as 0/255 PNGs (each by temporary name and rename) on one thread, at most
-    WRITES_IN_FLIGHT behind the caller; leaving the `with` block waits for every write and raises the first error."""
+    """Runs calls (writing H x W bool masks as 0/255 PNGs, or whatever finishes a frame) on one thread, in the order
+    given, at most WRITES_IN_FLIGHT behind the caller; leaving the `with` block waits for every call and raises the
+    first error."""
 
     def __init__(self):
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="marvis-mask-writer")
         self._pending: collections.deque[Future] = collections.deque()
 
     def write(self, path: Path, mask: np.ndarray) -> None:
-        self._pending.append(self._pool.submit(_write_png, path, mask))
+        self.submit(write_png, path, mask)
+
+    def submit(self, call: Callable, *args) -> None:
+        self._pending.append(self._pool.submit(call, *args))
         while len(self._pending) > WRITES_IN_FLIGHT:
             self._pending.popleft().result()
 

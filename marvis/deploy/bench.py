@@ -89,7 +89,7 @@ def stage_samples(
     for first in range(0, len(pairs) - batch + 1, batch):
         group = pairs[first : first + batch]
         # Frame t-1 of the batch's first pair was prepared as frame t of the pair before it, and kept, as
-        # `marvis predict` keeps it (MaskPredictor.stream_mask): each frame is prepared once, in the time of its pair.
+        # `marvis predict` keeps it (MaskPredictor.prepare): each frame is prepared once, in the time of its pair.
         previous = _prepared(group[0][0], resize)
         wall_start, start = time.perf_counter(), now()
         currents = [_prepared(current, resize) for _, current in group]

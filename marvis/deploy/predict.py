@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from marvis.data.features import FeatureExtractor, FeatureSettings, features_input
 from marvis.data.manifest import read_manifest
 from marvis.deploy.auto import RuntimeChoice, choose_runtime, cpu_features, installed_packages
-from marvis.deploy.background_io import MaskWriter, read_ahead
+from marvis.deploy.background_io import MaskWriter, read_ahead, write_png
 from marvis.deploy.export import onnx_bytes
 from marvis.deploy.quantize import (
     FramePairInputs,
@@ -244,7 +244,6 @@ class MaskPredictor:
                 stacklevel=2,
             )
         self.extractor = FeatureExtractor(self.settings)
-        self._resized = (None, None)  # the last frame given and it at the network's resolution
         if self.settings.resolution is not None:  # OpenVINO compiles its static model now, not in frame 0's time
             width, height = self.settings.resolution
             self.network(torch.zeros(1, self.settings.in_channels, height, width))
@@ -266,14 +265,22 @@ class MaskPredictor:
         """H x W bool, True = virtual (probability > 0.5, i.e. logit > 0)."""
         return (self.logits(bgr_prev, bgr_curr) > 0).numpy()
 
-    def stream_mask(self, bgr_prev: np.ndarray, bgr_curr: np.ndarray) -> np.ndarray:
-        """mask() of the pairs of a stream of fresh frames (read from a file, never changed in place): frame t,
-        resized to the network's size as frame t of one pair, is reused as frame t-1 of the next (about 1 ms at
-        960x540)."""
-        if bgr_prev is not self._resized[0]:
-            self._resized = (bgr_prev, self.extractor.resize(bgr_prev))
-        small_prev, self._resized = self._resized[1], (bgr_curr, self.extractor.resize(bgr_curr))
-        return (_at_size(self.network_logits(small_prev, self._resized[1]), bgr_curr.shape[:2]) > 0).numpy()
+    def prepare(self, frame: np.ndarray) -> "PreparedFrame":
+        """`frame` with it at the network's resolution: done once per frame of a stream (about 1 ms at 960x540), on
+        the reader thread of `marvis predict`, so that frame t serves as frame t-1 of the next pair unresized."""
+        return PreparedFrame(frame, self.extractor.resize(frame))
+
+
+@dataclass(frozen=True)
+class PreparedFrame:
+    """A decoded frame (never changed in place) and it at the network's resolution (MaskPredictor.prepare)."""
+
+    frame: np.ndarray
+    small: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.frame.shape
 
 
 def _at_size(logits: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
@@ -449,27 +456,48 @@ def predict(
 
 
 def _predict_sources(sources, source, out, predictor, video, bar, counts) -> None:
-    """Every stream's masks, its frames decoded ahead and its masks written behind on threads of their own."""
+    """Every stream's masks, its frames decoded and resized ahead and its masks made and written behind on threads
+    of their own."""
     with MaskWriter() as writer:
         for stream in sources:
             _predict_stream(stream, source, out, predictor, video, bar, counts, writer)
 
 
 def _predict_stream(stream, source, out, predictor, video, bar, counts, writer) -> None:
+    """The network runs here on frames the reader thread prepared; the writer thread finishes each frame."""
     label = _label(source, stream)
     masks_dir = out / stream.name / "masks" if stream.name else out / "masks"
-    frames = read_ahead(stream.frames)
+    frames = read_ahead(stream.frames, prepare=predictor.prepare)
     try:
-        for index, previous, frame in _pairs(replace(stream, frames=frames), label):
-            mask = predictor.stream_mask(previous, frame)
-            writer.write(masks_dir / f"{index:06d}.png", mask)
-            if video is not None:
-                video.write(frame, mask, stream.fps)
-            if stream.truth:
-                truth = cv2.imread(str(stream.truth[index]), cv2.IMREAD_GRAYSCALE)
-                if truth is None:
-                    raise MarvisError(f"cannot read mask {stream.truth[index]}")
-                counts.update(torch.from_numpy(mask), torch.from_numpy(truth > 127))
+        for index, previous, current in _pairs(replace(stream, frames=frames), label):
+            logits = predictor.network_logits(previous.small, current.small)
+            truth = stream.truth[index] if stream.truth else None
+            finish = FrameFinish(masks_dir / f"{index:06d}.png", current.frame, video, stream.fps, truth, counts)
+            writer.submit(finish, logits)
             bar.advance()
     finally:
         frames.close()  # stops the reader thread where a stream ends early, on an error
+
+
+@dataclass(frozen=True)
+class FrameFinish:
+    """What follows the network for one frame, on the writer thread, in frame order: the mask at the frame's size,
+    its PNG, the overlay video's frame and the pixel counts against the true mask (datasets)."""
+
+    mask_path: Path
+    frame: np.ndarray
+    video: OverlayVideo | None
+    fps: float
+    truth: Path | None
+    counts: PixelCounts
+
+    def __call__(self, logits: torch.Tensor) -> None:
+        mask = (_at_size(logits, self.frame.shape[:2]) > 0).numpy()
+        write_png(self.mask_path, mask)
+        if self.video is not None:
+            self.video.write(self.frame, mask, self.fps)
+        if self.truth is not None:
+            truth = cv2.imread(str(self.truth), cv2.IMREAD_GRAYSCALE)
+            if truth is None:
+                raise MarvisError(f"cannot read mask {self.truth}")
+            self.counts.update(torch.from_numpy(mask), torch.from_numpy(truth > 127))

@@ -29,6 +29,17 @@ def test_read_ahead_gives_every_frame_in_order_from_another_thread():
     assert closed == ["marvis-read-ahead"]
 
 
+def test_frames_are_prepared_on_the_reader_thread_in_order():
+    prepared_on = set()
+
+    def prepare(frame):
+        prepared_on.add(threading.current_thread().name)
+        return int(frame[0, 0]) * 10
+
+    assert list(read_ahead(numbered(12), depth=2, prepare=prepare)) == [10 * index for index in range(12)]
+    assert prepared_on == {"marvis-read-ahead"}
+
+
 def test_a_source_error_is_raised_at_its_place_in_the_stream():
     seen = []
     with pytest.raises(MarvisError, match="cannot read frame 7"):
@@ -56,6 +67,15 @@ def test_the_writer_writes_each_mask_as_a_0_255_png(tmp_path):
         written = cv2.imread(str(tmp_path / "masks" / f"{index:06d}.png"), cv2.IMREAD_UNCHANGED)
         np.testing.assert_array_equal(written, mask.astype(np.uint8) * 255)
     assert sorted(p.name for p in (tmp_path / "masks").iterdir()) == [f"{i:06d}.png" for i in range(6)]  # no temp
+
+
+def test_calls_run_on_the_writer_thread_in_the_order_given():
+    done = []
+    with MaskWriter() as writer:
+        for index in range(20):
+            writer.submit(lambda i: done.append((i, threading.current_thread().name)), index)
+    assert [index for index, _ in done] == list(range(20))
+    assert {name.split("_")[0] for _, name in done} == {"marvis-mask-writer"}
 
 
 def test_a_write_that_fails_is_raised_to_the_caller(tmp_path):
