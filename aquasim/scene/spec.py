@@ -37,6 +37,7 @@ from aquasim.scene.ranges import draw_range, is_number, range_ends, range_proble
 from aquasim.scene.seabed import floor_of
 from aquasim.scene.shore import GROUNDS, Shore, shore_objects
 from aquasim.scene.shore import KINDS as SHORE_KINDS
+from aquasim.scene.submerged import fitted_to_depth
 from aquasim.sensors.imu import GRADES, imu_grade
 from aquasim.sensors.streams import frame_timestamps_ns
 from aquasim.sensors.trajectory import RovParams, VesselParams, camera_poses, default_T_cam0_imu, make_trajectory
@@ -704,5 +705,6 @@ def _place_objects(spec: SceneSpec, rng, T_world_cam0, heading: float, intrinsic
             pose[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
             pose[:3, 3] = [xy[0], xy[1], z]
             footprints.append((xy, radius))
-            placed.append(replace(shape, instance_id=FIRST_OBJECT_ID + len(placed), poses=pose[None]))
+            shape = replace(shape, instance_id=FIRST_OBJECT_ID + len(placed), poses=pose[None])
+            placed.append(fitted_to_depth(shape, floor_depth))
     return tuple(placed)

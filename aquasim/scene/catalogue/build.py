@@ -25,7 +25,7 @@ import numpy as np
 import trimesh
 from trimesh.visual.material import PBRMaterial
 
-from aquasim.scene.catalogue import boats, buoys, life, seafloor, structures
+from aquasim.scene.catalogue import boats, buoys, life, seafloor, structures, submerged
 from aquasim.scene.catalogue.shapes import Parts
 from aquasim.scene.description import Material
 
@@ -125,6 +125,18 @@ DESIGNS = MappingProxyType(
             ("staghorn", "sea_fan", "tube_sponge"),
         ),
         "seagull": Design(life.seagull, "flying", "gliding gull, grey wings with black tips"),
+        "pile": Design(
+            submerged.pile, "above", "0.6 m timber pile from the waterline to 16 m down, mussels and weed on it"
+        ),
+        "mooring": Design(
+            submerged.mooring,
+            "above",
+            "mooring buoy on a rope and chain to a sinker, stretched to the floor",
+            ("mooring_float",),
+        ),
+        "boulders": Design(submerged.boulders, "floor", "three weathered boulders with coralline crust"),
+        "kelp": Design(submerged.kelp, "floor", "kelp plant: holdfast, five stipes with blades and gas floats"),
+        "fish_school": Design(submerged.fish_school, "below", "loose school of twenty-four 25 cm fish heading one way"),
     }
 )
 
