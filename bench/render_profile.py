@@ -28,6 +28,7 @@ import bpy
 
 from aquasim.contract.layout import CAMERAS, frame_files
 from aquasim.dataset.config import CONFIGS_DIR, load_dataset_config
+from aquasim.render import passes
 from aquasim.render.blender import build_scene, render_stereo
 from aquasim.render.image_noise import recorded_image
 from aquasim.render.jobs import write_frame
@@ -116,8 +117,10 @@ def profile(preset: str, scene: str, frames: int, scratch: Path) -> tuple[dict[s
             images = [recorded_image(v["rgb"], desc.noise, desc.seed, frame, c) for c, v in enumerate(views)]
             rows["sensor noise"] += (time.perf_counter() - start) / frames
             start = time.perf_counter()
-            for cam, view, image in zip(CAMERAS, views, images):
-                write_frame(scratch, files[cam], view | {"rgb": image})
+            for c, (cam, view, image) in enumerate(zip(CAMERAS, views, images)):
+                poses = desc.cam_poses[c, frame : frame + 2]
+                flow = passes.camera_flow(view["vector"], view["depth"], desc.intrinsics.K, *poses)
+                write_frame(scratch, files[cam], view | {"rgb": image, "flow": flow})
             rows["write_frame (PNG, EXR)"] += (time.perf_counter() - start) / frames
     cpu = (time.process_time() - cpu_start) / frames
     no_denoise = replace(built, settings=replace(settings, denoise=False))

@@ -19,7 +19,6 @@ import cv2
 import numpy as np
 
 from aquasim.errors import AquaSimError
-from aquasim.render import passes
 from aquasim.render.settings import RenderSettings
 from aquasim.scene.camera import Intrinsics
 from aquasim.scene.description import SceneDescription
@@ -135,11 +134,11 @@ def distort_flow(flow: np.ndarray, remap: LensRemap) -> np.ndarray:
 
 
 def distorted_view(rendered: dict[str, np.ndarray], remap: LensRemap) -> dict[str, np.ndarray]:
-    """render_view's arrays of the pinhole render -> the same view through the lens, with 'flow' (forward flow
-    in OpenCV pixels) in place of Blender's 'vector' pass."""
+    """The pinhole render's arrays (render_view's, with 'flow' from passes.camera_flow in place of 'vector', in the
+    render's pixels) -> the same view through the lens, its flow in the distorted image's pixels."""
     out = {
         "rgb": distort_colour(rendered["rgb"], remap),
-        "flow": distort_flow(passes.forward_flow(rendered["vector"]), remap),
+        "flow": distort_flow(rendered["flow"], remap),
     }
     for name in ("depth", "object_index", "virtual_source"):
         if name in rendered:

@@ -234,6 +234,9 @@ def render_sequence(
                 built, i, seed=desc.seed, log_path=seq_dir / "blender.log", virtual_source=virtual_labels
             )
             for c, (cam, out) in enumerate(zip(CAMERAS, views)):
+                out["flow"] = passes.camera_flow(
+                    out.pop("vector"), out["depth"], pinhole_desc.intrinsics.K, *desc.cam_poses[c, i : i + 2]
+                )
                 if lenses is not None:
                     out = distorted_view(out, lenses[c])
                 out["rgb"] = recorded_image(out["rgb"], desc.noise, desc.seed, i, c)
@@ -282,13 +285,13 @@ def _write_sensor_streams(desc: SceneDescription, seq_dir: Path) -> None:
 def write_frame(root: Path, files: dict[str, str], rendered: dict[str, np.ndarray]) -> None:
     """One camera's files of one frame; rgb last, so a frame with an rgb is a frame with everything.
 
-    rendered is render_view's arrays, or distorted_view's (which carry the lens's 'flow' instead of 'vector').
+    rendered is render_view's arrays with 'flow' (passes.camera_flow) in place of 'vector', or distorted_view's.
     """
     labels = passes.labels_from_object_index(rendered["object_index"])
     write_png(root / files["labels"], labels)
     write_png(root / files["mask"], passes.virtual_mask(labels))
     write_exr(root / files["depth"], {"Z": passes.planar_depth(rendered["depth"])})
-    flow = rendered["flow"] if "flow" in rendered else passes.forward_flow(rendered["vector"])
+    flow = rendered["flow"]
     write_exr(root / files["flow"], {"u": flow[..., 0], "v": flow[..., 1]})
     if files.get("virtual_labels") is not None:
         write_png(root / files["virtual_labels"], passes.virtual_labels(rendered["virtual_source"], labels))

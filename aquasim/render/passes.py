@@ -43,6 +43,22 @@ def forward_flow(vector: np.ndarray) -> np.ndarray:
     return np.stack([-vector[..., 2], vector[..., 3]], axis=-1).astype(np.float32)
 
 
+def camera_flow(
+    vector: np.ndarray, depth: np.ndarray, K: np.ndarray, T_world_now: np.ndarray, T_world_next: np.ndarray
+):
+    """(H,W,2) forward flow in OpenCV pixels: forward_flow of the Vector pass where a ray hits something, and where it
+    hits nothing (the sky, at infinity, which the Vector pass leaves at zero) the flow of the camera's rotation alone,
+    p' = K R K^-1 p with R taking the camera's axes now to its axes at the next frame (T_world_cam, OpenCV axes)."""
+    flow = forward_flow(vector)
+    rows, cols = np.nonzero(depth >= _NO_HIT_DEPTH)
+    if rows.size:
+        rotation = T_world_next[:3, :3].T @ T_world_now[:3, :3]
+        pixels = np.stack([cols, rows, np.ones_like(cols)]).astype(np.float64)
+        moved = K @ rotation @ np.linalg.solve(K, pixels)
+        flow[rows, cols] = (moved[:2] / moved[2] - pixels[:2]).T
+    return flow
+
+
 def virtual_labels(source: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """uint16: at virtual pixels the id of the object their reflection or refraction shows, 0 elsewhere.
 

@@ -132,7 +132,7 @@ def test_nearest_remap_keeps_ids_and_depths_exactly():
         {
             "rgb": np.zeros((render.height, render.width, 3), np.uint8),
             "depth": depth,
-            "vector": np.zeros((render.height, render.width, 4), np.float32),
+            "flow": np.zeros((render.height, render.width, 2), np.float32),
             "object_index": object_index,
             "virtual_source": object_index,
         },

@@ -83,6 +83,28 @@ def test_forward_flow_of_a_static_scene_follows_depth_and_camera_motion(render_s
     assert error.max() < 1e-4 and np.median(error) < 4e-5, (np.median(error), error.max())
 
 
+def test_flow_of_a_turning_camera_is_its_rotation_on_objects_and_sky_alike(render_scene):
+    """A camera that only turns sees no parallax: every pixel, near or at infinity, moves by K R K^-1. Blender's
+    Vector pass gives that on the sphere (an independent truth for the sky's flow, which the pass leaves at 0)."""
+    intr = intrinsics(SHARP.width, SHARP.height, fov_deg=70.0)
+    eye = (0.0, 0.0, 1.0)
+    start, turned = look_at(eye, (0.0, 6.0, 1.0)), look_at(eye, (0.35, 6.0, 1.2))
+    poses = stereo_poses([start, turned])
+    desc = SceneDescription("turn", 5, 30.0, intr, poses, water=None, floor=None, objects=(_ball(2, (0.5, 4, 0.8), 2),))
+    _, root = render_scene(desc, SHARP)
+    frame = read_frame(root, "turn/seq_0000")
+    flow, sky = frame["flow"], ~np.isfinite(frame["depth"])
+    v, u = np.mgrid[0 : intr.height, 0 : intr.width].astype(float)
+    pixels = np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
+    moved = intr.K @ turned[:3, :3].T @ start[:3, :3] @ np.linalg.inv(intr.K) @ pixels
+    expected = (moved[:2] / moved[2] - pixels[:2]).T.reshape(flow.shape)
+    assert np.abs(expected).max() > 3.0 and 0.2 < sky.mean() < 0.9
+    error = np.linalg.norm(flow - expected, axis=-1)
+    sphere = ~sky & ~boundary_band(sky.astype(int), 1)
+    assert error[sphere].max() < 1e-3, error[sphere].max()  # Blender's own Vector pass
+    assert error[sky].max() < 1e-3, error[sky].max()
+
+
 def test_blender_cameras_follow_groundtruth_composed_with_T_cam_imu(tmp_path):
     from aquasim.render.jobs import _write_sensor_streams
     from aquasim.scene.camera import CV_TO_BLENDER_CAMERA
