@@ -34,6 +34,9 @@ class SequenceEntry:
     wave_height_m: float | None = None  # significant wave height drawn for the sequence, when scene.json says
     environment: str = "unknown"  # what surrounds the scene: "sky" or a photographed map's name
     pitch_deg: float | None = None  # the rig's mean pitch: above, 0 at the horizon, + down; below, - up, + down
+    mount: str = "unknown"  # "path" (a vessel's mast, an ROV) or "hull" (fixed under a floating hull)
+    depth_m: float | None = None  # below the water: the cameras' mean depth under the mean surface
+    water_type: str = "unknown"  # "Jerlov 3C" and the like, or "free optics" (colour, absorption, turbidity)
     fps: float | None = None  # None: an untimed sequence (no timing level)
 
 
@@ -97,19 +100,25 @@ def schema_problems(manifest: object, level: str | None = None) -> list[str]:
 
 
 def _conditions(root: Path, scene_file: str | None) -> dict:
-    """Camera placement and pitch, wave height and environment of a sequence, from scene.json's drawn parameters
-    (the writer's record of them, as used), for breakdowns; "unknown" or None where there is no such file or it
-    does not say."""
+    """Camera placement, mount, pitch and depth, wave height, water type and environment of a sequence, from
+    scene.json's drawn parameters (the writer's record of them, as used), for breakdowns; "unknown" or None where
+    there is no such file or it does not say."""
     path = root / scene_file if scene_file else None
     drawn = json.loads(path.read_text()).get("parameters", {}).get("drawn", {}) if path and path.is_file() else {}
-    camera = drawn.get("rig", {}).get("camera")
-    pitch = drawn.get("rig", {}).get(f"{camera}_pitch_deg")
+    rig, water = drawn.get("rig", {}), drawn.get("water", {})
+    camera = rig.get("camera")
+    pitch = rig.get(f"{camera}_pitch_deg")
     height = drawn.get("waves", {}).get("height_m")
     source = drawn.get("environment", {}).get("source")
+    mount = rig.get("mount", "path" if rig else "unknown")  # rigs drawn before mounts existed all rode a path
+    depth = rig.get("hull_depth_m") if mount == "hull" else rig.get("below_depth_m") if camera == "below" else None
     return {
         "camera": camera if camera in ("above", "below") else "unknown",
         "wave_height_m": _number(height),
         "pitch_deg": _number(pitch),
+        "mount": mount if mount in ("path", "hull") else "unknown",
+        "depth_m": _number(depth),
+        "water_type": f"Jerlov {water['jerlov']}" if water.get("jerlov") else "free optics" if water else "unknown",
         # a user's map file is named by its stem, so a breakdown groups it with itself across machines
         "environment": Path(source).stem if isinstance(source, str) and source else "unknown",
     }

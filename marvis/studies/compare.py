@@ -1,7 +1,7 @@
 """`marvis compare`: one run of two studies' results.json files (`marvis results` writes them) that scored the
 same test sequences (two builds of a dataset, before and after a change to the data or the code), compared as the
 reports compare runs: seed means of micro IoU and a paired bootstrap over the sequences, overall and per camera
-placement, viewpoint and wave bin."""
+placement, viewpoint, wave bin, camera depth and water type."""
 
 from __future__ import annotations
 
@@ -14,10 +14,11 @@ from marvis.errors import MarvisError
 from marvis.studies.results import (
     COUNT_KEYS,
     count_metric,
+    depth_bin,
     group_order,
     paired_difference,
     seed_mean,
-    view_bin,
+    view_of,
     wave_bin,
 )
 
@@ -28,8 +29,10 @@ MIN_SEQUENCES = 3
 GROUPINGS = (
     ("all", lambda row: "all"),
     ("camera", lambda row: row.get("camera", "unknown")),
-    ("view", lambda row: view_bin(row.get("camera", "unknown"), row.get("pitch_deg"))),
+    ("view", view_of),
     ("waves", lambda row: wave_bin(row.get("wave_height_m"))),
+    ("depth", depth_bin),
+    ("water", lambda row: row.get("water_type", "unknown")),
 )
 
 

@@ -72,7 +72,10 @@ WAVE_BINS = (("glassy <2 cm", 0.02), ("calm 2-10 cm", 0.10), ("moderate 10-40 cm
 VIEW_BINS = {
     "above": (("above, horizon <25 deg", 25.0), ("above, down >=25 deg", math.inf)),
     "below": (("below, up <-15 deg", -15.0), ("below, ahead ±15 deg", 15.0), ("below, down >15 deg", math.inf)),
+    "hull": (("hull, up <-10 deg", -10.0), ("hull, ahead >=-10 deg", math.inf)),  # the paper's view: 25 up, 10 down
 }
+#: The camera-depth bins (below the water): name and upper bound of the cameras' depth under the mean surface.
+DEPTH_BINS = (("depth <0.2 m", 0.2), ("depth 0.2-0.6 m", 0.6), ("depth 0.6-2 m", 2.0), ("depth >=2 m", math.inf))
 
 
 @dataclass(frozen=True)
@@ -583,9 +586,9 @@ def summarize(plan: ResultsPlan, per_run: list[list[dict]]) -> list[dict]:
                 }
             summary[f"{part}_per_wave"] = grouped_iou(seeds, part, lambda row: wave_bin(row.get("wave_height_m")))
             summary[f"{part}_per_environment"] = grouped_iou(seeds, part, lambda row: row.get("environment", "unknown"))
-            summary[f"{part}_per_view"] = grouped_iou(
-                seeds, part, lambda row: view_bin(row.get("camera", "unknown"), row.get("pitch_deg"))
-            )
+            summary[f"{part}_per_view"] = grouped_iou(seeds, part, view_of)
+            summary[f"{part}_per_depth"] = grouped_iou(seeds, part, depth_bin)
+            summary[f"{part}_per_water"] = grouped_iou(seeds, part, lambda row: row.get("water_type", "unknown"))
         summary["other"] = _summarize_other(seeds)
         summary["leave_one_look_out"] = _summarize_folds(seeds)
         summary["val_iou"] = seed_statistics([result.get("val_iou") for result in seeds])
@@ -648,11 +651,27 @@ def wave_bin(height_m: float | None) -> str:
     return next(name for name, upper in WAVE_BINS if height_m < upper)
 
 
-def view_bin(camera: str, pitch_deg: float | None) -> str:
-    """The VIEW_BINS name of a placement and pitch; the placement alone where the pitch is not known."""
+def view_bin(camera: str, pitch_deg: float | None, mount: str = "path") -> str:
+    """The VIEW_BINS name of a placement and pitch (a hull's rig has bins of its own); the placement alone where the
+    pitch is not known."""
+    camera = "hull" if mount == "hull" else camera
     if camera not in VIEW_BINS or pitch_deg is None:
         return camera
     return next(name for name, upper in VIEW_BINS[camera] if pitch_deg < upper)
+
+
+def view_of(row: dict) -> str:
+    """A per-sequence row's view_bin."""
+    return view_bin(row.get("camera", "unknown"), row.get("pitch_deg"), row.get("mount", "path"))
+
+
+def depth_bin(row: dict) -> str:
+    """A per-sequence row's DEPTH_BINS name; "above" for a rig above the water, "unknown" where scene.json does not
+    say."""
+    if row.get("camera") == "above":
+        return "above"
+    depth = row.get("depth_m")
+    return "unknown" if depth is None else next(name for name, upper in DEPTH_BINS if depth < upper)
 
 
 def grouped_iou(seeds: list[dict], part: str, group_of) -> dict:
@@ -685,7 +704,8 @@ def grouped_iou(seeds: list[dict], part: str, group_of) -> dict:
 
 def group_order(name: str) -> tuple[int, str]:
     """Sort key of a breakdown group: wave and viewpoint bins in their own order, then other names alphabetically."""
-    names = [bin_name for bin_name, _ in WAVE_BINS] + [bin_name for bins in VIEW_BINS.values() for bin_name, _ in bins]
+    names = [bin_name for bin_name, _ in (*WAVE_BINS, *DEPTH_BINS)]
+    names += [bin_name for bins in VIEW_BINS.values() for bin_name, _ in bins]
     return (names.index(name), "") if name in names else (len(names), name)
 
 
@@ -1005,7 +1025,23 @@ then mean ± std; the number of sequences in brackets):
 
 By environment, the sky or photographed map around the scene (as above):
 
-{per_environment}"""
+{per_environment}{_depth_and_water(summaries)}"""
+
+
+def _depth_and_water(summaries: list[dict]) -> str:
+    """The breakdowns by camera depth and water type, where the runs' scene.json files record them."""
+    known = [
+        group
+        for group in ("per_depth", "per_water")
+        if any(
+            name != "unknown" for s in summaries for part in ("in_domain", "unseen") for name in s[f"{part}_{group}"]
+        )
+    ]
+    captions = {
+        "per_depth": "By the cameras' depth under the mean surface (below the water; as above)",
+        "per_water": "By water type, a Jerlov type or free optics (as above)",
+    }
+    return "".join(f"\n\n{captions[group]}:\n\n{_condition_table(summaries, group)}" for group in known)
 
 
 def _other_section(summaries: list[dict]) -> str:

@@ -71,8 +71,11 @@ def write_sequence(
     drawn = {
         "rig": {"camera": camera, f"{camera}_pitch_deg": seed % 40 - 20.0},
         "waves": {"height_m": 0.01 * (seed + 1)},
+        "water": {"jerlov": "IB"} if seed % 3 == 0 else {"colour": [0.1, 0.3, 0.3]},
         "environment": {"source": ("sky", "maps/forest.exr")[seed % 2]},
     }
+    if camera == "below":  # every other one under a hull, as aquasim's rig.mount = "hull" writes it
+        drawn["rig"] |= {"mount": "hull", "hull_depth_m": 0.3} if seed % 4 == 1 else {"below_depth_m": 1.5}
     (sequence_dir / "scene.json").write_text(json.dumps({"parameters": {"drawn": drawn}}))
     return {
         "id": sequence_id,

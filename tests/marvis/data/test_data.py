@@ -42,6 +42,12 @@ def test_manifest_is_read_with_splits_cameras_and_its_hash(synthetic_dataset):
     assert [s.wave_height_m for s in dataset.sequences] == pytest.approx([0.01 * (seed + 1) for seed in seeds])
     assert [s.environment for s in dataset.sequences] == [("sky", "forest")[seed % 2] for seed in seeds]
     assert [s.pitch_deg for s in dataset.sequences] == [seed % 40 - 20.0 for seed in seeds]  # the placement's own
+    below = [(seed, s.camera == "below") for seed, s in zip(seeds, dataset.sequences)]
+    assert [s.mount for s in dataset.sequences] == ["hull" if low and seed % 4 == 1 else "path" for seed, low in below]
+    assert [s.depth_m for s in dataset.sequences] == [(0.3 if seed % 4 == 1 else 1.5) if low else None for seed, low in below]
+    assert [s.water_type for s in dataset.sequences] == [
+        "Jerlov IB" if seed % 3 == 0 else "free optics" for seed in seeds
+    ]
     assert dataset.manifest_sha256 == hashlib.sha256((synthetic_dataset / "manifest.json").read_bytes()).hexdigest()
     # The build: the manifest's bytes, then every sequence's scene.json, in the manifest's order.
     build = hashlib.sha256((synthetic_dataset / "manifest.json").read_bytes())

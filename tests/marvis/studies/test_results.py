@@ -592,6 +592,42 @@ def test_breakdowns_by_wave_height_and_environment_pool_each_groups_pixels_per_s
     )  # after the view table
 
 
+def test_hull_views_camera_depths_and_water_types_have_groups_of_their_own(plan_file, tmp_path):
+    rng = np.random.default_rng(4)
+    in_domain, unseen = _counts(rng, 2, 5), _counts(rng, 2, 5)
+    rows = [  # camera, mount, pitch, depth, water type
+        ("below", "hull", -20.0, 0.1, "Jerlov IB"),
+        ("below", "hull", 5.0, 0.45, "Jerlov IB"),
+        ("below", "path", 0.0, 1.5, "free optics"),
+        ("above", "path", 10.0, None, "Jerlov 3C"),
+        ("below", "hull", -5.0, 0.15, "free optics"),
+    ]
+    results = [_result("MARVIS", seed, in_domain[seed], unseen[seed]) for seed in (0, 1)]
+    for result in results:
+        for part in ("in_domain", "unseen"):
+            for row, (camera, mount, pitch, depth, water) in zip(result[f"{part}_per_sequence"], rows, strict=True):
+                row |= {"camera": camera, "mount": mount, "pitch_deg": pitch, "depth_m": depth, "water_type": water}
+    summary = summarize(read_plan(plan_file), [results])[0]
+    groups = {
+        "per_view": {"below, ahead ±15 deg": [2], "hull, up <-10 deg": [0], "hull, ahead >=-10 deg": [1, 4]},
+        "per_depth": {"depth <0.2 m": [0, 4], "depth 0.2-0.6 m": [1], "depth 0.6-2 m": [2], "above": [3]},
+        "per_water": {"Jerlov 3C": [3], "Jerlov IB": [0, 1], "free optics": [2, 4]},
+    }
+    for group, members_of in groups.items():
+        assert set(summary[f"unseen_{group}"]) >= set(members_of), group
+        for name, members in members_of.items():
+            per_seed = [
+                sum((PixelCounts(*map(int, unseen[seed][i])) for i in members), PixelCounts()).iou() for seed in (0, 1)
+            ]
+            assert summary[f"unseen_{group}"][name]["sequences"] == len(members)
+            assert summary[f"unseen_{group}"][name]["mean"] == pytest.approx(np.mean(per_seed)), (group, name)
+    doc = tmp_path / "results.md"
+    write_report(read_plan(plan_file), [summary], doc, DatasetRecord("0" * 64), made_by("marvis results", "cpu"))
+    text = doc.read_text()
+    assert "By the cameras' depth under the mean surface" in text and "Unseen depth <0.2 m (2)" in text
+    assert "By water type" in text and "In-domain Jerlov IB (2)" in text
+
+
 def test_a_view_group_without_virtual_pixels_reports_the_share_called_virtual_not_an_iou(plan_file, tmp_path):
     rng = np.random.default_rng(5)
     in_domain, unseen = _counts(rng, 2, 4), _counts(rng, 2, 4)
