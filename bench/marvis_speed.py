@@ -202,10 +202,12 @@ def compared(runs, rows: list[str], decode: float, write: float) -> list[str]:
     for when, run in runs:
         own = next(fps for label, fps in row_fps.items() if label.startswith(run.runtime))
         with_io = [1000 / (1000 / fps + decode + write) for fps in (fastest, own)]
+        wall = run.steady_fps or run.fps  # what predict prints: it reads, resizes and writes on threads of their own
         lines.append(
             f"marvis predict, no flags, {when} ({run.runtime}), {run.frames} frames: {run.cpu_fps:.2f} FPS in CPU "
             f"time = {run.cpu_fps / fastest:.2f}x the fastest row ({run.cpu_fps / with_io[0]:.2f}x it with decoding "
-            f"and writing), {run.cpu_fps / own:.2f}x its own row ({run.cpu_fps / with_io[1]:.2f}x); {run.fps:.2f} wall"
+            f"and writing), {run.cpu_fps / own:.2f}x its own row ({run.cpu_fps / with_io[1]:.2f}x); "
+            f"{run.fps:.2f} wall, {wall:.2f} after the first frames = {wall / fastest:.2f}x the fastest row"
         )
     return lines
 
