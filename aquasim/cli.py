@@ -10,7 +10,7 @@ from pathlib import Path
 
 from aquasim.dataset.workers import DEFAULT_FRAMES_PER_WORKER
 from aquasim.errors import AquaSimError
-from aquasim.render.settings import DEVICES, ENGINES, PRESETS, preset
+from aquasim.render.settings import DEVICES, ENGINES, PRESETS, WATER_MESHES, preset
 from aquasim.scene.camera import parse_resolution
 from aquasim.scene.spec import CAMERA_PLACEMENTS, available_scenes, load_scene
 
@@ -29,6 +29,11 @@ def _add_sequence_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", choices=DEVICES, help="cpu, gpu (CUDA/OptiX/HIP/oneAPI/Metal) or auto (default)")
     parser.add_argument("--samples", type=int, help="samples per pixel (overrides the preset)")
     parser.add_argument("--resolution", help="WIDTHxHEIGHT (overrides the preset), e.g. 960x540")
+    parser.add_argument(
+        "--water-mesh",
+        choices=WATER_MESHES,
+        help="the water's top: adaptive (cells sized to what the cameras see; default) or grid (the uniform grid)",
+    )
     parser.add_argument("--camera", choices=CAMERA_PLACEMENTS, help="rig above or below the water (default: scene's)")
     parser.add_argument("--baseline", type=float, help="stereo baseline in metres (default: scene's, 0.12)")
     parser.add_argument("--fov", type=float, help="horizontal field of view in degrees (default: scene's)")
@@ -186,7 +191,13 @@ def _render_job(args, sequences: int, virtual_labels: bool = False):
                 f"--camera-offset {args.camera_offset!r}: expected X,Y,Z in metres, e.g. 0.05,0,0.1"
             ) from None
     settings = preset(
-        args.preset, engine=args.engine, samples=args.samples, width=width, height=height, device=args.device
+        args.preset,
+        engine=args.engine,
+        samples=args.samples,
+        width=width,
+        height=height,
+        device=args.device,
+        water_mesh=args.water_mesh,
     )
     return RenderJob(
         scene=args.scene,

@@ -18,7 +18,15 @@ from pathlib import Path
 
 from aquasim.contract.layout import SPLITS
 from aquasim.errors import AquaSimError
-from aquasim.render.settings import DEVICES, ENGINES, PRESETS, RenderSettings, preset, with_added_fields
+from aquasim.render.settings import (
+    DEVICES,
+    ENGINES,
+    PRESETS,
+    WATER_MESHES,
+    RenderSettings,
+    preset,
+    with_added_fields,
+)
 from aquasim.scene.camera import parse_resolution
 from aquasim.scene.spec import check_keys, check_scene_overrides
 
@@ -41,7 +49,7 @@ TOP_KEYS = {
 #: overrides.all applies to every scene of the config, overrides.<scene> to that scene after it.
 ALL_SCENES = "all"
 REQUIRED = ("scenes", "sequences_per_scene", "frames_per_sequence")
-RENDER_KEYS = {"preset", "resolution", "samples", "engine", "device", "virtual_labels"}
+RENDER_KEYS = {"preset", "resolution", "samples", "engine", "device", "virtual_labels", "water_mesh"}
 SPLIT_KEYS = {*SPLITS, "stratify"}
 #: what [splits].stratify may group sequences by before each group is split on its own.
 STRATIFY_FIELDS = ("scene", "camera")
@@ -73,6 +81,7 @@ class DatasetConfig:
     engine: str
     device: str = "auto"
     virtual_labels: bool = False
+    water_mesh: str = "adaptive"
     split_ratios: tuple[float, float, float] = DEFAULT_SPLIT_RATIOS
     split_stratify: tuple[str, ...] = ()
     overrides: dict = field(default_factory=dict)  # {"all" or scene: {section: {key: value}}}, as in the file
@@ -88,7 +97,13 @@ class DatasetConfig:
     def settings(self) -> RenderSettings:
         width, height = self.resolution
         return preset(
-            self.preset, engine=self.engine, samples=self.samples, width=width, height=height, device=self.device
+            self.preset,
+            engine=self.engine,
+            samples=self.samples,
+            width=width,
+            height=height,
+            device=self.device,
+            water_mesh=self.water_mesh,
         )
 
     def record(self) -> dict:
@@ -110,6 +125,8 @@ class DatasetConfig:
             },
             "render_settings": asdict(self.settings),
         }
+        if self.water_mesh != PRESETS[self.preset].water_mesh:  # absent at the preset's, as before the key
+            record["render"]["water_mesh"] = self.water_mesh
         if self.total_frames is not None:
             record["total_frames"] = self.total_frames
         if (self.split_ratios, self.split_stratify) != (DEFAULT_SPLIT_RATIOS, ()):  # absent as before the key
@@ -303,6 +320,9 @@ def _render_values(render: dict, checks: _Checks) -> dict:
     virtual_labels = render.get("virtual_labels", False)
     if not isinstance(virtual_labels, bool):
         checks.bad("render.virtual_labels", virtual_labels, "true or false")
+    water_mesh = render.get("water_mesh", base.water_mesh)
+    if water_mesh not in WATER_MESHES:
+        checks.bad("render.water_mesh", water_mesh, "one of " + ", ".join(WATER_MESHES))
     return {
         "preset": preset_name,
         "resolution": resolution,
@@ -310,6 +330,7 @@ def _render_values(render: dict, checks: _Checks) -> dict:
         "engine": engine,
         "device": device,
         "virtual_labels": virtual_labels,
+        "water_mesh": water_mesh,
     }
 
 
