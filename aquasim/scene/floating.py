@@ -1,8 +1,23 @@
-"""Floating objects ride the waves: heave and tilt from the water surface under their footprint (pure numpy)."""
+"""Floating things ride the waves: heave and tilt from the water surface under their footprint (pure numpy).
+
+Floating objects rest on the least-squares plane through the water heights under them; a hull-mounted rig
+(aquasim.sensors.trajectory.HullTrajectory) rides the same plane under its hull, frame by frame.
+"""
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 import numpy as np
+
+from aquasim.scene.description import SceneDescription
+from aquasim.sensors.rotations import matrix_from_quat, quat_from_euler_zyx
+from aquasim.sensors.streams import frame_timestamps_ns
+from aquasim.sensors.trajectory import HullTrajectory, camera_poses
+
+#: Points along and across a hull's waterplane at which the surface is read.
+HULL_POINTS = (5, 3)
 
 
 def surface_height(z_grid: np.ndarray, size_m: float, xy: np.ndarray) -> np.ndarray:
@@ -27,14 +42,20 @@ def footprint(vertices: np.ndarray, per_axis: int = 3) -> np.ndarray:
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
+def waterplane(world_xy: np.ndarray, centre_xy: np.ndarray, z_grid: np.ndarray, size_m: float) -> np.ndarray:
+    """(height at centre_xy, slope along x, slope along y) of the least-squares plane through the water heights
+    at world_xy: the mean surface under a footprint, which waves shorter than it leave level."""
+    heights = surface_height(z_grid, size_m, world_xy)
+    design = np.column_stack([np.ones(len(world_xy)), world_xy - centre_xy])
+    plane, *_ = np.linalg.lstsq(design, heights, rcond=None)
+    return plane
+
+
 def float_on_surface(base_pose: np.ndarray, points_xy: np.ndarray, z_grid: np.ndarray, size_m: float) -> np.ndarray:
     """The pose of an object resting on the surface: the least-squares plane through the water heights
     under its footprint gives its heave (at its origin) and its tilt; its heading stays that of base_pose."""
     world_xy = points_xy @ base_pose[:2, :2].T + base_pose[:2, 3]
-    heights = surface_height(z_grid, size_m, world_xy)
-    offsets = world_xy - base_pose[:2, 3]
-    design = np.column_stack([np.ones(len(offsets)), offsets])
-    (heave, slope_x, slope_y), *_ = np.linalg.lstsq(design, heights, rcond=None)
+    heave, slope_x, slope_y = waterplane(world_xy, base_pose[:2, 3], z_grid, size_m)
     normal = np.array([-slope_x, -slope_y, 1.0])
     normal /= np.linalg.norm(normal)
     pose = base_pose.copy()
@@ -53,3 +74,52 @@ def _rotation_taking_z_to(normal: np.ndarray) -> np.ndarray:
     k = axis / s
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + s * K + (1 - c) * K @ K
+
+
+def hull_points(trajectory: HullTrajectory) -> np.ndarray:
+    """(k, 2) points over the hull's waterplane (length along the heading, beam across), about its centre."""
+    along, across = (
+        np.linspace(-0.5, 0.5, n) * size for n, size in zip(HULL_POINTS, (trajectory.length_m, trajectory.beam_m))
+    )
+    u, v = np.meshgrid(along, across)
+    c, s = math.cos(trajectory.heading_rad), math.sin(trajectory.heading_rad)
+    return np.column_stack([u.ravel() * c - v.ravel() * s, u.ravel() * s + v.ravel() * c])
+
+
+def ride_hull(trajectory: HullTrajectory, times_s: np.ndarray, z_grids, size_m: float) -> HullTrajectory:
+    """The hull on the water surface z_grids[i] (the displaced grid, as surface_height reads it) at times_s[i]:
+    each sample puts the hull on the waterplane under its footprint (heave, roll and pitch from the plane's
+    height and normal, its heading kept) and the cameras' midpoint depth_m straight under that plane."""
+    still = replace(trajectory, sample_times_s=(), height_m=(), roll_rad=(), wave_pitch_rad=())
+    centres = still.poses(times_s)[:, :2, 3]
+    points, offset = hull_points(trajectory), np.asarray(trajectory.rig_offset_m, float)
+    c, s = math.cos(trajectory.heading_rad), math.sin(trajectory.heading_rad)
+    heights, rolls, pitches = [], [], []
+    for centre, z_grid in zip(centres, z_grids):
+        heave, slope_x, slope_y = waterplane(points + centre, centre, np.asarray(z_grid), size_m)
+        normal = np.array([-slope_x, -slope_y, 1.0]) / math.sqrt(slope_x**2 + slope_y**2 + 1.0)
+        ahead, left = c * normal[0] + s * normal[1], -s * normal[0] + c * normal[1]  # the normal in the hull's axes
+        roll, pitch = math.asin(-left), math.atan2(ahead, normal[2])
+        euler = (np.array([roll]), np.array([trajectory.pitch_rad + pitch]), np.array([trajectory.heading_rad]))
+        rig = matrix_from_quat(quat_from_euler_zyx(*euler))[0] @ offset
+        heights.append(float(heave + slope_x * rig[0] + slope_y * rig[1] - trajectory.depth_m - rig[2]))
+        rolls.append(roll)
+        pitches.append(pitch)
+    times = tuple(float(t) for t in np.asarray(times_s, float))
+    return replace(
+        trajectory, sample_times_s=times, height_m=tuple(heights), roll_rad=tuple(rolls), wave_pitch_rad=tuple(pitches)
+    )
+
+
+def rides_hull(desc: SceneDescription) -> bool:
+    return isinstance(desc.trajectory, HullTrajectory)
+
+
+def with_hull_on_surface(desc: SceneDescription, z_grids) -> SceneDescription:
+    """desc with its hull rig riding the surface z_grids[i] at frame i (frames 0 .. n_frames, as cam_poses):
+    the trajectory the IMU reads and the cameras' poses both follow the waves."""
+    times = frame_timestamps_ns(desc.n_frames + 1, desc.fps) / 1e9
+    trajectory = ride_hull(desc.trajectory, times, z_grids, desc.water.size_m)
+    mounts = (np.asarray(desc.parameters["T_cam0_imu"]), np.asarray(desc.parameters["T_cam1_imu"]))
+    cam_poses = np.stack([camera_poses(trajectory, T_cam_imu, times) for T_cam_imu in mounts])
+    return replace(desc, trajectory=trajectory, cam_poses=cam_poses)

@@ -40,11 +40,23 @@ from aquasim.scene.shore import KINDS as SHORE_KINDS
 from aquasim.scene.submerged import fitted_to_depth
 from aquasim.sensors.imu import GRADES, imu_grade
 from aquasim.sensors.streams import frame_timestamps_ns
-from aquasim.sensors.trajectory import RovParams, VesselParams, camera_poses, default_T_cam0_imu, make_trajectory
+from aquasim.sensors.trajectory import (
+    HULL_DEPTH_RANGE_M,
+    HULL_PITCH_RANGE_RAD,
+    HullTrajectory,
+    RovParams,
+    VesselParams,
+    camera_poses,
+    default_T_cam0_imu,
+    make_trajectory,
+)
 
 SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
 CAMERA_PLACEMENTS = ("above", "below")
 SCENE_CAMERA_CHOICES = (*CAMERA_PLACEMENTS, "either")  # either: each sequence draws one from its seed
+#: How the rig is carried: on its own path (a vessel's mast above the water, an ROV below), or fixed under a
+#: floating hull that rides the waves.
+RIG_MOUNTS = ("path", "hull")
 ENVIRONMENT_NAMES = ("sky", *BUNDLED_HDRIS)
 SPECTRA = ("PHILLIPS", "PIERSON_MOSKOWITZ", "JONSWAP", "TEXEL_MARSEN_ARSLOE")
 
@@ -136,6 +148,10 @@ SCHEMA: dict[str, dict[str, object]] = {
         "above_pitch_deg": "range",
         "below_depth_m": "range",
         "below_pitch_deg": "range",
+        "mount": RIG_MOUNTS,
+        "hull_depth_m": "range",
+        "hull_length_m": "range",
+        "hull_beam_m": "range",
         "speed_m_s": "range",
         "camera_offset_m": "vector",
         "shutter": "range",
@@ -169,6 +185,9 @@ BOUNDS = {
     ("noise", "auto_exposure_limit_ev"): (0.0, 16.0),
     ("noise", "jpeg_quality"): (0, 100),
     ("rig", "shutter"): (0.0, 1.0),
+    ("rig", "hull_depth_m"): HULL_DEPTH_RANGE_M,
+    ("rig", "hull_length_m"): (0.3, 100.0),
+    ("rig", "hull_beam_m"): (0.2, 50.0),
     ("rig", "k1"): (-1.0, 1.0),
     ("rig", "k2"): (-1.0, 1.0),
     ("rig", "p1"): (-0.05, 0.05),
@@ -437,7 +456,10 @@ def sample_scene(
     heading = float(rng.uniform(0.0, 2.0 * math.pi))
     trajectory = _rig_trajectory(draw, rng, placement, water, floor_depth, heading)
     times = frame_timestamps_ns(n_frames + 1, fps) / 1e9
-    T_cam0_imu = default_T_cam0_imu(baseline, draw("rig", "camera_offset_m", [0.05, 0.0, 0.0]))
+    offset = draw("rig", "camera_offset_m", [0.05, 0.0, 0.0])
+    T_cam0_imu = default_T_cam0_imu(baseline, offset)
+    if isinstance(trajectory, HullTrajectory):  # the cameras' midpoint, not the IMU, hangs at the drawn depth
+        trajectory = replace(trajectory, rig_offset_m=tuple(float(v) for v in offset))
     T_cam1_imu = StereoRig(intrinsics, baseline).T_cam1_cam0 @ T_cam0_imu
     cam_poses = np.stack([camera_poses(trajectory, T_cam0_imu, times), camera_poses(trajectory, T_cam1_imu, times)])
     objects = _place_objects(spec, rng, cam_poses[0, 0], heading, intrinsics, floor_depth)
@@ -474,9 +496,22 @@ def sample_scene(
 
 
 def _placement(draw: _Sampler, rng: np.random.Generator, camera: str | None) -> str:
-    """above or below: the --camera given, else the scene's rig.camera ("either" draws one)."""
+    """above or below: the --camera given, else the scene's rig.camera ("either" draws one); a hull mount's
+    cameras are below. A scene without rig.mount draws none, so it samples what it did before mounts existed."""
     if camera is not None and camera not in CAMERA_PLACEMENTS:
         raise AquaSimError(f"--camera {camera!r}: allowed are {', '.join(CAMERA_PLACEMENTS)}")
+    if "mount" in draw.spec.sections["rig"] and draw("rig", "mount", "path") == "hull":
+        if camera == "above":  # a camera asked for above the water: the scene's mast rig carries it
+            draw.drawn["rig"]["mount"] = "path"
+        else:
+            given = camera or draw.spec.sections["rig"].get("camera", "below")
+            if given != "below":
+                raise AquaSimError(
+                    f'{draw.spec.path}: rig.camera = {given!r} is not allowed with rig.mount = "hull" (its '
+                    "cameras hang under the water); allowed: below"
+                )
+            draw.drawn["rig"]["camera"] = "below"
+            return "below"
     placement = camera or draw("rig", "camera", "above")
     if placement == "either":
         placement = CAMERA_PLACEMENTS[int(rng.integers(0, 2))]
@@ -525,8 +560,10 @@ def _light(draw: _Sampler) -> Light:
 
 
 def _rig_trajectory(draw: _Sampler, rng, placement: str, water: Water, floor_depth: float, heading: float):
-    """A vessel's path above the water or an ROV's below it, from the placement's viewpoint rule."""
+    """A vessel's path above the water or an ROV's below it, from the placement's viewpoint rule, or a hull's."""
     speed = draw("rig", "speed_m_s", 0.2)
+    if draw.drawn["rig"].get("mount") == "hull":
+        return _hull_trajectory(draw, speed, heading)
     if placement == "above":
         height, pitch = _above_viewpoint(draw, water)
         params = {"height_m": height, "speed_m_s": speed, "heading_rad": heading, "pitch_rad": math.radians(pitch)}
@@ -568,6 +605,26 @@ def _below_viewpoint(draw, water: Water, floor_depth: float) -> tuple[float, flo
         )
     used = (min(max(depth, shallowest), deepest), pitch)
     return _record_limited(draw, ("below_depth_m", "below_pitch_deg"), (depth, pitch), used)
+
+
+def _hull_trajectory(draw, speed: float, heading: float) -> HullTrajectory:
+    """A hull on still water, its cameras hull_depth_m under its waterline looking below_pitch_deg (- up, + down):
+    it rides the waves when the scene is built, on the surface the renderer displaces."""
+    pitch = draw.spec.sections["rig"].get("below_pitch_deg", 0.0)
+    low, high = (math.degrees(v) for v in HULL_PITCH_RANGE_RAD)
+    if not all(low <= v <= high for v in range_ends(pitch)):
+        raise AquaSimError(
+            f'{draw.spec.path}: rig.below_pitch_deg = {pitch!r} is not allowed with rig.mount = "hull"; expected '
+            f"values in {low:g}..{high:g} (25 deg up to 10 deg down)"
+        )
+    return HullTrajectory(
+        heading_rad=heading,
+        speed_m_s=speed,
+        pitch_rad=math.radians(draw("rig", "below_pitch_deg", 0.0)),
+        depth_m=draw("rig", "hull_depth_m", 0.2),
+        length_m=draw("rig", "hull_length_m", 2.0),
+        beam_m=draw("rig", "hull_beam_m", 1.0),
+    )
 
 
 def _record_limited(draw, keys: tuple[str, str], drawn: tuple[float, float], used: tuple[float, float]):

@@ -123,31 +123,37 @@ class WaveTrajectory:
         velocity = world(self.speed_m_s + surge_d, sway_d, heave_d)
         acceleration = world(surge_dd, sway_dd, heave_dd)
 
-        phi, theta, psi = self.roll_rad + roll, self.pitch_rad + pitch, self.heading_rad + yaw
-        sphi, cphi, sth, cth = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
-        body_rate = np.stack(
-            [
-                roll_d - yaw_d * sth,
-                pitch_d * cphi + yaw_d * sphi * cth,
-                -pitch_d * sphi + yaw_d * cphi * cth,
-            ],
-            axis=-1,
-        )
-        quaternion = quat_from_euler_zyx(phi, theta, psi)
-        return TrajectoryState(
-            timestamps_s=t,
-            position=position,
-            velocity=velocity,
-            acceleration=acceleration,
-            quaternion=quaternion,
-            rotation=matrix_from_quat(quaternion),
-            angular_velocity=body_rate,
-        )
+        euler = (self.roll_rad + roll, self.pitch_rad + pitch, self.heading_rad + yaw)
+        return _state(t, position, velocity, acceleration, euler, (roll_d, pitch_d, yaw_d))
 
     def poses(self, timestamps_s: np.ndarray) -> np.ndarray:
         """(N,4,4) T_world_imu at the given times [s]."""
         s = self.state(timestamps_s)
         return pose_matrix(s.rotation, s.position)
+
+
+def _state(t, position, velocity, acceleration, euler, euler_rates) -> TrajectoryState:
+    """The TrajectoryState of a z-y-x Euler attitude (roll, pitch, yaw) and its time derivatives."""
+    (phi, theta, psi), (roll_d, pitch_d, yaw_d) = euler, euler_rates
+    sphi, cphi, sth, cth = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+    body_rate = np.stack(
+        [
+            roll_d - yaw_d * sth,
+            pitch_d * cphi + yaw_d * sphi * cth,
+            -pitch_d * sphi + yaw_d * cphi * cth,
+        ],
+        axis=-1,
+    )
+    quaternion = quat_from_euler_zyx(phi, theta, psi)
+    return TrajectoryState(
+        timestamps_s=t,
+        position=position,
+        velocity=velocity,
+        acceleration=acceleration,
+        quaternion=quaternion,
+        rotation=matrix_from_quat(quaternion),
+        angular_velocity=body_rate,
+    )
 
 
 @dataclass(frozen=True)
@@ -358,6 +364,107 @@ def make_trajectory(
         f"{params_type.__name__}, a mapping of its fields, or None",
     )
     return build(params, rng)
+
+
+#: A hull rig's cameras sit this far under the hull's waterplane [m] and look this far up or down [rad] (FLU: a
+#: positive pitch looks down): 25 deg up to 10 deg down, as a GoPro on an autonomous surface vessel's hull.
+HULL_DEPTH_RANGE_M = (0.05, 0.6)
+HULL_PITCH_RANGE_RAD = (math.radians(-25.0), math.radians(10.0))
+
+
+@dataclass(frozen=True)
+class HullTrajectory:
+    """A rig fixed under a floating hull: a drift at speed_m_s along heading_rad from origin, and the IMU height,
+    roll and wave pitch the hull takes on the surface at sample_times_s (one sample per frame, from the water
+    under its footprint: aquasim.scene.floating.ride_hull), joined by natural cubic splines, so the poses pass
+    through every frame's and the IMU reads their exact, continuous derivatives. Without samples the hull
+    lies on still water. The cameras' midpoint (rig_offset_m in the IMU frame) sits depth_m under the hull's
+    waterplane; pitch_rad, the cameras' look pitch, adds to the hull's own."""
+
+    kind: str = "hull"
+    origin: tuple[float, float] = (0.0, 0.0)
+    heading_rad: float = 0.0
+    speed_m_s: float = 0.5
+    pitch_rad: float = 0.0
+    depth_m: float = 0.2
+    length_m: float = 2.0
+    beam_m: float = 1.0
+    rig_offset_m: tuple[float, float, float] = (0.05, 0.0, 0.0)
+    sample_times_s: tuple[float, ...] = ()
+    height_m: tuple[float, ...] = ()
+    roll_rad: tuple[float, ...] = ()
+    wave_pitch_rad: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        low, high = HULL_DEPTH_RANGE_M
+        check_field(
+            is_finite_number(self.depth_m) and low <= self.depth_m <= high, "depth_m", self.depth_m, f"{low}..{high} m"
+        )
+        low, high = HULL_PITCH_RANGE_RAD
+        check_field(
+            is_finite_number(self.pitch_rad) and low - 1e-12 <= self.pitch_rad <= high + 1e-12,
+            "pitch_rad",
+            self.pitch_rad,
+            f"{low:.4f}..{high:.4f} rad (25 deg up to 10 deg down)",
+        )
+        for name in ("speed_m_s", "length_m", "beam_m"):
+            value = getattr(self, name)
+            check_field(is_finite_number(value) and value >= (0 if name == "speed_m_s" else 0.05), name, value, "> 0")
+        sizes = {len(getattr(self, n)) for n in ("sample_times_s", "height_m", "roll_rad", "wave_pitch_rad")}
+        check_field(len(sizes) == 1, "hull samples", sorted(sizes), "one height, roll and pitch per sample time")
+
+    def still_height_m(self) -> float:
+        """The IMU's z on still water: the cameras' midpoint depth_m under z = 0 at the mean attitude."""
+        R = matrix_from_quat(quat_from_euler_zyx(np.zeros(1), np.array([self.pitch_rad]), np.array([self.heading_rad])))
+        return -self.depth_m - float((R[0] @ np.asarray(self.rig_offset_m, float))[2])
+
+    def state(self, timestamps_s: np.ndarray) -> TrajectoryState:
+        """Exact pose, velocity, acceleration and body rate at the given times [s]."""
+        t = np.asarray(timestamps_s, dtype=float).reshape(-1)
+        along = np.array([math.cos(self.heading_rad), math.sin(self.heading_rad), 0.0])
+        if self.sample_times_s:
+            knots = np.asarray(self.sample_times_s, float)
+            z, roll, pitch = (_natural_spline(knots, np.asarray(v, float), t) for v in self._samples())
+        else:
+            zeros = np.zeros_like(t)
+            z, roll, pitch = (np.full_like(t, self.still_height_m()), zeros, zeros), (zeros, zeros), (zeros, zeros)
+        position = np.column_stack(
+            [self.origin[0] + self.speed_m_s * t * along[0], self.origin[1] + self.speed_m_s * t * along[1], z[0]]
+        )
+        velocity = np.column_stack(
+            [np.full_like(t, self.speed_m_s * along[0]), np.full_like(t, self.speed_m_s * along[1]), z[1]]
+        )
+        acceleration = np.column_stack([np.zeros_like(t), np.zeros_like(t), z[2]])
+        euler = (roll[0], self.pitch_rad + pitch[0], np.full_like(t, self.heading_rad))
+        return _state(t, position, velocity, acceleration, euler, (roll[1], pitch[1], np.zeros_like(t)))
+
+    def _samples(self):
+        return self.height_m, self.roll_rad, self.wave_pitch_rad
+
+    def poses(self, timestamps_s: np.ndarray) -> np.ndarray:
+        """(N,4,4) T_world_imu at the given times [s]."""
+        s = self.state(timestamps_s)
+        return pose_matrix(s.rotation, s.position)
+
+
+def _natural_spline(knots: np.ndarray, values: np.ndarray, t: np.ndarray):
+    """Value, first and second derivative at t of the natural cubic spline through (knots, values): twice
+    continuously differentiable, so an IMU integrating its acceleration and rate stays on it."""
+    if len(knots) == 1:
+        return np.full_like(t, values[0]), np.zeros_like(t), np.zeros_like(t)
+    h = np.diff(knots)
+    n = len(knots)
+    system, rhs = np.eye(n), np.zeros(n)  # second derivatives m, zero at both ends
+    for i in range(1, n - 1):
+        system[i, i - 1 : i + 2] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
+        rhs[i] = 6.0 * ((values[i + 1] - values[i]) / h[i] - (values[i] - values[i - 1]) / h[i - 1])
+    m = np.linalg.solve(system, rhs)
+    k = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, n - 2)
+    hk, a, b = h[k], knots[k + 1] - t, t - knots[k]
+    left, right = values[k] / hk - m[k] * hk / 6.0, values[k + 1] / hk - m[k + 1] * hk / 6.0
+    value = (m[k] * a**3 + m[k + 1] * b**3) / (6.0 * hk) + left * a + right * b
+    slope = (m[k + 1] * b**2 - m[k] * a**2) / (2.0 * hk) - left + right
+    return value, slope, (m[k] * a + m[k + 1] * b) / hk
 
 
 def default_T_cam0_imu(baseline_m: float = 0.12, camera_offset_m=(0.05, 0.0, 0.0)) -> np.ndarray:
