@@ -211,7 +211,10 @@ def render_sequence(
         pinhole_desc, pinhole_settings, lenses = lens_render_setup(desc, settings)  # lenses: None for pinholes
         built = build_scene(pinhole_desc, pinhole_settings)
         as_built = replace(
-            desc, objects=tuple(replace(o, poses=built.object_poses[o.instance_id]) for o in desc.objects)
+            desc,
+            objects=tuple(replace(o, poses=built.object_poses[o.instance_id]) for o in desc.objects),
+            cam_poses=built.cam_poses,  # a hull rig's, riding the waves as built
+            trajectory=built.trajectory,
         )
         summary = as_built.summary() | {
             "aquasim": __version__,
@@ -223,7 +226,7 @@ def render_sequence(
             summary["auto_exposure"] = {"metered_luminance": luminance, "exposure_ev": built.exposure_ev}
         write_json(seq_dir / "scene.json", summary)
         write_text(seq_dir / "calib.yaml", calibration_yaml(rig, T_cam0_imu))
-        _write_sensor_streams(desc, seq_dir)
+        _write_sensor_streams(as_built, seq_dir)
         for i in wanted:
             if i not in todo:
                 if progress:

@@ -33,7 +33,7 @@ from aquasim.scene.description import (
     SceneObject,
     Water,
 )
-from aquasim.scene.floating import float_on_surface, footprint
+from aquasim.scene.floating import float_on_surface, footprint, rides_hull, with_hull_on_surface
 from aquasim.scene.seabed import RELIEFS, floor_mesh, seagrass_blades
 from aquasim.scene.water import adaptive_water_body_mesh, grid_top_vertices, water_body_mesh
 
@@ -54,6 +54,8 @@ class BuiltScene:
     exposure_ev: float = 0.0  # the colour image's film exposure, in stops (auto_expose meters it)
     caustic_maps: list = field(default_factory=list)  # per dataset frame, the sun caustics' factor map (or none)
     caustic_image: bpy.types.Image | None = None  # the image the interface's shadow rays read them from
+    cam_poses: np.ndarray | None = None  # (2, n_frames + 1, 4, 4) as keyed: a hull rig's ride the waves
+    trajectory: object = None  # the rig's motion as built (a hull's on the waves), for the IMU
 
 
 #: The rig's cameras are CAMERA_BASE_NAME + index: multiview renders find each view's camera by that suffix.
@@ -85,6 +87,8 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
     floating = [o for o in desc.objects if o.medium == "floating"]
     if grid is not None and grid.modifiers and floating:
         object_poses |= _ride_the_waves(scene, grid, desc.water.size_m, floating, desc.n_frames)
+    if grid is not None and rides_hull(desc):  # the rig's hull rides the surface the render shows
+        desc = with_hull_on_surface(desc, _surface_by_frame(scene, grid, desc.n_frames))
     for obj in desc.objects:
         _add_object(scene, obj, object_poses[obj.instance_id])
     cameras = tuple(_add_camera(scene, f"{CAMERA_BASE_NAME}{c}", desc, c) for c in range(2))
@@ -114,6 +118,8 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
         shutter=desc.shutter,
         caustic_maps=caustic_maps,
         caustic_image=caustic_image,
+        cam_poses=desc.cam_poses,
+        trajectory=desc.trajectory,
     )
     show_caustics(built, 0)
     return built
@@ -643,6 +649,15 @@ def _ride_the_waves(scene, water_obj, size_m: float, floating, n_frames: int) ->
         for o in floating:
             poses[o.instance_id][frame] = float_on_surface(o.pose(frame), prints[o.instance_id], z_grid, size_m)
     return poses
+
+
+def _surface_by_frame(scene, water_obj, n_frames: int) -> list[np.ndarray]:
+    """The displaced z of the water's top grid at dataset frames 0 .. n_frames (one more for the flow)."""
+    grids = []
+    for frame in range(n_frames + 1):
+        scene.frame_set(blender_frame(frame))
+        grids.append(_top_grid_z(water_obj))
+    return grids
 
 
 def _wave_scale_for_height(scene, obj, height_m: float) -> float:
