@@ -238,7 +238,7 @@ def render_sequence(
             )
             for c, (cam, out) in enumerate(zip(CAMERAS, views)):
                 out["flow"] = passes.camera_flow(
-                    out.pop("vector"), out["depth"], pinhole_desc.intrinsics.K, *desc.cam_poses[c, i : i + 2]
+                    out.pop("vector"), out["depth"], pinhole_desc.intrinsics.K, *as_built.cam_poses[c, i : i + 2]
                 )
                 if lenses is not None:
                     out = distorted_view(out, lenses[c])
