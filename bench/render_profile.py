@@ -118,7 +118,7 @@ def profile(preset: str, scene: str, frames: int, scratch: Path) -> tuple[dict[s
             rows["sensor noise"] += (time.perf_counter() - start) / frames
             start = time.perf_counter()
             for c, (cam, view, image) in enumerate(zip(CAMERAS, views, images)):
-                poses = desc.cam_poses[c, frame : frame + 2]
+                poses = built.cam_poses[c, frame : frame + 2]
                 flow = passes.camera_flow(view["vector"], view["depth"], desc.intrinsics.K, *poses)
                 write_frame(scratch, files[cam], view | {"rgb": image, "flow": flow})
             rows["write_frame (PNG, EXR)"] += (time.perf_counter() - start) / frames
