@@ -497,7 +497,8 @@ def sample_scene(
 
 def _placement(draw: _Sampler, rng: np.random.Generator, camera: str | None) -> str:
     """above or below: the --camera given, else the scene's rig.camera ("either" draws one); a hull mount's
-    cameras are below. A scene without rig.mount draws none, so it samples what it did before mounts existed."""
+    cameras are below (--camera above gives the scene's mast rig). A scene without rig.mount draws none, so it
+    samples what it did before mounts existed."""
     if camera is not None and camera not in CAMERA_PLACEMENTS:
         raise AquaSimError(f"--camera {camera!r}: allowed are {', '.join(CAMERA_PLACEMENTS)}")
     if "mount" in draw.spec.sections["rig"] and draw("rig", "mount", "path") == "hull":

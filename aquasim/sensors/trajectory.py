@@ -407,9 +407,9 @@ class HullTrajectory:
             self.pitch_rad,
             f"{low:.4f}..{high:.4f} rad (25 deg up to 10 deg down)",
         )
-        for name in ("speed_m_s", "length_m", "beam_m"):
+        for name, lowest in (("speed_m_s", 0.0), ("length_m", 0.05), ("beam_m", 0.05)):
             value = getattr(self, name)
-            check_field(is_finite_number(value) and value >= (0 if name == "speed_m_s" else 0.05), name, value, "> 0")
+            check_field(is_finite_number(value) and value >= lowest, name, value, f"a finite number >= {lowest:g}")
         sizes = {len(getattr(self, n)) for n in ("sample_times_s", "height_m", "roll_rad", "wave_pitch_rad")}
         check_field(len(sizes) == 1, "hull samples", sorted(sizes), "one height, roll and pitch per sample time")
 
