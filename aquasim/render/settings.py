@@ -31,6 +31,10 @@ class RenderSettings:
     caustics_reflective: bool = False
     caustics_refractive: bool = False
     persistent_data: bool = True
+    # Cycles' light tree picks a light per shading point by its estimated contribution. Off, lights are picked by
+    # power alone: at make dataset's settings a stereo frame renders in 0.86 to 0.88 of the CPU time, its colour
+    # 53 dB (median) from the tree's, where two seeds of the tree's are 31.5 dB apart (docs/benchmarks.md, Throughput).
+    light_tree: bool = False
     sun_caustics: bool = False  # the floor's sunlit caustic pattern, traced through the waves (render/caustics.py)
     device: str = "auto"
     water_mesh: str = "adaptive"
@@ -106,7 +110,7 @@ PRESETS = {
 
 
 #: Added fields whose default renders other than the versions before them did: what those rendered.
-BEFORE_THE_FIELD = {"water_mesh": "grid"}
+BEFORE_THE_FIELD = {"water_mesh": "grid", "light_tree": True}
 
 
 def with_added_fields(recorded: dict) -> dict:

@@ -65,6 +65,7 @@ def _configure_cycles(
     cycles.transparent_max_bounces = settings.transparent_bounces
     cycles.caustics_reflective = settings.caustics_reflective
     cycles.caustics_refractive = settings.caustics_refractive
+    cycles.use_light_tree = settings.light_tree
     scene.render.use_persistent_data = settings.persistent_data
 
 
@@ -86,6 +87,7 @@ def factory_settings(settings: RenderSettings) -> RenderSettings:
         transparent_bounces=cycles["transparent_max_bounces"].default,
         caustics_reflective=cycles["caustics_reflective"].default,
         caustics_refractive=cycles["caustics_refractive"].default,
+        light_tree=cycles["use_light_tree"].default,
         persistent_data=render["use_persistent_data"].default,
     )
 
