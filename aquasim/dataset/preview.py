@@ -94,7 +94,9 @@ def _viewpoint_caption(scene: dict) -> str:
         where = f"above {rig.get('above_height_m', 0):.1f} m, {rig.get('above_pitch_deg', 0):.0f} deg down"
     else:
         pitch = rig.get("below_pitch_deg", 0)
-        where = f"below {rig.get('below_depth_m', 0):.1f} m, {abs(pitch):.0f} deg {'down' if pitch > 0 else 'up'}"
+        hull = rig.get("mount") == "hull"  # the cameras' depth under a floating hull's waterline
+        depth = f"hull {rig.get('hull_depth_m', 0):.2f} m" if hull else f"below {rig.get('below_depth_m', 0):.1f} m"
+        where = f"{depth}, {abs(pitch):.0f} deg {'down' if pitch > 0 else 'up'}"
     return f"{where}, waves {waves.get('height_m', 0):.2f} m"
 
 
