@@ -454,11 +454,14 @@ def _natural_spline(knots: np.ndarray, values: np.ndarray, t: np.ndarray):
         return np.full_like(t, values[0]), np.zeros_like(t), np.zeros_like(t)
     h = np.diff(knots)
     n = len(knots)
-    system, rhs = np.eye(n), np.zeros(n)  # second derivatives m, zero at both ends
-    for i in range(1, n - 1):
-        system[i, i - 1 : i + 2] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
-        rhs[i] = 6.0 * ((values[i + 1] - values[i]) / h[i] - (values[i] - values[i - 1]) / h[i - 1])
-    m = np.linalg.solve(system, rhs)
+    m = np.zeros(n)  # the second derivatives at the knots, zero at both ends; the inner ones solve a tridiagonal
+    diagonal, rhs = 2.0 * (h[:-1] + h[1:]), 6.0 * np.diff(np.diff(values) / h)  # system (Thomas' algorithm)
+    for i in range(1, n - 2):
+        factor = h[i] / diagonal[i - 1]
+        diagonal[i] -= factor * h[i]
+        rhs[i] -= factor * rhs[i - 1]
+    for i in range(n - 3, -1, -1):
+        m[i + 1] = (rhs[i] - (h[i + 1] * m[i + 2] if i < n - 3 else 0.0)) / diagonal[i]
     k = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, n - 2)
     hk, a, b = h[k], knots[k + 1] - t, t - knots[k]
     left, right = values[k] / hk - m[k] * hk / 6.0, values[k + 1] / hk - m[k + 1] * hk / 6.0

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from aquasim.errors import AquaSimError
@@ -74,6 +75,16 @@ def test_integrating_a_riding_hulls_true_imu_reproduces_its_groundtruth(tmp_path
     # It is the integration that is right, not the motion that is small: the hull heaves, rolls and pitches.
     assert np.ptp(gt[:, 2]) > 0.1
     assert np.degrees(np.ptp(hull.roll_rad)) > 2 and np.degrees(np.ptp(hull.wave_pitch_rad)) > 2
+
+
+def test_between_frames_the_hull_follows_scipys_natural_spline_through_its_frame_samples():
+    hull, times = riding(frames=40)
+    t = np.linspace(times[0], times[-1], 997)
+    state = hull.state(t)
+    height = CubicSpline(hull.sample_times_s, hull.height_m, bc_type="natural")
+    for order, got in enumerate((state.position[:, 2], state.velocity[:, 2], state.acceleration[:, 2])):
+        np.testing.assert_allclose(got, height(t, order), atol=1e-9)
+    np.testing.assert_allclose(hull.poses(times)[:, 2, 3], hull.height_m, atol=1e-12)  # through every frame's
 
 
 def test_the_cameras_hang_at_the_drawn_depth_under_the_hulls_mean_surface_looking_at_the_drawn_pitch():
