@@ -41,9 +41,6 @@ RELIEFS = {
     "seagrass": Relief(((0.05, 4.0), (0.02, 1.7)), (), (0.22, 0.20, 0.12), 0.6, 1.0, 0.004),
 }
 
-#: Rendered grid step: a tenth of the shortest wavelength, but the grid never exceeds this many cells a side.
-MAX_CELLS = 640
-
 
 def floor_of(kind: str, depth_m: float, seed: int) -> Floor:
     """The Floor of a kind (flat keeps the plain sand plane): its colour is the kind's, its seed the scene's."""
@@ -62,7 +59,35 @@ def _directions(floor: Floor, count: int) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([np.cos(angles), np.sin(angles)], axis=-1), rng.uniform(0.0, 2 * math.pi, count)
 
 
-def floor_height(floor: Floor, x, y) -> np.ndarray:
+@dataclass(frozen=True)
+class Detail:
+    """Where the relief has its short components: in full within inner_m (a square's half side) of centre,
+    fading out by outer_m; beyond it only the components of LONG_WAVELENGTH_M and more remain."""
+
+    centre: tuple[float, float]
+    inner_m: float
+    outer_m: float
+
+    def weight(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        r = np.maximum(np.abs(x - self.centre[0]), np.abs(y - self.centre[1]))
+        fade = np.clip((r - self.inner_m) / (self.outer_m - self.inner_m), 0.0, 1.0)
+        return np.cos(0.5 * math.pi * fade) ** 2
+
+
+#: Components this long or longer cover the whole floor; shorter ones only the cameras' surroundings.
+LONG_WAVELENGTH_M = 4.0
+#: The short components' reach beyond the farthest camera position, and the width of their fade.
+DETAIL_REACH_M, DETAIL_FADE_M = 8.0, 3.0
+
+
+def detail_region(camera_xy: np.ndarray) -> Detail:
+    """The Detail about the cameras' positions (k, 2) over a sequence: DETAIL_REACH_M past the farthest."""
+    low, high = np.min(camera_xy, axis=0), np.max(camera_xy, axis=0)
+    inner = DETAIL_REACH_M + float(np.max(high - low)) / 2
+    return Detail(tuple(float(c) for c in (low + high) / 2), inner, inner + DETAIL_FADE_M)
+
+
+def floor_height(floor: Floor, x, y, detail: Detail) -> np.ndarray:
     """z of the floor's surface above x, y (world metres): -depth plus the kind's relief."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     z = np.full(np.broadcast(x, y).shape, -floor.depth_m)
@@ -71,48 +96,60 @@ def floor_height(floor: Floor, x, y) -> np.ndarray:
     relief = RELIEFS[floor.kind]
     components = [(a, w, False) for a, w in relief.waves] + [(a, w, True) for a, w in relief.ridges]
     directions, phases = _directions(floor, len(components))
+    weight = detail.weight(x, y)
     for (amplitude, wavelength, ridged), (dx, dy), phase in zip(components, directions, phases):
         s = np.sin(2 * math.pi * (dx * x + dy * y) / wavelength + phase)
-        z = z + (amplitude * (1.0 - 2.0 * np.abs(s)) if ridged else amplitude * s)
+        term = amplitude * (1.0 - 2.0 * np.abs(s)) if ridged else amplitude * s
+        z = z + (term if wavelength >= LONG_WAVELENGTH_M else weight * term)
     return z
 
 
-def grid_step(floor: Floor, size_m: float) -> float:
-    """The rendered grid's step: a tenth of the shortest wavelength, coarser only past MAX_CELLS a side."""
-    if floor.kind == "flat":
-        return size_m
-    relief = RELIEFS[floor.kind]
-    shortest = min(w for _, w in relief.waves + relief.ridges)
-    return max(shortest / 10.0, size_m / MAX_CELLS)
+def _grid_axis(low: float, high: float, fine_low: float, fine_high: float, fine: float, coarse: float):
+    """Grid coordinates from low to high: `fine` apart between fine_low and fine_high, `coarse` apart outside."""
+    fine_low, fine_high = max(low, fine_low), min(high, fine_high)
+    pieces = [np.linspace(fine_low, fine_high, int(math.ceil((fine_high - fine_low) / fine)) + 1)]
+    if fine_low > low:
+        pieces.append(np.linspace(low, fine_low, int(math.ceil((fine_low - low) / coarse)) + 1))
+    if fine_high < high:
+        pieces.append(np.linspace(fine_high, high, int(math.ceil((high - fine_high) / coarse)) + 1))
+    return np.unique(np.concatenate(pieces))
 
 
-def floor_mesh(floor: Floor, size_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices (V, 3), quads (F, 4)) of the floor over a square of side size_m centred on the origin."""
+def floor_mesh(floor: Floor, size_m: float, detail: Detail) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3), quads (F, 4)) of the floor over a square of side size_m centred on the origin: an
+    tenth of the shortest wavelength apart where the detail is, an eighth of the shortest long one outside it."""
     half = size_m / 2 - 0.01
-    n = int(math.ceil(2 * half / grid_step(floor, size_m))) + 1
-    axis = np.linspace(-half, half, n)
-    xx, yy = np.meshgrid(axis, axis)
-    vertices = np.stack([xx, yy, floor_height(floor, xx, yy)], axis=-1).reshape(-1, 3)
-    corner = (np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
-    quads = np.stack([corner, corner + 1, corner + n + 1, corner + n], axis=-1)
+    if floor.kind == "flat":
+        axes = [np.array([-half, half])] * 2
+    else:
+        relief = RELIEFS[floor.kind]
+        wavelengths = [w for _, w in relief.waves + relief.ridges]
+        fine = min(wavelengths) / 10.0
+        coarse = min([w for w in wavelengths if w >= LONG_WAVELENGTH_M], default=8 * LONG_WAVELENGTH_M) / 8.0
+        axes = [_grid_axis(-half, half, c - detail.outer_m, c + detail.outer_m, fine, coarse) for c in detail.centre]
+    xx, yy = np.meshgrid(*axes)
+    vertices = np.stack([xx, yy, floor_height(floor, xx, yy, detail)], axis=-1).reshape(-1, 3)
+    rows, columns = xx.shape
+    corner = (np.arange(rows - 1)[:, None] * columns + np.arange(columns - 1)[None, :]).ravel()
+    quads = np.stack([corner, corner + 1, corner + columns + 1, corner + columns], axis=-1)
     return vertices, quads
 
 
 #: Seagrass: blades per square metre in a meadow, the meadow's radius about the cameras, a blade's size.
 SEAGRASS_DENSITY = 25.0
-SEAGRASS_RADIUS_M = 9.0
+SEAGRASS_RADIUS_M = DETAIL_REACH_M
 BLADE_LENGTH_M = (0.25, 0.6)
 BLADE_WIDTH_M = 0.03
 
 
-def seagrass_blades(floor: Floor, centre_xy) -> tuple[np.ndarray, np.ndarray]:
+def seagrass_blades(floor: Floor, detail: Detail) -> tuple[np.ndarray, np.ndarray]:
     """(vertices, triangles) of the meadow's blades: thin, bent strips rooted on the floor's surface, in patches
-    (a noise of the seed keeps half the area bare) within SEAGRASS_RADIUS_M of centre_xy."""
+    (a noise of the seed keeps half the area bare) within SEAGRASS_RADIUS_M of the detail's centre."""
     rng = np.random.default_rng([floor.seed, 101])
     count = int(SEAGRASS_DENSITY * math.pi * SEAGRASS_RADIUS_M**2)
     radius = SEAGRASS_RADIUS_M * np.sqrt(rng.uniform(0, 1, count))
     angle = rng.uniform(0, 2 * math.pi, count)
-    roots = np.asarray(centre_xy, float) + np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=-1)
+    roots = np.asarray(detail.centre) + np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=-1)
     patchy = np.sin(roots[:, 0] / 1.3 + 2 * np.sin(roots[:, 1] / 1.9)) + np.sin(roots[:, 1] / 1.1 + floor.seed)
     roots = roots[patchy > 0.0]
     n = len(roots)
@@ -120,7 +157,7 @@ def seagrass_blades(floor: Floor, centre_xy) -> tuple[np.ndarray, np.ndarray]:
     heading = rng.uniform(0, 2 * math.pi, n)
     lean = rng.uniform(0.1, 0.6, n)  # the blade tip's lean from vertical, in radians, in the current
     side = np.stack([-np.sin(heading), np.cos(heading), np.zeros(n)], axis=-1) * BLADE_WIDTH_M / 2
-    base = np.concatenate([roots, floor_height(floor, roots[:, 0], roots[:, 1])[:, None] - 0.02], axis=-1)
+    base = np.concatenate([roots, floor_height(floor, roots[:, 0], roots[:, 1], detail)[:, None] - 0.02], axis=-1)
     levels = np.array([0.0, 0.35, 0.7, 1.0])
     tilt = lean[:, None] * levels[None, :] ** 2  # bends more towards the tip
     along = np.stack([np.cos(heading)[:, None] * np.sin(tilt), np.sin(heading)[:, None] * np.sin(tilt), np.cos(tilt)])

@@ -34,7 +34,7 @@ from aquasim.scene.description import (
     Water,
 )
 from aquasim.scene.floating import float_on_surface, footprint, rides_hull, with_hull_on_surface
-from aquasim.scene.seabed import RELIEFS, floor_mesh, seagrass_blades
+from aquasim.scene.seabed import RELIEFS, Detail, detail_region, floor_mesh, seagrass_blades
 from aquasim.scene.water import adaptive_water_body_mesh, grid_top_vertices, water_body_mesh
 
 
@@ -82,7 +82,7 @@ def build_scene(desc: SceneDescription, settings: RenderSettings) -> BuiltScene:
         water, grid = _add_water(scene, desc, settings)
     if desc.floor is not None:
         size = desc.water.size_m if desc.water is not None else 200.0
-        _add_floor(scene, desc.floor, size, desc.cam_poses[:, :, :2, 3].reshape(-1, 2).mean(axis=0))
+        _add_floor(scene, desc.floor, size, detail_region(desc.cam_poses[:, :, :2, 3].reshape(-1, 2)))
     object_poses = {obj.instance_id: obj.poses for obj in desc.objects}
     floating = [o for o in desc.objects if o.medium == "floating"]
     if grid is not None and grid.modifiers and floating:
@@ -652,11 +652,11 @@ def _ride_the_waves(scene, water_obj, size_m: float, floating, n_frames: int) ->
 
 
 def _surface_by_frame(scene, water_obj, n_frames: int) -> list[np.ndarray]:
-    """The displaced z of the water's top grid at dataset frames 0 .. n_frames (one more for the flow)."""
+    """The displaced points of the water's top grid at dataset frames 0 .. n_frames (one more for the flow)."""
     grids = []
     for frame in range(n_frames + 1):
         scene.frame_set(blender_frame(frame))
-        grids.append(_top_grid_z(water_obj))
+        grids.append(_top_grid_points(water_obj))
     return grids
 
 
@@ -667,10 +667,10 @@ def _wave_scale_for_height(scene, obj, height_m: float) -> float:
     return height_m / (4.0 * sigma) if sigma > 0 else 0.0
 
 
-def _add_floor(scene, floor: Floor, size_m: float, centre_xy) -> None:
-    """The floor as scenery (pass index 0: real, no instance): the flat plane, or a relief's height grid and, for
-    seagrass, its blades about centre_xy (the cameras' mean position)."""
-    vertices, quads = floor_mesh(floor, size_m)
+def _add_floor(scene, floor: Floor, size_m: float, detail: Detail) -> None:
+    """The floor as scenery (pass index 0: real, no instance): the flat plane, or a relief's height grid, its
+    detail about the cameras, and for seagrass the blades there."""
+    vertices, quads = floor_mesh(floor, size_m, detail)
     mesh = bpy.data.meshes.new("floor")
     _fill_mesh(mesh, vertices, quads)
     relief = RELIEFS.get(floor.kind)
@@ -679,7 +679,7 @@ def _add_floor(scene, floor: Floor, size_m: float, centre_xy) -> None:
     _add_scenery(scene, "floor", mesh)
     if floor.kind == "seagrass":
         blades = bpy.data.meshes.new("seagrass")
-        _fill_mesh(blades, *seagrass_blades(floor, centre_xy))
+        _fill_mesh(blades, *seagrass_blades(floor, detail))
         blades.materials.append(_surface_material(Material("seagrass", (0.10, 0.22, 0.05), roughness=0.6)))
         _add_scenery(scene, "seagrass", blades)
 

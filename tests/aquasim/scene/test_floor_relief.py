@@ -8,7 +8,7 @@ import pytest
 from aquasim.errors import AquaSimError
 from aquasim.scene.camera import pixel_rays
 from aquasim.scene.description import SceneDescription, Water
-from aquasim.scene.seabed import RELIEFS, floor_height, floor_of
+from aquasim.scene.seabed import RELIEFS, detail_region, floor_height, floor_of
 from aquasim.scene.spec import load_scene, sample_scene
 from tests.aquasim.helpers import intrinsics, read_frame, still
 
@@ -16,13 +16,15 @@ WATER = Water(size_m=30.0, bottom_m=-6.0, grid_step_m=1.0)
 EYE, TARGET = (0.0, 0.0, -1.0), (0.0, 0.8, -4.0)  # 3 m over the floor, 15 deg off straight down
 
 
-def marched_depth(floor, K, T_world_cam, width, height, step=0.01, far=20.0) -> np.ndarray:
-    """Planar depth of the first crossing of each pixel ray with the analytic height field (march, then bisect)."""
-    origin, d = pixel_rays(K, T_world_cam, width, height)
+def marched_depth(floor, K, poses, width, height, step=0.01, far=20.0) -> np.ndarray:
+    """Planar depth of the first crossing of each of cam0's pixel rays with the analytic height field (march, then
+    bisect); its short components lie about the rig's positions, as the renderer puts them."""
+    origin, d = pixel_rays(K, poses[0, 0], width, height)
+    detail = detail_region(poses[:, :, :2, 3].reshape(-1, 2))
 
     def above(t):
         p = origin + t[..., None] * d
-        return p[..., 2] - floor_height(floor, p[..., 0], p[..., 1])
+        return p[..., 2] - floor_height(floor, p[..., 0], p[..., 1], detail)
 
     low = np.zeros(d.shape[:-1])
     high = np.full(d.shape[:-1], np.inf)
@@ -56,8 +58,8 @@ def test_depth_follows_the_relief(render_scene, kind):
     desc = SceneDescription(kind, 1, 30.0, intr, poses, water=WATER, floor=floor)
     _, root = render_scene(desc)
     frame = read_frame(root, f"{kind}/seq_0000")
-    truth = marched_depth(floor, intr.K, poses[0, 0], intr.width, intr.height)
-    flat = marched_depth(floor_of("flat", 4.0, 0), intr.K, poses[0, 0], intr.width, intr.height)
+    truth = marched_depth(floor, intr.K, poses, intr.width, intr.height)
+    flat = marched_depth(floor_of("flat", 4.0, 0), intr.K, poses, intr.width, intr.height)
     smooth = ~depth_steps(truth)
     assert np.all(np.isfinite(truth)) and smooth.mean() > 0.4
     close = np.abs(frame["depth"] - truth) <= 0.01 + 0.01 * truth
@@ -74,7 +76,7 @@ def test_seagrass_blades_stand_on_the_floor(render_scene):
     desc = SceneDescription("grass", 1, 30.0, intr, poses, water=WATER, floor=floor)
     _, root = render_scene(desc)
     frame = read_frame(root, "grass/seq_0000")
-    bare = marched_depth(floor, intr.K, poses[0, 0], intr.width, intr.height)
+    bare = marched_depth(floor, intr.K, poses, intr.width, intr.height)
     seen = np.isfinite(bare)
     in_front = frame["depth"][seen] < bare[seen] - 0.05  # blades hide the floor behind them
     assert 0.05 < in_front.mean() < 0.9
