@@ -2,8 +2,9 @@
 per view (colour and ground truth, as a dataset renders it) of one harbor sequence seen from below the surface
 at the preview preset, its water swapped for each type and nothing else changed; and a figure of the frames.
 
-The preview preset scatters light in the water once (volume_bounces 0): light scattered out of a ray is lost,
-so turbid water renders far darker than it is. A second row renders the same frames with more volume bounces.
+At volume_bounces 0 (the presets' value until 2026-12-22) light scatters in the water once: light scattered out
+of a ray is lost, so turbid water renders far darker than it is. A second row renders the same frames with more
+volume bounces.
 
 Run: .venv/bin/python bench/jerlov_row.py [--size 240x135] [--seed 3] [--volume-bounces 0 4]
                                           [--figure docs/images/jerlov.png]

@@ -26,7 +26,7 @@ class RenderSettings:
     max_bounces: int = 8  # each limit below is capped by this one
     glossy_bounces: int = 8
     transmission_bounces: int = 8
-    volume_bounces: int = 0
+    volume_bounces: int = 4  # multiple scattering: the haze of turbid water (docs/rendering.md, Under the surface)
     transparent_bounces: int = 16  # the water's closing faces are transparent: never let them end a path
     caustics_reflective: bool = False
     caustics_refractive: bool = False

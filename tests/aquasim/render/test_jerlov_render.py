@@ -1,7 +1,7 @@
 """Jerlov water on real renders: a white emitter seen through a known path of each type's water is as bright,
 per channel, as radiative transfer says it must be with the type's published absorption and scattering.
 
-What Cycles computes here (measured, and checked below): at the presets' volume_bounces = 0 a camera ray in
+What Cycles computes here (measured, and checked below): at volume_bounces = 0 a camera ray in
 the water scatters at most once, so the radiance it brings back from an emitter is the unscattered part,
 exp(-(a + b) d) over its path d, plus the light that one Henyey-Greenstein scattering (AquaSim's anisotropy
 0.8) turns into it. Light scattered out of the ray is not lost altogether: the render is 1.5 to 2 times as
@@ -27,7 +27,7 @@ from tests.aquasim.helpers import intrinsics, render_linear_rgb, still
 
 pytestmark = pytest.mark.render
 
-#: The colour render's own settings at a tiny size: no denoising, no adaptive stop, the presets' volume bounces.
+#: The colour render's own settings at a tiny size: no denoising, no adaptive stop, no volume bounce.
 SETTINGS = RenderSettings(width=32, height=18, samples=16, adaptive_threshold=0.0, denoise=False, volume_bounces=0)
 CAMERA_Z = -5.0  # metres below the surface: the emitter and every ray to it stay inside the water
 EMITTER_HALF_SIZE = 3.5  # the square emitter's half side (m), centred on the camera's axis
