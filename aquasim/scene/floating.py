@@ -16,8 +16,14 @@ from aquasim.sensors.rotations import matrix_from_quat, quat_from_euler_zyx
 from aquasim.sensors.streams import frame_timestamps_ns
 from aquasim.sensors.trajectory import HullTrajectory, camera_poses
 
-#: Points along and across a hull's waterplane at which the surface is read.
-HULL_POINTS = (5, 3)
+#: The spacing of the points at which the surface under a hull is read, in grid steps (a fifth: the
+#: least-squares plane is then the mean of the surface over the waterplane's area to a millimetre, where
+#: half a step left 4 mm on short steep waves), and the most points along its length or beam.
+HULL_POINT_SPACING = 0.2
+HULL_POINTS_ALONG = 64
+#: Fixed-point steps that find where choppy waves carried a point of the surface from (each shrinks the error by
+#: the displacement's slope, well under 1 where the surface does not fold over).
+CHOPPY_ITERATIONS = 40
 
 
 def surface_height(z_grid: np.ndarray, size_m: float, xy: np.ndarray) -> np.ndarray:
@@ -34,6 +40,23 @@ def surface_height(z_grid: np.ndarray, size_m: float, xy: np.ndarray) -> np.ndar
     return (z00 * (1 - fx) + z01 * fx) * (1 - fy) + (z10 * (1 - fx) + z11 * fx) * fy
 
 
+def displaced_surface_height(grid: np.ndarray, size_m: float, xy: np.ndarray) -> np.ndarray:
+    """Water height at world xy (k,2) on the displaced grid: its z (row = y, col = x), or its points' x, y, z,
+    whose horizontal motion (choppy waves) is then followed: the rest position that the waves carry to xy is
+    found by fixed-point iteration and its height read there, not the height of whatever rests at xy."""
+    if grid.ndim == 2:
+        return surface_height(grid, size_m, xy)
+    rest = np.linspace(-size_m / 2, size_m / 2, grid.shape[0])
+    shift_x, shift_y = grid[..., 0] - rest[None, :], grid[..., 1] - rest[:, None]
+    xy = np.asarray(xy, float)
+    source = xy.copy()
+    for _ in range(CHOPPY_ITERATIONS):
+        source = xy - np.column_stack(
+            [surface_height(shift_x, size_m, source), surface_height(shift_y, size_m, source)]
+        )
+    return surface_height(grid[..., 2], size_m, source)
+
+
 def footprint(vertices: np.ndarray, per_axis: int = 3) -> np.ndarray:
     """A per_axis x per_axis grid of xy points over the object's horizontal extent, in its own frame."""
     lo, hi = vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)
@@ -42,10 +65,11 @@ def footprint(vertices: np.ndarray, per_axis: int = 3) -> np.ndarray:
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
-def waterplane(world_xy: np.ndarray, centre_xy: np.ndarray, z_grid: np.ndarray, size_m: float) -> np.ndarray:
+def waterplane(world_xy: np.ndarray, centre_xy: np.ndarray, grid: np.ndarray, size_m: float) -> np.ndarray:
     """(height at centre_xy, slope along x, slope along y) of the least-squares plane through the water heights
-    at world_xy: the mean surface under a footprint, which waves shorter than it leave level."""
-    heights = surface_height(z_grid, size_m, world_xy)
+    at world_xy (on grid, as displaced_surface_height reads it): the mean surface under a footprint, which waves
+    shorter than it leave level."""
+    heights = displaced_surface_height(grid, size_m, world_xy)
     design = np.column_stack([np.ones(len(world_xy)), world_xy - centre_xy])
     plane, *_ = np.linalg.lstsq(design, heights, rcond=None)
     return plane
@@ -76,27 +100,32 @@ def _rotation_taking_z_to(normal: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * K + (1 - c) * K @ K
 
 
-def hull_points(trajectory: HullTrajectory) -> np.ndarray:
-    """(k, 2) points over the hull's waterplane (length along the heading, beam across), about its centre."""
+def hull_points(trajectory: HullTrajectory, spacing_m: float) -> np.ndarray:
+    """(k, 2) points at most spacing_m apart over the hull's waterplane (length along the heading, beam across),
+    about its centre."""
     along, across = (
-        np.linspace(-0.5, 0.5, n) * size for n, size in zip(HULL_POINTS, (trajectory.length_m, trajectory.beam_m))
+        np.linspace(-0.5, 0.5, 1 + math.ceil(size / spacing_m)) * size
+        for size in (trajectory.length_m, trajectory.beam_m)
     )
     u, v = np.meshgrid(along, across)
     c, s = math.cos(trajectory.heading_rad), math.sin(trajectory.heading_rad)
     return np.column_stack([u.ravel() * c - v.ravel() * s, u.ravel() * s + v.ravel() * c])
 
 
-def ride_hull(trajectory: HullTrajectory, times_s: np.ndarray, z_grids, size_m: float) -> HullTrajectory:
-    """The hull on the water surface z_grids[i] (the displaced grid, as surface_height reads it) at times_s[i]:
-    each sample puts the hull on the waterplane under its footprint (heave, roll and pitch from the plane's
-    height and normal, its heading kept) and the cameras' midpoint depth_m straight under that plane."""
+def ride_hull(trajectory: HullTrajectory, times_s: np.ndarray, grids, size_m: float) -> HullTrajectory:
+    """The hull on the water surface grids[i] (the displaced grid, as displaced_surface_height reads it) at
+    times_s[i]: each sample puts the hull on the waterplane under its footprint (heave, roll and pitch from the
+    plane's height and normal, its heading kept) and the cameras' midpoint depth_m straight under that plane."""
     still = replace(trajectory, sample_times_s=(), height_m=(), roll_rad=(), wave_pitch_rad=())
     centres = still.poses(times_s)[:, :2, 3]
-    points, offset = hull_points(trajectory), np.asarray(trajectory.rig_offset_m, float)
+    offset = np.asarray(trajectory.rig_offset_m, float)
+    longest = max(trajectory.length_m, trajectory.beam_m)
+    step = size_m / (np.shape(grids[0])[0] - 1)
+    points = hull_points(trajectory, max(HULL_POINT_SPACING * step, longest / HULL_POINTS_ALONG))
     c, s = math.cos(trajectory.heading_rad), math.sin(trajectory.heading_rad)
     heights, rolls, pitches = [], [], []
-    for centre, z_grid in zip(centres, z_grids):
-        heave, slope_x, slope_y = waterplane(points + centre, centre, np.asarray(z_grid), size_m)
+    for centre, grid in zip(centres, grids):
+        heave, slope_x, slope_y = waterplane(points + centre, centre, np.asarray(grid), size_m)
         normal = np.array([-slope_x, -slope_y, 1.0]) / math.sqrt(slope_x**2 + slope_y**2 + 1.0)
         ahead, left = c * normal[0] + s * normal[1], -s * normal[0] + c * normal[1]  # the normal in the hull's axes
         roll, pitch = math.asin(-left), math.atan2(ahead, normal[2])
@@ -115,11 +144,11 @@ def rides_hull(desc: SceneDescription) -> bool:
     return isinstance(desc.trajectory, HullTrajectory)
 
 
-def with_hull_on_surface(desc: SceneDescription, z_grids) -> SceneDescription:
-    """desc with its hull rig riding the surface z_grids[i] at frame i (frames 0 .. n_frames, as cam_poses):
+def with_hull_on_surface(desc: SceneDescription, grids) -> SceneDescription:
+    """desc with its hull rig riding the surface grids[i] at frame i (frames 0 .. n_frames, as cam_poses):
     the trajectory the IMU reads and the cameras' poses both follow the waves."""
     times = frame_timestamps_ns(desc.n_frames + 1, desc.fps) / 1e9
-    trajectory = ride_hull(desc.trajectory, times, z_grids, desc.water.size_m)
+    trajectory = ride_hull(desc.trajectory, times, grids, desc.water.size_m)
     mounts = (np.asarray(desc.parameters["T_cam0_imu"]), np.asarray(desc.parameters["T_cam1_imu"]))
     cam_poses = np.stack([camera_poses(trajectory, T_cam_imu, times) for T_cam_imu in mounts])
     return replace(desc, trajectory=trajectory, cam_poses=cam_poses)

@@ -96,7 +96,7 @@ def test_the_cameras_hang_at_the_drawn_depth_under_the_hulls_mean_surface_lookin
         cam0, cam1 = camera_poses(hull, T_cam0_imu, [t])[0], camera_poses(hull, T_cam1_imu, [t])[0]
         # The mean surface under the hull, fitted here to the waves themselves (not to the grid the hull read).
         centre = hull.poses([t])[0, :2, 3]
-        points = hull_points(hull) + centre
+        points = hull_points(hull, 0.1) + centre
         design = np.column_stack([np.ones(len(points)), points - centre])
         (height, slope_x, slope_y), *_ = np.linalg.lstsq(design, surface(points, t), rcond=None)
         midpoint = (cam0[:3, 3] + cam1[:3, 3]) / 2
