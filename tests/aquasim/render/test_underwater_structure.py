@@ -106,3 +106,21 @@ def test_the_underside_mirrors_a_pile_by_total_internal_reflection(render_scene)
     assert np.all(mask[mirrored] == 255)  # and those pixels are virtual, not the pile
     direct_rows = np.flatnonzero((labels == 2).any(axis=1))
     assert np.flatnonzero(mirrored.any(axis=1)).max() < direct_rows.min()  # above the pile itself in the image
+
+
+@pytest.mark.render
+def test_a_hull_bottom_seen_from_below_is_real(render_scene):
+    # A rowboat 4 m ahead, seen from 1.5 m deep looking 25 deg up: its hull under the waterline is seen directly
+    # (real); what stands above the water shows only through the surface, on the interface's pixels.
+    boat = placed("rowboat", 2, (0.0, 4.0, 0.0), "floating")
+    intr, poses, desc = _scene("hull", (0.0, 0.0, -1.5), (0.0, 4.0, -1.5 + 4.0 * np.tan(np.radians(25))), [boat])
+    _, root = render_scene(desc)
+    frame = read_frame(root, "hull/seq_0000")
+    hull = frame["labels"] == 2
+    assert hull.sum() >= 40
+    assert np.all(frame["mask"][hull] == 0)
+    # Every hull pixel's ray meets the boat below the waterline (its planar depth puts the hit under z = 0).
+    rows, columns = np.nonzero(hull)
+    rays = np.linalg.inv(intr.K) @ np.stack([columns, rows, np.ones_like(rows)]).astype(float)
+    points = poses[0, 0][:3, :3] @ (rays * frame["depth"][hull]) + poses[0, 0][:3, 3:4]
+    assert np.all(points[2] < 0.02)
