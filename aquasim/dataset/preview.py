@@ -93,8 +93,8 @@ def _viewpoint_caption(scene: dict) -> str:
     if rig.get("camera") == "above":
         where = f"above {rig.get('above_height_m', 0):.1f} m, {rig.get('above_pitch_deg', 0):.0f} deg down"
     else:
-        pitch = rig.get("below_pitch_deg", 0)
         hull = rig.get("mount") == "hull"  # the cameras' depth under a floating hull's waterline
+        pitch = rig.get("hull_pitch_deg" if hull else "below_pitch_deg", 0)
         depth = f"hull {rig.get('hull_depth_m', 0):.2f} m" if hull else f"below {rig.get('below_depth_m', 0):.1f} m"
         where = f"{depth}, {abs(pitch):.0f} deg {'down' if pitch > 0 else 'up'}"
     return f"{where}, waves {waves.get('height_m', 0):.2f} m"

@@ -150,6 +150,7 @@ SCHEMA: dict[str, dict[str, object]] = {
         "below_pitch_deg": "range",
         "mount": RIG_MOUNTS,
         "hull_depth_m": "range",
+        "hull_pitch_deg": "range",
         "hull_length_m": "range",
         "hull_beam_m": "range",
         "speed_m_s": "range",
@@ -186,6 +187,7 @@ BOUNDS = {
     ("noise", "jpeg_quality"): (0, 100),
     ("rig", "shutter"): (0.0, 1.0),
     ("rig", "hull_depth_m"): HULL_DEPTH_RANGE_M,
+    ("rig", "hull_pitch_deg"): tuple(math.degrees(v) for v in HULL_PITCH_RANGE_RAD),
     ("rig", "hull_length_m"): (0.3, 100.0),
     ("rig", "hull_beam_m"): (0.2, 50.0),
     ("rig", "k1"): (-1.0, 1.0),
@@ -609,19 +611,13 @@ def _below_viewpoint(draw, water: Water, floor_depth: float) -> tuple[float, flo
 
 
 def _hull_trajectory(draw, speed: float, heading: float) -> HullTrajectory:
-    """A hull on still water, its cameras hull_depth_m under its waterline looking below_pitch_deg (- up, + down):
-    it rides the waves when the scene is built, on the surface the renderer displaces."""
-    pitch = draw.spec.sections["rig"].get("below_pitch_deg", 0.0)
-    low, high = (math.degrees(v) for v in HULL_PITCH_RANGE_RAD)
-    if not all(low <= v <= high for v in range_ends(pitch)):
-        raise AquaSimError(
-            f'{draw.spec.path}: rig.below_pitch_deg = {pitch!r} is not allowed with rig.mount = "hull"; expected '
-            f"values in {low:g}..{high:g} (25 deg up to 10 deg down)"
-        )
+    """A hull on still water, its cameras hull_depth_m under its waterline looking hull_pitch_deg (- up, + down):
+    it rides the waves when the scene is built, on the surface the renderer displaces. The look pitch has a key of
+    its own, so that one config can draw ROVs' below_pitch_deg and hulls' side by side."""
     return HullTrajectory(
         heading_rad=heading,
         speed_m_s=speed,
-        pitch_rad=math.radians(draw("rig", "below_pitch_deg", 0.0)),
+        pitch_rad=math.radians(draw("rig", "hull_pitch_deg", 0.0)),
         depth_m=draw("rig", "hull_depth_m", 0.2),
         length_m=draw("rig", "hull_length_m", 2.0),
         beam_m=draw("rig", "hull_beam_m", 1.0),

@@ -107,10 +107,10 @@ def _conditions(root: Path, scene_file: str | None) -> dict:
     drawn = json.loads(path.read_text()).get("parameters", {}).get("drawn", {}) if path and path.is_file() else {}
     rig, water = drawn.get("rig", {}), drawn.get("water", {})
     camera = rig.get("camera")
-    pitch = rig.get(f"{camera}_pitch_deg")
     height = drawn.get("waves", {}).get("height_m")
     source = drawn.get("environment", {}).get("source")
     mount = rig.get("mount", "path" if rig else "unknown")  # rigs drawn before mounts existed all rode a path
+    pitch = rig.get("hull_pitch_deg" if mount == "hull" else f"{camera}_pitch_deg")
     depth = rig.get("hull_depth_m") if mount == "hull" else rig.get("below_depth_m") if camera == "below" else None
     return {
         "camera": camera if camera in ("above", "below") else "unknown",

@@ -75,7 +75,11 @@ def write_sequence(
         "environment": {"source": ("sky", "maps/forest.exr")[seed % 2]},
     }
     if camera == "below":  # every other one under a hull, as aquasim's rig.mount = "hull" writes it
-        drawn["rig"] |= {"mount": "hull", "hull_depth_m": 0.3} if seed % 4 == 1 else {"below_depth_m": 1.5}
+        if seed % 4 == 1:
+            pitch = drawn["rig"].pop("below_pitch_deg")
+            drawn["rig"] |= {"mount": "hull", "hull_depth_m": 0.3, "hull_pitch_deg": pitch}
+        else:
+            drawn["rig"]["below_depth_m"] = 1.5
     (sequence_dir / "scene.json").write_text(json.dumps({"parameters": {"drawn": drawn}}))
     return {
         "id": sequence_id,

@@ -39,7 +39,7 @@ def hull_sequence():
             "shore": {"kind": "none"},
             "rig": {
                 "hull_depth_m": 0.05,
-                "below_pitch_deg": -25.0,
+                "hull_pitch_deg": -25.0,
                 "hull_length_m": 3.0,
                 "hull_beam_m": 1.5,
                 "speed_m_s": 0.5,

@@ -133,7 +133,7 @@ def test_hull_scenes_draw_below_the_water_within_the_documented_ranges():
         desc = sample_scene(spec, seed, 2, 64, 36)
         rig = desc.parameters["drawn"]["rig"]
         assert rig["mount"] == "hull" and rig["camera"] == "below" and desc.trajectory.kind == "hull"
-        assert 0.05 <= rig["hull_depth_m"] <= 0.6 and -25 <= rig["below_pitch_deg"] <= 10
+        assert 0.05 <= rig["hull_depth_m"] <= 0.6 and -25 <= rig["hull_pitch_deg"] <= 10
         assert 86 <= rig["fov_deg"] <= 92 and 0.1 <= rig["baseline_m"] <= 0.3 and 0 <= rig["speed_m_s"] <= 2
         assert all(-0.2 <= k1 <= -0.1 for k1 in rig["k1"])  # barrel, each camera its own
         lenses.add(tuple(desc.distortion[0]))
@@ -153,9 +153,8 @@ def test_hull_scenes_draw_below_the_water_within_the_documented_ranges():
             r"rig\.hull_depth_m = 0\.8 is not allowed; expected values in 0\.05\.\.0\.6",
         ),
         (
-            'mount = "hull"\nbelow_pitch_deg = [-40.0, 0.0]',
-            r'rig\.below_pitch_deg = \[-40\.0, 0\.0\] is not allowed with rig\.mount = "hull"; '
-            r"expected values in -25\.\.10",
+            'mount = "hull"\nhull_pitch_deg = [-40.0, 0.0]',
+            r"rig\.hull_pitch_deg = \[-40\.0, 0\.0\] is not allowed; expected values in -25\.\.10",
         ),
         (
             'mount = "hull"\ncamera = "either"',

@@ -44,7 +44,8 @@ def test_manifest_is_read_with_splits_cameras_and_its_hash(synthetic_dataset):
     assert [s.pitch_deg for s in dataset.sequences] == [seed % 40 - 20.0 for seed in seeds]  # the placement's own
     below = [(seed, s.camera == "below") for seed, s in zip(seeds, dataset.sequences)]
     assert [s.mount for s in dataset.sequences] == ["hull" if low and seed % 4 == 1 else "path" for seed, low in below]
-    assert [s.depth_m for s in dataset.sequences] == [(0.3 if seed % 4 == 1 else 1.5) if low else None for seed, low in below]
+    depths = [(0.3 if seed % 4 == 1 else 1.5) if low else None for seed, low in below]
+    assert [s.depth_m for s in dataset.sequences] == depths
     assert [s.water_type for s in dataset.sequences] == [
         "Jerlov IB" if seed % 3 == 0 else "free optics" for seed in seeds
     ]
