@@ -67,8 +67,8 @@ def plan_dataset(config: DatasetConfig) -> list[SequencePlan]:
     seeds = sequence_seeds(config.seed, count)
     lengths = frame_counts(*config.frames_per_sequence, count, config.total_frames, config.seed)
     places = [
-        (scene, {"alternate": ("above", "below")[k % 2], "scene": None}.get(config.camera, config.camera))
-        for scene in config.scenes
+        (scene, {"alternate": ("above", "below")[k % 2], "scene": None}.get(mode, mode))
+        for scene, mode in ((scene, config.camera_of(scene)) for scene in config.scenes)
         for k in range(config.sequences_per_scene)
     ]
     splits = stratified_splits(places, config)

@@ -74,7 +74,7 @@ class DatasetConfig:
     sequences_per_scene: int
     frames_per_sequence: tuple[int, int]
     total_frames: int | None
-    camera: str
+    camera: str | dict  # a mode for every scene, or {scene or "all": mode}
     preset: str
     resolution: tuple[int, int]
     samples: int
@@ -92,6 +92,12 @@ class DatasetConfig:
 
     def scene_overrides(self, scene: str) -> dict:
         return merged_overrides(self.overrides, scene)
+
+    def camera_of(self, scene: str) -> str:
+        """The camera mode of `scene`: its own entry of a camera table, else the table's "all", else alternate."""
+        if isinstance(self.camera, str):
+            return self.camera
+        return self.camera.get(scene, self.camera.get(ALL_SCENES, "alternate"))
 
     @property
     def settings(self) -> RenderSettings:
@@ -227,11 +233,9 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
     per_scene = checks.whole("sequences_per_scene", raw["sequences_per_scene"])
     low, high = _frames_per_sequence(raw["frames_per_sequence"], checks)
     total = _total_frames(raw.get("total_frames"), len(scenes) * per_scene, low, high, checks)
-    camera = raw.get("camera", "alternate")
-    if camera not in CAMERA_MODES:
-        checks.bad("camera", camera, "one of " + ", ".join(CAMERA_MODES))
+    camera = _camera_modes(raw.get("camera", "alternate"), scenes, checks)
     split_ratios, split_stratify = parse_splits(raw.get("splits", {}), checks.bad, source)
-    if "camera" in split_stratify and camera == "scene":
+    if "camera" in split_stratify and "scene" in (camera.values() if isinstance(camera, dict) else [camera]):
         checks.bad("splits.stratify", list(split_stratify), 'no camera with camera = "scene" (the scene files set it)')
     rendering = _render_values(render, checks)
     overrides = _scene_overrides(raw.get("overrides", {}), scenes, source)
@@ -254,6 +258,22 @@ def config_from_dict(raw: dict, source: str, default_name: str = "dataset") -> D
         split_stratify=split_stratify,
         overrides=overrides,
     )
+
+
+def _camera_modes(value, scenes: list[str], checks: _Checks) -> str | dict:
+    """camera: one mode for every scene, or a table of modes by scene name ("all" for the others), so that a scene
+    seen only one way (a hull's cameras, under the water) can sit beside scenes that alternate."""
+    allowed = "one of " + ", ".join(CAMERA_MODES)
+    if not isinstance(value, dict):
+        if value not in CAMERA_MODES:
+            checks.bad("camera", value, allowed + ", or a table of them by scene")
+        return value
+    for key, mode in value.items():
+        if key != ALL_SCENES and key not in scenes:
+            checks.bad(f"camera.{key}", mode, "a table keyed by the config's scenes or all")
+        if mode not in CAMERA_MODES:
+            checks.bad(f"camera.{key}", mode, allowed)
+    return dict(value)
 
 
 def _scene_names(scenes, checks: _Checks) -> list[str]:

@@ -123,6 +123,12 @@ def test_camera_modes():
     ]
     assert {c for _, c in cameras("below")} == {"below"}
     assert {c for _, c in cameras("scene")} == {None}  # sample_scene then uses the scene file's rig.camera
+    # A table by scene: pond's cameras all below (a hull's family), the rest as "all" says.
+    table = {"all": "alternate", "pond": "below"}
+    assert cameras(table) == cameras("alternate")[:3] + [("pond", "below")] * 3
+    assert cameras({"pond": "above"}) == cameras("alternate")[:3] + [("pond", "above")] * 3  # no "all": alternate
+    config = config_from_dict(BASE | {"scenes": ["harbor", "pond"], "camera": table}, "test")
+    assert plan_dataset(config_from_record(config.record(), "job.json")) == plan_dataset(config)
 
 
 @pytest.mark.parametrize(
@@ -184,6 +190,9 @@ def test_worker_chunks_cover_exactly_the_missing_frames():
         ({"frames_per_sequence": [10, 5]}, ["frames_per_sequence = [10, 5]", "low <= high"]),
         ({"frames_per_sequence": [5, 10], "total_frames": 100}, ["total_frames = 100", "15 to 30"]),
         ({"camera": "sideways"}, ["camera = 'sideways'", "alternate, above, below, scene"]),
+        ({"camera": {"all": "alternate", "reef": "below"}}, ["camera.reef = 'below'", "keyed by the config's scenes"]),
+        ({"camera": {"harbor": "sideways"}}, ["camera.harbor = 'sideways'", "alternate, above, below, scene"]),
+        ({"camera": {"harbor": "scene"}, "splits": {"stratify": ["camera"]}}, ["splits.stratify", 'camera = "scene"']),
         ({"render": {"preset": "ultra"}}, ["render.preset = 'ultra'", "tiny, preview, final"]),
         ({"render": {"resolution": "100"}}, ["render.resolution = '100'", "WIDTHxHEIGHT"]),
         ({"render": {"samples": 0}}, ["render.samples = 0", ">= 1"]),
