@@ -17,6 +17,12 @@ identical per layer (all of them, unless the geometry changed: the adaptive wate
 pixels by its interpolation), and colour is scored by PSNR of the new image against the old. Two renders
 of the same view with other seeds give the PSNR that noise alone allows (`noise floor`): a colour change
 within it is a change of noise, not of the picture.
+
+     .venv/bin/python bench/throughput.py --levers [--scenes harbor:above reef:below] [--rounds 3]
+
+renders in this process instead, at `make dataset`'s settings: each lever (one RenderSettings field changed)
+against the default, rounds alternating, CPU seconds of render_stereo per stereo frame, and the colour PSNR of
+the lever's image against the default's at the same seed, beside two seeds of the default (the noise floor).
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import sys
 import tempfile
 import time
 from collections import defaultdict
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -43,6 +50,17 @@ SETTINGS = {
 }
 HERE = Path(__file__).resolve().parents[1]
 LAYERS = ("labels", "mask", "depth", "flow", "virtual_labels")
+#: --levers' scenes and cameras: two views from above and two from below.
+LEVER_CASES = ["harbor:above", "pond:above", "reef:below", "open_sea:below"]
+#: One RenderSettings field changed from `make dataset`'s settings: the levers --levers times.
+LEVERS = {
+    "light tree on (the old default)": {"light_tree": True},
+    "max_bounces 2": {"max_bounces": 2},
+    "glossy and transmission bounces 2": {"glossy_bounces": 2, "transmission_bounces": 2},
+    "adaptive sampling off": {"adaptive_threshold": 0.0},
+    "denoise_quality fast": {"denoise_quality": "fast"},
+    "no denoising (what it costs)": {"denoise": False},
+}
 
 
 def render(
@@ -125,9 +143,49 @@ def noise_floor(scene: str, settings: str, log: Path) -> float:
     )
 
 
+def levers(cases: list[str], rounds: int, frames: tuple[int, ...] = (1, 2)) -> None:
+    """Print CPU seconds per stereo frame and colour PSNR of each of LEVERS against the default."""
+    from aquasim.dataset.config import CONFIGS_DIR, load_dataset_config
+    from aquasim.render.blender import build_scene, render_stereo
+    from aquasim.scene.spec import load_scene, sample_scene
+
+    default = load_dataset_config(CONFIGS_DIR / "default.toml").settings
+    variants = {"default": default} | {name: replace(default, **fields) for name, fields in LEVERS.items()}
+    cpu, scores, floor = defaultdict(float), defaultdict(list), []
+    with tempfile.TemporaryDirectory() as scratch:
+        log = Path(scratch) / "blender.log"
+        for case in cases:
+            scene, _, camera = case.partition(":")
+            desc = sample_scene(load_scene(scene), 0, max(frames) + 1, default.width, default.height, camera or None)
+            built = build_scene(desc, default)
+            render_stereo(built, 0, 0, log)  # warm-up
+            reference = {f: [v["rgb"] for v in render_stereo(built, f, 0, log)] for f in frames}
+            for f in frames:
+                floor += [psnr(a["rgb"], b) for a, b in zip(render_stereo(built, f, 1, log), reference[f])]
+            for round_ in range(rounds):
+                for name in variants if round_ % 2 == 0 else reversed(variants):
+                    built.settings = variants[name]
+                    for f in frames:
+                        start = time.process_time()
+                        views = render_stereo(built, f, 0, log)
+                        cpu[name] += time.process_time() - start
+                        if round_ == 0:
+                            scores[name] += [psnr(v["rgb"], b) for v, b in zip(views, reference[f])]
+    count = rounds * len(frames) * len(cases)
+    print(f"levers at make dataset's settings, {' '.join(cases)}, {count} stereo frames each (colour + ground truth)")
+    print(f"  noise floor (two seeds of the default): median {np.median(floor):.1f} dB, lowest {min(floor):.1f} dB")
+    for name in variants:
+        finite = [p for p in scores[name] if np.isfinite(p)] or [float("inf")]
+        print(
+            f"  {name:36s} {cpu[name] / count:6.2f} CPU s per stereo frame, {cpu['default'] / cpu[name]:5.2f}x "
+            f"frames per CPU-hour; PSNR against the default: median {np.median(finite):5.1f}, lowest {min(finite):5.1f}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--before", type=Path, required=True, help="a checkout of the older commit")
+    parser.add_argument("--before", type=Path, help="a checkout of the older commit")
+    parser.add_argument("--levers", action="store_true", help="time LEVERS in this process instead")
     parser.add_argument("--scenes", nargs="+", default=["reef", "pond"])
     parser.add_argument("--n", type=int, default=4, help="frames per job")
     parser.add_argument("--settings", nargs="+", default=["dataset", "preview"], choices=list(SETTINGS))
@@ -136,6 +194,11 @@ def main() -> None:
         "--no-virtual-labels", action="store_true", help="render without the optional layer, as `make dataset` does"
     )
     args = parser.parse_args()
+    if args.levers:
+        levers(args.scenes if args.scenes != parser.get_default("scenes") else LEVER_CASES, args.rounds)
+        return
+    if args.before is None:
+        parser.error("--before is required (or --levers)")
     trees = {"before": args.before.resolve(), "after": HERE}
     labels = not args.no_virtual_labels
     with tempfile.TemporaryDirectory() as scratch:
