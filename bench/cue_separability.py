@@ -43,7 +43,7 @@ from marvis.nn.flow import make_flow_front_end  # noqa: E402
 from marvis.nn.lme import LocalMotionEntropy  # noqa: E402
 from marvis.studies.results import group_order, view_bin  # noqa: E402
 
-UNSEEN_LOOKS = ("pond", "lake_dusk")
+UNSEEN_LOOKS = ("pond", "lake_dusk", "rock_cove")  # the held-out looks of the horizon and hull sets
 TEMPORAL_PAIRS = 3
 COST_SIZE = (960, 540)
 COST_REPEATS = 3
@@ -191,7 +191,8 @@ def collect(data: Path, scenes: list[str]) -> tuple[dict, dict, list]:
     gyro_checks = []
     started = time.perf_counter()
     for k, sequence in enumerate(chosen, 1):
-        cell = ("unseen" if sequence.scene in UNSEEN_LOOKS else "seen", view_bin(sequence.camera, sequence.pitch_deg))
+        view = view_bin(sequence.camera, sequence.pitch_deg, sequence.mount)
+        cell = ("unseen" if sequence.scene in UNSEEN_LOOKS else "seen", view)
         maps, mask, check = sequence_cues(maker, dataset, sequence, files_of[sequence.id])
         if check:
             gyro_checks.append([sequence.id, *check])

@@ -49,7 +49,7 @@ def collect(data: Path, scenes: list[str], flows: list[str], max_pairs: int, sca
     flags = defaultdict(list)
     started = time.perf_counter()
     for k, sequence in enumerate(chosen, 1):
-        group = view_bin(sequence.camera, sequence.pitch_deg)
+        group = view_bin(sequence.camera, sequence.pitch_deg, sequence.mount)
         for t in pair_starts(len(sequence.frames) - gap + 1, max_pairs):
             for camera in ("cam0", "cam1"):
                 files, following = sequence.frames[t][camera], sequence.frames[t + gap][camera]
