@@ -34,6 +34,7 @@ from aquasim.dataset.workers import (
 )
 from aquasim.errors import AquaSimError
 from aquasim.progress import Progress
+from aquasim.render.distortion import lens_remaps
 from aquasim.render.jobs import optional_layers, prepare_output, sequence_entry, sequence_seeds
 from aquasim.render.settings import RenderSettings
 from aquasim.scene.spec import SCENES_DIR, available_scenes, load_scene, sample_scene, with_overrides
@@ -286,6 +287,7 @@ def build_dataset(
     plans = plan_dataset(config)
     if shard is not None:
         plans = shard.select(plans)
+    check_lenses(config, plans)
     prepare_output(root, build_record(config, scenes, shard), overwrite)
     progress = _JobProgress(plans, stream)
     settings = config.settings
@@ -325,6 +327,22 @@ def build_dataset(
         splits=splits,
         scenes=scenes,
     )
+
+
+def check_lenses(config: DatasetConfig, plans: list[SequencePlan]) -> None:
+    """Every sequence's drawn lenses, checked before anything renders: a lens that folds its image over would
+    otherwise stop the build at that sequence, hours in. Sampling a scene draws nothing from Blender."""
+    specs = {scene: with_overrides(load_scene(scene), config.scene_overrides(scene)) for scene in config.scenes}
+    width, height = config.resolution
+    for p in plans:
+        desc = sample_scene(specs[p.scene], p.seed, p.n_frames, width, height, p.camera)
+        if any(any(D) for D in desc.distortion):
+            try:
+                lens_remaps(desc.intrinsics, desc.distortion)
+            except AquaSimError as exc:
+                raise AquaSimError(
+                    f"{config.name}: sequence {p.seq_id} ({p.scene}) draws {exc}; nothing rendered"
+                ) from None
 
 
 def plan_text(config: DatasetConfig, shard: Shard | None = None) -> str:

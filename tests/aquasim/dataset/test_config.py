@@ -7,7 +7,15 @@ from collections import Counter
 
 import pytest
 
-from aquasim.dataset.build import Shard, build_record, frame_counts, plan_dataset, scene_digests
+from aquasim.dataset.build import (
+    Shard,
+    build_dataset,
+    build_record,
+    check_lenses,
+    frame_counts,
+    plan_dataset,
+    scene_digests,
+)
 from aquasim.dataset.config import (
     CONFIGS_DIR,
     available_configs,
@@ -219,6 +227,33 @@ def test_bad_configs_name_the_file_the_key_and_what_is_allowed(change, needles):
     assert message.startswith("configs/dataset/x.toml: ") and "\n" not in message
     for needle in needles:
         assert needle in message, message
+
+
+def test_the_hull_config_rides_a_hull_for_a_third_of_its_training_sequences_and_holds_rock_cove_out():
+    from aquasim.scene.spec import load_scene, sample_scene, with_overrides
+
+    config = load_dataset_config(CONFIGS_DIR / "randomized_hull.toml")
+    plans = plan_dataset(config)
+    check_lenses(config, plans)  # every drawn lens unfolds its image
+    specs = {scene: with_overrides(load_scene(scene), config.scene_overrides(scene)) for scene in config.scenes}
+    mounts = Counter()
+    for p in plans:
+        rig = sample_scene(specs[p.scene], p.seed, p.n_frames, 192, 108, p.camera).parameters["drawn"]["rig"]
+        part = "rock_cove" if p.scene == "rock_cove" else p.split if p.scene not in ("pond", "lake_dusk") else "unseen"
+        mounts[part, rig.get("mount")] += 1
+    assert mounts["train", "hull"] >= (mounts["train", "hull"] + mounts["train", "path"]) / 3
+    assert mounts["rock_cove", "hull"] == 36 and mounts["rock_cove", "path"] == 0
+
+
+def test_a_lens_that_folds_the_image_stops_the_build_before_anything_renders(tmp_path):
+    rig = {"fov_deg": [86.0, 92.0], "k1": -0.2, "k2": [0.0, 0.01]}  # folds at these fields of view
+    config = config_from_dict(BASE | {"camera": "above", "overrides": {"all": {"rig": rig}}}, "lens.toml", "lens")
+    with pytest.raises(AquaSimError, match=r"lens: sequence harbor/seq_0000 \(harbor\) draws .*not invertible"):
+        build_dataset(config, tmp_path / "out")
+    assert not (tmp_path / "out").exists()  # nothing written: the check comes first
+    rig["k2"] = 0.03
+    good = config_from_dict(BASE | {"camera": "above", "overrides": {"all": {"rig": rig}}}, "lens.toml", "lens")
+    check_lenses(good, plan_dataset(good))  # the same draws with an invertible lens pass
 
 
 def test_a_missing_required_key_is_named():
