@@ -158,11 +158,15 @@ def test_auto_exposure_undoes_halving_the_light_and_leaves_the_ground_truth_alon
         frames[name] = read_frame(tmp_path, f"{name}/seq_0000", frame=1)
         metered[name] = json.loads((tmp_path / name / "seq_0000" / "scene.json").read_text()).get("auto_exposure")
     assert metered["fixed"] is None
-    assert metered["halved"]["metered_luminance"] == pytest.approx(metered["auto"]["metered_luminance"] / 2, rel=1e-3)
-    assert metered["halved"]["exposure_ev"] == pytest.approx(metered["auto"]["exposure_ev"] + 1.0, abs=1e-3)
+    # Without the light tree Cycles ends light samples under its threshold at random (unbiased, but the halved
+    # lights draw other terminations): the meter halves to 0.27 % here, where it was exact with the tree.
+    assert metered["halved"]["metered_luminance"] == pytest.approx(metered["auto"]["metered_luminance"] / 2, rel=1e-2)
+    assert metered["halved"]["exposure_ev"] == pytest.approx(metered["auto"]["exposure_ev"] + 1.0, abs=1.5e-2)
     assert 0.0 < metered["auto"]["exposure_ev"] < 8.0
     auto, halved, fixed = frames["auto"], frames["halved"], frames["fixed"]
-    assert np.abs(auto["rgb"].astype(int) - halved["rgb"]).mean() < 0.5
+    # The same brightness (measured: 111.82 and 111.68); pixel by pixel they differ by those terminations' noise.
+    assert abs(auto["rgb"].mean() - halved["rgb"].mean()) < 0.5
+    assert np.median(np.abs(auto["rgb"].astype(int) - halved["rgb"])) <= 1
     assert auto["rgb"].mean() > 2 * fixed["rgb"].mean()
     for layer in ("labels", "mask", "depth", "flow"):
         np.testing.assert_array_equal(auto[layer], fixed[layer])
