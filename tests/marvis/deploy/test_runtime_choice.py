@@ -1,7 +1,7 @@
 """`--runtime auto` (marvis/deploy/auto.py): the measured order on given CPUs, never an emulated bfloat16, what this
 CPU reports against /proc/cpuinfo, and every runtime's masks against eager float32's within the parity tolerance of
-docs/marvis.md (Prediction): the float32 runtimes write the same masks, bfloat16 and INT8 flip at most 2 % of the
-pixels."""
+the README and docs/marvis.md (Prediction): the float32 runtimes write the same masks, bfloat16 and INT8 flip at
+most 2 % of the pixels."""
 
 import shutil
 from pathlib import Path
@@ -21,7 +21,7 @@ from marvis.deploy.quantize import int8_model, synthetic_calibration
 from marvis.errors import MarvisError
 from marvis.training.checkpoint import load_model, read_checkpoint, save_checkpoint
 
-LOW_PRECISION_FLIPS = 0.02  # docs/marvis.md, Prediction: the share of pixels bfloat16 or INT8 may flip
+LOW_PRECISION_FLIPS = 0.02  # README and docs/marvis.md, Prediction: the share of pixels bfloat16 or INT8 may flip
 EVERYTHING = {"torch", "onnxruntime", "openvino", "nncf"}
 SAPPHIRE_RAPIDS = CpuFeatures("Sapphire Rapids Xeon", amx=True, avx512_bf16=True, vnni=True, openvino=("BF16", "INT8"))
 EPYC_ZEN4 = CpuFeatures("AMD EPYC with AVX512-BF16", amx=False, avx512_bf16=True, vnni=True, openvino=("BF16", "INT8"))
