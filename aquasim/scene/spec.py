@@ -23,6 +23,7 @@ from aquasim.scene.description import (
     FLOOR_KINDS,
     MEDIA,
     Environment,
+    Floor,
     ImageNoise,
     Light,
     SceneDescription,
@@ -34,7 +35,7 @@ from aquasim.scene.jerlov import TYPES as JERLOV_TYPES
 from aquasim.scene.jerlov import coefficients_rgb
 from aquasim.scene.objects import CATEGORIES, load_mesh_object, make_object, vary_material
 from aquasim.scene.ranges import draw_range, is_number, range_ends, range_problem
-from aquasim.scene.seabed import floor_of
+from aquasim.scene.seabed import detail_region, floor_height, floor_of
 from aquasim.scene.shore import GROUNDS, Shore, shore_objects
 from aquasim.scene.shore import KINDS as SHORE_KINDS
 from aquasim.scene.submerged import fitted_to_depth
@@ -477,6 +478,7 @@ def sample_scene(
     distortion = _lens(spec, draw)
     if "jerlov" in spec.sections["water"]:  # drawn last, so that a scene without one samples what it did before
         water = _jerlov_water(draw, water)
+    floor = floor_of(draw("water", "floor", "flat"), floor_depth, seed)
     return SceneDescription(
         name=spec.name,
         seed=seed,
@@ -487,14 +489,30 @@ def sample_scene(
         environment=environment,
         water=water,
         shutter=shutter,
-        floor=floor_of(draw("water", "floor", "flat"), floor_depth, seed),
-        objects=objects,
+        floor=floor,
+        objects=_on_the_floor(objects, floor, cam_poses),
         noise=noise,
         parameters={"drawn": draw.drawn, "T_cam0_imu": T_cam0_imu.tolist(), "T_cam1_imu": T_cam1_imu.tolist()},
         trajectory=trajectory,
         imu=imu,
         distortion=distortion,
     )
+
+
+def _on_the_floor(objects: tuple, floor: Floor, cam_poses: np.ndarray) -> tuple:
+    """objects with the floor's ones standing on its relief at their centre, where the mean depth would sink them
+    into a crest or leave them over a hollow (the relief the render builds: its detail about these cameras)."""
+    if floor.kind == "flat":
+        return objects
+    detail = detail_region(cam_poses[:, :, :2, 3].reshape(-1, 2))
+    placed = []
+    for obj in objects:
+        if obj.medium == "floor":
+            poses = obj.poses.copy()
+            poses[:, 2, 3] = floor_height(floor, poses[:, 0, 3], poses[:, 1, 3], detail)
+            obj = replace(obj, poses=poses)
+        placed.append(obj)
+    return tuple(placed)
 
 
 def _placement(draw: _Sampler, rng: np.random.Generator, camera: str | None) -> str:

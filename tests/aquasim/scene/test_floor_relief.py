@@ -107,3 +107,17 @@ def test_unknown_floor_kind_is_one_line_naming_the_key(tmp_path):
         _scene_file(tmp_path, 'floor = "gravel"')
     message = str(error.value)
     assert "water.floor" in message and "sand" in message and "seagrass" in message and "\n" not in message
+
+
+def test_objects_on_a_relief_floor_stand_on_it_not_at_the_mean_depth():
+    """rock_cove's anchors and crab traps: each stands at the relief's height under its centre (the relief the
+    render builds about these cameras); the mean depth would bury or float them by up to the relief's height."""
+    offsets = []
+    for seed in range(6):
+        desc = sample_scene(load_scene("rock_cove"), seed, 2, 64, 36)
+        detail = detail_region(desc.cam_poses[:, :, :2, 3].reshape(-1, 2))
+        for obj in (o for o in desc.objects if o.medium == "floor"):
+            x, y, z = obj.poses[0, :3, 3]
+            assert z == pytest.approx(float(floor_height(desc.floor, x, y, detail)), abs=1e-9)
+            offsets.append(abs(z + desc.floor.depth_m))
+    assert len(offsets) >= 6 and max(offsets) > 0.05  # the relief moved them, not the mean depth
