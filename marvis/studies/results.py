@@ -76,6 +76,18 @@ VIEW_BINS = {
 }
 #: The camera-depth bins (below the water): name and upper bound of the cameras' depth under the mean surface.
 DEPTH_BINS = (("depth <0.2 m", 0.2), ("depth 0.2-0.6 m", 0.6), ("depth 0.6-2 m", 2.0), ("depth >=2 m", math.inf))
+#: The pitch bins of views under a hull (hull_pitch_deg: negative up at the surface; the paper's GoPros looked
+#: ahead, so the bins are finer than VIEW_BINS' two).
+HULL_PITCH_BINS = (
+    ("up >=15 deg", -15.0), ("up 5-15 deg", -5.0), ("level ±5 deg", 5.0), ("down >5 deg", math.inf),
+)  # fmt: skip
+#: The breakdowns of views under a hull alone: name and how a per-sequence row is grouped.
+HULL_GROUPINGS = (
+    ("pitch", lambda row: _pitch_bin(row.get("pitch_deg"))),
+    ("depth", lambda row: depth_bin(row)),
+    ("water", lambda row: row.get("water_type", "unknown")),
+    ("waves", lambda row: wave_bin(row.get("wave_height_m"))),
+)
 
 
 @dataclass(frozen=True)
@@ -589,6 +601,9 @@ def summarize(plan: ResultsPlan, per_run: list[list[dict]]) -> list[dict]:
             summary[f"{part}_per_view"] = grouped_iou(seeds, part, view_of)
             summary[f"{part}_per_depth"] = grouped_iou(seeds, part, depth_bin)
             summary[f"{part}_per_water"] = grouped_iou(seeds, part, lambda row: row.get("water_type", "unknown"))
+            for name, group_of in HULL_GROUPINGS:
+                summary[f"{part}_hull_per_{name}"] = grouped_iou(seeds, part, _under_a_hull(group_of))
+        summary["unseen_per_look"] = look_figures(seeds, reference)
         summary["other"] = _summarize_other(seeds)
         summary["leave_one_look_out"] = _summarize_folds(seeds)
         summary["val_iou"] = seed_statistics([result.get("val_iou") for result in seeds])
@@ -597,6 +612,40 @@ def summarize(plan: ResultsPlan, per_run: list[list[dict]]) -> list[dict]:
         summary["per_seed"] = seeds
         summaries.append(summary)
     return summaries
+
+
+def look_figures(seeds: list[dict], reference: list[dict] | None) -> dict:
+    """Each unseen look (scene) alone: IoU over its sequences per seed, mean and std, its bootstrap interval over
+    those sequences and the paired difference from the reference run on them. A study that holds out a family of
+    its own (a view no training sequence has) is read by these, not by the pooled unseen figure."""
+    ids, counts = sequence_counts(seeds, "unseen")
+    scenes = [row["scene"] for row in seeds[0]["unseen_per_sequence"]]
+    figures = {}
+    for look in sorted(set(scenes)):
+        chosen = [i for i, scene in enumerate(scenes) if scene == look]
+        look_counts = counts[:, chosen]
+        figures[look] = {
+            **seed_statistics([_defined(count_metric(c, "iou")) for c in look_counts.sum(axis=1)]),
+            "sequences": len(chosen),
+            "interval": bootstrap_interval(look_counts, "iou"),
+        }
+        if reference is not None:
+            _, reference_counts = sequence_counts(reference, "unseen")
+            figures[look]["vs_reference"] = paired_difference(look_counts, reference_counts[:, chosen], "iou")
+    return figures
+
+
+def _defined(value: float) -> float | None:
+    return None if math.isnan(value) else float(value)
+
+
+def _under_a_hull(group_of):
+    """group_of for the rows of views under a hull; None (left out) for every other row."""
+    return lambda row: group_of(row) if row.get("mount") == "hull" else None
+
+
+def _pitch_bin(pitch_deg: float | None) -> str:
+    return "unknown" if pitch_deg is None else next(name for name, upper in HULL_PITCH_BINS if pitch_deg < upper)
 
 
 def _summarize_folds(seeds: list[dict]) -> dict | None:
@@ -677,11 +726,13 @@ def depth_bin(row: dict) -> str:
 def grouped_iou(seeds: list[dict], part: str, group_of) -> dict:
     """IoU per group of test sequences (group_of(row) names a row's group): each seed's micro IoU over the pixel
     counts of its group's sequences, then seed_statistics; groups in WAVE_BINS or VIEW_BINS order, then by name.
+    A row whose group_of is None is left out of every group.
 
     A group may hold no virtual pixel at all (views down at the floor from below), where IoU can only be 0 or
     undefined; so each group also says how many virtual pixels its truth has and, per seed, the share of its real
     pixels called virtual (the false-positive rate), which is what such a group measures."""
-    groups = sorted({group_of(row) for row in seeds[0][f"{part}_per_sequence"]}, key=group_order)
+    groups = {group_of(row) for row in seeds[0][f"{part}_per_sequence"]} - {None}  # None: a row left out
+    groups = sorted(groups, key=group_order)
     statistics = {}
     for group in groups:
         values, false_positive_rates = [], []
@@ -704,7 +755,7 @@ def grouped_iou(seeds: list[dict], part: str, group_of) -> dict:
 
 def group_order(name: str) -> tuple[int, str]:
     """Sort key of a breakdown group: wave and viewpoint bins in their own order, then other names alphabetically."""
-    names = [bin_name for bin_name, _ in (*WAVE_BINS, *DEPTH_BINS)]
+    names = [bin_name for bin_name, _ in (*WAVE_BINS, *DEPTH_BINS, *HULL_PITCH_BINS)]
     names += [bin_name for bins in VIEW_BINS.values() for bin_name, _ in bins]
     return (names.index(name), "") if name in names else (len(names), name)
 
@@ -847,6 +898,7 @@ def write_report(plan: ResultsPlan, summaries: list[dict], doc: Path, data: Data
         f"![{caption}]({figure.name})",
         f"Each seed: in-domain / unseen IoU (best epoch):\n\n{_per_seed_table(summaries)}",
         _breakdowns(summaries),
+        _hull_section(summaries),
         _other_section(summaries),
         _folds_section(summaries),
         selection_section(selection(summaries)),
@@ -985,12 +1037,7 @@ def _per_seed_table(summaries: list[dict]) -> str:
 
 
 def _breakdowns(summaries: list[dict]) -> str:
-    """The figures by unseen scene, camera placement, viewpoint, wave height and environment, each with its caption."""
-    scenes = sorted({scene for s in summaries for scene in s["unseen_per_scene"]})
-    per_scene = _table(
-        ["Model", *(f"{scene} IoU" for scene in scenes)],
-        [[s["name"], *(_breakdown(s["unseen_per_scene"], scene) for scene in scenes)] for s in summaries],
-    )
+    """The figures by unseen look, camera placement, viewpoint, wave height and environment, each with its caption."""
     cameras = [
         (part, camera)
         for part in ("in_domain", "unseen")
@@ -1003,9 +1050,7 @@ def _breakdowns(summaries: list[dict]) -> str:
     per_wave, per_environment, per_view = (
         _condition_table(summaries, group) for group in ("per_wave", "per_environment", "per_view")
     )
-    return f"""Unseen domain by scene (mean ± std over seeds):
-
-{per_scene}
+    return f"""{_looks_section(summaries)}
 
 By camera placement, rig above or below the water (mean ± std over seeds):
 
@@ -1026,6 +1071,54 @@ then mean ± std; the number of sequences in brackets):
 By environment, the sky or photographed map around the scene (as above):
 
 {per_environment}{_depth_and_water(summaries)}"""
+
+
+def _looks_section(summaries: list[dict]) -> str:
+    """Each unseen look alone, with its interval and the paired difference from the reference run."""
+    looks = sorted({look for s in summaries for look in s.get("unseen_per_look", {})})
+    if not looks:
+        return ""
+
+    def cell(summary: dict, look: str) -> str:
+        figures = summary["unseen_per_look"].get(look)
+        if figures is None:
+            return "—"
+        versus, text = figures.get("vs_reference"), _figure(figures)
+        if versus is None:
+            return text
+        is_reference = summary["unseen"]["iou"]["vs_reference"]["reference"] == summary["name"]
+        return f"{text}; reference" if is_reference else f"{text}; {_difference(versus)}"
+
+    counts = {look: next(s["unseen_per_look"][look]["sequences"] for s in summaries) for look in looks}
+    table = _table(
+        ["Model", *(f"{look} ({counts[look]})" for look in looks)],
+        [[s["name"], *(cell(s, look) for look in looks)] for s in summaries],
+    )
+    return f"""Each unseen look alone (IoU over its sequences per seed, mean ± std, [95% bootstrap interval over
+its sequences]; then the paired difference from the reference run on them, n.s. where its interval holds 0;
+the number of sequences in brackets):
+
+{table}"""
+
+
+def _hull_section(summaries: list[dict]) -> str:
+    """The breakdowns of views under a hull alone, where the study has any."""
+    groups = [name for name, _ in HULL_GROUPINGS]
+    if not any(s[f"{part}_hull_per_{name}"] for s in summaries for part in ("in_domain", "unseen") for name in groups):
+        return ""
+    captions = {
+        "pitch": "by the hull's pitch (hull_pitch_deg)",
+        "depth": "by the cameras' depth under the mean surface",
+        "water": "by water type",
+        "waves": "by significant wave height",
+    }
+    tables = "\n\n".join(
+        f"Under a hull, {captions[name]}:\n\n{_condition_table(summaries, f'hull_per_{name}')}" for name in groups
+    )
+    return f"""Views under a hull alone (`rig.mount = "hull"`: the cameras fixed under a floating hull, as the
+paper's GoPros were), grouped as above; IoU over the group's pixels per seed, mean ± std:
+
+{tables}"""
 
 
 def _depth_and_water(summaries: list[dict]) -> str:

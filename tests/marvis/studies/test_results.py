@@ -187,7 +187,7 @@ def test_a_study_trains_every_run_per_seed_and_writes_its_report_figure_and_resu
         for result in per_seed:
             assert f"{100 * result['in_domain']['iou']:.2f} / {100 * result['unseen']['iou']:.2f} (" in seed_row
         scene_values = [100 * r["unseen_per_scene"]["pond"]["iou"] for r in per_seed]
-        scene_figure = f"| {np.mean(scene_values):.2f} ± {np.std(scene_values, ddof=1):.2f} |"
+        scene_figure = f"| {np.mean(scene_values):.2f} ± {np.std(scene_values, ddof=1):.2f} ["  # then its interval
         assert scene_figure in _row_of(text, summary["name"], 2)
     # The reference (the first run) compared with itself is exactly 0 with a [0, 0] interval.
     assert runs[0]["unseen"]["iou"]["vs_reference"] == {
@@ -197,7 +197,7 @@ def test_a_study_trains_every_run_per_seed_and_writes_its_report_figure_and_resu
         "significant": False,
     }
     assert "| reference | reference |" in _row_of(text, "MARVIS")
-    assert "| Model | seed 0 | seed 1 |" in text and "| pond IoU |" in text and "| Unseen below IoU |" in text
+    assert "| Model | seed 0 | seed 1 |" in text and "| pond (" in text and "| Unseen below IoU |" in text
 
 
 def test_a_studys_results_json_records_the_command_commit_machine_date_and_dataset_that_made_it(study):
@@ -626,6 +626,58 @@ def test_hull_views_camera_depths_and_water_types_have_groups_of_their_own(plan_
     text = doc.read_text()
     assert "By the cameras' depth under the mean surface" in text and "Unseen depth <0.2 m (2)" in text
     assert "By water type" in text and "In-domain Jerlov IB (2)" in text
+
+
+def test_each_unseen_look_has_its_interval_and_difference_and_hull_views_their_own_breakdowns(plan_file, tmp_path):
+    rng = np.random.default_rng(6)
+    in_domain, unseen = _counts(rng, 2, 6), _counts(rng, 2, 6)
+    looks = ["pond", "pond", "rock_cove", "rock_cove", "rock_cove", "rock_cove"]
+    hull = [  # camera, mount, pitch, depth: rock_cove rides under a hull; pond has an ROV and a mast
+        ("above", "path", 5.0, None),
+        ("below", "path", 0.0, 1.2),
+        ("below", "hull", -20.0, 0.1),
+        ("below", "hull", -8.0, 0.3),
+        ("below", "hull", 0.0, 0.5),
+        ("below", "hull", 8.0, 0.15),
+    ]
+    better = unseen.copy()
+    better[:, 2:, 0] += 400
+    better[:, 2:, 2] -= 400
+    runs = []
+    for name, counts in (("MARVIS", unseen), ("MARVIS better under a hull", better)):
+        seeds = [_result(name, seed, in_domain[seed], counts[seed]) for seed in (0, 1)]
+        for result in seeds:
+            for row, look, (camera, mount, pitch, depth) in zip(
+                result["unseen_per_sequence"], looks, hull, strict=True
+            ):
+                row |= {"scene": look, "camera": camera, "mount": mount, "pitch_deg": pitch, "depth_m": depth}
+        runs.append(seeds)
+    reference, improved = summarize(read_plan(plan_file), runs)
+    cove = [2, 3, 4, 5]
+    per_seed = [sum((PixelCounts(*map(int, unseen[seed][i])) for i in cove), PixelCounts()).iou() for seed in (0, 1)]
+    figures = reference["unseen_per_look"]["rock_cove"]
+    assert figures["sequences"] == 4 and figures["mean"] == pytest.approx(np.mean(per_seed))
+    assert figures["interval"] == bootstrap_interval(unseen[:, cove])
+    assert reference["unseen_per_look"]["pond"]["sequences"] == 2
+    versus = improved["unseen_per_look"]["rock_cove"]["vs_reference"]
+    assert versus == paired_difference(better[:, cove], unseen[:, cove]) and versus["significant"]
+    assert improved["unseen_per_look"]["pond"]["vs_reference"]["difference"] == pytest.approx(0.0)
+    # Under a hull alone: pond's mast and ROV are in no group; the pitch bins are the hull's own.
+    pitches = reference["unseen_hull_per_pitch"]
+    assert {name: group["sequences"] for name, group in pitches.items()} == {
+        "up >=15 deg": 1, "up 5-15 deg": 1, "level ±5 deg": 1, "down >5 deg": 1,
+    }  # fmt: skip
+    assert sum(group["sequences"] for group in reference["unseen_hull_per_depth"].values()) == 4
+    assert reference["in_domain_hull_per_pitch"] == {}
+    shallow = [sum((PixelCounts(*map(int, unseen[seed][i])) for i in (2, 5)), PixelCounts()).iou() for seed in (0, 1)]
+    assert reference["unseen_hull_per_depth"]["depth <0.2 m"]["mean"] == pytest.approx(np.mean(shallow))
+    doc = tmp_path / "results.md"
+    write_report(read_plan(plan_file), [reference, improved], doc, DatasetRecord("0" * 64), made_by("m", "cpu"))
+    text = doc.read_text()
+    assert "Each unseen look alone" in text and "| rock_cove (4) |" in text.replace("| pond (2) ", "")
+    low, high = versus["interval"]
+    assert f"+{100 * versus['difference']:.2f} [{100 * low:+.2f}, {100 * high:+.2f}]" in text
+    assert "Under a hull, by the hull's pitch" in text and "Unseen up >=15 deg (1)" in text
 
 
 def test_a_view_group_without_virtual_pixels_reports_the_share_called_virtual_not_an_iou(plan_file, tmp_path):
