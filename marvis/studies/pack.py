@@ -20,7 +20,7 @@ from marvis.data.manifest import DatasetIndex, read_manifest
 from marvis.deploy.quantize import calibration_frames_path, write_calibration_frames
 from marvis.errors import MarvisError
 from marvis.files import write_text
-from marvis.studies.results import git_commit, read_plan
+from marvis.studies.results import git_commit, read_plan, slug, study_files
 from marvis.training.checkpoint import network_resolution, read_checkpoint, save_checkpoint, shipped_payload
 from marvis.training.evaluate import evaluate, network_settings
 from marvis.training.train import TrainConfig
@@ -115,7 +115,8 @@ def pack(
     settings = network_settings(out, FeatureSettings(**shipped["feature_settings"]), shipped)
     calibration = write_calibration_frames([plan.dataset], plan.seen_scenes, settings, frames)
     card = out.parent / CARD_NAME
-    write_text(card, model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir, commit, calibration))
+    text = model_card(payload, plan, dataset, out, size, in_domain, unseen, cache_dir, commit, calibration)
+    write_text(card, text + seeds_section(plan, dataset, checkpoint, payload["train_config"]["seed"]))
     return PackResult(out, card, size, in_domain, unseen, frames)
 
 
@@ -205,10 +206,60 @@ Reproduce: `{evals[0]}` and `{evals[1]}`.
 
 - Trained on {renders} of {len(plan.seen_scenes)} scene families ({seen}); real cameras,
   other water and other scenes are untested. {resizing}.
-- The unseen figure is from one training seed ({config["seed"]}) on {unseen["samples"]} frame pairs; its spread
-  over seeds is not measured for this model; `marvis results --config {plan.path}` measures it for the plan's
-  own runs.
+- The unseen figure is from one training seed ({config["seed"]}) on {unseen["samples"]} frame pairs; the
+  recipe's spread over seeds, where the plan's study has measured it, follows.
 """
+
+
+def seeds_section(plan, dataset: DatasetIndex, checkpoint: Path, seed: int) -> str:
+    """The card's last section: the rule that chose this file, and its recipe's seeds on the held-out looks, from
+    above and from below, out of the study's results.json (`marvis results` writes it beside the plan) when that
+    study scored this run on this dataset."""
+    run_name = checkpoint.parent.parent.name  # OUT/RUN/seed_N/best.pt, as `marvis results` lays runs out
+    summary = _study_run(plan, dataset, run_name)
+    rule = (
+        f"## Seeds and how this file was chosen\n\nSeed {seed} of the plan's run, fixed before training (`make "
+        "weights` packs seed 0); its checkpoint is the epoch of best validation IoU on the seen looks' val split. "
+        "No test or held-out figure took part in either choice.\n"
+    )
+    if summary is None or seed not in summary["seeds"]:
+        return (
+            f"{rule}\nThe recipe's spread over seeds is not on record for this dataset: `marvis results --config "
+            f"{plan.path}` measures it and writes it beside the plan.\n"
+        )
+    looks = summary.get("unseen_per_look") or summary["unseen_per_scene"]
+    rows = [("unseen, all sequences", summary["unseen"]["iou"])]
+    rows += [(f"unseen, {look}", figures) for look, figures in looks.items()]
+    rows += [(f"unseen, from {camera}", figures) for camera, figures in summary["unseen_per_camera"].items()]
+    rows += [(f"unseen, {view}", figures) for view, figures in summary["unseen_per_view"].items()]
+    seeds = summary["seeds"]
+    header = [f"seed {s}" + (" (this file)" if s == seed else "") for s in seeds]
+    lines = [
+        "| held-out set | " + " | ".join(header) + " | mean ± std |",
+        "|---|" + "---:|" * (len(seeds) + 1),
+    ]
+    for label, figures in rows:
+        no_virtual = figures.get("virtual_pixels") == 0  # the floor from below: the share called virtual instead
+        shown = figures["false_positive_rate"] if no_virtual else figures
+        cells = [_percent(value) for value in shown["per_seed"]]
+        spread = f"{_percent(shown['mean'])} ± {_percent(shown['std'])}"
+        suffix = " (no virtual pixel: % called virtual)" if no_virtual else ""
+        lines.append(f"| {label}{suffix} | " + " | ".join(cells) + f" | {spread} |")
+    return (
+        f"{rule}\nIoU % of each seed of `{summary['name']}` in `{study_files(plan).results}` (the same recipe and "
+        f"dataset, scored by `marvis results` on the best-on-validation checkpoints):\n\n" + "\n".join(lines) + "\n"
+    )
+
+
+def _study_run(plan, dataset: DatasetIndex, run_name: str) -> dict | None:
+    """The study's summary of run `run_name` when its results.json scored it on this very dataset."""
+    try:
+        study = json.loads(study_files(plan).results.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    if study.get("dataset", {}).get("manifest_sha256") != dataset.manifest_sha256:
+        return None
+    return next((run for run in study.get("runs", []) if slug(run["name"]) == run_name), None)
 
 
 def _percent(value) -> str:

@@ -12,6 +12,7 @@ import subprocess
 import sys
 from dataclasses import asdict
 from pathlib import Path
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -19,6 +20,7 @@ import pytest
 import torch
 
 from marvis.cli import _build_parser, main
+from marvis.studies.pack import seeds_section
 from marvis.studies.results import read_plan, same_train_config
 from marvis.training import checkpoint as checkpoint_module
 from marvis.training.checkpoint import SHIPPED_WEIGHTS, load_model
@@ -179,6 +181,8 @@ def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path)
         assert str(arrays["origin"]) == f"6 pairs of the train split of {dataset} (scenes harbor)"
     assert "INT8 calibration (`marvis predict --runtime auto` or `--precision int8`): 6 pairs of the train" in card
     assert "`marvis predict` resizes frames to 64x36 for the network" in card
+    assert "No test or held-out figure took part in either choice." in card
+    assert "The recipe's spread over seeds is not on record for this dataset" in card  # no results.json beside
     # The card's IoU figures are `marvis eval`'s on the float16 file.
     for split, scenes, label in (("test", "harbor", "in-domain test"), ("all", "pond", "unseen, all sequences")):
         report_path = tmp_path / f"{split}.json"
@@ -211,3 +215,41 @@ def test_pack_writes_float16_weights_scored_as_shipped_and_a_true_card(tmp_path)
     assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
     assert "--scenes" in refused.stderr and not (tmp_path / "other.pt").exists()
     assert Path(shipped).is_file()
+
+
+def _seed_figures(values, **extra):
+    return {"per_seed": values, "mean": float(np.mean(values)), "std": float(np.std(values, ddof=1)), **extra}
+
+
+def test_the_card_gives_the_rule_and_each_seed_on_the_held_out_looks_from_the_studys_results(tmp_path):
+    plan_path = tmp_path / "studies" / "hull" / "plan.toml"
+    plan_path.parent.mkdir(parents=True)
+    plan_path.write_text(PLAN.format(dataset=tmp_path / "data", seen='["harbor"]', unseen='["rock_cove"]'))
+    summary = {
+        "name": "MARVIS",
+        "seeds": [0, 1, 2],
+        "unseen": {"iou": _seed_figures([0.6, 0.5, 0.7])},
+        "unseen_per_look": {"rock_cove": _seed_figures([0.55, 0.45, 0.65], sequences=24)},
+        "unseen_per_camera": {"below": _seed_figures([0.5, 0.4, 0.6])},
+        "unseen_per_view": {
+            "below, down >15 deg": {
+                **_seed_figures([0.0, 0.0, 0.0]),
+                "virtual_pixels": 0,
+                "false_positive_rate": _seed_figures([0.1, 0.2, 0.3]),
+            },
+        },
+    }
+    results = {"dataset": {"manifest_sha256": "a" * 64}, "runs": [summary, {**summary, "name": "FPN RGB"}]}
+    (plan_path.parent / "results.json").write_text(json.dumps(results))
+    checkpoint = tmp_path / "runs" / "marvis" / "seed_1" / "best.pt"
+    text = seeds_section(read_plan(plan_path), SimpleNamespace(manifest_sha256="a" * 64), checkpoint, 1)
+    assert "Seed 1 of the plan's run, fixed before training" in text
+    assert "| held-out set | seed 0 | seed 1 (this file) | seed 2 | mean ± std |" in text
+    assert "| unseen, all sequences | 60.00 | 50.00 | 70.00 | 60.00 ± 10.00 |" in text
+    assert "| unseen, rock_cove | 55.00 | 45.00 | 65.00 | 55.00 ± 10.00 |" in text
+    assert "| unseen, from below | 50.00 | 40.00 | 60.00 | 50.00 ± 10.00 |" in text
+    assert "| unseen, below, down >15 deg (no virtual pixel: % called virtual) | 10.00 | 20.00 | 30.00 |" in text
+    # Another build of the dataset, or a run the study did not train: not on record, said so.
+    for dataset, path in ((SimpleNamespace(manifest_sha256="b" * 64), checkpoint), (None, tmp_path / "x/seed_1/b.pt")):
+        dataset = dataset or SimpleNamespace(manifest_sha256="a" * 64)
+        assert "spread over seeds is not on record" in seeds_section(read_plan(plan_path), dataset, path, 1)
