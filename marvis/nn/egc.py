@@ -68,7 +68,7 @@ def match_stereo_keypoints(
 def undistort_keypoints(points: np.ndarray, K: np.ndarray, D) -> np.ndarray:
     """N x 2 pixels where a pinhole with the same K would see the keypoints of a distorted image; D is
     [k1, k2, p1, p2] in OpenCV's convention, and None or all zero (a pinhole) leaves the points as they are."""
-    if D is None or not np.any(D):
+    if D is None or not np.any(D) or not len(points):  # OpenCV refuses an empty point list
         return points
     coefficients = np.asarray(D, dtype=np.float64)
     if coefficients.shape != (4,) or not np.all(np.isfinite(coefficients)):

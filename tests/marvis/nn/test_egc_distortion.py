@@ -13,7 +13,13 @@ import pytest
 
 from marvis.data.features import FeatureExtractor, FeatureSettings, compute_features
 from marvis.data.manifest import read_manifest
-from marvis.nn.egc import epipolar_distances, fundamental_matrix, match_stereo_keypoints, undistort_keypoints
+from marvis.nn.egc import (
+    epipolar_distances,
+    epipolar_error_map,
+    fundamental_matrix,
+    match_stereo_keypoints,
+    undistort_keypoints,
+)
 from tests.marvis.synthetic_dataset import write_exr
 
 WIDTH, HEIGHT, DISPARITY = 320, 240, 6.0
@@ -65,6 +71,14 @@ def test_pinhole_and_bad_coefficients():
     assert undistort_keypoints(points, K, [0.0, 0.0, 0.0, 0.0]) is points
     with pytest.raises(ValueError, match=r"\[k1, k2, p1, p2\]"):
         undistort_keypoints(points, K, [0.1, 0.2])
+
+
+def test_a_featureless_distorted_pair_gives_an_empty_error_map():
+    """A frame with no keypoint (dark turbid water from under a hull) through a barrel lens: no match, no error."""
+    flat = np.full((36, 64), 40, np.uint8)
+    assert undistort_keypoints(np.zeros((0, 2), np.float32), K, D0).shape == (0, 2)
+    error = epipolar_error_map(flat, flat, K, K, RECTIFIED, D0=D0, D1=D1)
+    assert error.shape == (36, 64) and not error.any()
 
 
 def write_stereo_dataset(root, gray0, gray1, calibration):
