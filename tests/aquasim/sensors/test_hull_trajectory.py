@@ -12,6 +12,7 @@ from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation
 
 from aquasim.errors import AquaSimError
+from aquasim.scene.camera import Intrinsics
 from aquasim.scene.floating import displaced_surface_height, hull_points, ride_hull, surface_height
 from aquasim.scene.spec import load_scene, sample_scene
 from aquasim.sensors.imu import imu_grade
@@ -126,21 +127,42 @@ def test_the_cameras_hang_at_the_drawn_depth_under_the_hulls_mean_surface_lookin
         assert elevation == pytest.approx(20.0, abs=0.5), frame
 
 
+def horizontal_fov_deg(K: np.ndarray, D, width: int) -> float:
+    """The angle between the rays of the image's left and right edges on the principal row, by inverting the
+    radial polynomial x (1 + k1 x^2 + k2 x^4) with a root finder (a lens drawn without tangential terms)."""
+    k1, k2, p1, p2 = D
+    assert p1 == p2 == 0
+
+    def ray_angle(u: float) -> float:
+        distorted = abs(u - K[0, 2]) / K[0, 0]
+        x = brentq(lambda x: x * (1 + k1 * x * x + k2 * x**4) - distorted, 0.0, 5.0)
+        return math.degrees(math.atan(x))
+
+    return ray_angle(-0.5) + ray_angle(width - 0.5)
+
+
 def test_hull_scenes_draw_below_the_water_within_the_documented_ranges():
     spec = load_scene("hull_gopro")
-    lenses = set()
+    lenses, fields_of_view = set(), []
     for seed in range(12):
         desc = sample_scene(spec, seed, 2, 64, 36)
         rig = desc.parameters["drawn"]["rig"]
         assert rig["mount"] == "hull" and rig["camera"] == "below" and desc.trajectory.kind == "hull"
         assert 0.05 <= rig["hull_depth_m"] <= 0.6 and -25 <= rig["hull_pitch_deg"] <= 10
-        assert 86 <= rig["fov_deg"] <= 92 and 0.1 <= rig["baseline_m"] <= 0.3 and 0 <= rig["speed_m_s"] <= 2
+        assert 88 <= rig["fov_deg"] <= 99 and 0.1 <= rig["baseline_m"] <= 0.3 and 0 <= rig["speed_m_s"] <= 2
         assert all(-0.2 <= k1 <= -0.1 for k1 in rig["k1"])  # barrel, each camera its own
+        fields_of_view.extend(horizontal_fov_deg(desc.intrinsics.K, D, 64) for D in desc.distortion)
         lenses.add(tuple(desc.distortion[0]))
         assert desc.distortion[0] != desc.distortion[1]
         midpoint = desc.cam_poses[:, 0, :3, 3].mean(axis=0)  # still water until the build puts it on the waves
         assert midpoint[2] == pytest.approx(-rig["hull_depth_m"], abs=1e-9)
     assert len(lenses) == 12  # drawn per sequence
+    # A GoPro's horizontal field of view, 90 to 120 deg: every drawn lens inside it, and the corners of the
+    # scene's ranges (the narrowest pinhole with the weakest barrel, the widest with the strongest) at its ends.
+    assert all(90 <= fov <= 121 for fov in fields_of_view), fields_of_view
+    narrowest = horizontal_fov_deg(Intrinsics(64, 36, math.radians(88.0)).K, (-0.1, 0.05, 0, 0), 64)
+    widest = horizontal_fov_deg(Intrinsics(64, 36, math.radians(99.0)).K, (-0.2, 0.03, 0, 0), 64)
+    assert 90 <= narrowest < 92 and 119 < widest <= 121, (narrowest, widest)
     above = sample_scene(spec, 0, 2, 64, 36, "above")  # --camera above: the scene's mast rig carries the cameras
     assert above.trajectory.kind == "vessel" and above.parameters["drawn"]["rig"]["mount"] == "path"
 
