@@ -21,7 +21,7 @@ import torch
 
 from marvis.cli import _build_parser, main
 from marvis.studies.pack import seeds_section
-from marvis.studies.results import read_plan, same_train_config
+from marvis.studies.results import read_plan, same_train_config, slug
 from marvis.training import checkpoint as checkpoint_module
 from marvis.training.checkpoint import SHIPPED_WEIGHTS, load_model
 from marvis.training.train import config_with_overrides
@@ -55,17 +55,20 @@ def test_the_shipped_file_is_float16_at_most_4_mb_and_loads_as_float32():
 
 
 @needs_shipped
-def test_the_shipped_file_is_its_studys_marvis_seed_0_as_the_plan_trains_it_now():
-    """The card names the study whose run `make weights` packs; that plan, as it reads now, gives the shipped
-    file's training config exactly, so `make weights` retrains the same model."""
+def test_the_shipped_file_is_its_studys_run_and_seed_as_the_plan_trains_it_now():
+    """The card names the study and the run and seed `make weights` packs; that plan, as it reads now, gives the
+    shipped file's training config exactly, so `make weights` retrains the same model."""
     card = (SHIPPED_WEIGHTS.parent / "MODEL_CARD.md").read_text()
     plan_path = re.search(r"Scenes from `([^`]+)`", card).group(1)
     plan = read_plan(Path(__file__).parents[3] / plan_path)
+    packed = re.search(
+        rf"--checkpoint {re.escape(str(plan.out))}/([^/ ]+)/seed_(\d+)/best\.pt --plan {plan_path} ", card
+    )
+    assert packed, "the card's pack command names no run of its plan's runs directory"
+    run = next(run for run in plan.runs if slug(run["name"]) == packed.group(1))
     payload = torch.load(SHIPPED_WEIGHTS, map_location="cpu", weights_only=True)
-    run = next(run for run in plan.runs if run["name"] == "MARVIS")
-    wanted = json.loads(json.dumps(asdict(plan.config(run, plan.out, 0))))
+    wanted = json.loads(json.dumps(asdict(plan.config(run, plan.out, int(packed.group(2))))))
     assert same_train_config(json.loads(json.dumps(payload["train_config"])), wanted)
-    assert f"--checkpoint {plan.out / 'marvis' / 'seed_0' / 'best.pt'} --plan {plan_path} " in card
 
 
 @pytest.fixture(scope="module")
