@@ -140,6 +140,9 @@ def _add_dataset(commands) -> None:
     for sub in (build, plan):
         sub.add_argument("--config", type=Path, required=True, help="e.g. configs/dataset/default.toml")
         sub.add_argument("--shard", help="I/N: only shard I of N (I from 0), for array jobs; see `aquasim merge`")
+        sub.add_argument(
+            "--scenes", help="a,b: only these scenes' sequences, each as the whole config draws it (seed, id, split)"
+        )
     build.add_argument("--out", type=Path, required=True, help="dataset root directory (one per shard)")
     build.add_argument(
         "--backend",
@@ -325,8 +328,9 @@ def _dataset(args) -> int:
 
     config = load_dataset_config(args.config)
     shard = Shard.parse(args.shard) if args.shard else None
+    only_scenes = tuple(scene for scene in (args.scenes or "").split(",") if scene)
     if args.dataset_command == "plan":
-        print(plan_text(config, shard))
+        print(plan_text(config, shard, only_scenes))
         return 0
     if args.backend == "ray":
         from aquasim.dataset.ray_backend import ray_backend
@@ -351,7 +355,9 @@ def _dataset(args) -> int:
                 )
         backend = render_serially
     command = "aquasim " + shlex.join(sys.argv[1:])
-    summary = build_dataset(config, args.out, shard, backend, args.frames_per_worker, args.overwrite, command)
+    summary = build_dataset(
+        config, args.out, shard, backend, args.frames_per_worker, args.overwrite, command, only_scenes=only_scenes
+    )
     print(summary.text())
     if shard:
         print(f"when every shard is done: aquasim merge --out DATASET SHARD_OUTPUTS... (this one: {args.out})")

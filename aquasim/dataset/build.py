@@ -152,14 +152,28 @@ def scene_digests(config: DatasetConfig) -> dict[str, str]:
     return digests
 
 
-def build_record(config: DatasetConfig, scenes: dict[str, str], shard: Shard | None) -> dict:
-    """job.json of a build: shards of one job differ only in shard."""
-    return {
+def build_record(
+    config: DatasetConfig, scenes: dict[str, str], shard: Shard | None, only_scenes: tuple[str, ...] = ()
+) -> dict:
+    """job.json of a build: shards of one job differ only in shard; a build of some scenes names them."""
+    record = {
         "kind": RECORD_KIND,
         "config": config.record(),
         "scenes_sha256": scenes,
         "shard": None if shard is None else [shard.index, shard.count],
     }
+    return record | ({"only_scenes": list(only_scenes)} if only_scenes else {})
+
+
+def select_scenes(plans: list[SequencePlan], config: DatasetConfig, only_scenes: tuple[str, ...]) -> list[SequencePlan]:
+    """The sequences of only these scenes, each as the whole config draws it (seed, id, split, camera): a held-out
+    look rebuilt alone gives the very sequences a study of the whole config scored."""
+    unknown = [scene for scene in only_scenes if scene not in config.scenes]
+    if unknown:
+        raise AquaSimError(
+            f"--scenes {','.join(unknown)}: not among {config.name}'s scenes ({', '.join(config.scenes)})"
+        )
+    return [p for p in plans if p.scene in only_scenes] if only_scenes else plans
 
 
 class _JobProgress:
@@ -278,17 +292,19 @@ def build_dataset(
     overwrite: bool = False,
     command: str = "",
     stream=sys.stderr,
+    only_scenes: tuple[str, ...] = (),
 ) -> BuildSummary:
-    """Render the config's sequences (or a shard's share) into root, then write manifest.json; resumable."""
+    """Render the config's sequences (or a shard's share, or only_scenes' sequences) into root, then write
+    manifest.json; resumable."""
     if frames_per_worker < 1:
         raise AquaSimError(f"--frames-per-worker {frames_per_worker}: must be at least 1")
     start = time.monotonic()
     scenes = scene_digests(config)
-    plans = plan_dataset(config)
+    plans = select_scenes(plan_dataset(config), config, only_scenes)
     if shard is not None:
         plans = shard.select(plans)
     check_lenses(config, plans)
-    prepare_output(root, build_record(config, scenes, shard), overwrite)
+    prepare_output(root, build_record(config, scenes, shard, only_scenes), overwrite)
     progress = _JobProgress(plans, stream)
     settings = config.settings
     try:
@@ -345,10 +361,11 @@ def check_lenses(config: DatasetConfig, plans: list[SequencePlan]) -> None:
                 ) from None
 
 
-def plan_text(config: DatasetConfig, shard: Shard | None = None) -> str:
+def plan_text(config: DatasetConfig, shard: Shard | None = None, only_scenes: tuple[str, ...] = ()) -> str:
     """The plan as a table (what `aquasim dataset plan` prints), for checking a config or a shard before a run."""
     plans = plan_dataset(config)
-    chosen = shard.select(plans) if shard else plans
+    chosen = select_scenes(plans, config, only_scenes)
+    chosen = shard.select(chosen) if shard else chosen
     width, height = config.resolution
     lines = [
         f"{config.name}: {len(chosen)} of {len(plans)} sequences, {sum(p.n_frames for p in chosen)} stereo "

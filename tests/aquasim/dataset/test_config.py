@@ -15,6 +15,7 @@ from aquasim.dataset.build import (
     frame_counts,
     plan_dataset,
     scene_digests,
+    select_scenes,
 )
 from aquasim.dataset.config import (
     CONFIGS_DIR,
@@ -242,7 +243,7 @@ def test_the_hull_config_rides_a_hull_for_a_third_of_its_training_sequences_and_
         part = "rock_cove" if p.scene == "rock_cove" else p.split if p.scene not in ("pond", "lake_dusk") else "unseen"
         mounts[part, rig.get("mount")] += 1
     assert mounts["train", "hull"] >= (mounts["train", "hull"] + mounts["train", "path"]) / 3
-    assert mounts["rock_cove", "hull"] == 36 and mounts["rock_cove", "path"] == 0
+    assert mounts["rock_cove", "hull"] == config.sequences_per_scene >= 24 and mounts["rock_cove", "path"] == 0
 
 
 def test_a_lens_that_folds_the_image_stops_the_build_before_anything_renders(tmp_path):
@@ -303,6 +304,31 @@ def test_plan_command_prints_every_sequence_of_a_shard(tmp_path):
     config.write_text(TINY_CONFIG.format(seed=3))
     printed = aquasim("dataset", "plan", "--config", config, "--shard", "1/2").stdout
     assert "1 of 3 sequences" in printed and "harbor/seq_0001" in printed and "harbor/seq_0000" not in printed
+
+
+def test_a_build_of_some_scenes_draws_their_sequences_as_the_whole_config_does(tmp_path):
+    """`--scenes pond,reef` keeps those scenes' sequences with the seeds, ids, splits and cameras of the whole
+    config's plan (so a held-out look rebuilt alone is the one a study scored), and says so in job.json."""
+    config = load_dataset_config(CONFIGS_DIR / "randomized_horizon.toml")
+    whole = {p.seq_id: p for p in plan_dataset(config)}
+    chosen = select_scenes(plan_dataset(config), config, ("pond", "reef"))
+    assert {p.scene for p in chosen} == {"pond", "reef"} and len(chosen) == 2 * config.sequences_per_scene
+    assert all(p == whole[p.seq_id] for p in chosen)
+    assert select_scenes(plan_dataset(config), config, ()) == list(whole.values())
+    record = build_record(config, scene_digests(config), None, ("pond",))
+    assert record["only_scenes"] == ["pond"] and "only_scenes" not in build_record(config, {}, None)
+    printed = aquasim("dataset", "plan", "--config", CONFIGS_DIR / "randomized_horizon.toml", "--scenes", "pond").stdout
+    assert f"{config.sequences_per_scene} of {config.n_sequences} sequences" in printed
+    pond = [p for p in whole.values() if p.scene == "pond"]
+    assert all(
+        f"{p.seq_id:22s} {p.n_frames:6d} {p.camera or 'scene':7s} {p.split:5s} {p.seed}" in printed for p in pond
+    )
+    one_line_error(
+        aquasim_here("dataset", "build", "--config", CONFIGS_DIR / "default.toml", "--out", tmp_path / "o",
+                     "--scenes", "pond,atlantis"),
+        "--scenes atlantis", "not among", "harbor",
+    )  # fmt: skip
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_job_recorded_before_a_render_setting_existed_still_resumes(tmp_path):
