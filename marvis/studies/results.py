@@ -489,7 +489,7 @@ def run_results(
             flush=True,
         )
         summaries = summarize(plan, [seeds for seeds in done.values() if seeds])
-        record = made_by(command, device)
+        record = made_by(command, device, own_files=(files.report, files.figure, files.results))
         write_report(plan, summaries, files.report, data, record)
         write_results(plan, summaries, files.results, data, record)
     return summaries
@@ -507,11 +507,12 @@ def study_command(plan: ResultsPlan, out: Path, files: StudyFiles, device: str, 
     return " ".join(words + ["--retime"] * retime)
 
 
-def made_by(command: str, device: str) -> dict:
-    """What made a study's figures, for its report and results.json: command, commit, machine and date (UTC)."""
+def made_by(command: str, device: str, own_files: tuple[Path, ...] = ()) -> dict:
+    """What made a study's figures, for its report and results.json: command, commit, machine and date (UTC).
+    own_files: what the study itself rewrites (its report, chart and results.json), no change to the code."""
     return {
         "command": command,
-        "commit": git_commit(Path(__file__).parent),
+        "commit": git_commit(Path(__file__).parent, own_files),
         "machine": {
             "cpu": _cpu_name(),
             "cores": os.cpu_count(),
@@ -524,8 +525,9 @@ def made_by(command: str, device: str) -> dict:
     }
 
 
-def git_commit(where: Path) -> str:
-    """HEAD of the repository holding `where`, noting uncommitted changes; "unknown" outside a git checkout."""
+def git_commit(where: Path, ignored: tuple[Path, ...] = ()) -> str:
+    """HEAD of the repository holding `where`, noting uncommitted changes to tracked files other than `ignored`;
+    "unknown" outside a git checkout."""
 
     def git(*arguments: str) -> str | None:
         try:
@@ -539,7 +541,10 @@ def git_commit(where: Path) -> str:
     commit = git("rev-parse", "HEAD")
     if commit is None:
         return "unknown (not run from a git checkout)"
-    dirty = git("status", "--porcelain", "--untracked-files=no")
+    top = Path(git("rev-parse", "--show-toplevel") or where).resolve()
+    skip = {str(Path(path).resolve().relative_to(top)) for path in ignored if Path(path).resolve().is_relative_to(top)}
+    changed = (git("diff", "--name-only", "HEAD") or "").splitlines()  # tracked files, staged or not, from the top
+    dirty = [path for path in changed if path not in skip]
     return commit + (" (with uncommitted changes to tracked files)" if dirty else "")
 
 

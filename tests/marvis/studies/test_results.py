@@ -26,6 +26,7 @@ from marvis.studies.results import (
     COUNT_KEYS,
     DatasetRecord,
     bootstrap_interval,
+    git_commit,
     made_by,
     paired_difference,
     read_plan,
@@ -780,3 +781,23 @@ def test_docs_studies_md_links_every_studys_report():
     index = (REPOSITORY / "docs" / "studies.md").read_text()
     linked = sorted(re.findall(r"\(\.\./studies/([a-z_]+)/README\.md\)", index))
     assert sorted(set(linked)) == [path.name for path in STUDIES]
+
+
+def test_the_commit_notes_changes_to_the_code_but_not_the_studys_own_files(tmp_path):
+    def git(*arguments):
+        subprocess.run(["git", *arguments], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    (tmp_path / "studies").mkdir()
+    report = tmp_path / "studies" / "README.md"
+    report.write_text("old report\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "first")
+    clean = git_commit(tmp_path)
+    assert re.fullmatch(r"[0-9a-f]{40}", clean)
+    report.write_text("the study's new report\n")
+    assert git_commit(tmp_path, (report,)) == clean  # the study rewriting its own report changes no code
+    assert git_commit(tmp_path).endswith("(with uncommitted changes to tracked files)")
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert git_commit(tmp_path, (report,)).endswith("(with uncommitted changes to tracked files)")
