@@ -218,7 +218,7 @@ def seeds_section(plan, dataset: DatasetIndex, checkpoint: Path, seed: int) -> s
     run_name = checkpoint.parent.parent.name  # OUT/RUN/seed_N/best.pt, as `marvis results` lays runs out
     summary = _study_run(plan, dataset, run_name)
     rule = (
-        f"## Seeds and how this file was chosen\n\nSeed {seed} of the plan's run, fixed before training (`make "
+        f"\n## Seeds and how this file was chosen\n\nSeed {seed} of the plan's run, fixed before training (`make "
         "weights` packs seed 0); its checkpoint is the epoch of best validation IoU on the seen looks' val split. "
         "No test or held-out figure took part in either choice.\n"
     )
