@@ -82,16 +82,17 @@ study: $(STAMP)
 	$(BIN)/aquasim validate --complete $(call plan_value,$(PLAN),dataset)
 	$(BIN)/marvis results --config $(PLAN)
 
-# The shipped model, marvis/weights/ (docs/marvis.md "Shipped weights"): seed 0 of the horizon study's MARVIS,
-# trained on the seen looks of studies/horizon/plan.toml (marvis pack refuses any other selection), best.pt chosen
-# on validation, then packed to float16 and scored as shipped, in-domain and on the unseen looks, into
-# marvis/weights/MODEL_CARD.md. The study trains all three seeds first, so the card's figure has its spread beside it.
-HORIZON_RUNS = $(call plan_value,studies/horizon/plan.toml,out)
+# The shipped model, marvis/weights/ (docs/marvis.md "Shipped weights"): seed 0 of the hull study's row with the
+# best mean val IoU among those that fit the shipped file (MARVIS RGB; FPN RGB's 13M parameters do not), trained on
+# the seen looks of studies/hull/plan.toml (marvis pack refuses any other selection), best.pt chosen on validation,
+# then packed to float16 and scored as shipped, in-domain and on the unseen looks, into marvis/weights/MODEL_CARD.md.
+# The study trains all three seeds first, so the card gives each seed beside the shipped one.
+HULL_RUNS = $(call plan_value,studies/hull/plan.toml,out)
 
 weights: $(STAMP)
-	$(MAKE) --no-print-directory study NAME=horizon
-	$(BIN)/marvis pack --checkpoint $(HORIZON_RUNS)/marvis/seed_0/best.pt --plan studies/horizon/plan.toml \
-		--out marvis/weights/marvis.pt --cache-dir $(HORIZON_RUNS)/feature_cache
+	$(MAKE) --no-print-directory study NAME=hull
+	$(BIN)/marvis pack --checkpoint $(HULL_RUNS)/marvis_rgb/seed_0/best.pt --plan studies/hull/plan.toml \
+		--out marvis/weights/marvis.pt --cache-dir $(HULL_RUNS)/feature_cache
 
 help:
 	@echo "make install                 the virtual environment .venv (every target makes it first)"
@@ -104,7 +105,7 @@ help:
 	@echo "make train | train-flow      MARVIS on data/dataset | RAFT-small on data/dataset_flow"
 	@echo "make study NAME=NAME         a study's dataset, runs and report (docs/studies.md)"
 	@echo "                             NAME: $(STUDIES)"
-	@echo "make weights                 the horizon study, then its MARVIS seed 0 packed as marvis/weights/marvis.pt"
+	@echo "make weights                 the hull study, then its MARVIS RGB seed 0 packed as marvis/weights/marvis.pt"
 	@echo "make clean                   remove .venv, data and runs"
 
 clean:
