@@ -47,7 +47,8 @@ def figures(reports: list[dict], reference: list[dict], keep=lambda row: True) -
     """IoU per seed, mean ± std, bootstrap interval and the paired difference from the reference."""
     ids, counts = counts_of(reports, keep)
     reference_ids, reference_counts = counts_of(reference, keep)
-    assert ids == reference_ids, "the run and the reference were scored on other sequences"
+    if ids != reference_ids:
+        raise SystemExit("rescore: the run and the reference were scored on other sequences")
     per_seed = [float(value) for value in count_metric(counts.sum(axis=1), "iou")]
     return {
         **seed_statistics([None if np.isnan(value) else value for value in per_seed]),

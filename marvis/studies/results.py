@@ -624,6 +624,7 @@ def look_figures(seeds: list[dict], reference: list[dict] | None) -> dict:
     those sequences and the paired difference from the reference run on them. A study that holds out a family of
     its own (a view no training sequence has) is read by these, not by the pooled unseen figure."""
     ids, counts = sequence_counts(seeds, "unseen")
+    reference_counts = sequence_counts(reference, "unseen")[1] if reference is not None else None
     scenes = [row["scene"] for row in seeds[0]["unseen_per_sequence"]]
     figures = {}
     for look in sorted(set(scenes)):
@@ -634,8 +635,7 @@ def look_figures(seeds: list[dict], reference: list[dict] | None) -> dict:
             "sequences": len(chosen),
             "interval": bootstrap_interval(look_counts, "iou"),
         }
-        if reference is not None:
-            _, reference_counts = sequence_counts(reference, "unseen")
+        if reference_counts is not None:
             figures[look]["vs_reference"] = paired_difference(look_counts, reference_counts[:, chosen], "iou")
     return figures
 
