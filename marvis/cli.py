@@ -383,9 +383,12 @@ def _chosen_device(kind: str):
 
 def _train(args) -> int:
     from marvis.data.manifest import parse_resolution
-    from marvis.training.train import config_with_overrides, read_config_file, train
+    from marvis.training.train import config_with_overrides, init_input_settings, read_config_file, train
 
     base = read_config_file(args.config) if args.config else {}
+    init = args.init if args.init is not None else base.get("init")
+    if init is not None:  # fine-tuning takes the checkpoint's inputs unless the file or a flag says otherwise
+        base = {**init_input_settings(init), **base}
     config = config_with_overrides(
         base,
         data=tuple(args.data) if args.data else None,

@@ -135,6 +135,11 @@ def test_train_init_fine_tunes_the_shipped_model(core, tmp_path):
     assert code == 0, stderr
     still = read_checkpoint(tmp_path / "still" / "last.pt")
     assert still["train_config"]["init"] == "shipped"
+    trained_on = read_checkpoint(SHIPPED_WEIGHTS)["feature_settings"]
+    assert [still["train_config"][k] for k in ("image", "lme_windows")] == [
+        trained_on["image"],
+        trained_on["lme_windows"],
+    ]
     kept = _parameters(still["model"])
     assert kept.keys() == shipped.keys() and all(torch.equal(kept[k], shipped[k]) for k in kept)  # lr 0: no step
     code, _, stderr = run(marvis_main, "train", *common, "--init", SHIPPED_WEIGHTS, "--out", tmp_path / "tuned")

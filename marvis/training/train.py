@@ -20,7 +20,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import torch
@@ -265,6 +265,15 @@ def _train(config: TrainConfig, rank: int, world_size: int, device: torch.device
     if writer is not None:
         writer.close()
     return TrainResult(judged, history, last_path, best_path, rank)
+
+
+def init_input_settings(init: str) -> dict:
+    """The input settings (INPUT_SETTINGS) an --init checkpoint was trained with: a fine-tuning run's defaults, so
+    that `marvis train --init` starts from the shipped model whatever inputs it takes."""
+    path = checkpoint_or_shipped(None if init == "shipped" else init)
+    trained = read_checkpoint(path).get("feature_settings") or {}
+    settable = {field.name for field in fields(TrainConfig)}
+    return {name: trained[name] for name in INPUT_SETTINGS if name in trained and name in settable}
 
 
 def _initial_network(config: TrainConfig, features: FeatureSettings) -> torch.nn.Module:
